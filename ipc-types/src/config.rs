@@ -1,0 +1,245 @@
+//! Configuration structs with their documented defaults (DESIGN §5).
+//!
+//! One validated place for the simulation parameters the world-server uses and the parts
+//! of them an agent may legitimately know as its own calibration (its body, its lidar, its
+//! radio model). Every struct denies unknown fields so a typo in a config file is an error.
+
+use serde::{Deserialize, Serialize};
+
+/// Hard bound on the team size (sizes fixed-size messages such as [`crate::msg::TruthMsg`]).
+pub const MAX_ROBOTS: usize = 64;
+/// Hard bound on lidar beams per scan (sizes the scan slice publisher).
+pub const MAX_BEAMS: usize = 4096;
+/// Hard bound on one share envelope, header included.
+pub const MAX_ENVELOPE_BYTES: usize = 256 * 1024;
+
+/// Differential-drive body (paper §VI: TurtleBot3 Burger-like).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    pub radius_m: f64,
+    pub max_v_mps: f64,
+    pub max_omega_rps: f64,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            radius_m: 0.105,
+            max_v_mps: 0.2,
+            max_omega_rps: 0.8,
+        }
+    }
+}
+
+/// Planar lidar (paper §VI: 180° field of view, 5 m, 1500 beams, σ = 0.01 m, 5 Hz).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LidarConfig {
+    pub fov_rad: f64,
+    pub range_max_m: f64,
+    pub beams: usize,
+    pub sigma_m: f64,
+    pub rate_hz: f64,
+}
+
+impl Default for LidarConfig {
+    fn default() -> Self {
+        Self {
+            fov_rad: std::f64::consts::PI,
+            range_max_m: 5.0,
+            beams: 1500,
+            sigma_m: 0.01,
+            rate_hz: 5.0,
+        }
+    }
+}
+
+impl LidarConfig {
+    pub fn angle_min_rad(&self) -> f64 {
+        -self.fov_rad / 2.0
+    }
+    pub fn angle_increment_rad(&self) -> f64 {
+        if self.beams > 1 {
+            self.fov_rad / (self.beams - 1) as f64
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Odometry noise, the velocity-proportional α-model of Probabilistic Robotics (Thrun et
+/// al., Table 5.5, odometry motion model): per control step, rotation noise variance
+/// `α1·δrot² + α2·δtrans²` and translation noise variance `α3·δtrans² + α4·δrot²`.
+/// The defaults make dead reckoning drift by decimetres over a bookstore run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OdomNoiseConfig {
+    pub alpha1: f64,
+    pub alpha2: f64,
+    pub alpha3: f64,
+    pub alpha4: f64,
+}
+
+impl Default for OdomNoiseConfig {
+    fn default() -> Self {
+        Self {
+            alpha1: 0.002,
+            alpha2: 0.002,
+            alpha3: 0.002,
+            alpha4: 0.001,
+        }
+    }
+}
+
+/// Radio model: log-distance path loss
+/// `P(d) = P0 − 10·n·log10(d/1 m) − W·walls + shadowing + fading` (DESIGN §5).
+///
+/// Defaults: `P0 = −40 dBm` at 1 m (2.4 GHz, 0 dBm transmitter), indoor exponent `n = 3`,
+/// `W = 4 dB` per wall crossing counted on the world grid (at most 8), a fixed shadowing
+/// field of σ = 3 dB correlated over 2 m, per-message fading σ = 2 dB, sensitivity −88 dBm,
+/// full delivery above −78 dBm with delivery probability falling linearly to 0 at the
+/// sensitivity. In the bookstore a line of sight keeps a link to ~25 m; three or four
+/// shelves across ~8 m break it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RadioConfig {
+    pub p0_dbm: f64,
+    pub path_loss_exponent: f64,
+    pub wall_loss_db: f64,
+    pub max_walls: u32,
+    pub shadowing_sigma_db: f64,
+    pub shadowing_correlation_m: f64,
+    pub fading_sigma_db: f64,
+    pub sensitivity_dbm: f64,
+    pub full_delivery_dbm: f64,
+}
+
+impl Default for RadioConfig {
+    fn default() -> Self {
+        Self {
+            p0_dbm: -40.0,
+            path_loss_exponent: 3.0,
+            wall_loss_db: 4.0,
+            max_walls: 8,
+            shadowing_sigma_db: 3.0,
+            shadowing_correlation_m: 2.0,
+            fading_sigma_db: 2.0,
+            sensitivity_dbm: -88.0,
+            full_delivery_dbm: -78.0,
+        }
+    }
+}
+
+/// The simulation clock (DESIGN §3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClockConfig {
+    /// Fixed physics step.
+    pub physics_dt_s: f64,
+    /// One control tick: sensors are published, agents answer with a command.
+    pub control_period_s: f64,
+    /// Lockstep: how long the world waits for a live agent's command before it stops that
+    /// robot and carries on without it (wall-clock milliseconds).
+    pub agent_timeout_ms: u64,
+    /// How long the world waits at start-up for every agent to say hello.
+    pub startup_timeout_ms: u64,
+}
+
+impl Default for ClockConfig {
+    fn default() -> Self {
+        Self {
+            physics_dt_s: 0.02,
+            control_period_s: 0.2,
+            agent_timeout_ms: 3000,
+            startup_timeout_ms: 60_000,
+        }
+    }
+}
+
+impl ClockConfig {
+    pub fn substeps(&self) -> usize {
+        ((self.control_period_s / self.physics_dt_s).round() as usize).max(1)
+    }
+}
+
+/// Everything the world-server simulates.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    pub robot: RobotConfig,
+    pub lidar: LidarConfig,
+    pub odom_noise: OdomNoiseConfig,
+    pub radio: RadioConfig,
+    pub clock: ClockConfig,
+}
+
+/// Exploration strategy of the agents (`--strategy`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Strategy {
+    NearestFrontier,
+}
+
+/// How an agent knows where it and its neighbours are (`--localization`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Localization {
+    /// Baseline: dead reckoning from start poses the orchestrator hands over; neighbours'
+    /// frames are aligned with those start poses.
+    KnownStart,
+}
+
+/// Map representation (`--mapping`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mapping {
+    LogOdds,
+}
+
+macro_rules! kebab_names {
+    ($t:ty { $($v:ident => $s:literal),* $(,)? }) => {
+        impl $t {
+            pub fn as_str(&self) -> &'static str {
+                match self { $(Self::$v => $s),* }
+            }
+            pub fn all() -> &'static [&'static str] { &[$($s),*] }
+        }
+        impl std::str::FromStr for $t {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                match s {
+                    $($s => Ok(Self::$v),)*
+                    other => Err(format!(
+                        "unknown value {other:?}; expected one of: {}",
+                        Self::all().join(", ")
+                    )),
+                }
+            }
+        }
+        impl std::fmt::Display for $t {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    };
+}
+
+kebab_names!(Strategy { NearestFrontier => "nearest-frontier" });
+kebab_names!(Localization { KnownStart => "known-start" });
+kebab_names!(Mapping { LogOdds => "log-odds" });
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        assert_eq!(
+            "nearest-frontier".parse::<Strategy>().unwrap(),
+            Strategy::NearestFrontier
+        );
+        assert!("bogus".parse::<Mapping>().is_err());
+    }
+
+}

@@ -1,0 +1,106 @@
+//! Frames and rigid 2-D transforms (DESIGN §4).
+//!
+//! A [`Pose2`] named `a_from_b` maps coordinates expressed in frame `b` into frame `a`.
+//! `world` exists only in the world-server and the orchestrator; each agent lives in its own
+//! `odom_i` frame whose origin is its true start pose.
+
+use serde::{Deserialize, Serialize};
+
+/// A rigid 2-D transform / pose: translation in metres, rotation in radians.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose2 {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub yaw_rad: f64,
+}
+
+impl Pose2 {
+    pub const IDENTITY: Pose2 = Pose2 {
+        x_m: 0.0,
+        y_m: 0.0,
+        yaw_rad: 0.0,
+    };
+
+    pub fn new(x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
+        Self {
+            x_m,
+            y_m,
+            yaw_rad: normalize_angle(yaw_rad),
+        }
+    }
+
+    /// `self ∘ other`: if `self` is `a_from_b` and `other` is `b_from_c`, returns `a_from_c`.
+    pub fn compose(&self, other: &Pose2) -> Pose2 {
+        let (s, c) = self.yaw_rad.sin_cos();
+        Pose2::new(
+            self.x_m + c * other.x_m - s * other.y_m,
+            self.y_m + s * other.x_m + c * other.y_m,
+            self.yaw_rad + other.yaw_rad,
+        )
+    }
+
+    /// The inverse transform: `a_from_b` becomes `b_from_a`.
+    pub fn inverse(&self) -> Pose2 {
+        let (s, c) = self.yaw_rad.sin_cos();
+        Pose2::new(
+            -(c * self.x_m + s * self.y_m),
+            s * self.x_m - c * self.y_m,
+            -self.yaw_rad,
+        )
+    }
+
+    /// Maps a point given in frame `b` into frame `a` (for `self` = `a_from_b`).
+    pub fn transform_point(&self, x_m: f64, y_m: f64) -> (f64, f64) {
+        let (s, c) = self.yaw_rad.sin_cos();
+        (self.x_m + c * x_m - s * y_m, self.y_m + s * x_m + c * y_m)
+    }
+
+    pub fn distance_to(&self, other: &Pose2) -> f64 {
+        (self.x_m - other.x_m).hypot(self.y_m - other.y_m)
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.x_m.is_finite() && self.y_m.is_finite() && self.yaw_rad.is_finite()
+    }
+}
+
+/// Wraps an angle into (-π, π].
+pub fn normalize_angle(a: f64) -> f64 {
+    if !a.is_finite() {
+        return a;
+    }
+    let mut r = a % std::f64::consts::TAU;
+    if r > std::f64::consts::PI {
+        r -= std::f64::consts::TAU;
+    } else if r <= -std::f64::consts::PI {
+        r += std::f64::consts::TAU;
+    }
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn compose_with_inverse_is_identity() {
+        let a_from_b = Pose2::new(1.5, -2.0, 0.7);
+        let id = a_from_b.compose(&a_from_b.inverse());
+        assert!(id.x_m.abs() < 1e-12 && id.y_m.abs() < 1e-12 && id.yaw_rad.abs() < 1e-12);
+    }
+
+    #[test]
+    fn transform_point_matches_compose() {
+        let a_from_b = Pose2::new(1.0, 2.0, std::f64::consts::FRAC_PI_2);
+        let (x, y) = a_from_b.transform_point(1.0, 0.0);
+        assert!((x - 1.0).abs() < 1e-12 && (y - 3.0).abs() < 1e-12);
+        let p = a_from_b.compose(&Pose2::new(1.0, 0.0, 0.0));
+        assert!((p.x_m - x).abs() < 1e-12 && (p.y_m - y).abs() < 1e-12);
+    }
+
+    #[test]
+    fn normalize_wraps() {
+        assert!((normalize_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-9);
+        assert!((normalize_angle(-0.5) + 0.5).abs() < 1e-12);
+    }
+}

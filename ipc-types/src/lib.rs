@@ -1,0 +1,16 @@
+//! The shared vocabulary of the SEAL swarm (DESIGN §1–2).
+//!
+//! Message structs and service names every process agrees on, the share-envelope codec
+//! (bincode 2 + zstd, versioned, checksummed), the map-tile encoding, the configuration
+//! structs with their documented defaults, and frame/transform types. This crate does no
+//! algorithm work; [`transport`] only opens iceoryx2 ports by the contracts defined here.
+
+pub mod config;
+pub mod envelope;
+pub mod frames;
+pub mod msg;
+pub mod names;
+pub mod tiles;
+pub mod transport;
+
+pub use frames::Pose2;

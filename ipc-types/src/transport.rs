@@ -1,0 +1,355 @@
+//! Opening iceoryx2 ports by the contracts of this crate (DESIGN §2).
+//!
+//! Every process of a run calls these with the run's prefix and root path, so service
+//! capacities are identical wherever a service is opened or created, and runs never see
+//! each other. Capacities are derived from the team size: shared memory is preallocated per
+//! publisher, so they are kept tight, with one spare slot where a restarted agent may meet
+//! the not-yet-cleaned ports of its dead predecessor.
+
+use core::fmt::Debug;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::config::{MAX_BEAMS, MAX_ENVELOPE_BYTES};
+use crate::msg::ScanHeader;
+
+pub type Ipc = ipc::Service;
+pub type IpcNode = Node<ipc::Service>;
+pub type Pub<T> = Publisher<Ipc, T, ()>;
+pub type Sub<T> = Subscriber<Ipc, T, ()>;
+pub type ScanPub = Publisher<Ipc, [f32], ScanHeader>;
+pub type ScanSub = Subscriber<Ipc, [f32], ScanHeader>;
+pub type BytesPub = Publisher<Ipc, [u8], ()>;
+pub type BytesSub = Subscriber<Ipc, [u8], ()>;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("invalid iceoryx2 setting {what} = {value:?}")]
+    Setting { what: &'static str, value: String },
+    #[error("cannot create the iceoryx2 node {name}: {reason}")]
+    Node { name: String, reason: String },
+    #[error("cannot open service {service}: {reason}")]
+    Service { service: String, reason: String },
+    #[error("cannot create a port on {service}: {reason}")]
+    Port { service: String, reason: String },
+}
+
+/// Where a run's iceoryx2 resources live.
+#[derive(Debug, Clone)]
+pub struct BusSpec {
+    /// File-name prefix of every shared-memory object of the run (e.g. `seal_<run-id>_`).
+    pub prefix: String,
+    /// Folder for iceoryx2's non-shm files; one per run so teardown can remove it whole.
+    pub root_path: String,
+    /// Team size, from which capacities are derived.
+    pub robots: usize,
+}
+
+impl BusSpec {
+    pub fn config(&self) -> Result<Config, TransportError> {
+        let mut cfg = Config::default();
+        cfg.global.prefix =
+            FileName::new(self.prefix.as_bytes()).map_err(|_| TransportError::Setting {
+                what: "prefix",
+                value: self.prefix.clone(),
+            })?;
+        let mut root = self.root_path.clone();
+        if !root.ends_with('/') {
+            root.push('/');
+        }
+        let path = Path::new(root.as_bytes()).map_err(|_| TransportError::Setting {
+            what: "root_path",
+            value: root.clone(),
+        })?;
+        cfg.global.set_root_path(&path);
+        Ok(cfg)
+    }
+
+    /// Creates this process's node. Signal handling is left to the process itself.
+    pub fn node(&self, name: &str) -> Result<IpcNode, TransportError> {
+        let cfg = self.config()?;
+        let node_name = NodeName::new(name).map_err(|_| TransportError::Setting {
+            what: "node name",
+            value: name.to_string(),
+        })?;
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| TransportError::Node {
+                name: name.to_string(),
+                reason: format!("{e:?}"),
+            })
+    }
+
+    fn max_nodes(&self) -> usize {
+        2 * self.robots + 6
+    }
+}
+
+/// Capacities of one publish-subscribe service.
+#[derive(Debug, Clone, Copy)]
+pub struct Caps {
+    pub publishers: usize,
+    pub subscribers: usize,
+    pub buffer: usize,
+}
+
+/// A service between one writer and one reader (sensors, cmd, status, truth, supervisor).
+pub fn point_to_point() -> Caps {
+    Caps {
+        publishers: 2,
+        subscribers: 2,
+        buffer: 4,
+    }
+}
+
+/// A share service: read by every other agent and by the orchestrator.
+pub fn broadcast(robots: usize) -> Caps {
+    Caps {
+        publishers: 2,
+        subscribers: robots + 2,
+        buffer: 4,
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|_| TransportError::Setting {
+        what: "service name",
+        value: name.to_string(),
+    })
+}
+
+fn svc_err(name: &str, e: impl Debug) -> TransportError {
+    TransportError::Service {
+        service: name.to_string(),
+        reason: format!("{e:?}"),
+    }
+}
+
+fn port_err(name: &str, e: impl Debug) -> TransportError {
+    TransportError::Port {
+        service: name.to_string(),
+        reason: format!("{e:?}"),
+    }
+}
+
+/// Retries a service open that races with a concurrent dead-node cleanup (NOTES-iceoryx2).
+fn retry<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> {
+    let mut last = None;
+    for attempt in 0..20 {
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(e) => {
+                last = Some(e);
+                std::thread::sleep(std::time::Duration::from_millis(10 + 10 * attempt));
+            }
+        }
+    }
+    Err(last.expect("at least one attempt"))
+}
+
+pub fn publisher<T: Debug + ZeroCopySend + 'static>(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+    caps: Caps,
+) -> Result<Pub<T>, TransportError> {
+    let sn = service_name(name)?;
+    let svc = retry(|| {
+        node.service_builder(&sn)
+            .publish_subscribe::<T>()
+            .max_publishers(caps.publishers)
+            .max_subscribers(caps.subscribers)
+            .subscriber_max_buffer_size(caps.buffer)
+            .history_size(0)
+            .max_nodes(spec.max_nodes())
+            .open_or_create()
+    })
+    .map_err(|e| svc_err(name, e))?;
+    svc.publisher_builder()
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+pub fn subscriber<T: Debug + ZeroCopySend + 'static>(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+    caps: Caps,
+) -> Result<Sub<T>, TransportError> {
+    let sn = service_name(name)?;
+    let svc = retry(|| {
+        node.service_builder(&sn)
+            .publish_subscribe::<T>()
+            .max_publishers(caps.publishers)
+            .max_subscribers(caps.subscribers)
+            .subscriber_max_buffer_size(caps.buffer)
+            .history_size(0)
+            .max_nodes(spec.max_nodes())
+            .open_or_create()
+    })
+    .map_err(|e| svc_err(name, e))?;
+    svc.subscriber_builder()
+        .buffer_size(caps.buffer)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+pub fn scan_publisher(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+    beams: usize,
+) -> Result<ScanPub, TransportError> {
+    let caps = point_to_point();
+    let sn = service_name(name)?;
+    let svc = retry(|| {
+        node.service_builder(&sn)
+            .publish_subscribe::<[f32]>()
+            .user_header::<ScanHeader>()
+            .max_publishers(caps.publishers)
+            .max_subscribers(caps.subscribers)
+            .subscriber_max_buffer_size(caps.buffer)
+            .history_size(0)
+            .max_nodes(spec.max_nodes())
+            .open_or_create()
+    })
+    .map_err(|e| svc_err(name, e))?;
+    svc.publisher_builder()
+        .initial_max_slice_len(beams.clamp(1, MAX_BEAMS))
+        .allocation_strategy(AllocationStrategy::Static)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+pub fn scan_subscriber(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<ScanSub, TransportError> {
+    let caps = point_to_point();
+    let sn = service_name(name)?;
+    let svc = retry(|| {
+        node.service_builder(&sn)
+            .publish_subscribe::<[f32]>()
+            .user_header::<ScanHeader>()
+            .max_publishers(caps.publishers)
+            .max_subscribers(caps.subscribers)
+            .subscriber_max_buffer_size(caps.buffer)
+            .history_size(0)
+            .max_nodes(spec.max_nodes())
+            .open_or_create()
+    })
+    .map_err(|e| svc_err(name, e))?;
+    svc.subscriber_builder()
+        .buffer_size(caps.buffer)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+/// Share-envelope publisher: slices bounded by [`MAX_ENVELOPE_BYTES`].
+pub fn bytes_publisher(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<BytesPub, TransportError> {
+    let caps = broadcast(spec.robots);
+    let sn = service_name(name)?;
+    let svc = retry(|| {
+        node.service_builder(&sn)
+            .publish_subscribe::<[u8]>()
+            .max_publishers(caps.publishers)
+            .max_subscribers(caps.subscribers)
+            .subscriber_max_buffer_size(caps.buffer)
+            .history_size(0)
+            .max_nodes(spec.max_nodes())
+            .open_or_create()
+    })
+    .map_err(|e| svc_err(name, e))?;
+    svc.publisher_builder()
+        .initial_max_slice_len(MAX_ENVELOPE_BYTES)
+        .allocation_strategy(AllocationStrategy::Static)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+pub fn bytes_subscriber(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<BytesSub, TransportError> {
+    let caps = broadcast(spec.robots);
+    let sn = service_name(name)?;
+    let svc = retry(|| {
+        node.service_builder(&sn)
+            .publish_subscribe::<[u8]>()
+            .max_publishers(caps.publishers)
+            .max_subscribers(caps.subscribers)
+            .subscriber_max_buffer_size(caps.buffer)
+            .history_size(0)
+            .max_nodes(spec.max_nodes())
+            .open_or_create()
+    })
+    .map_err(|e| svc_err(name, e))?;
+    svc.subscriber_builder()
+        .buffer_size(caps.buffer)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+fn event_service(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
+    let sn = service_name(name)?;
+    let n = spec.max_nodes();
+    retry(|| {
+        node.service_builder(&sn)
+            .event()
+            .max_notifiers(n)
+            .max_listeners(4)
+            .max_nodes(n)
+            .open_or_create()
+    })
+    .map_err(|e| svc_err(name, e))
+}
+
+pub fn notifier(spec: &BusSpec, node: &IpcNode, name: &str) -> Result<Notifier<Ipc>, TransportError> {
+    event_service(spec, node, name)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+pub fn listener(spec: &BusSpec, node: &IpcNode, name: &str) -> Result<Listener<Ipc>, TransportError> {
+    event_service(spec, node, name)?
+        .listener_builder()
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+/// Removes the stale resources of every dead node of this run; returns how many were cleaned.
+pub fn cleanup_dead_nodes(spec: &BusSpec) -> Result<usize, TransportError> {
+    let cfg = spec.config()?;
+    let mut cleaned = 0;
+    Node::<ipc::Service>::list(&cfg, |state| {
+        if let NodeState::<ipc::Service>::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| TransportError::Service {
+        service: "node list".into(),
+        reason: format!("{e:?}"),
+    })?;
+    Ok(cleaned)
+}

@@ -1,0 +1,97 @@
+//! What one `up` run collected: the input of evaluation and reporting.
+//!
+//! The supervision loop fills a [`RunRecord`] as the run goes; `eval` turns it into metrics
+//! and `report` writes the run directory (DESIGN §7–8).
+
+use ipc_types::tiles::TileStore;
+use ipc_types::Pose2;
+use serde::{Deserialize, Serialize};
+
+/// Identity and outcome of a run (report.json `run`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunInfo {
+    pub run_id: String,
+    pub world: String,
+    pub robots: usize,
+    pub seed: u64,
+    pub strategy: String,
+    pub localization: String,
+    pub mapping: String,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub finished: bool,
+    /// Why the run ended: "exploration complete", "max sim time reached", "interrupted", …
+    pub end_reason: String,
+}
+
+/// One pose sample with its simulated time.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct Stamped {
+    pub sim_time_s: f64,
+    pub pose: Pose2,
+}
+
+/// One row of progress.csv.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ProgressSample {
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    /// Team explored fraction (DESIGN §7) at this time.
+    pub explored_fraction: f64,
+    /// Per agent: explored fraction of its own map alone.
+    pub agent_explored_fraction: Vec<f64>,
+    /// Per agent: position error of its own pose estimate, in metres (None if unknown).
+    pub agent_pose_error_m: Vec<Option<f64>>,
+    /// Fraction of reachable free cells any lidar has seen (ground-truth coverage).
+    pub lidar_coverage_fraction: f64,
+}
+
+/// Process metering of one OS process (summed over incarnations for an agent).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ProcStats {
+    /// Every pid this role had, in order.
+    pub pids: Vec<u32>,
+    /// Peak resident set size over all incarnations, MB (None if never measured).
+    pub peak_rss_mb: Option<f64>,
+    /// CPU seconds (user + system) over all incarnations.
+    pub cpu_s: Option<f64>,
+}
+
+/// Everything known about one agent at the end of a run.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct AgentRecord {
+    pub id: usize,
+    pub proc: ProcStats,
+    pub restarts: u32,
+    pub bytes_sent: u64,
+    pub bytes_received: u64,
+    pub max_envelope_bytes: u64,
+    pub envelopes_rejected: u64,
+    /// True trajectory in `world`.
+    pub truth: Vec<Stamped>,
+    /// The agent's own pose estimate in its `odom` frame, as reported in its status.
+    pub estimate_odom: Vec<Stamped>,
+    /// True path length, metres.
+    pub distance_m: f64,
+    pub collisions: u32,
+    /// Mirror of the agent's own map tiles (in its `odom` frame), from its share envelopes.
+    #[serde(skip)]
+    pub map: TileStore,
+    /// Final state string ("done", "exploring", …).
+    pub final_state: String,
+}
+
+/// The whole run.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunRecord {
+    pub run: RunInfo,
+    /// True start poses in `world` (they define each `odom_i` frame).
+    pub starts: Vec<Pose2>,
+    pub agents: Vec<AgentRecord>,
+    pub world_server: ProcStats,
+    pub progress: Vec<ProgressSample>,
+    /// Simulated time at which the run finished (exploration complete), if it did.
+    pub mapping_time_s: Option<f64>,
+    /// The configuration the run resolved (written as config.json).
+    pub config: serde_json::Value,
+}
