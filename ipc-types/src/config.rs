@@ -95,12 +95,15 @@ impl Default for OdomNoiseConfig {
 /// Radio model: log-distance path loss
 /// `P(d) = P0 − 10·n·log10(d/1 m) − W·walls + shadowing + fading` (DESIGN §5).
 ///
-/// Defaults: `P0 = −40 dBm` at 1 m (2.4 GHz, 0 dBm transmitter), indoor exponent `n = 3`,
-/// `W = 4 dB` per wall crossing counted on the world grid (at most 8), a fixed shadowing
-/// field of σ = 3 dB correlated over 2 m, per-message fading σ = 2 dB, sensitivity −88 dBm,
-/// full delivery above −78 dBm with delivery probability falling linearly to 0 at the
-/// sensitivity. In the bookstore a line of sight keeps a link to ~25 m; three or four
-/// shelves across ~8 m break it.
+/// Defaults: `P0 = −40 dBm` at 1 m (2.4 GHz, 0 dBm transmitter), indoor exponent `n = 3.5`,
+/// `W = 6 dB` per wall crossing counted on the world grid (at most 8), a fixed shadowing
+/// field of σ = 3 dB correlated over 2 m, per-message fading σ = 2 dB, sensitivity −85 dBm,
+/// full delivery above −77 dBm with delivery probability falling linearly to 0 at the
+/// sensitivity. In the bookstore (mean power, no shadowing or fading): a line of sight
+/// holds across the whole building (19.3 m) and is fully delivered to 11.4 m; at 8 m two
+/// shelves degrade a link to ~18 % delivery and three break it; at 4 m four break it;
+/// about 40 % of random pairs of reachable cells are out of range
+/// (`world-server` test `bookstore_link_budget`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RadioConfig {
@@ -119,14 +122,14 @@ impl Default for RadioConfig {
     fn default() -> Self {
         Self {
             p0_dbm: -40.0,
-            path_loss_exponent: 3.0,
-            wall_loss_db: 4.0,
+            path_loss_exponent: 3.5,
+            wall_loss_db: 6.0,
             max_walls: 8,
             shadowing_sigma_db: 3.0,
             shadowing_correlation_m: 2.0,
             fading_sigma_db: 2.0,
-            sensitivity_dbm: -88.0,
-            full_delivery_dbm: -78.0,
+            sensitivity_dbm: -85.0,
+            full_delivery_dbm: -77.0,
         }
     }
 }

@@ -8,6 +8,7 @@
 pub mod config;
 pub mod envelope;
 pub mod frames;
+pub mod logging;
 pub mod msg;
 pub mod names;
 pub mod tiles;

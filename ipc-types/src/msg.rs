@@ -178,7 +178,7 @@ pub struct TruthRobot {
     /// 1 when the world received this robot's command for the previous tick.
     pub agent_live: u8,
     pub _pad: [u8; 3],
-    /// World cells this robot's lidar has traversed or hit so far.
+    /// Reachable free world cells this robot's lidar has traversed so far.
     pub seen_cells: u64,
 }
 
@@ -191,7 +191,7 @@ pub struct TruthMsg {
     pub sim_time_s: f64,
     pub robots: u32,
     pub _pad: u32,
-    /// Cells seen by any lidar so far.
+    /// Reachable free cells seen by any lidar so far.
     pub team_seen_cells: u64,
     pub robot: [TruthRobot; MAX_ROBOTS],
 }

@@ -144,6 +144,12 @@ mod tests {
     }
 }
 
+/// Version under which a receiver stores a sender's tile: `epoch << 40 | seq`, so tiles of
+/// a newer incarnation of the sender always replace older ones.
+pub fn composite_version(epoch: u32, seq: u64) -> u64 {
+    ((epoch as u64) << 40) | (seq & ((1u64 << 40) - 1))
+}
+
 /// A set of [`TileEncoding::LogOddsI8`] tiles received from one sender, newest version kept.
 /// Used by agents for their neighbours' maps and by the orchestrator to mirror every
 /// agent's own map.

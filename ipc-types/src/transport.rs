@@ -353,3 +353,87 @@ pub fn cleanup_dead_nodes(spec: &BusSpec) -> Result<usize, TransportError> {
     })?;
     Ok(cleaned)
 }
+
+static TERMINATION_REQUESTED: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
+extern "C" fn on_termination_signal(_sig: libc::c_int) {
+    TERMINATION_REQUESTED.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Installs SIGTERM/SIGINT handlers that only set a flag (iceoryx2's own signal handling is
+/// disabled in [`BusSpec::node`]); loops poll [`termination_requested`] between waits.
+pub fn install_termination_handler() {
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(
+            libc::SIGTERM,
+            on_termination_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
+        );
+        libc::signal(
+            libc::SIGINT,
+            on_termination_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
+        );
+    }
+}
+
+pub fn termination_requested() -> bool {
+    TERMINATION_REQUESTED.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+pub type ControlServer = iceoryx2::port::server::Server<
+    Ipc,
+    crate::msg::ControlRequest,
+    (),
+    crate::msg::ControlResponse,
+    (),
+>;
+pub type ControlClient = iceoryx2::port::client::Client<
+    Ipc,
+    crate::msg::ControlRequest,
+    (),
+    crate::msg::ControlResponse,
+    (),
+>;
+
+fn control_service(
+    spec: &BusSpec,
+    node: &IpcNode,
+) -> Result<
+    iceoryx2::service::port_factory::request_response::PortFactory<
+        Ipc,
+        crate::msg::ControlRequest,
+        (),
+        crate::msg::ControlResponse,
+        (),
+    >,
+    TransportError,
+> {
+    let name = crate::names::CONTROL;
+    let sn = service_name(name)?;
+    retry(|| {
+        node.service_builder(&sn)
+            .request_response::<crate::msg::ControlRequest, crate::msg::ControlResponse>()
+            .max_servers(1)
+            .max_clients(8)
+            .max_active_requests_per_client(2)
+            .max_response_buffer_size(2)
+            .max_nodes(spec.max_nodes() + 8)
+            .open_or_create()
+    })
+    .map_err(|e| svc_err(name, e))
+}
+
+pub fn control_server(spec: &BusSpec, node: &IpcNode) -> Result<ControlServer, TransportError> {
+    control_service(spec, node)?
+        .server_builder()
+        .create()
+        .map_err(|e| port_err(crate::names::CONTROL, e))
+}
+
+pub fn control_client(spec: &BusSpec, node: &IpcNode) -> Result<ControlClient, TransportError> {
+    control_service(spec, node)?
+        .client_builder()
+        .create()
+        .map_err(|e| port_err(crate::names::CONTROL, e))
+}

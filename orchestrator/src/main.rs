@@ -1,1 +1,216 @@
-fn main() {}
+//! `orchestrator`: the SEAL swarm command line.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use ipc_types::config::{Localization, Mapping, Strategy};
+use ipc_types::msg::{ControlRequest, CTL_DOWN, CTL_KILL, CTL_RESTART, CTL_STATUS};
+use orchestrator::up::{RestartPolicy, UpArgs};
+use orchestrator::{control, runs, up};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "orchestrator",
+    about = "Run, supervise and evaluate a SEAL robot swarm"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Spawn a world-server and N robot agents, run until exploration is complete, report.
+    Up {
+        #[arg(long, default_value_t = 3)]
+        robots: usize,
+        /// Built-in world: bookstore or small-house.
+        #[arg(long, default_value = "bookstore", conflicts_with = "map")]
+        world: String,
+        /// A ROS map_server map (YAML next to its PGM) instead of a built-in world.
+        #[arg(long)]
+        map: Option<PathBuf>,
+        /// Start poses in the world frame, "x,y,yaw;x,y,yaw;…" (yaw in radians).
+        #[arg(long)]
+        starts: Option<String>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value = "nearest-frontier")]
+        strategy: Strategy,
+        #[arg(long, default_value = "known-start")]
+        localization: Localization,
+        #[arg(long, default_value = "log-odds")]
+        mapping: Mapping,
+        /// Give up after this much simulated time (the run then counts as not finished).
+        #[arg(long, default_value_t = 1800.0)]
+        max_sim_time: f64,
+        #[arg(long, value_enum, default_value = "always")]
+        restart: RestartPolicy,
+        /// Run directory (default runs/<run-id>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Pace the clock at this multiple of real time (default: lockstep, as fast as possible).
+        #[arg(long)]
+        real_time: Option<f64>,
+        /// Simulation config (JSON with SimConfig fields).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// No progress display.
+        #[arg(long)]
+        quiet: bool,
+        /// Seconds the team may take to start.
+        #[arg(long, default_value_t = 60)]
+        startup_timeout: u64,
+    },
+    /// Per agent of a running `up`: pid, state, CPU %, RSS, bytes/s, neighbours.
+    Status {
+        /// Run id or run folder (needed only when several runs are active).
+        #[arg(long)]
+        run: Option<String>,
+    },
+    /// Send a signal to one agent of a running `up` (it is restarted per --restart).
+    Kill {
+        #[arg(long)]
+        robot: u32,
+        #[arg(long, default_value = "KILL")]
+        signal: String,
+        #[arg(long)]
+        run: Option<String>,
+    },
+    /// Gracefully restart one agent of a running `up`.
+    Restart {
+        #[arg(long)]
+        robot: u32,
+        #[arg(long)]
+        run: Option<String>,
+    },
+    /// Tear a running `up` down (it still writes its report).
+    Down {
+        #[arg(long)]
+        run: Option<String>,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    // `up` logs to its run directory once it exists; the client commands to stderr only.
+    if !matches!(cli.cmd, Cmd::Up { .. }) {
+        let _ = ipc_types::logging::init(None);
+    }
+    ipc_types::transport::install_termination_handler();
+    match run(cli) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("orchestrator: error: {e:#}");
+            std::process::exit(2);
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<i32> {
+    match cli.cmd {
+        Cmd::Up {
+            robots,
+            world,
+            map,
+            starts,
+            seed,
+            strategy,
+            localization,
+            mapping,
+            max_sim_time,
+            restart,
+            out,
+            real_time,
+            config,
+            quiet,
+            startup_timeout,
+        } => {
+            let outcome = up::up(UpArgs {
+                robots,
+                world,
+                map,
+                starts,
+                seed,
+                strategy,
+                localization,
+                mapping,
+                max_sim_time_s: max_sim_time,
+                restart,
+                out,
+                real_time,
+                config,
+                quiet,
+                startup_timeout: Duration::from_secs(startup_timeout),
+            })?;
+            if outcome.finished {
+                println!("finished: {}", outcome.message);
+                Ok(0)
+            } else {
+                eprintln!(
+                    "orchestrator: run did not finish: {} (report in {})",
+                    outcome.message,
+                    outcome.run_dir.display()
+                );
+                Ok(1)
+            }
+        }
+        Cmd::Status { run } => {
+            let r = runs::resolve(run.as_deref())?;
+            let resp = control::request(
+                &r,
+                ControlRequest {
+                    kind: CTL_STATUS,
+                    ..Default::default()
+                },
+            )?;
+            control::print_status(&r, &resp);
+            Ok(0)
+        }
+        Cmd::Kill { robot, signal, run } => {
+            let r = runs::resolve(run.as_deref())?;
+            let sig = control::parse_signal(&signal)?;
+            let resp = control::request(
+                &r,
+                ControlRequest {
+                    kind: CTL_KILL,
+                    robot,
+                    signal: sig,
+                    _pad: 0,
+                },
+            )?;
+            control::check(&resp)?;
+            println!("{}", resp.message());
+            Ok(0)
+        }
+        Cmd::Restart { robot, run } => {
+            let r = runs::resolve(run.as_deref())?;
+            let resp = control::request(
+                &r,
+                ControlRequest {
+                    kind: CTL_RESTART,
+                    robot,
+                    ..Default::default()
+                },
+            )?;
+            control::check(&resp)?;
+            println!("{}", resp.message());
+            Ok(0)
+        }
+        Cmd::Down { run } => {
+            let r = runs::resolve(run.as_deref())?;
+            let resp = control::request(
+                &r,
+                ControlRequest {
+                    kind: CTL_DOWN,
+                    ..Default::default()
+                },
+            )?;
+            control::check(&resp)?;
+            println!("{}", resp.message());
+            Ok(0)
+        }
+    }
+}

@@ -1,1 +1,148 @@
-fn main() {}
+//! `robot-agent`: one robot's brain, one process per robot.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use ipc_types::config::{Localization, Mapping, SimConfig, Strategy};
+use ipc_types::transport::{self, BusSpec};
+use robot_agent::node::{self, AgentArgs};
+
+#[derive(Parser, Debug)]
+#[command(name = "robot-agent", about = "SEAL swarm robot agent (one per robot)")]
+struct Args {
+    /// This robot's id (0-based).
+    #[arg(long)]
+    robot_id: usize,
+    /// Team size.
+    #[arg(long)]
+    robots: usize,
+    #[arg(long)]
+    prefix: String,
+    #[arg(long)]
+    root: String,
+    #[arg(long, default_value = "nearest-frontier")]
+    strategy: Strategy,
+    #[arg(long, default_value = "known-start")]
+    localization: Localization,
+    #[arg(long, default_value = "log-odds")]
+    mapping: Mapping,
+    /// Start poses of the whole team in the world frame, "x,y,yaw;…" (known-start mode only).
+    #[arg(long)]
+    known_starts: Option<String>,
+    /// Incarnation number (1 for the first start).
+    #[arg(long, default_value_t = 1)]
+    incarnation: u32,
+    /// Folder for this agent's checkpoint.
+    #[arg(long)]
+    checkpoint_dir: Option<PathBuf>,
+    /// Robot, lidar and radio calibration (YAML, SimConfig fields).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Share every this many control ticks.
+    #[arg(long, default_value_t = 5)]
+    share_period_ticks: u64,
+    /// Side of the square the agent's map can cover, centred on its start.
+    #[arg(long, default_value_t = 64.0)]
+    extent_m: f64,
+    #[arg(long)]
+    log_file: Option<PathBuf>,
+}
+
+fn main() {
+    let args = Args::parse();
+    if let Err(e) = ipc_types::logging::init(args.log_file.as_deref()) {
+        eprintln!("robot-agent: cannot open the log file: {e}");
+    }
+    transport::install_termination_handler();
+    if let Err(e) = run(args) {
+        tracing::error!("{e:#}");
+        eprintln!("robot-agent: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn parse_starts(spec: &str) -> Result<Vec<ipc_types::Pose2>> {
+    spec.split(';')
+        .filter(|s| !s.trim().is_empty())
+        .enumerate()
+        .map(|(i, p)| {
+            let v: Vec<f64> = p
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .with_context(|| format!("start {i} {p:?} is not three numbers"))?;
+            anyhow::ensure!(
+                v.len() == 3 && v.iter().all(|x| x.is_finite()),
+                "start {i} {p:?} must be x,y,yaw"
+            );
+            Ok(ipc_types::Pose2::new(v[0], v[1], v[2]))
+        })
+        .collect()
+}
+
+fn run(args: Args) -> Result<()> {
+    anyhow::ensure!(
+        args.robot_id < args.robots,
+        "robot id {} is outside the team of {}",
+        args.robot_id,
+        args.robots
+    );
+    anyhow::ensure!(
+        args.robots <= ipc_types::config::MAX_ROBOTS,
+        "at most {} robots",
+        ipc_types::config::MAX_ROBOTS
+    );
+    let cfg: SimConfig = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read config {}", path.display()))?;
+            parse_config(&text).with_context(|| format!("config {} is invalid", path.display()))?
+        }
+        None => SimConfig::default(),
+    };
+    let known_starts = match (&args.localization, &args.known_starts) {
+        (Localization::KnownStart, Some(s)) => Some(parse_starts(s)?),
+        (Localization::KnownStart, None) => {
+            anyhow::bail!("--localization known-start needs --known-starts")
+        }
+    };
+    if let Some(s) = &known_starts {
+        anyhow::ensure!(
+            s.len() == args.robots,
+            "--known-starts has {} poses for {} robots",
+            s.len(),
+            args.robots
+        );
+    }
+    if let Some(dir) = &args.checkpoint_dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create checkpoint folder {}", dir.display()))?;
+    }
+    node::run(AgentArgs {
+        robot_id: args.robot_id,
+        robots: args.robots,
+        bus: BusSpec {
+            prefix: args.prefix,
+            root_path: args.root,
+            robots: args.robots,
+        },
+        strategy: args.strategy,
+        localization: args.localization,
+        mapping: args.mapping,
+        known_starts,
+        incarnation: args.incarnation.max(1),
+        checkpoint_dir: args.checkpoint_dir,
+        robot: cfg.robot,
+        lidar: cfg.lidar,
+        share_period_ticks: args.share_period_ticks.max(1),
+        idle_exit: Duration::from_secs(120),
+        extent_m: args.extent_m,
+    })
+}
+
+/// The config file is JSON (a subset of YAML), written by the orchestrator.
+fn parse_config(text: &str) -> Result<SimConfig> {
+    Ok(serde_json::from_str(text)?)
+}

@@ -1,0 +1,779 @@
+//! Evaluation: metrics of a run against ground truth (DESIGN §7).
+//!
+//! Agents' maps and pose estimates live in their own `odom_i` frames; they are placed in
+//! `world` with the agent's true start pose (`world_from_odom_i = starts[i]`) and nothing
+//! else, so drift shows (DESIGN §4).
+
+use ipc_types::tiles::{TileStore, CELL_M, TILE_CELLS};
+use ipc_types::Pose2;
+use world_server::world::World;
+
+use crate::record::{ProgressSample, RunRecord, Stamped};
+use crate::report::{AgentReport, ProcessReport, Report, RunReport, TeamReport};
+
+/// Samples of two trajectories are paired when their simulated times differ by at most this.
+pub const TIME_MATCH_TOLERANCE_S: f64 = 1e-6;
+
+/// Explored-fraction threshold of `time_to_90_s` (Explore-Bench).
+pub const TIME_TO_90_THRESHOLD: f64 = 0.9;
+
+/// Largest tile-index bounding box (in tiles) a [`TileLookup`] builds a dense table for;
+/// beyond it (a wildly drifted map), lookups fall back to the store's tree.
+const MAX_DENSE_TILES: usize = 1 << 20;
+
+/// Fast cell lookup in a [`TileStore`]: a dense table of tile slices over the store's tile
+/// bounding box, so a lookup is two shifts and an index instead of a tree search.
+pub(crate) struct TileLookup<'a> {
+    store: &'a TileStore,
+    tx0: i64,
+    ty0: i64,
+    ntx: i64,
+    nty: i64,
+    /// Empty when the bounding box is too large (fallback to `store.cell`).
+    table: Vec<Option<&'a [i8]>>,
+}
+
+impl<'a> TileLookup<'a> {
+    pub(crate) fn new(store: &'a TileStore) -> Self {
+        let mut lookup = TileLookup {
+            store,
+            tx0: 0,
+            ty0: 0,
+            ntx: 0,
+            nty: 0,
+            table: Vec::new(),
+        };
+        let mut keys = store.tiles.keys();
+        let Some(&(x, y)) = keys.next() else {
+            return lookup;
+        };
+        let (mut tx_min, mut tx_max, mut ty_min, mut ty_max) = (x, x, y, y);
+        for &(tx, ty) in keys {
+            tx_min = tx_min.min(tx);
+            tx_max = tx_max.max(tx);
+            ty_min = ty_min.min(ty);
+            ty_max = ty_max.max(ty);
+        }
+        let ntx = tx_max as i64 - tx_min as i64 + 1;
+        let nty = ty_max as i64 - ty_min as i64 + 1;
+        lookup.tx0 = tx_min as i64;
+        lookup.ty0 = ty_min as i64;
+        lookup.ntx = ntx;
+        lookup.nty = nty;
+        if (ntx as u128) * (nty as u128) <= MAX_DENSE_TILES as u128 {
+            let mut table = vec![None; (ntx * nty) as usize];
+            for (&(tx, ty), (_, cells)) in &store.tiles {
+                if cells.len() == TILE_CELLS * TILE_CELLS {
+                    let i = (ty as i64 - lookup.ty0) * ntx + (tx as i64 - lookup.tx0);
+                    table[i as usize] = Some(cells.as_slice());
+                }
+            }
+            lookup.table = table;
+        }
+        lookup
+    }
+
+    /// Quantised log-odds at a global cell of the store's frame (0 = unknown).
+    #[inline]
+    pub(crate) fn cell(&self, gx: i64, gy: i64) -> i8 {
+        if self.table.is_empty() {
+            if self.ntx == 0 {
+                return 0;
+            }
+            return self.store.cell(gx, gy);
+        }
+        let t = TILE_CELLS as i64;
+        let ix = gx.div_euclid(t) - self.tx0;
+        let iy = gy.div_euclid(t) - self.ty0;
+        if ix < 0 || iy < 0 || ix >= self.ntx || iy >= self.nty {
+            return 0;
+        }
+        match self.table[(iy * self.ntx + ix) as usize] {
+            Some(cells) => {
+                cells[gy.rem_euclid(t) as usize * TILE_CELLS + gx.rem_euclid(t) as usize]
+            }
+            None => 0,
+        }
+    }
+
+    /// Quantised log-odds at a metric point of the store's frame (same cell rule as
+    /// [`TileStore::at`]).
+    #[inline]
+    pub(crate) fn at(&self, x_m: f64, y_m: f64) -> i8 {
+        if !(x_m.is_finite() && y_m.is_finite()) {
+            return 0;
+        }
+        self.cell((x_m / CELL_M).floor() as i64, (y_m / CELL_M).floor() as i64)
+    }
+}
+
+/// An agent's map placed in `world`: lookups by world point.
+pub(crate) struct PlacedMap<'a> {
+    lookup: TileLookup<'a>,
+    /// `odom_from_world` as (tx, ty, cos, sin), evaluated exactly like
+    /// [`Pose2::transform_point`].
+    tx: f64,
+    ty: f64,
+    c: f64,
+    s: f64,
+    valid: bool,
+}
+
+impl<'a> PlacedMap<'a> {
+    /// `world_from_odom` is the agent's true start pose.
+    pub(crate) fn new(map: &'a TileStore, world_from_odom: Pose2) -> Self {
+        let odom_from_world = world_from_odom.inverse();
+        let (s, c) = odom_from_world.yaw_rad.sin_cos();
+        PlacedMap {
+            lookup: TileLookup::new(map),
+            tx: odom_from_world.x_m,
+            ty: odom_from_world.y_m,
+            c,
+            s,
+            valid: world_from_odom.is_finite(),
+        }
+    }
+
+    /// Quantised log-odds at a world point (0 = unknown).
+    #[inline]
+    pub(crate) fn at_world(&self, x_m: f64, y_m: f64) -> i8 {
+        if !self.valid {
+            return 0;
+        }
+        let ox = self.tx + self.c * x_m - self.s * y_m;
+        let oy = self.ty + self.s * x_m + self.c * y_m;
+        self.lookup.at(ox, oy)
+    }
+}
+
+/// Precomputed reachable cells of a world, for evaluating explored fractions many times
+/// during a run (once per simulated second).
+#[derive(Debug, Clone)]
+pub struct Coverage {
+    /// World-frame centres of the reachable free cells.
+    centers: Vec<(f64, f64)>,
+}
+
+impl Coverage {
+    /// `reachable` is indexed like `world.occupied` (from [`World::reachable_free`]); cells
+    /// beyond its length count as unreachable.
+    pub fn new(world: &World, reachable: &[bool]) -> Self {
+        let mut centers = Vec::new();
+        for cy in 0..world.height {
+            for cx in 0..world.width {
+                if reachable
+                    .get(cy * world.width + cx)
+                    .copied()
+                    .unwrap_or(false)
+                {
+                    centers.push(world.cell_center(cx as i64, cy as i64));
+                }
+            }
+        }
+        Coverage { centers }
+    }
+
+    /// Number of reachable free cells.
+    pub fn reachable_cells(&self) -> usize {
+        self.centers.len()
+    }
+
+    /// Share of reachable free cells that any of the maps marks observed; 0 when nothing is
+    /// reachable. Each map comes with its `world_from_odom` (the agent's true start pose).
+    pub fn team_fraction(&self, maps: &[(&TileStore, Pose2)]) -> f64 {
+        if self.centers.is_empty() {
+            return 0.0;
+        }
+        let placed: Vec<PlacedMap> = maps
+            .iter()
+            .filter(|(m, _)| !m.tiles.is_empty())
+            .map(|(m, p)| PlacedMap::new(m, *p))
+            .collect();
+        if placed.is_empty() {
+            return 0.0;
+        }
+        let seen = self
+            .centers
+            .iter()
+            .filter(|&&(x, y)| placed.iter().any(|m| m.at_world(x, y) != 0))
+            .count();
+        seen as f64 / self.centers.len() as f64
+    }
+
+    /// Share of reachable free cells that one map marks observed.
+    pub fn agent_fraction(&self, map: &TileStore, world_from_odom: Pose2) -> f64 {
+        self.team_fraction(&[(map, world_from_odom)])
+    }
+}
+
+/// Team explored fraction (DESIGN §7): share of reachable free world cells that any agent's
+/// map marks observed (value ≠ 0) at the cell centre mapped into that agent's `odom` frame.
+/// `maps` pairs each map with its agent's true start pose. For repeated calls on the same
+/// world, build a [`Coverage`] once instead.
+pub fn explored_fraction(world: &World, reachable: &[bool], maps: &[(&TileStore, Pose2)]) -> f64 {
+    let placed: Vec<PlacedMap> = maps.iter().map(|(m, p)| PlacedMap::new(m, *p)).collect();
+    let (mut total, mut seen) = (0usize, 0usize);
+    for cy in 0..world.height {
+        for cx in 0..world.width {
+            if !reachable
+                .get(cy * world.width + cx)
+                .copied()
+                .unwrap_or(false)
+            {
+                continue;
+            }
+            total += 1;
+            let (x, y) = world.cell_center(cx as i64, cy as i64);
+            if placed.iter().any(|m| m.at_world(x, y) != 0) {
+                seen += 1;
+            }
+        }
+    }
+    if total == 0 {
+        0.0
+    } else {
+        seen as f64 / total as f64
+    }
+}
+
+/// Explored fraction of one agent's map alone.
+pub fn agent_explored_fraction(
+    world: &World,
+    reachable: &[bool],
+    map: &TileStore,
+    start: Pose2,
+) -> f64 {
+    explored_fraction(world, reachable, &[(map, start)])
+}
+
+/// Position error (m) of one estimate in `odom` against the true pose in `world`.
+pub fn pose_error_m(truth: &Pose2, estimate_odom: &Pose2, start: &Pose2) -> f64 {
+    start.compose(estimate_odom).distance_to(truth)
+}
+
+/// Pairs of (truth, estimate in `odom`) samples with equal simulated time (within
+/// [`TIME_MATCH_TOLERANCE_S`]); each sample is used at most once, unmatched ones are skipped.
+fn matched_pairs<'a>(truth: &'a [Stamped], estimate: &'a [Stamped]) -> Vec<(&'a Pose2, &'a Pose2)> {
+    let sorted = |v: &'a [Stamped]| {
+        let mut s: Vec<&Stamped> = v.iter().filter(|s| s.sim_time_s.is_finite()).collect();
+        s.sort_by(|a, b| a.sim_time_s.total_cmp(&b.sim_time_s));
+        s
+    };
+    let (t, e) = (sorted(truth), sorted(estimate));
+    let (mut i, mut j) = (0, 0);
+    let mut pairs = Vec::with_capacity(t.len().min(e.len()));
+    while i < t.len() && j < e.len() {
+        let dt = t[i].sim_time_s - e[j].sim_time_s;
+        if dt.abs() <= TIME_MATCH_TOLERANCE_S {
+            pairs.push((&t[i].pose, &e[j].pose));
+            i += 1;
+            j += 1;
+        } else if dt < 0.0 {
+            i += 1;
+        } else {
+            j += 1;
+        }
+    }
+    pairs
+}
+
+/// Absolute trajectory error: RMSE of position error, the estimate mapped into `world` by
+/// `start ∘ estimate`. None when no sample pair matches (or none is finite).
+pub fn ate_m(truth: &[Stamped], estimate_odom: &[Stamped], start: Pose2) -> Option<f64> {
+    let (mut sum_sq, mut n) = (0.0, 0usize);
+    for (t, e) in matched_pairs(truth, estimate_odom) {
+        let err = pose_error_m(t, e, &start);
+        if err.is_finite() {
+            sum_sq += err * err;
+            n += 1;
+        }
+    }
+    (n > 0).then(|| (sum_sq / n as f64).sqrt())
+}
+
+/// Simulated time of the first progress sample whose team explored fraction reaches 0.9.
+pub fn time_to_90_s(progress: &[ProgressSample]) -> Option<f64> {
+    time_to_fraction_s(progress, TIME_TO_90_THRESHOLD)
+}
+
+/// Simulated time of the first progress sample whose team explored fraction reaches
+/// `fraction`.
+pub fn time_to_fraction_s(progress: &[ProgressSample], fraction: f64) -> Option<f64> {
+    progress
+        .iter()
+        .find(|p| p.explored_fraction >= fraction && p.sim_time_s.is_finite())
+        .map(|p| p.sim_time_s)
+}
+
+/// Length of a trajectory (sum of consecutive position steps; non-finite steps skipped).
+pub fn path_length_m(trajectory: &[Stamped]) -> f64 {
+    trajectory
+        .windows(2)
+        .map(|w| w[0].pose.distance_to(&w[1].pose))
+        .filter(|d| d.is_finite())
+        .sum()
+}
+
+/// Sum of the agents' true path lengths (DESIGN §7 `total_distance_m`).
+pub fn total_distance_m(record: &RunRecord) -> f64 {
+    record
+        .agents
+        .iter()
+        .map(|a| a.distance_m)
+        .filter(|d| d.is_finite())
+        .sum()
+}
+
+/// CPU seconds per simulated second × 100 (DESIGN §7); None if unknown or no simulated time.
+pub fn cpu_percent_realtime(cpu_s: Option<f64>, sim_time_s: f64) -> Option<f64> {
+    let cpu_s = cpu_s?;
+    (sim_time_s > 0.0 && sim_time_s.is_finite() && cpu_s.is_finite())
+        .then(|| cpu_s / sim_time_s * 100.0)
+}
+
+/// Simulated seconds per wall second; None when the wall time is zero or unknown.
+pub fn real_time_factor(sim_time_s: f64, wall_time_s: f64) -> Option<f64> {
+    (wall_time_s > 0.0 && wall_time_s.is_finite() && sim_time_s.is_finite())
+        .then(|| sim_time_s / wall_time_s)
+}
+
+/// Mean of the known values; None when there is none.
+fn mean_known(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for v in values.flatten().filter(|v| v.is_finite()) {
+        sum += v;
+        n += 1;
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
+fn finite_or_zero(v: f64) -> f64 {
+    if v.is_finite() {
+        v
+    } else {
+        0.0
+    }
+}
+
+fn finite(v: Option<f64>) -> Option<f64> {
+    v.filter(|v| v.is_finite())
+}
+
+/// The true start pose of agent `id` (the origin of its `odom` frame), if known and finite.
+pub fn start_of(record: &RunRecord, id: usize) -> Option<Pose2> {
+    record.starts.get(id).copied().filter(Pose2::is_finite)
+}
+
+/// Every agent's map with its `world_from_odom`, skipping agents whose start is unknown.
+pub fn placed_maps(record: &RunRecord) -> Vec<(&TileStore, Pose2)> {
+    record
+        .agents
+        .iter()
+        .filter_map(|a| start_of(record, a.id).map(|s| (&a.map, s)))
+        .collect()
+}
+
+/// Computes every report.json metric. The reachable mask comes from
+/// [`World::reachable_free`] seeded at the true start positions.
+pub fn evaluate(record: &RunRecord, world: &World) -> Report {
+    let from: Vec<(f64, f64)> = record
+        .starts
+        .iter()
+        .filter(|p| p.is_finite())
+        .map(|p| (p.x_m, p.y_m))
+        .collect();
+    let reachable = if from.is_empty() {
+        vec![false; world.width * world.height]
+    } else {
+        world.reachable_free(&from)
+    };
+    evaluate_with_reachable(record, world, &reachable)
+}
+
+/// [`evaluate`] with a precomputed reachable mask (indexed like `world.occupied`).
+pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[bool]) -> Report {
+    let info = &record.run;
+    let sim_time_s = info.sim_time_s;
+    let coverage = Coverage::new(world, reachable);
+
+    let agents: Vec<AgentReport> = record
+        .agents
+        .iter()
+        .map(|a| {
+            let start = start_of(record, a.id);
+            AgentReport {
+                id: a.id,
+                pid: a.proc.pids.last().copied(),
+                pids: a.proc.pids.clone(),
+                restarts: a.restarts,
+                peak_rss_mb: finite(a.proc.peak_rss_mb),
+                cpu_percent_realtime: cpu_percent_realtime(a.proc.cpu_s, sim_time_s),
+                bytes_sent: a.bytes_sent,
+                bytes_received: a.bytes_received,
+                max_envelope_bytes: a.max_envelope_bytes,
+                envelopes_rejected: a.envelopes_rejected,
+                distance_m: finite_or_zero(a.distance_m),
+                collisions: a.collisions,
+                ate_m: start.and_then(|s| ate_m(&a.truth, &a.estimate_odom, s)),
+                explored_fraction: start.map(|s| coverage.agent_fraction(&a.map, s)),
+                final_state: a.final_state.clone(),
+            }
+        })
+        .collect();
+
+    let team = TeamReport {
+        explored_fraction: coverage.team_fraction(&placed_maps(record)),
+        // SSIM needs the fused-map renderer of a later issue; never invented (DESIGN §8).
+        map_ssim: None,
+        mapping_time_s: finite(record.mapping_time_s),
+        time_to_90_s: time_to_90_s(&record.progress),
+        total_distance_m: total_distance_m(record),
+        ate_m: mean_known(agents.iter().map(|a| a.ate_m)),
+        // Agents do not report their neighbour estimates in this mode.
+        ale_m: None,
+        collisions: record.agents.iter().map(|a| a.collisions as u64).sum(),
+        restarts: record.agents.iter().map(|a| a.restarts as u64).sum(),
+        lidar_coverage_fraction: record
+            .progress
+            .last()
+            .map(|p| p.lidar_coverage_fraction)
+            .filter(|v| v.is_finite()),
+    };
+
+    Report {
+        run: RunReport {
+            run_id: info.run_id.clone(),
+            world: info.world.clone(),
+            robots: info.robots,
+            seed: info.seed,
+            strategy: info.strategy.clone(),
+            localization: info.localization.clone(),
+            mapping: info.mapping.clone(),
+            sim_time_s: finite_or_zero(sim_time_s),
+            wall_time_s: finite_or_zero(info.wall_time_s),
+            real_time_factor: real_time_factor(sim_time_s, info.wall_time_s),
+            finished: info.finished,
+            end_reason: info.end_reason.clone(),
+        },
+        team,
+        agents,
+        world_server: ProcessReport {
+            pid: record.world_server.pids.last().copied(),
+            pids: record.world_server.pids.clone(),
+            peak_rss_mb: finite(record.world_server.peak_rss_mb),
+            cpu_percent_realtime: cpu_percent_realtime(record.world_server.cpu_s, sim_time_s),
+        },
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::record::{AgentRecord, ProcStats, RunInfo};
+    use ipc_types::tiles::{Tile, TILE_AREA};
+    use std::collections::VecDeque;
+
+    /// 4-connected flood fill from the given points (stand-in for `World::reachable_free`).
+    pub(crate) fn flood(world: &World, from: &[(f64, f64)]) -> Vec<bool> {
+        let mut seen = vec![false; world.width * world.height];
+        let mut queue = VecDeque::new();
+        for &(x, y) in from {
+            let (cx, cy) = world.cell_of(x, y);
+            if !world.is_occupied(cx, cy) {
+                seen[cy as usize * world.width + cx as usize] = true;
+                queue.push_back((cx, cy));
+            }
+        }
+        while let Some((cx, cy)) = queue.pop_front() {
+            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                let (nx, ny) = (cx + dx, cy + dy);
+                if !world.is_occupied(nx, ny) {
+                    let i = ny as usize * world.width + nx as usize;
+                    if !seen[i] {
+                        seen[i] = true;
+                        queue.push_back((nx, ny));
+                    }
+                }
+            }
+        }
+        seen
+    }
+
+    /// A `w × h` world of 0.05 m cells with a one-cell solid border, origin (ox, oy).
+    pub(crate) fn boxed_world(w: usize, h: usize, ox: f64, oy: f64) -> World {
+        let mut occ = vec![false; w * h];
+        for cy in 0..h {
+            for cx in 0..w {
+                if cx == 0 || cy == 0 || cx == w - 1 || cy == h - 1 {
+                    occ[cy * w + cx] = true;
+                }
+            }
+        }
+        World::from_grid("box", w, h, 0.05, ox, oy, occ)
+    }
+
+    /// A store with the given odom-frame cells set to `value`.
+    pub(crate) fn store_with(cells: &[(i64, i64)], value: i8) -> TileStore {
+        let mut tiles: std::collections::BTreeMap<(i32, i32), Vec<u8>> = Default::default();
+        for &(gx, gy) in cells {
+            let (tx, cx) = ipc_types::tiles::split_cell(gx);
+            let (ty, cy) = ipc_types::tiles::split_cell(gy);
+            tiles.entry((tx, ty)).or_insert_with(|| vec![0; TILE_AREA])[cy * TILE_CELLS + cx] =
+                value as u8;
+        }
+        let mut store = TileStore::default();
+        for ((tx, ty), data) in tiles {
+            assert!(store.insert(&Tile {
+                tx,
+                ty,
+                version: 1,
+                encoding: 1,
+                data,
+            }));
+        }
+        store
+    }
+
+    fn stamped(t: f64, x: f64, y: f64, yaw: f64) -> Stamped {
+        Stamped {
+            sim_time_s: t,
+            pose: Pose2::new(x, y, yaw),
+        }
+    }
+
+    #[test]
+    fn ate_of_straight_line_with_known_offset() {
+        let start = Pose2::new(1.0, 2.0, std::f64::consts::FRAC_PI_2);
+        // Truth drives along world +y from the start; the estimate (in odom, whose +x is
+        // world +y) is 0.3 m short in odom x, i.e. 0.3 m behind in world y.
+        let truth: Vec<Stamped> = (0..50)
+            .map(|k| stamped(k as f64 * 0.2, 1.0, 2.0 + 0.02 * k as f64, 1.57))
+            .collect();
+        let est: Vec<Stamped> = (0..50)
+            .map(|k| stamped(k as f64 * 0.2, 0.02 * k as f64 - 0.3, 0.0, 0.0))
+            .collect();
+        let ate = ate_m(&truth, &est, start).unwrap();
+        assert!((ate - 0.3).abs() < 1e-9, "ate {ate}");
+        // A constant 0.4 m lateral offset: odom +y is world −x.
+        let est2: Vec<Stamped> = (0..50)
+            .map(|k| stamped(k as f64 * 0.2, 0.02 * k as f64, 0.4, 0.0))
+            .collect();
+        assert!((ate_m(&truth, &est2, start).unwrap() - 0.4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn ate_matches_only_equal_times() {
+        let start = Pose2::IDENTITY;
+        let truth = vec![stamped(0.0, 0.0, 0.0, 0.0), stamped(1.0, 1.0, 0.0, 0.0)];
+        // t = 0.5 has no truth; t = 1.0 + 1e-9 matches; unsorted input.
+        let est = vec![
+            stamped(1.0 + 1e-9, 1.0, 2.0, 0.0),
+            stamped(0.5, 100.0, 0.0, 0.0),
+        ];
+        assert!((ate_m(&truth, &est, start).unwrap() - 2.0).abs() < 1e-12);
+        assert_eq!(ate_m(&truth, &[], start), None);
+        assert_eq!(ate_m(&[], &[], start), None);
+        assert_eq!(ate_m(&truth, &[stamped(0.3, 0.0, 0.0, 0.0)], start), None);
+        let nan = vec![stamped(f64::NAN, 0.0, 0.0, 0.0)];
+        assert_eq!(ate_m(&nan, &nan, start), None);
+    }
+
+    #[test]
+    fn explored_fraction_places_maps_by_rotated_start() {
+        // 10 × 10 world, interior 8 × 8 = 64 reachable cells, origin (-1, 2).
+        let world = boxed_world(10, 10, -1.0, 2.0);
+        let start = Pose2::new(-0.75, 2.25, std::f64::consts::FRAC_PI_2);
+        let reachable = flood(&world, &[(start.x_m, start.y_m)]);
+        assert_eq!(reachable.iter().filter(|&&r| r).count(), 64);
+        // The start is the corner of world cells (4..5, 4..5). Odom +x is world +y, odom +y
+        // is world −x. Odom cell (2, 0) (centre (0.125, 0.025)) ↦ world (−0.775, 2.375) =
+        // cell (4, 7); odom (0, 1) ↦ world (−0.825, 2.275) = cell (3, 5); odom (−1, −1) ↦
+        // world (−0.725, 2.225) = cell (5, 4).
+        let store = store_with(&[(2, 0), (0, 1), (-1, -1)], -20);
+        let maps = [(&store, start)];
+        let frac = explored_fraction(&world, &reachable, &maps);
+        assert!((frac - 3.0 / 64.0).abs() < 1e-12, "{frac}");
+        let cov = Coverage::new(&world, &reachable);
+        assert_eq!(cov.reachable_cells(), 64);
+        assert!((cov.team_fraction(&maps) - frac).abs() < 1e-15);
+        // Check the exact cells through the renderer-level lookup.
+        let placed = PlacedMap::new(&store, start);
+        let observed: Vec<(i64, i64)> = (0..10)
+            .flat_map(|cy| (0..10).map(move |cx| (cx, cy)))
+            .filter(|&(cx, cy)| {
+                let (x, y) = world.cell_center(cx, cy);
+                placed.at_world(x, y) != 0
+            })
+            .collect();
+        assert_eq!(observed, vec![(5, 4), (3, 5), (4, 7)]);
+        // Lookup agrees with TileStore::at everywhere.
+        let lookup = TileLookup::new(&store);
+        for gx in -40..40 {
+            for gy in -40..40 {
+                let (x, y) = ((gx as f64 + 0.5) * CELL_M, (gy as f64 + 0.5) * CELL_M);
+                assert_eq!(lookup.at(x, y), store.at(x, y));
+            }
+        }
+    }
+
+    #[test]
+    fn team_fraction_is_union_of_agents() {
+        let world = boxed_world(10, 10, 0.0, 0.0);
+        let reachable = flood(&world, &[(0.25, 0.25)]);
+        let a = store_with(&[(0, 0), (1, 0)], -5);
+        let b = store_with(&[(1, 0), (2, 0)], 30);
+        // Start on a cell corner so world cell centres land on odom cell centres.
+        let sa = Pose2::new(0.25, 0.25, 0.0);
+        let sb = Pose2::new(0.25, 0.25, 0.0);
+        let f = explored_fraction(&world, &reachable, &[(&a, sa), (&b, sb)]);
+        assert!((f - 3.0 / 64.0).abs() < 1e-12);
+        assert!((agent_explored_fraction(&world, &reachable, &a, sa) - 2.0 / 64.0).abs() < 1e-12);
+        assert_eq!(explored_fraction(&world, &reachable, &[]), 0.0);
+        assert_eq!(explored_fraction(&world, &[], &[(&a, sa)]), 0.0);
+        let bad = Pose2 {
+            x_m: f64::NAN,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+        };
+        assert_eq!(explored_fraction(&world, &reachable, &[(&a, bad)]), 0.0);
+    }
+
+    #[test]
+    fn time_to_90_and_helpers() {
+        let sample = |t: f64, f: f64| ProgressSample {
+            sim_time_s: t,
+            wall_time_s: t / 10.0,
+            explored_fraction: f,
+            agent_explored_fraction: vec![],
+            agent_pose_error_m: vec![],
+            lidar_coverage_fraction: f,
+        };
+        let p = vec![sample(1.0, 0.5), sample(2.0, 0.9), sample(3.0, 0.95)];
+        assert_eq!(time_to_90_s(&p), Some(2.0));
+        assert_eq!(time_to_90_s(&p[..1]), None);
+        assert_eq!(time_to_90_s(&[]), None);
+        assert_eq!(cpu_percent_realtime(Some(5.0), 10.0), Some(50.0));
+        assert_eq!(cpu_percent_realtime(Some(5.0), 0.0), None);
+        assert_eq!(cpu_percent_realtime(None, 10.0), None);
+        assert_eq!(real_time_factor(10.0, 0.0), None);
+        let traj = vec![stamped(0.0, 0.0, 0.0, 0.0), stamped(1.0, 3.0, 4.0, 0.0)];
+        assert!((path_length_m(&traj) - 5.0).abs() < 1e-12);
+        assert_eq!(path_length_m(&[]), 0.0);
+    }
+
+    pub(crate) fn sample_record(world: &World) -> RunRecord {
+        let starts = vec![Pose2::new(0.25, 0.25, 0.0), Pose2::new(0.35, 0.25, 1.0)];
+        let agent = |id: usize| AgentRecord {
+            id,
+            proc: ProcStats {
+                pids: vec![100 + id as u32, 200 + id as u32],
+                peak_rss_mb: Some(12.5),
+                cpu_s: Some(3.0),
+            },
+            restarts: 1,
+            bytes_sent: 1000,
+            bytes_received: 2000,
+            max_envelope_bytes: 300,
+            envelopes_rejected: 0,
+            truth: vec![stamped(0.0, 0.25, 0.25, 0.0), stamped(1.0, 0.28, 0.26, 0.0)],
+            estimate_odom: vec![stamped(0.0, 0.0, 0.0, 0.0), stamped(1.0, 0.03, 0.01, 0.0)],
+            distance_m: 0.025,
+            collisions: id as u32,
+            map: store_with(&[(0, 0), (1, 1), (-1, 0)], if id == 0 { -20 } else { 40 }),
+            final_state: "done".into(),
+        };
+        let _ = world;
+        RunRecord {
+            run: RunInfo {
+                run_id: "test-run".into(),
+                world: "box".into(),
+                robots: 2,
+                seed: 7,
+                strategy: "seal".into(),
+                localization: "seal".into(),
+                mapping: "gp".into(),
+                sim_time_s: 10.0,
+                wall_time_s: 2.0,
+                finished: true,
+                end_reason: "exploration complete".into(),
+            },
+            starts,
+            agents: vec![agent(0), agent(1)],
+            world_server: ProcStats {
+                pids: vec![42],
+                peak_rss_mb: Some(30.0),
+                cpu_s: None,
+            },
+            progress: vec![ProgressSample {
+                sim_time_s: 1.0,
+                wall_time_s: 0.2,
+                explored_fraction: 0.05,
+                agent_explored_fraction: vec![0.03, 0.04],
+                agent_pose_error_m: vec![Some(0.01), None],
+                lidar_coverage_fraction: 0.1,
+            }],
+            mapping_time_s: Some(9.5),
+            config: serde_json::json!({"robots": 2}),
+        }
+    }
+
+    #[test]
+    fn evaluate_fills_team_and_agents() {
+        let world = boxed_world(10, 10, 0.0, 0.0);
+        let record = sample_record(&world);
+        let reachable = flood(&world, &[(0.25, 0.25)]);
+        let r = evaluate_with_reachable(&record, &world, &reachable);
+        assert_eq!(r.agents.len(), 2);
+        assert_eq!(r.agents[0].pid, Some(200));
+        assert_eq!(r.agents[0].cpu_percent_realtime, Some(30.0));
+        assert_eq!(r.world_server.cpu_percent_realtime, None);
+        assert_eq!(r.run.real_time_factor, Some(5.0));
+        assert_eq!(r.team.collisions, 1);
+        assert_eq!(r.team.restarts, 2);
+        assert_eq!(r.team.map_ssim, None);
+        assert_eq!(r.team.ale_m, None);
+        assert!(r.team.explored_fraction > 0.0);
+        assert!(r.agents[0].ate_m.unwrap() < 0.02);
+        assert!(r.team.ate_m.is_some());
+        assert_eq!(r.team.lidar_coverage_fraction, Some(0.1));
+    }
+
+    #[test]
+    fn evaluate_never_panics_on_odd_records() {
+        let world = boxed_world(4, 4, 0.0, 0.0);
+        let mut record = sample_record(&world);
+        record.agents.clear();
+        record.starts.clear();
+        record.progress.clear();
+        record.run.sim_time_s = 0.0;
+        record.run.wall_time_s = 0.0;
+        let r = evaluate(&record, &world);
+        assert_eq!(r.team.explored_fraction, 0.0);
+        assert_eq!(r.team.ate_m, None);
+        assert_eq!(r.run.real_time_factor, None);
+        // Agents without a start, empty trajectories, NaN distances.
+        let mut record = sample_record(&world);
+        record.starts.truncate(1);
+        record.agents[0].truth.clear();
+        record.agents[1].distance_m = f64::NAN;
+        let reachable = flood(&world, &[(0.075, 0.075)]);
+        let r = evaluate_with_reachable(&record, &world, &reachable);
+        assert_eq!(r.agents[0].ate_m, None);
+        assert_eq!(r.agents[1].ate_m, None);
+        assert_eq!(r.agents[1].explored_fraction, None);
+        assert!(r.team.total_distance_m.is_finite());
+    }
+
+    #[test]
+    fn coverage_handles_sparse_far_tiles() {
+        // Tiles far apart: the lookup falls back to the tree and stays correct.
+        let store = store_with(&[(0, 0), (40_000_000, 40_000_000)], 5);
+        let lookup = TileLookup::new(&store);
+        assert!(lookup.table.is_empty());
+        assert_eq!(lookup.cell(0, 0), 5);
+        assert_eq!(lookup.cell(40_000_000, 40_000_000), 5);
+        assert_eq!(lookup.cell(1, 0), 0);
+        let empty = TileStore::default();
+        assert_eq!(TileLookup::new(&empty).cell(0, 0), 0);
+    }
+}

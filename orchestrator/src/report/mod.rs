@@ -1,0 +1,414 @@
+//! The run directory (DESIGN §8, the report contract): report.json, report.md, config.json,
+//! progress.csv, maps/, trajectories/. `logs/` belongs to the supervisor and is left alone.
+//!
+//! Fields a mode cannot compute are `None` → JSON `null`, never invented.
+
+pub mod csv;
+pub mod images;
+pub mod markdown;
+pub mod tum;
+
+use std::path::Path;
+
+use anyhow::Context;
+use serde::{Deserialize, Deserializer, Serialize};
+use world_server::world::World;
+
+use crate::eval::{placed_maps, start_of};
+use crate::record::RunRecord;
+
+pub use images::{read_pgm, GreyImage};
+pub use markdown::{render_markdown, summary_table};
+
+/// Accepts `null` (what serde_json writes for a non-finite f64) as NaN, so every
+/// report.json loads back.
+fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// report.json `run`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    pub run_id: String,
+    pub world: String,
+    pub robots: usize,
+    pub seed: u64,
+    pub strategy: String,
+    pub localization: String,
+    pub mapping: String,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub sim_time_s: f64,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub wall_time_s: f64,
+    /// Simulated seconds per wall second.
+    pub real_time_factor: Option<f64>,
+    pub finished: bool,
+    #[serde(default)]
+    pub end_reason: String,
+}
+
+/// report.json `team`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TeamReport {
+    /// Share of reachable free cells the team's final maps mark observed (DESIGN §7).
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub explored_fraction: f64,
+    /// Not computable yet (a later issue adds SSIM): always null for now.
+    pub map_ssim: Option<f64>,
+    pub mapping_time_s: Option<f64>,
+    pub time_to_90_s: Option<f64>,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub total_distance_m: f64,
+    /// Mean of the agents' known ATEs.
+    pub ate_m: Option<f64>,
+    /// Not computable in this mode: null.
+    pub ale_m: Option<f64>,
+    pub collisions: u64,
+    pub restarts: u64,
+    /// Ground-truth lidar coverage at the last progress sample.
+    #[serde(default)]
+    pub lidar_coverage_fraction: Option<f64>,
+}
+
+/// One entry of report.json `agents`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgentReport {
+    pub id: usize,
+    /// The last pid (after restarts).
+    pub pid: Option<u32>,
+    /// Every pid, in order.
+    #[serde(default)]
+    pub pids: Vec<u32>,
+    pub restarts: u32,
+    pub peak_rss_mb: Option<f64>,
+    /// CPU seconds per simulated second × 100.
+    pub cpu_percent_realtime: Option<f64>,
+    pub bytes_sent: u64,
+    pub bytes_received: u64,
+    #[serde(default)]
+    pub max_envelope_bytes: u64,
+    #[serde(default)]
+    pub envelopes_rejected: u64,
+    #[serde(deserialize_with = "f64_or_nan")]
+    pub distance_m: f64,
+    #[serde(default)]
+    pub collisions: u32,
+    pub ate_m: Option<f64>,
+    /// Explored fraction of this agent's final map alone (null if its start is unknown).
+    #[serde(default)]
+    pub explored_fraction: Option<f64>,
+    #[serde(default)]
+    pub final_state: String,
+}
+
+/// report.json `world_server`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProcessReport {
+    pub pid: Option<u32>,
+    #[serde(default)]
+    pub pids: Vec<u32>,
+    pub peak_rss_mb: Option<f64>,
+    pub cpu_percent_realtime: Option<f64>,
+}
+
+/// The whole report.json.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub run: RunReport,
+    pub team: TeamReport,
+    pub agents: Vec<AgentReport>,
+    pub world_server: ProcessReport,
+}
+
+impl Report {
+    /// Pretty JSON text of report.json.
+    pub fn to_json_pretty(&self) -> String {
+        // Serializing plain data with string keys cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_else(|_| "{}".into())
+    }
+
+    /// Loads a report.json.
+    pub fn load(path: &Path) -> anyhow::Result<Report> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read report {}", path.display()))?;
+        serde_json::from_str(&text)
+            .with_context(|| format!("report {} is not a valid report.json", path.display()))
+    }
+}
+
+/// Writes `path` atomically (temporary file + rename), so readers never see half a file.
+fn write_atomic(path: &Path, contents: &[u8]) -> anyhow::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, contents).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
+}
+
+/// Writes the run directory (everything but `logs/`): report.json, config.json, report.md,
+/// progress.csv, maps/{ground_truth,team,agent-<id>}.{png,pgm,yaml},
+/// trajectories/agent-<id>-{truth,estimate}.tum. An agent whose true start is unknown gets
+/// neither a map nor an estimate file (they cannot be placed in `world`).
+pub fn write_run_dir(
+    dir: &Path,
+    record: &RunRecord,
+    world: &World,
+    report: &Report,
+) -> anyhow::Result<()> {
+    let maps_dir = dir.join("maps");
+    let traj_dir = dir.join("trajectories");
+    for d in [dir, &maps_dir, &traj_dir] {
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("cannot create run directory {}", d.display()))?;
+    }
+
+    write_atomic(&dir.join("report.json"), report.to_json_pretty().as_bytes())?;
+    let config = serde_json::to_string_pretty(&record.config).context("config.json")?;
+    write_atomic(&dir.join("config.json"), config.as_bytes())?;
+    write_atomic(&dir.join("report.md"), render_markdown(report).as_bytes())?;
+    write_atomic(
+        &dir.join("progress.csv"),
+        csv::progress_csv(record).as_bytes(),
+    )?;
+
+    images::render_ground_truth(world).write_map_files(&maps_dir, "ground_truth", world)?;
+    images::render_team_map(world, &placed_maps(record))
+        .write_map_files(&maps_dir, "team", world)?;
+    for agent in &record.agents {
+        let truth_path = traj_dir.join(format!("agent-{}-truth.tum", agent.id));
+        tum::write_tum(&truth_path, &agent.truth, &ipc_types::Pose2::IDENTITY)?;
+        match start_of(record, agent.id) {
+            Some(start) => {
+                images::render_agent_map(world, &agent.map, start).write_map_files(
+                    &maps_dir,
+                    &format!("agent-{}", agent.id),
+                    world,
+                )?;
+                let est_path = traj_dir.join(format!("agent-{}-estimate.tum", agent.id));
+                tum::write_tum(&est_path, &agent.estimate_odom, &start)?;
+            }
+            None => tracing::warn!(
+                agent = agent.id,
+                "no true start pose: its map and estimate cannot be placed in world"
+            ),
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::evaluate_with_reachable;
+    use crate::eval::tests::{boxed_world, flood, sample_record};
+
+    /// serde_json's default float parsing may be off by an ulp: compare with a tolerance.
+    fn assert_close(a: &Report, b: &Report) {
+        fn close(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+            use serde_json::Value as V;
+            match (a, b) {
+                (V::Number(x), V::Number(y)) => match (x.as_f64(), y.as_f64()) {
+                    (Some(x), Some(y)) => (x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1.0),
+                    _ => x == y,
+                },
+                (V::Array(x), V::Array(y)) => {
+                    x.len() == y.len() && x.iter().zip(y).all(|(x, y)| close(x, y))
+                }
+                (V::Object(x), V::Object(y)) => {
+                    x.len() == y.len()
+                        && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| close(v, w)))
+                }
+                _ => a == b,
+            }
+        }
+        let (va, vb) = (
+            serde_json::to_value(a).unwrap(),
+            serde_json::to_value(b).unwrap(),
+        );
+        assert!(close(&va, &vb), "{va:#}\n!=\n{vb:#}");
+    }
+
+    #[test]
+    fn report_json_has_every_design_field() {
+        let world = boxed_world(10, 10, 0.0, 0.0);
+        let record = sample_record(&world);
+        let report = evaluate_with_reachable(&record, &world, &flood(&world, &[(0.25, 0.25)]));
+        let v: serde_json::Value = serde_json::from_str(&report.to_json_pretty()).unwrap();
+        for key in [
+            "world",
+            "robots",
+            "seed",
+            "strategy",
+            "localization",
+            "mapping",
+            "sim_time_s",
+            "wall_time_s",
+            "real_time_factor",
+            "finished",
+            "run_id",
+            "end_reason",
+        ] {
+            assert!(v["run"].get(key).is_some(), "run.{key}");
+        }
+        for key in [
+            "explored_fraction",
+            "map_ssim",
+            "mapping_time_s",
+            "time_to_90_s",
+            "total_distance_m",
+            "ate_m",
+            "ale_m",
+            "collisions",
+            "restarts",
+            "lidar_coverage_fraction",
+        ] {
+            assert!(v["team"].get(key).is_some(), "team.{key}");
+        }
+        assert!(v["team"]["map_ssim"].is_null());
+        assert!(v["team"]["ale_m"].is_null());
+        assert!(v["team"]["time_to_90_s"].is_null());
+        for a in v["agents"].as_array().unwrap() {
+            for key in [
+                "id",
+                "pid",
+                "pids",
+                "restarts",
+                "peak_rss_mb",
+                "cpu_percent_realtime",
+                "bytes_sent",
+                "bytes_received",
+                "max_envelope_bytes",
+                "envelopes_rejected",
+                "distance_m",
+                "collisions",
+                "ate_m",
+                "final_state",
+            ] {
+                assert!(a.get(key).is_some(), "agents[].{key}");
+            }
+        }
+        for key in ["pid", "peak_rss_mb", "cpu_percent_realtime"] {
+            assert!(v["world_server"].get(key).is_some(), "world_server.{key}");
+        }
+        assert!(v["world_server"]["cpu_percent_realtime"].is_null());
+        assert_eq!(v["world_server"]["pid"], 42);
+        let back: Report = serde_json::from_value(v).unwrap();
+        assert_close(&back, &report);
+    }
+
+    #[test]
+    fn report_loads_with_nulls_for_plain_numbers() {
+        let world = boxed_world(4, 4, 0.0, 0.0);
+        let mut record = sample_record(&world);
+        record.run.sim_time_s = f64::NAN;
+        let report = evaluate_with_reachable(&record, &world, &[]);
+        let mut v: serde_json::Value = serde_json::from_str(&report.to_json_pretty()).unwrap();
+        v["team"]["total_distance_m"] = serde_json::Value::Null;
+        let back: Report = serde_json::from_value(v).unwrap();
+        assert!(back.team.total_distance_m.is_nan());
+        assert_eq!(back.run.sim_time_s, 0.0);
+    }
+
+    #[test]
+    fn write_run_dir_produces_every_file() {
+        let world = boxed_world(10, 10, 0.0, 0.0);
+        let record = sample_record(&world);
+        let report = evaluate_with_reachable(&record, &world, &flood(&world, &[(0.25, 0.25)]));
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("run");
+        std::fs::create_dir_all(dir.join("logs")).unwrap();
+        std::fs::write(dir.join("logs/agent-0.jsonl"), "{}\n").unwrap();
+        write_run_dir(&dir, &record, &world, &report).unwrap();
+        let mut expected = vec![
+            "report.json".to_string(),
+            "config.json".into(),
+            "report.md".into(),
+            "progress.csv".into(),
+        ];
+        for stem in ["ground_truth", "team", "agent-0", "agent-1"] {
+            for ext in ["png", "pgm", "yaml"] {
+                expected.push(format!("maps/{stem}.{ext}"));
+            }
+        }
+        for i in 0..2 {
+            expected.push(format!("trajectories/agent-{i}-truth.tum"));
+            expected.push(format!("trajectories/agent-{i}-estimate.tum"));
+        }
+        for f in &expected {
+            assert!(dir.join(f).is_file(), "missing {f}");
+        }
+        assert_eq!(
+            std::fs::read_to_string(dir.join("logs/agent-0.jsonl")).unwrap(),
+            "{}\n"
+        );
+        let loaded = Report::load(&dir.join("report.json")).unwrap();
+        assert_close(&loaded, &report);
+        let gt = read_pgm(&dir.join("maps/ground_truth.pgm")).unwrap();
+        assert_eq!((gt.width, gt.height), (10, 10));
+        let config: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap())
+                .unwrap();
+        assert_eq!(config["robots"], 2);
+        // No leftover temporary files.
+        assert!(std::fs::read_dir(&dir).unwrap().all(|e| !e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .ends_with(".tmp")));
+    }
+
+    #[test]
+    fn write_run_dir_with_zero_agents() {
+        let world = boxed_world(4, 4, 0.0, 0.0);
+        let mut record = sample_record(&world);
+        record.agents.clear();
+        record.starts.clear();
+        record.progress.clear();
+        record.run.sim_time_s = 0.0;
+        let report = evaluate_with_reachable(&record, &world, &[]);
+        let tmp = tempfile::tempdir().unwrap();
+        write_run_dir(tmp.path(), &record, &world, &report).unwrap();
+        assert!(tmp.path().join("maps/team.png").is_file());
+        assert!(!summary_table(&report).is_empty());
+    }
+}
+
+#[cfg(test)]
+mod builtin_tests {
+    use super::*;
+    use crate::eval::evaluate;
+    use crate::eval::tests::{flood, sample_record, store_with};
+    use ipc_types::Pose2;
+
+    #[test]
+    fn bookstore_run_dir_end_to_end() {
+        let Ok(world) = World::builtin("bookstore") else {
+            panic!("bookstore must load");
+        };
+        let mut record = sample_record(&world);
+        record.starts = vec![Pose2::new(0.5, 1.7, 0.0), Pose2::new(0.5, 2.5, 0.0)];
+        // Agent 0 saw a 1 m disc around its start (free); agent 1 nothing.
+        let cells: Vec<(i64, i64)> = (-20..20)
+            .flat_map(|x| (-20..20).map(move |y| (x, y)))
+            .filter(|&(x, y)| x * x + y * y <= 400)
+            .collect();
+        record.agents[0].map = store_with(&cells, -20);
+        record.agents[1].map = Default::default();
+        let from: Vec<(f64, f64)> = record.starts.iter().map(|p| (p.x_m, p.y_m)).collect();
+        assert_eq!(world.reachable_free(&from), flood(&world, &from));
+        let report = evaluate(&record, &world);
+        assert!(report.team.explored_fraction > 0.0 && report.team.explored_fraction < 0.5);
+        assert_eq!(report.agents[1].explored_fraction, Some(0.0));
+        let tmp = tempfile::tempdir().unwrap();
+        write_run_dir(tmp.path(), &record, &world, &report).unwrap();
+        let gt = read_pgm(&tmp.path().join("maps/ground_truth.pgm")).unwrap();
+        assert_eq!((gt.width, gt.height), (world.width, world.height));
+        let team = read_pgm(&tmp.path().join("maps/team.pgm")).unwrap();
+        let free = team.pixels.iter().filter(|&&p| p == images::FREE).count();
+        assert!(free > 1000, "{free}");
+        if let Ok(out) = std::env::var("SEAL_REPORT_TEST_OUT") {
+            let _ = write_run_dir(Path::new(&out), &record, &world, &report);
+        }
+    }
+}

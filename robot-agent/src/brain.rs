@@ -1,0 +1,869 @@
+//! The baseline robot brain: nearest-frontier exploration (explore_lite style) on the
+//! fused log-odds team map, with a Dijkstra planner, pure-pursuit following and a lidar
+//! safety filter. Pure algorithms, no I/O; time comes only from the `tick` argument
+//! (0.2 s per tick), so the same inputs always give the same decisions.
+//!
+//! Per tick the caller integrates the scan with [`Brain::on_scan`] and then asks
+//! [`Brain::decide`] for a command. `decide` replans (refresh the fused grid, build a
+//! bbox-limited costmap, one Dijkstra, frontier clustering, goal choice) only every
+//! `replan_period_ticks` or when an event demands it; the ticks in between only run the
+//! follower and the safety filter.
+//!
+//! Goal choice: each frontier cluster's goal is its nearest reachable non-blacklisted cell;
+//! the cluster score is `path_cost·CELL_M − gain_weight·√size·CELL_M`, plus
+//! `neighbour_penalty_m` when the goal lies within `neighbour_radius_m` of a neighbour's
+//! pose or announced goal, minus `hysteresis_m` for the goal being pursued (so the choice
+//! does not flicker). A goal counts as reached when the robot is within `goal_reached_m`
+//! *and* faces the cluster's unknown side (the lidar sees only 180° ahead); a reached
+//! goal's neighbourhood is blacklisted so an unobservable frontier cannot trap the robot.
+//! Goals without progress for `no_progress_ticks`, or that cannot be planned to, are
+//! blacklisted for `blacklist_ticks`.
+//!
+//! `done` is reported when no eligible reachable frontier cluster remains — but never before
+//! the robot has turned through a full circle, so a first scan that sees only the half-plane
+//! ahead (or a scan that is all garbage) cannot end the exploration.
+
+use ipc_types::config::RobotConfig;
+use ipc_types::frames::{normalize_angle, Pose2};
+use ipc_types::msg::ScanHeader;
+use ipc_types::tiles::CELL_M;
+
+use crate::control::follower::rotate_towards;
+use crate::control::{FollowerConfig, PathFollower, SafetyConfig, SafetyFilter};
+use crate::exploration::find_frontiers;
+use crate::mapping::{cell_center, cell_of, LogOddsMap, TeamMap};
+use crate::planning::{dijkstra, Costmap, CostmapConfig};
+
+/// Brain parameters (all with documented defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BrainConfig {
+    /// The body (radius and velocity limits). Default [`RobotConfig::default`].
+    pub robot: RobotConfig,
+    /// Side of the own map square (m). Default 64.
+    pub extent_m: f64,
+    /// Replan at least every this many ticks. Default 5 (1 s at 5 Hz).
+    pub replan_period_ticks: u32,
+    /// Planner cost of unknown cells relative to free ones. Default 4.
+    pub unknown_cost: f64,
+    /// Frontier clusters smaller than this are ignored. Default 5.
+    pub min_frontier_cells: usize,
+    /// Distance at which a goal counts as reached (m). Default 0.25.
+    pub goal_reached_m: f64,
+    /// Weight of the cluster size term (m per √cell·cell). Default 1.0.
+    pub gain_weight: f64,
+    /// Goals within this distance of a neighbour's pose or goal are penalised (m). Default 1.5.
+    pub neighbour_radius_m: f64,
+    /// The penalty (m of path). Default 3.0.
+    pub neighbour_penalty_m: f64,
+    /// Bonus for keeping the current goal (m of path). Default 0.5.
+    pub hysteresis_m: f64,
+    /// A goal with no progress for this many ticks is blacklisted. Default 50 (10 s).
+    pub no_progress_ticks: u32,
+    /// How long a blacklisted goal stays excluded (ticks). Default 300 (60 s).
+    pub blacklist_ticks: u32,
+    /// Frontier cells within this distance of a blacklisted goal are excluded (m). Default 0.4.
+    pub blacklist_radius_m: f64,
+    /// Replan after the safety filter blocked forward motion this many ticks in a row.
+    /// Default 3.
+    pub blocked_replan_ticks: u32,
+    /// Heading tolerance for facing a reached frontier (rad). Default 0.5.
+    pub look_tolerance_rad: f64,
+    /// Start-cell recovery radius when the robot stands in a lethal cell (cells). Default 8.
+    pub recovery_radius_cells: i64,
+    /// Costmap parameters (its `robot_radius_m` and `unknown_cost` are overridden by
+    /// `robot.radius_m` and `unknown_cost`).
+    pub costmap: CostmapConfig,
+    /// Path follower parameters.
+    pub follower: FollowerConfig,
+    /// Safety filter parameters.
+    pub safety: SafetyConfig,
+}
+
+impl Default for BrainConfig {
+    fn default() -> Self {
+        Self {
+            robot: RobotConfig::default(),
+            extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
+            replan_period_ticks: 5,
+            unknown_cost: 4.0,
+            min_frontier_cells: 5,
+            goal_reached_m: 0.25,
+            gain_weight: 1.0,
+            neighbour_radius_m: 1.5,
+            neighbour_penalty_m: 3.0,
+            hysteresis_m: 0.5,
+            no_progress_ticks: 50,
+            blacklist_ticks: 300,
+            blacklist_radius_m: 0.4,
+            blocked_replan_ticks: 3,
+            look_tolerance_rad: 0.5,
+            recovery_radius_cells: 8,
+            costmap: CostmapConfig::default(),
+            follower: FollowerConfig::default(),
+            safety: SafetyConfig::default(),
+        }
+    }
+}
+
+/// What the brain knows about a neighbour, in MY odom frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeighbourView {
+    /// Robot id.
+    pub id: u32,
+    /// Its pose, if known.
+    pub pose: Option<Pose2>,
+    /// Its announced goal, if any.
+    pub goal: Option<(f64, f64)>,
+}
+
+/// One tick's decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// Forward speed (m/s, ≥ 0, safety-filtered).
+    pub v_mps: f64,
+    /// Turn rate (rad/s).
+    pub omega_rps: f64,
+    /// The goal being pursued (odom frame), to announce to neighbours.
+    pub goal: Option<(f64, f64)>,
+    /// Exploration finished: no eligible reachable frontier remains (v = ω = 0).
+    pub done: bool,
+    /// Eligible frontier clusters found at the last replan.
+    pub frontiers: usize,
+}
+
+/// Counters for status reports and benchmarks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BrainStats {
+    /// Replans run.
+    pub replans: u64,
+    /// Goals blacklisted (no progress or unplannable).
+    pub blacklisted: u64,
+    /// Goals reached.
+    pub reached: u64,
+    /// Ticks on which the safety filter stopped forward motion.
+    pub blocked_ticks: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct GoalState {
+    point: (f64, f64),
+    /// Yaw to face once there (towards the unknown side of the frontier).
+    look_yaw: f64,
+    best_dist: f64,
+    last_progress_tick: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Blacklisted {
+    point: (f64, f64),
+    until_tick: u64,
+}
+
+/// The nearest-frontier brain. See the module docs.
+#[derive(Debug, Clone)]
+pub struct Brain {
+    cfg: BrainConfig,
+    map: TeamMap,
+    follower: PathFollower,
+    safety: SafetyFilter,
+    goal: Option<GoalState>,
+    blacklist: Vec<Blacklisted>,
+    last_replan: Option<u64>,
+    replan_now: bool,
+    frontiers: usize,
+    blocked_run: u32,
+    spun_rad: f64,
+    last_yaw: Option<f64>,
+    stats: BrainStats,
+}
+
+impl Brain {
+    /// A brain with an empty map.
+    pub fn new(cfg: BrainConfig) -> Brain {
+        let mut costmap = cfg.costmap;
+        costmap.robot_radius_m = cfg.robot.radius_m;
+        costmap.unknown_cost = cfg.unknown_cost;
+        let cfg = BrainConfig { costmap, ..cfg };
+        Brain {
+            map: TeamMap::new(LogOddsMap::new(cfg.extent_m)),
+            follower: PathFollower::new(cfg.follower),
+            safety: SafetyFilter { cfg: cfg.safety },
+            cfg,
+            goal: None,
+            blacklist: Vec::new(),
+            last_replan: None,
+            replan_now: true,
+            frontiers: 0,
+            blocked_run: 0,
+            spun_rad: 0.0,
+            last_yaw: None,
+            stats: BrainStats::default(),
+        }
+    }
+
+    /// The effective configuration.
+    pub fn config(&self) -> &BrainConfig {
+        &self.cfg
+    }
+
+    /// The team map.
+    pub fn map(&self) -> &TeamMap {
+        &self.map
+    }
+
+    /// The team map, mutable (neighbour tiles and transforms, checkpoint restore).
+    pub fn map_mut(&mut self) -> &mut TeamMap {
+        &mut self.map
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> BrainStats {
+        self.stats
+    }
+
+    /// The current path (odom frame), for visualisation.
+    pub fn path(&self) -> &[(f64, f64)] {
+        self.follower.path()
+    }
+
+    /// Integrates a scan into the own map. Call it before [`Self::decide`] each tick.
+    pub fn on_scan(&mut self, pose_odom: Pose2, header: &ScanHeader, ranges: &[f32]) {
+        self.map.integrate_scan(pose_odom, header, ranges);
+    }
+
+    /// The command for this tick. `header`/`ranges` are the latest scan (robot frame), used
+    /// by the safety filter only — integrate it with [`Self::on_scan`] first.
+    pub fn decide(
+        &mut self,
+        tick: u64,
+        pose_odom: Pose2,
+        header: &ScanHeader,
+        ranges: &[f32],
+        neighbours: &[NeighbourView],
+    ) -> Decision {
+        let stop = |frontiers, done| Decision {
+            v_mps: 0.0,
+            omega_rps: 0.0,
+            goal: None,
+            done,
+            frontiers,
+        };
+        if !pose_odom.is_finite() {
+            return stop(self.frontiers, false);
+        }
+        if let Some(y) = self.last_yaw {
+            self.spun_rad += normalize_angle(pose_odom.yaw_rad - y).abs();
+        }
+        self.last_yaw = Some(pose_odom.yaw_rad);
+        self.blacklist.retain(|b| b.until_tick > tick);
+
+        // Progress bookkeeping and the no-progress rule.
+        if let Some(g) = &mut self.goal {
+            let d = (g.point.0 - pose_odom.x_m).hypot(g.point.1 - pose_odom.y_m);
+            if d < g.best_dist - 0.05 {
+                g.best_dist = d;
+                g.last_progress_tick = tick;
+            }
+            if tick.saturating_sub(g.last_progress_tick) > self.cfg.no_progress_ticks as u64 {
+                let p = g.point;
+                self.blacklist_point(p, tick);
+                self.stats.blacklisted += 1;
+                self.goal = None;
+            }
+        }
+
+        let due = match self.last_replan {
+            None => true,
+            Some(t) => tick.saturating_sub(t) >= self.cfg.replan_period_ticks.max(1) as u64,
+        };
+        if self.goal.is_none() || due || self.replan_now {
+            self.replan(tick, pose_odom, neighbours);
+        }
+
+        // A reached goal (close and facing the unknown) triggers an immediate replan; at most
+        // one more per tick so a degenerate map cannot loop.
+        let mut cmd = None;
+        for _ in 0..2 {
+            let Some(g) = self.goal else {
+                break;
+            };
+            let d = (g.point.0 - pose_odom.x_m).hypot(g.point.1 - pose_odom.y_m);
+            if d <= self.cfg.goal_reached_m {
+                let err = normalize_angle(g.look_yaw - pose_odom.yaw_rad);
+                if err.abs() <= self.cfg.look_tolerance_rad {
+                    self.stats.reached += 1;
+                    self.blacklist_point(g.point, tick);
+                    self.goal = None;
+                    self.replan(tick, pose_odom, neighbours);
+                    continue;
+                }
+                cmd = Some((0.0, rotate_towards(err, 2.0, &self.cfg.robot)));
+            } else {
+                let o = self.follower.step(pose_odom, &self.cfg.robot);
+                cmd = Some((o.v_mps, o.omega_rps));
+            }
+            break;
+        }
+
+        let (v, w) = match (cmd, self.goal) {
+            (Some(c), Some(_)) => c,
+            _ => {
+                if self.spun_rad < std::f64::consts::TAU {
+                    // No goal yet: look around before anything else.
+                    (0.0, self.cfg.robot.max_omega_rps.abs())
+                } else {
+                    return stop(self.frontiers, true);
+                }
+            }
+        };
+        let s = self.safety.filter(v, w, header, ranges, &self.cfg.robot);
+        if s.blocked {
+            self.stats.blocked_ticks += 1;
+            self.blocked_run += 1;
+            if self.blocked_run >= self.cfg.blocked_replan_ticks.max(1) {
+                self.replan_now = true;
+                self.blocked_run = 0;
+            }
+        } else {
+            self.blocked_run = 0;
+        }
+        Decision {
+            v_mps: s.v_mps,
+            omega_rps: s.omega_rps,
+            goal: self.goal.map(|g| g.point),
+            done: false,
+            frontiers: self.frontiers,
+        }
+    }
+
+    fn blacklist_point(&mut self, point: (f64, f64), tick: u64) {
+        self.blacklist.push(Blacklisted {
+            point,
+            until_tick: tick.saturating_add(self.cfg.blacklist_ticks as u64),
+        });
+    }
+
+    fn blacklisted(&self, p: (f64, f64)) -> bool {
+        let r = self.cfg.blacklist_radius_m;
+        self.blacklist
+            .iter()
+            .any(|b| (b.point.0 - p.0).hypot(b.point.1 - p.1) <= r)
+    }
+
+    /// Refresh, costmap, Dijkstra, frontiers, goal choice, path. Leaves `self.goal = None`
+    /// when nothing is eligible.
+    fn replan(&mut self, tick: u64, pose: Pose2, neighbours: &[NeighbourView]) {
+        self.stats.replans += 1;
+        self.last_replan = Some(tick);
+        self.replan_now = false;
+        self.map.refresh();
+        let Some(robot_cell) = cell_of(pose.x_m, pose.y_m) else {
+            self.goal = None;
+            return;
+        };
+        let mut rect = crate::mapping::CellRect::point(robot_cell.0, robot_cell.1);
+        if let Some(b) = self.map.fused_bbox() {
+            rect = rect.union(&b);
+        }
+        let Some(rect) = rect
+            .expand(self.cfg.costmap.margin_cells.max(1))
+            .intersect(&self.map.bounds())
+        else {
+            self.goal = None;
+            return;
+        };
+        // Neighbours' bodies are obstacles for planning: our centre must stay 2 radii away.
+        let body = 2.0 * self.cfg.robot.radius_m + self.cfg.costmap.lethal_margin_m;
+        let discs: Vec<(f64, f64, f64)> = neighbours
+            .iter()
+            .filter_map(|n| n.pose)
+            .filter(|p| p.is_finite())
+            .map(|p| (p.x_m, p.y_m, body))
+            .collect();
+        let map = &self.map;
+        let cm = Costmap::build(rect, &self.cfg.costmap, |x, y| map.fused_cell(x, y), &discs);
+        let Some(df) = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells) else {
+            self.goal = None;
+            self.frontiers = 0;
+            return;
+        };
+        let clusters = find_frontiers(&cm, &df, self.cfg.min_frontier_cells);
+
+        let others: Vec<(f64, f64)> = neighbours
+            .iter()
+            .flat_map(|n| [n.pose.map(|p| (p.x_m, p.y_m)), n.goal])
+            .flatten()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        let current = self.goal.map(|g| g.point);
+        // (score, gy, gx, cluster index)
+        let mut best: Option<(f64, i64, i64, usize)> = None;
+        let mut eligible = 0usize;
+        for (ci, c) in clusters.iter().enumerate() {
+            let mut goal: Option<((i64, i64), f32)> = None;
+            for &(cell, d) in &c.members {
+                if !d.is_finite() || self.blacklisted(cell_center(cell.0, cell.1)) {
+                    continue;
+                }
+                if goal.is_none_or(|(gc, gd)| (d, cell.1, cell.0) < (gd, gc.1, gc.0)) {
+                    goal = Some((cell, d));
+                }
+            }
+            let Some((cell, d)) = goal else {
+                continue;
+            };
+            eligible += 1;
+            let p = cell_center(cell.0, cell.1);
+            let mut score =
+                d as f64 * CELL_M - self.cfg.gain_weight * (c.size() as f64).sqrt() * CELL_M;
+            if others
+                .iter()
+                .any(|o| (o.0 - p.0).hypot(o.1 - p.1) <= self.cfg.neighbour_radius_m)
+            {
+                score += self.cfg.neighbour_penalty_m;
+            }
+            if current.is_some_and(|g| (g.0 - p.0).hypot(g.1 - p.1) <= 0.5) {
+                score -= self.cfg.hysteresis_m;
+            }
+            let key = (score, cell.1, cell.0, ci);
+            if best.is_none_or(|b| (key.0, key.1, key.2) < (b.0, b.1, b.2)) {
+                best = Some(key);
+            }
+        }
+        self.frontiers = eligible;
+        let Some((_, gy, gx, ci)) = best else {
+            self.goal = None;
+            self.follower.clear();
+            return;
+        };
+        let Some(path) = df.path_to(gx, gy) else {
+            // Cannot happen for a reachable member, but never trust it blindly.
+            self.blacklist_point(cell_center(gx, gy), tick);
+            self.stats.blacklisted += 1;
+            self.goal = None;
+            return;
+        };
+        let point = cell_center(gx, gy);
+        let n = clusters[ci].normal;
+        let look_yaw = if n.0.hypot(n.1) > 1e-9 {
+            n.1.atan2(n.0)
+        } else {
+            (point.1 - pose.y_m).atan2(point.0 - pose.x_m)
+        };
+        let dist = (point.0 - pose.x_m).hypot(point.1 - pose.y_m);
+        let keep = self
+            .goal
+            .filter(|g| (g.point.0 - point.0).hypot(g.point.1 - point.1) <= 0.5);
+        self.goal = Some(match keep {
+            // Same goal area: keep the progress clock running so a goal that keeps
+            // sliding around without the robot getting closer still times out.
+            Some(g) => GoalState {
+                point,
+                look_yaw,
+                best_dist: g.best_dist.min(dist),
+                last_progress_tick: g.last_progress_tick,
+            },
+            None => GoalState {
+                point,
+                look_yaw,
+                best_dist: dist,
+                last_progress_tick: tick,
+            },
+        });
+        self.follower
+            .set_path(path.into_iter().map(|(x, y)| cell_center(x, y)).collect());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A hand-made world: two 3 m × 3 m rooms side by side joined by a 0.8 m door, a box
+    /// obstacle in the right room. Cells of 0.05 m, `true` = wall.
+    struct World {
+        w: i64,
+        h: i64,
+        occ: Vec<bool>,
+    }
+
+    impl World {
+        fn two_rooms() -> World {
+            // 6.4 m × 3.4 m including outer walls; divider at x ∈ [3.0, 3.1) m with a door
+            // y ∈ [1.3, 2.1) m; a 0.4 m box in the right room.
+            World::build(128, 68, |x, y| {
+                ((60..62).contains(&x) && !(26..42).contains(&y))
+                    || ((90..98).contains(&x) && (40..48).contains(&y))
+            })
+        }
+
+        /// A larger variant: 12.4 m × 5.4 m, rooms deeper than the lidar range, the door
+        /// near the top of the divider, shelves in both rooms.
+        fn two_big_rooms() -> World {
+            World::build(248, 108, |x, y| {
+                let divider = (120..123).contains(&x) && !(70..86).contains(&y);
+                let shelf_a = (40..44).contains(&x) && (2..60).contains(&y);
+                let shelf_b = (70..100).contains(&x) && (60..64).contains(&y);
+                let box_c = (170..182).contains(&x) && (30..42).contains(&y);
+                let shelf_d = (205..209).contains(&x) && (40..106).contains(&y);
+                divider || shelf_a || shelf_b || box_c || shelf_d
+            })
+        }
+
+        /// Bookstore-sized (384 × 384 cells = 19.2 m square) with rows of shelves.
+        fn bookstore_like() -> World {
+            World::build(384, 384, |x, y| {
+                let shelves = (40..340).contains(&x)
+                    && (x % 60) < 6
+                    && (30..350).contains(&y)
+                    && !(170..200).contains(&y);
+                let tables = (x % 90 > 70) && (y % 80 > 60) && (20..360).contains(&x);
+                shelves || tables
+            })
+        }
+
+        fn build(w: i64, h: i64, inner: impl Fn(i64, i64) -> bool) -> World {
+            let mut occ = vec![false; (w * h) as usize];
+            for y in 0..h {
+                for x in 0..w {
+                    let outer = x < 2 || y < 2 || x >= w - 2 || y >= h - 2;
+                    occ[(y * w + x) as usize] = outer || inner(x, y);
+                }
+            }
+            World { w, h, occ }
+        }
+
+        fn occupied(&self, x: i64, y: i64) -> bool {
+            x < 0 || y < 0 || x >= self.w || y >= self.h || self.occ[(y * self.w + x) as usize]
+        }
+
+        /// Exact grid traversal from (x, y) along angle a; distance to the first wall.
+        fn raycast(&self, x: f64, y: f64, a: f64, max: f64) -> f64 {
+            let (s, c) = a.sin_cos();
+            let (x0, y0) = (x / CELL_M, y / CELL_M);
+            let (mut ix, mut iy) = (x0.floor() as i64, y0.floor() as i64);
+            let sx = if c > 0.0 { 1 } else { -1 };
+            let sy = if s > 0.0 { 1 } else { -1 };
+            let tdx = if c != 0.0 {
+                1.0 / c.abs()
+            } else {
+                f64::INFINITY
+            };
+            let tdy = if s != 0.0 {
+                1.0 / s.abs()
+            } else {
+                f64::INFINITY
+            };
+            let mut tmx = if c > 0.0 {
+                (ix as f64 + 1.0 - x0) * tdx
+            } else {
+                (x0 - ix as f64) * tdx
+            };
+            let mut tmy = if s > 0.0 {
+                (iy as f64 + 1.0 - y0) * tdy
+            } else {
+                (y0 - iy as f64) * tdy
+            };
+            loop {
+                let t = if tmx < tmy {
+                    ix += sx;
+                    let t = tmx;
+                    tmx += tdx;
+                    t
+                } else {
+                    iy += sy;
+                    let t = tmy;
+                    tmy += tdy;
+                    t
+                };
+                if t * CELL_M > max {
+                    return f64::INFINITY;
+                }
+                if self.occupied(ix, iy) {
+                    return t * CELL_M;
+                }
+            }
+        }
+
+        /// Whether a disc of radius r at (x, y) overlaps any wall cell.
+        fn collides(&self, x: f64, y: f64, r: f64) -> bool {
+            let (cx, cy) = ((x / CELL_M).floor() as i64, (y / CELL_M).floor() as i64);
+            let k = (r / CELL_M).ceil() as i64 + 1;
+            for gy in cy - k..=cy + k {
+                for gx in cx - k..=cx + k {
+                    if !self.occupied(gx, gy) {
+                        continue;
+                    }
+                    // Closest point of the cell square to the centre.
+                    let px = x.clamp(gx as f64 * CELL_M, (gx + 1) as f64 * CELL_M);
+                    let py = y.clamp(gy as f64 * CELL_M, (gy + 1) as f64 * CELL_M);
+                    if (px - x).hypot(py - y) < r {
+                        return true;
+                    }
+                }
+            }
+            false
+        }
+    }
+
+    fn header() -> ScanHeader {
+        ScanHeader {
+            beams: 1500,
+            angle_min_rad: -std::f32::consts::FRAC_PI_2,
+            angle_increment_rad: std::f32::consts::PI / 1499.0,
+            range_max_m: 5.0,
+            ..Default::default()
+        }
+    }
+
+    fn scan(world: &World, p: Pose2, h: &ScanHeader) -> Vec<f32> {
+        (0..h.beams)
+            .map(|i| {
+                let a = p.yaw_rad + (h.angle_min_rad + h.angle_increment_rad * i as f32) as f64;
+                world.raycast(p.x_m, p.y_m, a, h.range_max_m as f64) as f32
+            })
+            .collect()
+    }
+
+    struct RunResult {
+        done_tick: Option<u64>,
+        coverage: f64,
+        trace: Vec<(u64, u64)>,
+        min_clearance: f64,
+    }
+
+    /// Runs one brain in the two-room world from world pose `start` for at most `ticks`.
+    fn run(world: &World, start: Pose2, ticks: u64) -> RunResult {
+        let h = header();
+        let robot = RobotConfig::default();
+        let mut brain = Brain::new(BrainConfig::default());
+        let mut truth = start;
+        let odom_from_world = start.inverse();
+        let mut done_tick = None;
+        let mut trace = Vec::new();
+        let mut min_clearance = f64::INFINITY;
+        for tick in 0..ticks {
+            let odom = odom_from_world.compose(&truth);
+            let ranges = scan(world, truth, &h);
+            brain.on_scan(odom, &h, &ranges);
+            let d = brain.decide(tick, odom, &h, &ranges, &[]);
+            assert!(d.v_mps >= 0.0 && d.v_mps <= robot.max_v_mps + 1e-9);
+            assert!(d.omega_rps.abs() <= robot.max_omega_rps + 1e-9);
+            trace.push((d.v_mps.to_bits(), d.omega_rps.to_bits()));
+            if d.done {
+                done_tick = Some(tick);
+                break;
+            }
+            // Unicycle integration in 10 physics substeps, checking contact at each.
+            for _ in 0..10 {
+                let dt = 0.02;
+                let next = Pose2::new(
+                    truth.x_m + d.v_mps * dt * truth.yaw_rad.cos(),
+                    truth.y_m + d.v_mps * dt * truth.yaw_rad.sin(),
+                    truth.yaw_rad + d.omega_rps * dt,
+                );
+                assert!(
+                    !world.collides(next.x_m, next.y_m, robot.radius_m),
+                    "collision at tick {tick}: {next:?}"
+                );
+                truth = next;
+            }
+            for k in 0..16 {
+                let a = k as f64 * std::f64::consts::TAU / 16.0;
+                let r = world.raycast(truth.x_m, truth.y_m, a, 1.0);
+                min_clearance = min_clearance.min(r - robot.radius_m);
+            }
+        }
+        brain.map_mut().refresh();
+        // Coverage of the world's free cells by the fused map (odom = world shifted by start).
+        let (mut free, mut seen) = (0usize, 0usize);
+        for gy in 0..world.h {
+            for gx in 0..world.w {
+                if world.occupied(gx, gy) {
+                    continue;
+                }
+                free += 1;
+                let (x, y) = cell_center(gx, gy);
+                let (ox, oy) = odom_from_world.transform_point(x, y);
+                if let Some((cx, cy)) = cell_of(ox, oy) {
+                    if brain.map().fused_cell(cx, cy) != 0 {
+                        seen += 1;
+                    }
+                }
+            }
+        }
+        RunResult {
+            done_tick,
+            coverage: seen as f64 / free as f64,
+            trace,
+            min_clearance,
+        }
+    }
+
+    #[test]
+    fn explores_two_rooms_until_done() {
+        let t0 = std::time::Instant::now();
+        let r = run(&World::two_rooms(), Pose2::new(0.8, 1.5, 0.3), 4000);
+        eprintln!(
+            "done at tick {:?}, coverage {:.3}, min clearance {:.3} m, {:?}",
+            r.done_tick,
+            r.coverage,
+            r.min_clearance,
+            t0.elapsed()
+        );
+        assert!(r.done_tick.is_some(), "never finished");
+        assert!(r.coverage >= 0.9, "coverage {}", r.coverage);
+        assert!(r.min_clearance > 0.0);
+    }
+
+    #[test]
+    fn explores_big_rooms_until_done() {
+        let t0 = std::time::Instant::now();
+        let r = run(&World::two_big_rooms(), Pose2::new(0.6, 0.6, 0.0), 12_000);
+        eprintln!(
+            "big: done at tick {:?}, coverage {:.3}, min clearance {:.3} m, {:?}",
+            r.done_tick,
+            r.coverage,
+            r.min_clearance,
+            t0.elapsed()
+        );
+        assert!(r.done_tick.is_some(), "never finished");
+        assert!(r.coverage >= 0.9, "coverage {}", r.coverage);
+        assert!(r.min_clearance > 0.0);
+        // Sanity check of the coverage measure: one scan sees only a fraction.
+        let first = run(&World::two_big_rooms(), Pose2::new(0.6, 0.6, 0.0), 1);
+        assert!(
+            first.coverage < 0.3,
+            "first-scan coverage {}",
+            first.coverage
+        );
+    }
+
+    /// Timing report on a bookstore-sized world (run with `--ignored --nocapture` in release).
+    #[test]
+    #[ignore]
+    fn perf_bookstore_sized() {
+        use std::time::Instant;
+        let world = World::bookstore_like();
+        let h = header();
+        let start = Pose2::new(1.0, 1.0, 0.3);
+        let odom_from_world = start.inverse();
+        let mut brain = Brain::new(BrainConfig::default());
+        let mut truth = start;
+        let (mut scan_t, mut scans) = (0.0f64, 0u32);
+        let (mut replan_t, mut replan_max, mut replans) = (0.0f64, 0.0f64, 0u32);
+        let (mut other_t, mut others) = (0.0f64, 0u32);
+        let mut done = None;
+        for tick in 0..6000u64 {
+            let odom = odom_from_world.compose(&truth);
+            let ranges = scan(&world, truth, &h);
+            let t = Instant::now();
+            brain.on_scan(odom, &h, &ranges);
+            scan_t += t.elapsed().as_secs_f64();
+            scans += 1;
+            let before = brain.stats().replans;
+            let t = Instant::now();
+            let d = brain.decide(tick, odom, &h, &ranges, &[]);
+            let e = t.elapsed().as_secs_f64();
+            if brain.stats().replans > before {
+                replan_t += e;
+                replan_max = replan_max.max(e);
+                replans += 1;
+            } else {
+                other_t += e;
+                others += 1;
+            }
+            if d.done {
+                done = Some(tick);
+                break;
+            }
+            for _ in 0..10 {
+                let dt = 0.02;
+                truth = Pose2::new(
+                    truth.x_m + d.v_mps * dt * truth.yaw_rad.cos(),
+                    truth.y_m + d.v_mps * dt * truth.yaw_rad.sin(),
+                    truth.yaw_rad + d.omega_rps * dt,
+                );
+                assert!(!world.collides(truth.x_m, truth.y_m, 0.105), "collision");
+            }
+        }
+        let bbox = brain.map().fused_bbox().unwrap();
+        eprintln!(
+            "done {done:?}; explored {} cells, bbox {}x{}; integrate_scan mean {:.3} ms; \
+             replan decide mean {:.2} ms max {:.2} ms ({replans}); other decide mean {:.3} ms",
+            brain.map().explored_cells(),
+            bbox.width(),
+            bbox.height(),
+            1e3 * scan_t / scans as f64,
+            1e3 * replan_t / replans.max(1) as f64,
+            1e3 * replan_max,
+            1e3 * other_t / others.max(1) as f64,
+        );
+    }
+
+    #[test]
+    fn deterministic() {
+        let w = World::two_big_rooms();
+        let a = run(&w, Pose2::new(4.5, 0.8, 2.0), 300);
+        let b = run(&w, Pose2::new(4.5, 0.8, 2.0), 300);
+        assert_eq!(a.trace, b.trace);
+    }
+
+    #[test]
+    fn first_scan_does_not_end_exploration() {
+        let world = World::two_rooms();
+        let h = header();
+        let mut brain = Brain::new(BrainConfig::default());
+        let start = Pose2::new(0.8, 1.5, 0.0);
+        let ranges = scan(&world, start, &h);
+        brain.on_scan(Pose2::IDENTITY, &h, &ranges);
+        let d = brain.decide(0, Pose2::IDENTITY, &h, &ranges, &[]);
+        assert!(!d.done);
+        assert!(d.goal.is_some());
+        // Garbage scans: still not done, the robot turns to look.
+        let mut b2 = Brain::new(BrainConfig::default());
+        let bad = vec![f32::NAN; 1500];
+        let mut hb = h;
+        hb.range_max_m = f32::NAN;
+        b2.on_scan(Pose2::IDENTITY, &hb, &bad);
+        let d = b2.decide(0, Pose2::IDENTITY, &hb, &bad, &[]);
+        assert!(!d.done);
+        assert_eq!(d.v_mps, 0.0);
+        let d = b2.decide(1, Pose2::new(f64::NAN, 0.0, 0.0), &hb, &bad[..3], &[]);
+        assert!(!d.done && d.v_mps == 0.0 && d.omega_rps == 0.0);
+    }
+
+    #[test]
+    fn neighbour_goals_spread_choice() {
+        // A 4 m long, 1 m wide corridor along x, walled at y = ±0.55 m, open (unknown)
+        // at both ends.
+        let mut brain = Brain::new(BrainConfig::default());
+        let h = ScanHeader {
+            beams: 2,
+            angle_min_rad: 0.0,
+            angle_increment_rad: std::f32::consts::PI,
+            range_max_m: 2.0,
+            ..Default::default()
+        };
+        for gx in -40..=40 {
+            for gy in -12i64..=12 {
+                let v = if gy.abs() >= 11 { 60 } else { -60 };
+                brain.map_mut().own_mut().set_cell(gx, gy, v);
+            }
+        }
+        let me = Pose2::new(0.3, 0.0, 0.0);
+        let d = brain.decide(0, me, &h, &[f32::INFINITY; 2], &[]);
+        let g = d.goal.unwrap();
+        assert!(g.0 > 0.0, "nearest frontier is +x: {g:?}");
+        let mut brain2 = brain.clone();
+        brain2.goal = None;
+        let n = [NeighbourView {
+            id: 7,
+            pose: None,
+            goal: Some((2.0, 0.0)),
+        }];
+        let d = brain2.decide(100, me, &h, &[f32::INFINITY; 2], &n);
+        let g = d.goal.unwrap();
+        assert!(g.0 < 0.0, "neighbour takes +x, so go -x: {g:?}");
+    }
+}

@@ -1,0 +1,155 @@
+//! Agent checkpoints (DESIGN §9): the agent's own map and share bookkeeping, written
+//! atomically (temp file + rename), versioned and checksummed, so a killed agent resumes
+//! with everything it ever shared.
+//!
+//! File layout: magic `SEALCKPT` (8 bytes), format version (u32 LE), CRC-32 of the payload
+//! (u32 LE), payload = zstd(bincode-2 standard([`Checkpoint`])).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use ipc_types::tiles::Tile;
+use serde::{Deserialize, Serialize};
+
+const MAGIC: &[u8; 8] = b"SEALCKPT";
+const VERSION: u32 = 1;
+const MAX_CHECKPOINT_BYTES: usize = 64 * 1024 * 1024;
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct Checkpoint {
+    pub robot_id: u32,
+    pub epoch: u32,
+    /// Last envelope sequence number used.
+    pub seq: u64,
+    pub tick: u64,
+    /// Every non-empty tile of the agent's own map.
+    pub own_tiles: Vec<Tile>,
+    /// Per own tile: sequence number of the envelope that last carried a change of it.
+    pub tile_seq: Vec<((i32, i32), u64)>,
+    /// Tiles changed but not yet shared.
+    pub unsent: Vec<(i32, i32)>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("checkpoint {path} cannot be read or written: {reason}")]
+    Io { path: PathBuf, reason: String },
+    #[error("checkpoint {path} is corrupt: {reason}")]
+    Corrupt { path: PathBuf, reason: String },
+}
+
+pub fn path_for(dir: &Path, robot: usize) -> PathBuf {
+    dir.join(format!("agent-{robot}.ckpt"))
+}
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard().with_limit::<MAX_CHECKPOINT_BYTES>()
+}
+
+pub fn write(path: &Path, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
+    let io = |e: std::io::Error| CheckpointError::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
+    let raw = bincode::serde::encode_to_vec(ckpt, config()).map_err(|e| CheckpointError::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let payload = zstd::bulk::compress(&raw, 1).map_err(io)?;
+    let tmp = path.with_extension("ckpt.tmp");
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(MAGIC).map_err(io)?;
+        f.write_all(&VERSION.to_le_bytes()).map_err(io)?;
+        f.write_all(&crc32fast::hash(&payload).to_le_bytes())
+            .map_err(io)?;
+        f.write_all(&payload).map_err(io)?;
+        f.sync_data().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Loads a checkpoint; `Ok(None)` when there is none.
+pub fn read(path: &Path) -> Result<Option<Checkpoint>, CheckpointError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => {
+            return Err(CheckpointError::Io {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })
+        }
+    };
+    let corrupt = |reason: String| CheckpointError::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if bytes.len() < 16 || &bytes[..8] != MAGIC {
+        return Err(corrupt("bad magic".into()));
+    }
+    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
+    if version != VERSION {
+        return Err(corrupt(format!("unsupported format version {version}")));
+    }
+    let crc = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]);
+    let payload = &bytes[16..];
+    if crc32fast::hash(payload) != crc {
+        return Err(corrupt("checksum mismatch".into()));
+    }
+    let raw = zstd::bulk::decompress(payload, MAX_CHECKPOINT_BYTES)
+        .map_err(|e| corrupt(e.to_string()))?;
+    let (ckpt, _): (Checkpoint, usize) =
+        bincode::serde::decode_from_slice(&raw, config()).map_err(|e| corrupt(e.to_string()))?;
+    for t in &ckpt.own_tiles {
+        t.validate().map_err(corrupt)?;
+    }
+    Ok(Some(ckpt))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::tiles::TILE_AREA;
+
+    fn sample() -> Checkpoint {
+        Checkpoint {
+            robot_id: 2,
+            epoch: 3,
+            seq: 99,
+            tick: 1234,
+            own_tiles: vec![Tile {
+                tx: -1,
+                ty: 4,
+                version: 98,
+                encoding: 1,
+                data: vec![5; TILE_AREA],
+            }],
+            tile_seq: vec![((-1, 4), 98)],
+            unsent: vec![(0, 0)],
+        }
+    }
+
+    #[test]
+    fn round_trip_and_missing() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = path_for(dir.path(), 2);
+        assert!(read(&p).unwrap().is_none());
+        write(&p, &sample()).unwrap();
+        assert_eq!(read(&p).unwrap().unwrap(), sample());
+    }
+
+    #[test]
+    fn corruption_is_detected() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = path_for(dir.path(), 0);
+        write(&p, &sample()).unwrap();
+        let mut bytes = std::fs::read(&p).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 0xff;
+        std::fs::write(&p, &bytes).unwrap();
+        assert!(matches!(read(&p), Err(CheckpointError::Corrupt { .. })));
+        std::fs::write(&p, b"garbage").unwrap();
+        assert!(matches!(read(&p), Err(CheckpointError::Corrupt { .. })));
+    }
+}

@@ -1,0 +1,235 @@
+//! Frontier detection and clustering.
+//!
+//! A frontier cell is a known-free cell ([`CellClass::Free`]) with at least one unknown
+//! 8-neighbour that is reachable in the distance field (so frontier cells inside a wall's
+//! lethal inflation never become goals). Frontier cells are clustered by 8-connectivity;
+//! clusters smaller than `min_cells` are dropped as noise.
+//!
+//! Goal choice inside a cluster: the member with the smallest path distance (ties: lower
+//! `(gy, gx)`). That is the frontier point the robot reaches first; driving there while facing
+//! the cluster's `normal` (mean direction from its cells towards their unknown neighbours)
+//! puts the unknown side into the 180° field of view — reaching the centroid of a long,
+//! curved cluster may not even be possible.
+
+use crate::mapping::cell_center;
+use crate::planning::{CellClass, Costmap, DistanceField};
+
+/// One frontier cluster.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierCluster {
+    /// Reachable frontier cells with their path distances (cost-weighted cells), in
+    /// discovery order.
+    pub members: Vec<((i64, i64), f32)>,
+    /// Mean of the member cell centres (m, own odom frame).
+    pub centroid_m: (f64, f64),
+    /// Member with the smallest path distance.
+    pub goal_cell: (i64, i64),
+    /// Its path distance (cost-weighted cells).
+    pub goal_distance: f32,
+    /// Unit vector pointing from the frontier into the unknown (may be (0, 0) if the
+    /// contributions cancel).
+    pub normal: (f64, f64),
+}
+
+impl FrontierCluster {
+    /// Number of frontier cells.
+    pub fn size(&self) -> usize {
+        self.members.len()
+    }
+}
+
+const N8: [(i64, i64); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (-1, 1),
+    (1, -1),
+    (-1, -1),
+];
+
+/// Finds the frontier clusters of `cm` reachable in `df`, sorted by `(goal_distance, goal_cell)`.
+pub fn find_frontiers(cm: &Costmap, df: &DistanceField, min_cells: usize) -> Vec<FrontierCluster> {
+    let n = cm.width() * cm.height();
+    let mut is_frontier = vec![false; n];
+    for (i, f) in is_frontier.iter_mut().enumerate() {
+        if cm.class_at(i) != CellClass::Free {
+            continue;
+        }
+        let (gx, gy) = cm.cell_of_index(i);
+        if !df.reachable(gx, gy) {
+            continue;
+        }
+        *f = N8
+            .iter()
+            .any(|(dx, dy)| cm.class(gx + dx, gy + dy) == CellClass::Unknown);
+    }
+    let mut seen = vec![false; n];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    for seed in 0..n {
+        if !is_frontier[seed] || seen[seed] {
+            continue;
+        }
+        seen[seed] = true;
+        stack.push(seed);
+        let mut members = Vec::new();
+        let (mut sx, mut sy) = (0.0, 0.0);
+        let (mut nx, mut ny) = (0.0, 0.0);
+        while let Some(i) = stack.pop() {
+            let (gx, gy) = cm.cell_of_index(i);
+            let d = df.distance(gx, gy).unwrap_or(f32::INFINITY);
+            members.push(((gx, gy), d));
+            let (cx, cy) = cell_center(gx, gy);
+            sx += cx;
+            sy += cy;
+            for (dx, dy) in N8 {
+                let (ax, ay) = (gx + dx, gy + dy);
+                if cm.class(ax, ay) == CellClass::Unknown {
+                    let l = ((dx * dx + dy * dy) as f64).sqrt();
+                    nx += dx as f64 / l;
+                    ny += dy as f64 / l;
+                }
+                if let Some(j) = cm.index(ax, ay) {
+                    if is_frontier[j] && !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        if members.len() < min_cells.max(1) {
+            continue;
+        }
+        let mut best = members[0];
+        for &m in &members[1..] {
+            if (m.1, m.0 .1, m.0 .0) < (best.1, best.0 .1, best.0 .0) {
+                best = m;
+            }
+        }
+        let k = members.len() as f64;
+        let nl = nx.hypot(ny);
+        out.push(FrontierCluster {
+            centroid_m: (sx / k, sy / k),
+            goal_cell: best.0,
+            goal_distance: best.1,
+            normal: if nl > 1e-9 {
+                (nx / nl, ny / nl)
+            } else {
+                (0.0, 0.0)
+            },
+            members,
+        });
+    }
+    out.sort_by(|a, b| {
+        a.goal_distance
+            .total_cmp(&b.goal_distance)
+            .then((a.goal_cell.1, a.goal_cell.0).cmp(&(b.goal_cell.1, b.goal_cell.0)))
+    });
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::CellRect;
+    use crate::planning::{dijkstra, CostmapConfig};
+
+    fn no_inflation() -> CostmapConfig {
+        CostmapConfig {
+            robot_radius_m: 0.0,
+            lethal_margin_m: 0.0,
+            soft_radius_m: 0.0,
+            soft_max_cost: 0.0,
+            unknown_cost: 4.0,
+            margin_cells: 0,
+        }
+    }
+
+    #[test]
+    fn clusters_on_synthetic_map() {
+        // 30×20 grid. Known free box x ∈ 0..=19, y ∈ 0..=19 walled at x = 20 except a gap
+        // y ∈ 5..=9 leading into unknown (x ≥ 21); a tiny 2-cell unknown pocket at (5, 15)
+        // and (6, 15); a walled-off unknown region behind x = 20 at y ≥ 12 is not adjacent
+        // to free space anywhere but the wall.
+        let rect = CellRect {
+            min_gx: 0,
+            min_gy: 0,
+            max_gx: 29,
+            max_gy: 19,
+        };
+        let q = |x: i64, y: i64| -> i8 {
+            // Walls round the box (cells outside the costmap count as unknown).
+            let wall =
+                (x == 20 && !(5..=9).contains(&y)) || (x <= 20 && (x == 0 || y == 0 || y == 19));
+            if wall {
+                100
+            } else if x > 20 || ((x == 5 || x == 6) && y == 15) {
+                0
+            } else {
+                -40
+            }
+        };
+        let cm = Costmap::build(rect, &no_inflation(), q, &[]);
+        let df = dijkstra(&cm, (2, 2), 0).unwrap();
+        let fr = find_frontiers(&cm, &df, 5);
+        // The pocket's ring (10 cells) is nearer than the 5-cell gap column.
+        assert_eq!(fr.len(), 2);
+        assert_eq!(fr[0].size(), 10);
+        let c = &fr[1];
+        assert_eq!(c.size(), 5);
+        // The gap column x = 20, y = 5..=9 is free and borders unknown at x = 21.
+        assert!(c.members.iter().any(|m| m.0 == (20, 7)));
+        assert!(
+            c.normal.0 > 0.99,
+            "normal points into the unknown (+x): {:?}",
+            c.normal
+        );
+        assert_eq!(c.goal_cell, (20, 5), "nearest member to (2, 2)");
+        assert!((c.centroid_m.0 - 1.025).abs() < 1e-9 && (c.centroid_m.1 - 0.375).abs() < 1e-9);
+        assert!(fr[0].goal_distance <= fr[1].goal_distance);
+    }
+
+    #[test]
+    fn small_clusters_dropped_and_unreachable_ignored() {
+        let rect = CellRect {
+            min_gx: 0,
+            min_gy: 0,
+            max_gx: 9,
+            max_gy: 9,
+        };
+        // Single unknown cell at (5, 5) surrounded by free: 8 frontier cells.
+        let border = |x: i64, y: i64| x == 0 || y == 0 || x == 9 || y == 9;
+        let q = |x: i64, y: i64| {
+            if (x, y) == (5, 5) {
+                0
+            } else if border(x, y) {
+                100
+            } else {
+                -40
+            }
+        };
+        let cm = Costmap::build(rect, &no_inflation(), q, &[]);
+        let df = dijkstra(&cm, (1, 1), 0).unwrap();
+        assert_eq!(find_frontiers(&cm, &df, 5).len(), 1);
+        assert_eq!(find_frontiers(&cm, &df, 9).len(), 0);
+        // Same, but the frontier ring is walled off from the robot.
+        let q2 = |x: i64, y: i64| {
+            if (x, y) == (5, 5) {
+                0
+            } else if border(x, y)
+                || ((3..=7).contains(&x)
+                    && (3..=7).contains(&y)
+                    && (x == 3 || x == 7 || y == 3 || y == 7))
+            {
+                100
+            } else {
+                -40
+            }
+        };
+        let cm = Costmap::build(rect, &no_inflation(), q2, &[]);
+        let df = dijkstra(&cm, (1, 1), 0).unwrap();
+        assert!(find_frontiers(&cm, &df, 1).is_empty());
+    }
+}

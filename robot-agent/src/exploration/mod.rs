@@ -1,0 +1,5 @@
+//! Frontier detection for the nearest-frontier baseline (explore_lite style).
+
+pub mod frontier;
+
+pub use frontier::{find_frontiers, FrontierCluster};

@@ -1,0 +1,327 @@
+//! Traversal costmap over (part of) the fused grid.
+//!
+//! Cell classes from the fused quantised log-odds `q`:
+//! * occupied: `q ≥ LOGODDS_OCCUPIED_Q` — inflated by the lethal radius (robot radius +
+//!   margin) into impassable cells, plus a soft band out to `soft_radius_m` whose cost decays
+//!   quadratically so paths keep off walls;
+//! * free: `q < 0` (negative evidence) — base cost 1;
+//! * unknown (`q == 0`) or weakly positive (`0 < q < LOGODDS_OCCUPIED_Q`) — traversable at
+//!   `unknown_cost`, so the planner may route through unseen space towards frontiers.
+//!
+//! The costmap covers a rectangle (the observed bounding box plus a margin, clipped to the
+//! grid); everything outside it is impassable.
+
+use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
+
+use crate::mapping::CellRect;
+
+/// Cost of a lethal (impassable) cell.
+pub const LETHAL: f32 = f32::INFINITY;
+
+/// Costmap parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CostmapConfig {
+    /// Robot body radius (m).
+    pub robot_radius_m: f64,
+    /// Extra clearance added to the radius for the lethal zone (m). Default 0.05.
+    pub lethal_margin_m: f64,
+    /// Distance from an occupied cell centre where the soft cost reaches 0 (m). Default 0.35.
+    pub soft_radius_m: f64,
+    /// Extra cost just outside the lethal zone, decaying quadratically to 0 at
+    /// `soft_radius_m`. Default 8.
+    pub soft_max_cost: f64,
+    /// Base cost of unknown / uncertain cells (free cells cost 1). Default 4.
+    pub unknown_cost: f64,
+    /// Cells added around the observed bounding box. Default 20 (1 m).
+    pub margin_cells: i64,
+}
+
+impl Default for CostmapConfig {
+    fn default() -> Self {
+        Self {
+            robot_radius_m: 0.105,
+            lethal_margin_m: 0.05,
+            soft_radius_m: 0.35,
+            soft_max_cost: 8.0,
+            unknown_cost: 4.0,
+            margin_cells: 20,
+        }
+    }
+}
+
+impl CostmapConfig {
+    /// Lethal radius: robot radius + margin.
+    pub fn lethal_radius_m(&self) -> f64 {
+        self.robot_radius_m + self.lethal_margin_m
+    }
+}
+
+/// Per-cell classification kept next to the cost (frontier detection needs it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum CellClass {
+    /// Never observed.
+    Unknown = 0,
+    /// Negative evidence (`q < 0`).
+    Free = 1,
+    /// Observed, weakly positive: neither free nor occupied yet.
+    Uncertain = 2,
+    /// `q ≥ LOGODDS_OCCUPIED_Q`.
+    Occupied = 3,
+}
+
+/// Costs over an inclusive rectangle of global cells.
+#[derive(Debug, Clone)]
+pub struct Costmap {
+    rect: CellRect,
+    width: usize,
+    cost: Vec<f32>,
+    class: Vec<CellClass>,
+}
+
+impl Costmap {
+    /// Builds the costmap over `rect` from a cell lookup `q(gx, gy)` (fused quantised
+    /// log-odds). `extra_lethal` are additional discs (x, y, radius in metres; e.g.
+    /// neighbours' bodies) marked impassable.
+    pub fn build(
+        rect: CellRect,
+        cfg: &CostmapConfig,
+        q: impl Fn(i64, i64) -> i8,
+        extra_lethal: &[(f64, f64, f64)],
+    ) -> Costmap {
+        let width = rect.width();
+        let height = rect.height();
+        let n = width * height;
+        let mut class = vec![CellClass::Unknown; n];
+        for (ly, row) in class.chunks_mut(width.max(1)).enumerate() {
+            let gy = rect.min_gy + ly as i64;
+            for (lx, c) in row.iter_mut().enumerate() {
+                let v = q(rect.min_gx + lx as i64, gy);
+                *c = if v >= LOGODDS_OCCUPIED_Q {
+                    CellClass::Occupied
+                } else if v < 0 {
+                    CellClass::Free
+                } else if v > 0 {
+                    CellClass::Uncertain
+                } else {
+                    CellClass::Unknown
+                };
+            }
+        }
+        let unknown_cost = if cfg.unknown_cost.is_finite() {
+            cfg.unknown_cost.max(1.0)
+        } else {
+            4.0
+        };
+        let mut cost: Vec<f32> = class
+            .iter()
+            .map(|c| match c {
+                CellClass::Free => 1.0,
+                CellClass::Occupied => LETHAL,
+                _ => unknown_cost as f32,
+            })
+            .collect();
+
+        // Inflation by stamping a precomputed disc kernel around every occupied cell that
+        // borders a non-occupied one (interior wall cells cannot be the nearest obstacle).
+        let lethal_c = (cfg.lethal_radius_m() / CELL_M).max(0.0);
+        let soft_c = (cfg.soft_radius_m / CELL_M).max(lethal_c);
+        let reach = soft_c.ceil() as i64;
+        let mut kernel: Vec<(i64, i64, f32)> = Vec::new();
+        for dy in -reach..=reach {
+            for dx in -reach..=reach {
+                let d = ((dx * dx + dy * dy) as f64).sqrt();
+                if d > soft_c || (dx == 0 && dy == 0) {
+                    continue;
+                }
+                let extra = if d <= lethal_c {
+                    LETHAL
+                } else {
+                    let t = (soft_c - d) / (soft_c - lethal_c).max(1e-9);
+                    (cfg.soft_max_cost.max(0.0) * t * t) as f32
+                };
+                kernel.push((dx, dy, extra));
+            }
+        }
+        // Extra penalty per cell (max over obstacles), added to the base cost at the end.
+        let mut penalty = vec![0f32; n];
+        let w = width as i64;
+        let h = height as i64;
+        for ly in 0..h {
+            for lx in 0..w {
+                if class[(ly * w + lx) as usize] != CellClass::Occupied {
+                    continue;
+                }
+                let border = [(-1, 0), (1, 0), (0, -1), (0, 1)].iter().any(|(dx, dy)| {
+                    let (x, y) = (lx + dx, ly + dy);
+                    x < 0
+                        || y < 0
+                        || x >= w
+                        || y >= h
+                        || class[(y * w + x) as usize] != CellClass::Occupied
+                });
+                if !border {
+                    continue;
+                }
+                for &(dx, dy, extra) in &kernel {
+                    let (x, y) = (lx + dx, ly + dy);
+                    if x < 0 || y < 0 || x >= w || y >= h {
+                        continue;
+                    }
+                    let p = &mut penalty[(y * w + x) as usize];
+                    if extra > *p {
+                        *p = extra;
+                    }
+                }
+            }
+        }
+        for &(x, y, r) in extra_lethal {
+            if !(x.is_finite() && y.is_finite() && r.is_finite()) || r <= 0.0 {
+                continue;
+            }
+            let Some((cx, cy)) = crate::mapping::cell_of(x, y) else {
+                continue;
+            };
+            let rc = (r / CELL_M).ceil() as i64;
+            for gy in cy - rc..=cy + rc {
+                for gx in cx - rc..=cx + rc {
+                    if !rect.contains(gx, gy) {
+                        continue;
+                    }
+                    let (px, py) = crate::mapping::cell_center(gx, gy);
+                    if (px - x).hypot(py - y) <= r {
+                        let i = ((gy - rect.min_gy) * w + (gx - rect.min_gx)) as usize;
+                        penalty[i] = LETHAL;
+                    }
+                }
+            }
+        }
+        for (c, p) in cost.iter_mut().zip(&penalty) {
+            *c += *p;
+        }
+        Costmap {
+            rect,
+            width,
+            cost,
+            class,
+        }
+    }
+
+    /// The covered rectangle.
+    pub fn rect(&self) -> CellRect {
+        self.rect
+    }
+
+    /// Width in cells.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in cells.
+    pub fn height(&self) -> usize {
+        self.rect.height()
+    }
+
+    /// Local index of a global cell, `None` outside.
+    #[inline]
+    pub fn index(&self, gx: i64, gy: i64) -> Option<usize> {
+        self.rect.contains(gx, gy).then(|| {
+            ((gy - self.rect.min_gy) as usize) * self.width + (gx - self.rect.min_gx) as usize
+        })
+    }
+
+    /// Global cell of a local index.
+    #[inline]
+    pub fn cell_of_index(&self, i: usize) -> (i64, i64) {
+        (
+            self.rect.min_gx + (i % self.width) as i64,
+            self.rect.min_gy + (i / self.width) as i64,
+        )
+    }
+
+    /// Cost of entering a cell ([`LETHAL`] when impassable or outside).
+    #[inline]
+    pub fn cost(&self, gx: i64, gy: i64) -> f32 {
+        self.index(gx, gy).map_or(LETHAL, |i| self.cost[i])
+    }
+
+    /// Cost by local index.
+    #[inline]
+    pub fn cost_at(&self, i: usize) -> f32 {
+        self.cost[i]
+    }
+
+    /// Whether a cell is impassable (or outside).
+    #[inline]
+    pub fn is_lethal(&self, gx: i64, gy: i64) -> bool {
+        self.cost(gx, gy).is_infinite()
+    }
+
+    /// Class of a cell (`Unknown` outside).
+    #[inline]
+    pub fn class(&self, gx: i64, gy: i64) -> CellClass {
+        self.index(gx, gy)
+            .map_or(CellClass::Unknown, |i| self.class[i])
+    }
+
+    /// Class by local index.
+    #[inline]
+    pub fn class_at(&self, i: usize) -> CellClass {
+        self.class[i]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inflation_lethal_and_soft() {
+        let rect = CellRect {
+            min_gx: 0,
+            min_gy: 0,
+            max_gx: 29,
+            max_gy: 29,
+        };
+        // One occupied cell at (15, 15), everything else free.
+        let cm = Costmap::build(
+            rect,
+            &CostmapConfig::default(),
+            |x, y| if (x, y) == (15, 15) { 50 } else { -50 },
+            &[],
+        );
+        assert!(cm.is_lethal(15, 15));
+        assert!(cm.is_lethal(18, 15), "3 cells = 0.15 m < 0.155 m");
+        assert!(!cm.is_lethal(19, 15));
+        assert!(cm.cost(19, 15) > 1.0);
+        assert!(cm.cost(19, 15) > cm.cost(21, 15));
+        assert_eq!(cm.cost(23, 15), 1.0, "beyond the 0.35 m soft band");
+        assert!(cm.is_lethal(-1, 0), "outside is impassable");
+        assert_eq!(cm.class(15, 15), CellClass::Occupied);
+        assert_eq!(cm.class(0, 0), CellClass::Free);
+    }
+
+    #[test]
+    fn unknown_cost_and_extra_discs() {
+        let rect = CellRect {
+            min_gx: -10,
+            min_gy: -10,
+            max_gx: 10,
+            max_gy: 10,
+        };
+        let cfg = CostmapConfig {
+            unknown_cost: 4.0,
+            ..Default::default()
+        };
+        let cm = Costmap::build(
+            rect,
+            &cfg,
+            |x, _| if x < 0 { -20 } else { 0 },
+            &[(0.0, 0.0, 0.2)],
+        );
+        assert_eq!(cm.cost(-8, 8), 1.0);
+        assert_eq!(cm.cost(8, 8), 4.0);
+        assert!(cm.is_lethal(0, 0) && cm.is_lethal(-3, 0));
+        assert!(!cm.is_lethal(-6, 0));
+    }
+}

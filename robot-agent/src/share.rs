@@ -1,0 +1,426 @@
+//! The share protocol on top of the envelope codec (DESIGN §2, §6.3, §9).
+//!
+//! Sending ([`Outbox`]): every share period an agent broadcasts the tiles of its own map that
+//! changed since it last sent them, stamped with the envelope's sequence number. Each tile
+//! remembers the sequence number of the envelope that last carried a change of it, so a
+//! neighbour that asks "everything since sequence s" (a [`ResyncRequest`]; s = 0 is a full
+//! resync) gets exactly those tiles plus a [`ResyncCover`] saying the answer is complete.
+//!
+//! Receiving ([`Inbox`]): per sender the receiver tracks the epoch (incarnation) and the
+//! sequence number up to which it holds every change. A gap (an envelope lost to the radio),
+//! a new sender or a restarted one (new epoch) makes it ask for a resync. Tile versions are
+//! stored as `epoch << 40 | seq`, so a restarted sender's tiles replace its old ones.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use ipc_types::envelope::{
+    self, EnvelopeError, EnvelopeHeader, ResyncCover, ResyncRequest, ShareBody,
+};
+use ipc_types::tiles::Tile;
+use ipc_types::Pose2;
+
+/// Re-ask for a resync when no answer came within this many ticks.
+pub const RESYNC_RETRY_TICKS: u64 = 25;
+
+pub use ipc_types::tiles::composite_version;
+
+/// What the sender says about itself besides tiles.
+#[derive(Debug, Clone, Default)]
+pub struct Extras {
+    pub pose_odom: Option<Pose2>,
+    pub goal_odom: Option<(f64, f64)>,
+    pub done: bool,
+    pub requests: Vec<ResyncRequest>,
+}
+
+/// Sender side.
+#[derive(Debug, Clone)]
+pub struct Outbox {
+    pub robot: u32,
+    pub epoch: u32,
+    pub seq: u64,
+    tile_seq: BTreeMap<(i32, i32), u64>,
+    unsent: BTreeSet<(i32, i32)>,
+    /// requester → smallest `since_seq` asked for.
+    answers: BTreeMap<u32, u64>,
+    pub zstd_level: i32,
+}
+
+impl Outbox {
+    pub fn new(robot: u32, epoch: u32) -> Self {
+        Self {
+            robot,
+            epoch,
+            seq: 0,
+            tile_seq: BTreeMap::new(),
+            unsent: BTreeSet::new(),
+            answers: BTreeMap::new(),
+            zstd_level: 3,
+        }
+    }
+
+    /// Restores the bookkeeping of a checkpoint (the epoch is the new incarnation's).
+    pub fn restore(&mut self, seq: u64, tile_seq: &[((i32, i32), u64)], unsent: &[(i32, i32)]) {
+        self.seq = seq;
+        self.tile_seq = tile_seq.iter().copied().collect();
+        self.unsent = unsent.iter().copied().collect();
+    }
+
+    pub fn tile_seq(&self) -> Vec<((i32, i32), u64)> {
+        self.tile_seq.iter().map(|(k, v)| (*k, *v)).collect()
+    }
+
+    pub fn unsent(&self) -> Vec<(i32, i32)> {
+        self.unsent.iter().copied().collect()
+    }
+
+    pub fn mark_dirty(&mut self, tiles: impl IntoIterator<Item = (i32, i32)>) {
+        self.unsent.extend(tiles);
+    }
+
+    pub fn has_answers(&self) -> bool {
+        !self.answers.is_empty()
+    }
+
+    /// A neighbour asked for everything since `since_seq` of epoch `since_epoch`.
+    pub fn request_from(&mut self, requester: u32, since_epoch: u32, since_seq: u64) {
+        // The requester's knowledge of an older epoch of ours says nothing about this one.
+        let since = if since_epoch == self.epoch {
+            since_seq
+        } else {
+            0
+        };
+        let e = self.answers.entry(requester).or_insert(since);
+        *e = (*e).min(since);
+    }
+
+    /// Builds the next envelope, or `None` when there is nothing worth sending and
+    /// `heartbeat` is false. `tile_of(tx, ty, version)` returns the current content of an
+    /// own tile.
+    pub fn build(
+        &mut self,
+        tick: u64,
+        extras: Extras,
+        heartbeat: bool,
+        mut tile_of: impl FnMut(i32, i32, u64) -> Option<Tile>,
+    ) -> Result<Option<Vec<u8>>, EnvelopeError> {
+        if self.unsent.is_empty() && self.answers.is_empty() && extras.requests.is_empty() && !heartbeat
+        {
+            return Ok(None);
+        }
+        self.seq += 1;
+        let seq = self.seq;
+        let changed: Vec<(i32, i32)> = std::mem::take(&mut self.unsent).into_iter().collect();
+        for t in &changed {
+            self.tile_seq.insert(*t, seq);
+        }
+        let min_since = self.answers.values().copied().min();
+        let mut keys: BTreeSet<(i32, i32)> = changed.iter().copied().collect();
+        if let Some(since) = min_since {
+            keys.extend(
+                self.tile_seq
+                    .iter()
+                    .filter(|(_, &s)| s > since)
+                    .map(|(k, _)| *k),
+            );
+        }
+        let mut tiles: Vec<Tile> = keys
+            .iter()
+            .filter_map(|&(tx, ty)| {
+                let v = self.tile_seq.get(&(tx, ty)).copied().unwrap_or(seq);
+                tile_of(tx, ty, v)
+            })
+            .collect();
+        let mut covers: Vec<ResyncCover> = self
+            .answers
+            .iter()
+            .map(|(&r, &since)| ResyncCover {
+                for_robot: r,
+                since_seq: since,
+            })
+            .collect();
+        let header = EnvelopeHeader {
+            sender: self.robot,
+            epoch: self.epoch,
+            seq,
+            tick,
+        };
+        loop {
+            let body = ShareBody {
+                pose_odom: extras.pose_odom,
+                goal_odom: extras.goal_odom,
+                done: extras.done,
+                tiles: tiles.clone(),
+                resync_requests: extras.requests.clone(),
+                covers: covers.clone(),
+            };
+            match envelope::encode(&header, &body, self.zstd_level) {
+                Ok(bytes) => {
+                    if !covers.is_empty() {
+                        self.answers.clear();
+                    }
+                    return Ok(Some(bytes));
+                }
+                Err(EnvelopeError::EncodeTooLarge(_)) if tiles.len() > 1 => {
+                    // Too much for one envelope: send the first half now, the rest stays
+                    // unsent (and any answer stays pending, so it is completed later).
+                    let keep = tiles.len() / 2;
+                    for t in tiles.drain(keep..) {
+                        if changed.contains(&(t.tx, t.ty)) {
+                            self.unsent.insert((t.tx, t.ty));
+                        }
+                    }
+                    covers.clear();
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+}
+
+/// What the receiver knows of one sender.
+#[derive(Debug, Clone, Default)]
+pub struct PeerState {
+    pub epoch: u32,
+    pub synced_upto: u64,
+    /// The receiver needs everything after `synced_upto`.
+    pub needs_resync: bool,
+    pub requested_at_tick: Option<u64>,
+    pub pose_odom: Option<Pose2>,
+    pub goal_odom: Option<(f64, f64)>,
+    pub done: bool,
+    pub last_heard_tick: u64,
+}
+
+/// The result of accepting one envelope.
+#[derive(Debug, Clone, Default)]
+pub struct Accepted {
+    pub sender: u32,
+    /// Tiles with composite versions, ready for a [`ipc_types::tiles::TileStore`].
+    pub tiles: Vec<Tile>,
+    /// Resync requests addressed to the receiver: (since_epoch, since_seq).
+    pub requests_for_me: Vec<(u32, u64)>,
+    /// The sender restarted (or is new): a map of its older epoch may be stale.
+    pub new_epoch: bool,
+}
+
+/// Receiver side.
+#[derive(Debug, Clone)]
+pub struct Inbox {
+    pub me: u32,
+    pub robots: u32,
+    pub peers: BTreeMap<u32, PeerState>,
+}
+
+impl Inbox {
+    pub fn new(me: u32, robots: u32) -> Self {
+        Self {
+            me,
+            robots,
+            peers: BTreeMap::new(),
+        }
+    }
+
+    /// Accepts a decoded envelope; `Err` for envelopes that must be dropped (own, or from an
+    /// id outside the team).
+    pub fn accept(
+        &mut self,
+        tick: u64,
+        header: &EnvelopeHeader,
+        body: ShareBody,
+    ) -> Result<Accepted, String> {
+        if header.sender == self.me {
+            return Err("envelope claims to come from this robot".into());
+        }
+        if header.sender >= self.robots {
+            return Err(format!(
+                "sender id {} is outside the team of {}",
+                header.sender, self.robots
+            ));
+        }
+        let peer = self.peers.entry(header.sender).or_default();
+        let mut new_epoch = false;
+        if peer.epoch != header.epoch {
+            if header.epoch < peer.epoch {
+                return Err(format!(
+                    "envelope of an older epoch {} (current {})",
+                    header.epoch, peer.epoch
+                ));
+            }
+            *peer = PeerState {
+                epoch: header.epoch,
+                needs_resync: true,
+                ..PeerState::default()
+            };
+            new_epoch = true;
+        }
+        if header.seq == peer.synced_upto + 1 {
+            peer.synced_upto = header.seq;
+        } else if header.seq > peer.synced_upto + 1 {
+            peer.needs_resync = true;
+        }
+        for c in &body.covers {
+            if c.for_robot == self.me && c.since_seq <= peer.synced_upto {
+                peer.synced_upto = peer.synced_upto.max(header.seq);
+                peer.needs_resync = false;
+                peer.requested_at_tick = None;
+            }
+        }
+        if !peer.needs_resync {
+            peer.requested_at_tick = None;
+        }
+        peer.pose_odom = body.pose_odom;
+        peer.goal_odom = body.goal_odom;
+        peer.done = body.done;
+        peer.last_heard_tick = tick;
+        let tiles = body
+            .tiles
+            .into_iter()
+            .map(|mut t| {
+                t.version = composite_version(header.epoch, t.version);
+                t
+            })
+            .collect();
+        let requests_for_me = body
+            .resync_requests
+            .iter()
+            .filter(|r| r.to == self.me)
+            .map(|r| (r.since_epoch, r.since_seq))
+            .collect();
+        Ok(Accepted {
+            sender: header.sender,
+            tiles,
+            requests_for_me,
+            new_epoch,
+        })
+    }
+
+    /// Resync requests to send now.
+    pub fn requests(&mut self, tick: u64) -> Vec<ResyncRequest> {
+        let mut out = Vec::new();
+        for (&id, p) in self.peers.iter_mut() {
+            if !p.needs_resync {
+                continue;
+            }
+            let due = match p.requested_at_tick {
+                None => true,
+                Some(t) => tick >= t + RESYNC_RETRY_TICKS,
+            };
+            if due {
+                p.requested_at_tick = Some(tick);
+                out.push(ResyncRequest {
+                    to: id,
+                    since_epoch: p.epoch,
+                    since_seq: p.synced_upto,
+                });
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::tiles::{TileStore, TILE_AREA};
+    use std::collections::BTreeMap;
+
+    /// A sender map: tile → fill value.
+    fn tile_of(map: &BTreeMap<(i32, i32), i8>) -> impl FnMut(i32, i32, u64) -> Option<Tile> + '_ {
+        move |tx, ty, v| {
+            map.get(&(tx, ty)).map(|&val| Tile {
+                tx,
+                ty,
+                version: v,
+                encoding: 1,
+                data: vec![val as u8; TILE_AREA],
+            })
+        }
+    }
+
+    fn deliver(inbox: &mut Inbox, store: &mut TileStore, tick: u64, bytes: &[u8]) -> Accepted {
+        let (h, b) = envelope::decode(bytes).unwrap();
+        let acc = inbox.accept(tick, &h, b).unwrap();
+        for t in &acc.tiles {
+            store.insert(t);
+        }
+        acc
+    }
+
+    #[test]
+    fn lost_envelope_is_recovered_by_resync() {
+        let mut map = BTreeMap::new();
+        let mut out = Outbox::new(0, 1);
+        let mut inbox = Inbox::new(1, 3);
+        let mut store = TileStore::default();
+
+        map.insert((0, 0), 5i8);
+        out.mark_dirty([(0, 0)]);
+        let e1 = out.build(1, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        deliver(&mut inbox, &mut store, 2, &e1);
+        // First contact: the receiver asks for a full resync.
+        assert_eq!(inbox.requests(2).len(), 1);
+
+        map.insert((1, 0), 7);
+        out.mark_dirty([(1, 0)]);
+        let _lost = out.build(3, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+
+        map.insert((2, 0), 9);
+        out.mark_dirty([(2, 0)]);
+        let e3 = out.build(5, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        deliver(&mut inbox, &mut store, 6, &e3);
+        assert_eq!(store.tiles.len(), 2, "tile (1,0) was lost");
+        let reqs = inbox.requests(30);
+        assert_eq!(reqs.len(), 1);
+        out.request_from(1, reqs[0].since_epoch, reqs[0].since_seq);
+        let e4 = out.build(31, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        deliver(&mut inbox, &mut store, 32, &e4);
+        assert_eq!(store.tiles.len(), 3);
+        assert!(!inbox.peers[&0].needs_resync);
+        assert!(inbox.requests(100).is_empty());
+    }
+
+    #[test]
+    fn restarted_sender_replaces_old_tiles() {
+        let mut map = BTreeMap::new();
+        map.insert((0, 0), 5i8);
+        let mut inbox = Inbox::new(1, 2);
+        let mut store = TileStore::default();
+        let mut out = Outbox::new(0, 1);
+        for _ in 0..10 {
+            out.mark_dirty([(0, 0)]);
+            let e = out.build(1, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+            deliver(&mut inbox, &mut store, 2, &e);
+        }
+        // New incarnation with a lower sequence number: its tiles still win.
+        map.insert((0, 0), 11);
+        let mut out2 = Outbox::new(0, 2);
+        out2.mark_dirty([(0, 0)]);
+        let e = out2.build(50, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        let acc = deliver(&mut inbox, &mut store, 51, &e);
+        assert!(acc.new_epoch);
+        assert_eq!(store.cell(0, 0), 11);
+    }
+
+    #[test]
+    fn out_of_team_and_own_envelopes_are_refused() {
+        let mut inbox = Inbox::new(1, 2);
+        let h = EnvelopeHeader {
+            sender: 7,
+            epoch: 1,
+            seq: 1,
+            tick: 0,
+        };
+        assert!(inbox.accept(0, &h, ShareBody::default()).is_err());
+        let h = EnvelopeHeader { sender: 1, ..h };
+        assert!(inbox.accept(0, &h, ShareBody::default()).is_err());
+    }
+
+    #[test]
+    fn nothing_to_send_sends_nothing() {
+        let map = BTreeMap::new();
+        let mut out = Outbox::new(0, 1);
+        assert!(out.build(1, Extras::default(), false, tile_of(&map)).unwrap().is_none());
+        assert!(out.build(1, Extras::default(), true, tile_of(&map)).unwrap().is_some());
+    }
+}

@@ -1,0 +1,632 @@
+//! The whole simulation as one pure struct the server drives (no IPC, no clocks).
+//!
+//! * Determinism: every random source is a ChaCha8 stream seeded from a hash of
+//!   `(seed, robot, purpose, tick)`, so results are bit-identical for the same seed and
+//!   commands whatever order (or how often) the sensor accessors are called. The shadowing
+//!   field is drawn once from `(seed, purpose)`.
+//! * Tick 0 (before any step) already has valid odometry (identity), scans and radio links.
+//! * The lidar is computed every control tick on request ([`Sim::scan`]); `rate_hz` is not
+//!   used beyond that (the default control period, 0.2 s, is the paper's 5 Hz).
+//! * Radio links are computed at the end of each control step (and at construction) for
+//!   every directed pair; [`Sim::radio`] only reads them.
+//! * Out-of-range robot indices never panic: accessors return a default message stamped
+//!   with the requested `robot_id` and the current tick (a scan with `beams = 0` that leaves
+//!   `out` untouched; [`Sim::true_pose`] returns the identity); setters ignore them.
+
+use ipc_types::config::{SimConfig, MAX_BEAMS, MAX_ROBOTS};
+use ipc_types::frames::Pose2;
+use ipc_types::msg::{OdomMsg, RadioLink, RadioMsg, ScanHeader, TruthMsg, TruthRobot};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::lidar;
+use crate::odometry::Odometry;
+use crate::physics::{step_bodies, Body};
+use crate::radio::{LinkSample, Radio};
+use crate::starts::validate_starts;
+use crate::world::{World, WorldError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    World(#[from] WorldError),
+    #[error("invalid simulation config: {0}")]
+    Config(String),
+}
+
+const STREAM_LIDAR: u64 = 1;
+const STREAM_ODOM: u64 = 2;
+const STREAM_SHADOWING: u64 = 3;
+const STREAM_LINKS: u64 = 4;
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of one random stream.
+pub fn stream_seed(seed: u64, robot: u64, stream: u64, tick: u64) -> u64 {
+    let mut h = splitmix(seed);
+    for v in [robot, stream, tick] {
+        h = splitmix(h ^ v);
+    }
+    h
+}
+
+fn rng_for(seed: u64, robot: usize, stream: u64, tick: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(stream_seed(seed, robot as u64, stream, tick))
+}
+
+/// A set of grid cells with a running count.
+#[derive(Debug, Clone)]
+struct CellSet {
+    bits: Vec<u64>,
+    count: u64,
+}
+
+impl CellSet {
+    fn new(cells: usize) -> CellSet {
+        CellSet {
+            bits: vec![0; cells.div_ceil(64)],
+            count: 0,
+        }
+    }
+    #[inline]
+    fn insert(&mut self, i: usize) -> bool {
+        let (w, b) = (i / 64, 1u64 << (i % 64));
+        if self.bits[w] & b == 0 {
+            self.bits[w] |= b;
+            self.count += 1;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// The ground-truth simulation.
+#[derive(Debug, Clone)]
+pub struct Sim {
+    world: World,
+    cfg: SimConfig,
+    seed: u64,
+    bodies: Vec<Body>,
+    odom: Vec<Odometry>,
+    radio: Radio,
+    /// `links[rx * n + tx]`, this tick.
+    links: Vec<LinkSample>,
+    /// Reachable free cells of the world (see `new`).
+    reachable: Vec<bool>,
+    seen: Vec<CellSet>,
+    team_seen: CellSet,
+    live: Vec<bool>,
+    tick: u64,
+}
+
+fn check_config(cfg: &SimConfig, robots: usize) -> Result<(), SimError> {
+    let bad = |s: String| Err(SimError::Config(s));
+    let pos = |v: f64| v.is_finite() && v > 0.0;
+    let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+    if robots == 0 || robots > MAX_ROBOTS {
+        return bad(format!("{robots} robots; 1..={MAX_ROBOTS} supported"));
+    }
+    let r = &cfg.robot;
+    if !pos(r.radius_m) || !nonneg(r.max_v_mps) || !nonneg(r.max_omega_rps) {
+        return bad(format!("robot {r:?}: radius must be > 0, limits ≥ 0"));
+    }
+    let l = &cfg.lidar;
+    if l.beams == 0 || l.beams > MAX_BEAMS {
+        return bad(format!(
+            "lidar beams {}; 1..={MAX_BEAMS} supported",
+            l.beams
+        ));
+    }
+    if !pos(l.range_max_m) || !nonneg(l.fov_rad) || !nonneg(l.sigma_m) {
+        return bad(format!(
+            "lidar {l:?}: range > 0, fov ≥ 0, sigma ≥ 0 required"
+        ));
+    }
+    let c = &cfg.clock;
+    if !pos(c.physics_dt_s) || !pos(c.control_period_s) {
+        return bad(format!("clock {c:?}: periods must be > 0"));
+    }
+    if c.control_period_s / c.physics_dt_s > 1e6 {
+        return bad(format!("clock {c:?}: too many substeps per control period"));
+    }
+    let o = &cfg.odom_noise;
+    if [o.alpha1, o.alpha2, o.alpha3, o.alpha4]
+        .iter()
+        .any(|&a| !nonneg(a))
+    {
+        return bad(format!("odom noise {o:?}: alphas must be ≥ 0"));
+    }
+    let rc = &cfg.radio;
+    if [
+        rc.p0_dbm,
+        rc.path_loss_exponent,
+        rc.wall_loss_db,
+        rc.shadowing_sigma_db,
+        rc.shadowing_correlation_m,
+        rc.fading_sigma_db,
+        rc.sensitivity_dbm,
+        rc.full_delivery_dbm,
+    ]
+    .iter()
+    .any(|v| !v.is_finite())
+    {
+        return bad(format!("radio {rc:?}: all values must be finite"));
+    }
+    Ok(())
+}
+
+impl Sim {
+    /// Validates config and starts (free, apart, mutually reachable) and sets up tick 0.
+    pub fn new(
+        world: World,
+        starts: Vec<Pose2>,
+        cfg: SimConfig,
+        seed: u64,
+    ) -> Result<Sim, SimError> {
+        check_config(&cfg, starts.len())?;
+        validate_starts(&world, &starts, cfg.robot.radius_m)?;
+        let n = starts.len();
+        let radio = Radio::new(
+            &world,
+            cfg.radio,
+            &mut rng_for(seed, 0, STREAM_SHADOWING, 0),
+        );
+        let cells = world.occupied.len();
+        // "Seen" counts only reachable free cells (DESIGN §7's denominator), so the truth's
+        // seen counts divided by the reachable count is a ground-truth lidar coverage.
+        let reachable = world.reachable_free(
+            &starts.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
+        );
+        let mut sim = Sim {
+            reachable,
+            bodies: starts.iter().map(|&p| Body::new(p)).collect(),
+            odom: starts.iter().map(|&p| Odometry::new(p)).collect(),
+            radio,
+            links: vec![LinkSample::default(); n * n],
+            seen: (0..n).map(|_| CellSet::new(cells)).collect(),
+            team_seen: CellSet::new(cells),
+            live: vec![false; n],
+            tick: 0,
+            world,
+            cfg,
+            seed,
+        };
+        sim.compute_links();
+        Ok(sim)
+    }
+    pub fn robots(&self) -> usize {
+        self.bodies.len()
+    }
+    /// Control ticks completed.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    /// `tick · control_period_s`.
+    pub fn sim_time_s(&self) -> f64 {
+        self.tick as f64 * self.cfg.clock.control_period_s
+    }
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// True pose in the world frame (identity for an unknown robot).
+    pub fn true_pose(&self, robot: usize) -> Pose2 {
+        self.bodies.get(robot).map(|b| b.pose).unwrap_or_default()
+    }
+    /// The full body state.
+    pub fn body(&self, robot: usize) -> Option<&Body> {
+        self.bodies.get(robot)
+    }
+    /// Odometry pose in the robot's odom frame.
+    pub fn odom_pose(&self, robot: usize) -> Option<Pose2> {
+        self.odom.get(robot).map(|o| o.pose)
+    }
+    /// This tick's directed link `tx → rx` (`None` for unknown robots or `rx == tx`).
+    pub fn link(&self, rx: usize, tx: usize) -> Option<LinkSample> {
+        let n = self.robots();
+        (rx < n && tx < n && rx != tx).then(|| self.links[rx * n + tx])
+    }
+    /// The radio model (e.g. for mean link powers).
+    pub fn radio_model(&self) -> &Radio {
+        &self.radio
+    }
+    /// Cells seen by `robot`'s lidar so far (0 for unknown robots).
+    pub fn seen_cells(&self, robot: usize) -> u64 {
+        self.seen.get(robot).map(|s| s.count).unwrap_or(0)
+    }
+    /// Cells seen by any lidar so far.
+    pub fn team_seen_cells(&self) -> u64 {
+        self.team_seen.count
+    }
+    /// Is cell index `i` (into `World::occupied`) seen by any lidar?
+    pub fn team_seen(&self, i: usize) -> bool {
+        self.team_seen
+            .bits
+            .get(i / 64)
+            .is_some_and(|w| w & (1 << (i % 64)) != 0)
+    }
+
+    /// One physics substep with (v, ω) per robot (None = stop; missing entries = stop).
+    pub fn physics_step(&mut self, cmds: &[Option<(f64, f64)>]) {
+        step_bodies(
+            &self.world,
+            &mut self.bodies,
+            cmds,
+            &self.cfg.robot,
+            self.cfg.clock.physics_dt_s,
+        );
+    }
+
+    /// One control period: `cfg.clock.substeps()` physics steps, then odometry and radio for
+    /// the new tick are computed; tick += 1.
+    pub fn step_control(&mut self, cmds: &[Option<(f64, f64)>]) {
+        for _ in 0..self.cfg.clock.substeps() {
+            self.physics_step(cmds);
+        }
+        self.tick += 1;
+        let dt = self.cfg.clock.control_period_s;
+        for (i, (o, b)) in self.odom.iter_mut().zip(&self.bodies).enumerate() {
+            let mut rng = rng_for(self.seed, i, STREAM_ODOM, self.tick);
+            o.update(b.pose, dt, &self.cfg.odom_noise, &mut rng);
+        }
+        self.compute_links();
+    }
+
+    fn compute_links(&mut self) {
+        let n = self.robots();
+        let mut mean = vec![0.0; n * n];
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let (a, b) = (self.bodies[i].pose, self.bodies[j].pose);
+                let m = self
+                    .radio
+                    .mean_rssi(&self.world, (a.x_m, a.y_m), (b.x_m, b.y_m));
+                mean[i * n + j] = m;
+                mean[j * n + i] = m;
+            }
+        }
+        for rx in 0..n {
+            let mut rng = rng_for(self.seed, rx, STREAM_LINKS, self.tick);
+            for tx in 0..n {
+                self.links[rx * n + tx] = if tx == rx {
+                    LinkSample::default()
+                } else {
+                    self.radio.sample(mean[rx * n + tx], &mut rng)
+                };
+            }
+        }
+    }
+
+    /// The current tick's odometry of `robot`.
+    pub fn odom(&self, robot: usize) -> OdomMsg {
+        let mut m = OdomMsg {
+            robot_id: robot as u32,
+            tick: self.tick,
+            sim_time_s: self.sim_time_s(),
+            ..OdomMsg::default()
+        };
+        if let Some(o) = self.odom.get(robot) {
+            m.x_m = o.pose.x_m;
+            m.y_m = o.pose.y_m;
+            m.yaw_rad = o.pose.yaw_rad;
+            m.v_mps = o.v_mps;
+            m.omega_rps = o.omega_rps;
+        }
+        m
+    }
+
+    /// Computes the current tick's scan of `robot` into `out` and marks the cells its beams
+    /// traversed as seen. Fills `min(out.len(), lidar beams)` beams (the header's `beams`);
+    /// any rest of `out` is left untouched. Calling it twice in a tick gives the same ranges.
+    pub fn scan(&mut self, robot: usize, out: &mut [f32]) -> ScanHeader {
+        let l = &self.cfg.lidar;
+        let mut h = ScanHeader {
+            robot_id: robot as u32,
+            beams: 0,
+            tick: self.tick,
+            sim_time_s: self.sim_time_s(),
+            angle_min_rad: l.angle_min_rad() as f32,
+            angle_increment_rad: l.angle_increment_rad() as f32,
+            range_max_m: l.range_max_m as f32,
+            _pad: 0,
+        };
+        let Some(body) = self.bodies.get(robot) else {
+            return h;
+        };
+        let beams = out.len().min(l.beams);
+        h.beams = beams as u32;
+        let others: Vec<(f64, f64)> = self
+            .bodies
+            .iter()
+            .enumerate()
+            .filter(|&(j, _)| j != robot)
+            .map(|(_, b)| (b.pose.x_m, b.pose.y_m))
+            .collect();
+        let mut rng = rng_for(self.seed, robot, STREAM_LIDAR, self.tick);
+        let world = &self.world;
+        let seen = &mut self.seen[robot];
+        let team = &mut self.team_seen;
+        let reachable = &self.reachable;
+        let (w, hgt) = (world.width as u64, world.height as u64);
+        lidar::scan(
+            world,
+            body.pose,
+            l,
+            &others,
+            self.cfg.robot.radius_m,
+            &mut rng,
+            &mut out[..beams],
+            |cx, cy| {
+                if (cx as u64) < w && (cy as u64) < hgt {
+                    let i = cy as usize * w as usize + cx as usize;
+                    if reachable[i] && seen.insert(i) {
+                        team.insert(i);
+                    }
+                }
+            },
+        );
+        h
+    }
+
+    /// The current tick's links of `robot` to every other robot, in peer order.
+    pub fn radio(&self, robot: usize) -> RadioMsg {
+        let mut m = RadioMsg {
+            robot_id: robot as u32,
+            tick: self.tick,
+            ..RadioMsg::default()
+        };
+        let n = self.robots();
+        if robot >= n {
+            return m;
+        }
+        let mut k = 0;
+        for tx in (0..n).filter(|&tx| tx != robot) {
+            let s = self.links[robot * n + tx];
+            m.link[k] = RadioLink {
+                peer: tx as u32,
+                in_range: s.in_range as u8,
+                delivered: s.delivered as u8,
+                _pad: [0; 2],
+                rssi_dbm: s.rssi_dbm as f32,
+            };
+            k += 1;
+        }
+        m.links = k as u32;
+        m
+    }
+
+    /// Poses, distances, collisions, liveness and seen cells at the current tick.
+    pub fn truth(&self) -> TruthMsg {
+        let mut t = TruthMsg {
+            tick: self.tick,
+            sim_time_s: self.sim_time_s(),
+            robots: self.robots() as u32,
+            team_seen_cells: self.team_seen.count,
+            ..TruthMsg::default()
+        };
+        for (i, b) in self.bodies.iter().enumerate() {
+            t.robot[i] = TruthRobot {
+                x_m: b.pose.x_m,
+                y_m: b.pose.y_m,
+                yaw_rad: b.pose.yaw_rad,
+                distance_m: b.distance_m,
+                collisions: b.collisions,
+                agent_live: self.live[i] as u8,
+                _pad: [0; 3],
+                seen_cells: self.seen[i].count,
+            };
+        }
+        t
+    }
+
+    /// Reflected in `TruthRobot::agent_live` (false at start); unknown robots are ignored.
+    pub fn set_agent_live(&mut self, robot: usize, live: bool) {
+        if let Some(l) = self.live.get_mut(robot) {
+            *l = live;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::starts::default_starts;
+
+    fn bookstore_sim(n: usize, seed: u64) -> Sim {
+        let w = World::builtin("bookstore").unwrap();
+        let cfg = SimConfig::default();
+        let s = default_starts(&w, Some("bookstore"), n, seed, cfg.robot.radius_m).unwrap();
+        Sim::new(w, s, cfg, seed).unwrap()
+    }
+
+    fn cmds(tick: u64, n: usize) -> Vec<Option<(f64, f64)>> {
+        (0..n)
+            .map(|i| match (tick / 10 + i as u64) % 4 {
+                0 => Some((0.2, 0.0)),
+                1 => Some((0.1, 0.6)),
+                2 => None,
+                _ => Some((-0.1, -0.4)),
+            })
+            .collect()
+    }
+
+    fn run(
+        seed: u64,
+        order_flip: bool,
+    ) -> (Vec<TruthMsg>, Vec<Vec<f32>>, Vec<OdomMsg>, Vec<RadioMsg>) {
+        let n = 3;
+        let mut sim = bookstore_sim(n, seed);
+        let (mut truths, mut scans, mut odoms, mut radios) = (vec![], vec![], vec![], vec![]);
+        for t in 0..60 {
+            let robots: Vec<usize> = if order_flip {
+                (0..n).rev().collect()
+            } else {
+                (0..n).collect()
+            };
+            let mut tick_scans = vec![vec![]; n];
+            for &r in &robots {
+                let mut out = vec![0f32; 1500];
+                let h = sim.scan(r, &mut out);
+                assert_eq!(h.beams, 1500);
+                tick_scans[r] = out;
+                if order_flip {
+                    let mut again = vec![0f32; 1500];
+                    sim.scan(r, &mut again);
+                    assert_eq!(again, tick_scans[r]);
+                }
+            }
+            scans.extend(tick_scans);
+            for r in 0..n {
+                odoms.push(sim.odom(r));
+                radios.push(sim.radio(r));
+            }
+            truths.push(sim.truth());
+            sim.step_control(&cmds(t, n));
+        }
+        (truths, scans, odoms, radios)
+    }
+
+    fn truth_key(t: &TruthMsg) -> Vec<(u64, u64, u64, u64, u32, u64)> {
+        t.robots()
+            .iter()
+            .map(|r| {
+                (
+                    r.x_m.to_bits(),
+                    r.y_m.to_bits(),
+                    r.yaw_rad.to_bits(),
+                    r.distance_m.to_bits(),
+                    r.collisions,
+                    r.seen_cells,
+                )
+            })
+            .chain([(t.tick, t.team_seen_cells, 0, 0, 0, 0)])
+            .collect()
+    }
+
+    #[test]
+    fn deterministic_regardless_of_call_order() {
+        let a = run(11, false);
+        let b = run(11, true);
+        assert_eq!(
+            a.0.iter().map(truth_key).collect::<Vec<_>>(),
+            b.0.iter().map(truth_key).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            a.1.iter()
+                .map(|s| s.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+                .collect::<Vec<_>>(),
+            b.1.iter()
+                .map(|s| s.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        );
+        let ok = |o: &Vec<OdomMsg>| {
+            o.iter()
+                .map(|m| {
+                    (
+                        m.tick,
+                        m.x_m.to_bits(),
+                        m.y_m.to_bits(),
+                        m.yaw_rad.to_bits(),
+                        m.v_mps.to_bits(),
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(ok(&a.2), ok(&b.2));
+        let rk = |o: &Vec<RadioMsg>| {
+            o.iter()
+                .flat_map(|m| {
+                    m.links()
+                        .iter()
+                        .map(|l| (l.peer, l.in_range, l.delivered, l.rssi_dbm.to_bits()))
+                        .collect::<Vec<_>>()
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(rk(&a.3), rk(&b.3));
+        let c = run(12, false);
+        assert_ne!(a.1, c.1);
+        // The robots moved and saw the world.
+        let last = a.0.last().unwrap();
+        assert!(last.robots().iter().all(|r| r.distance_m > 0.5));
+        assert!(last.team_seen_cells > 5000);
+        assert_eq!(last.tick, 59);
+    }
+
+    #[test]
+    fn tick_zero_is_valid_and_out_of_range_is_harmless() {
+        let mut sim = bookstore_sim(3, 1);
+        assert_eq!(sim.tick(), 0);
+        let o = sim.odom(1);
+        assert_eq!((o.robot_id, o.x_m, o.y_m, o.yaw_rad), (1, 0.0, 0.0, 0.0));
+        let r = sim.radio(0);
+        assert_eq!(r.links, 2);
+        assert_eq!(r.links()[0].peer, 1);
+        // Robots 0.8 m apart in the open: in range.
+        assert!(r
+            .links()
+            .iter()
+            .all(|l| l.in_range == 1 && l.rssi_dbm > -60.0));
+        let mut out = vec![0f32; 1500];
+        let h = sim.scan(0, &mut out);
+        assert_eq!(h.beams, 1500);
+        assert!(out.iter().any(|v| v.is_finite()));
+        // Robot 1 is 0.8 m straight left of robot 0 (yaw 0 → beam at +90°).
+        let up = out[1499];
+        assert!((up - (0.8 - 0.105)).abs() < 0.05, "{up}");
+        assert_eq!(sim.scan(7, &mut out).beams, 0);
+        assert_eq!(sim.odom(7).robot_id, 7);
+        assert_eq!(sim.radio(99).links, 0);
+        sim.set_agent_live(99, true);
+        sim.set_agent_live(2, true);
+        assert_eq!(sim.truth().robot[2].agent_live, 1);
+        assert_eq!(sim.true_pose(5), Pose2::IDENTITY);
+        let mut short = vec![0f32; 10];
+        assert_eq!(sim.scan(0, &mut short).beams, 10);
+        sim.step_control(&[]);
+        assert_eq!(sim.tick(), 1);
+        assert!((sim.sim_time_s() - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn odometry_follows_motion() {
+        let mut sim = bookstore_sim(1, 3);
+        for _ in 0..20 {
+            sim.step_control(&[Some((0.2, 0.0))]);
+        }
+        let o = sim.odom(0);
+        let t = sim.true_pose(0);
+        assert!((t.x_m - 1.3).abs() < 1e-6, "{t:?}");
+        assert!((o.x_m - 0.8).abs() < 0.1, "{o:?}");
+        assert!((o.v_mps - 0.2).abs() < 0.05);
+    }
+
+    #[test]
+    fn rejects_bad_starts_and_config() {
+        let w = World::builtin("bookstore").unwrap();
+        let e = Sim::new(
+            w.clone(),
+            vec![Pose2::new(50.0, 0.0, 0.0)],
+            SimConfig::default(),
+            0,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("start pose 0") && e.contains("bookstore"), "{e}");
+        assert!(Sim::new(w.clone(), vec![], SimConfig::default(), 0).is_err());
+        let mut cfg = SimConfig::default();
+        cfg.clock.physics_dt_s = 0.0;
+        assert!(Sim::new(w, vec![Pose2::new(0.5, 1.7, 0.0)], cfg, 0).is_err());
+    }
+}
