@@ -33,7 +33,7 @@ enum Cmd {
         #[arg(long)]
         map: Option<PathBuf>,
         /// Start poses in the world frame, "x,y,yaw;x,y,yaw;…" (yaw in radians).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         starts: Option<String>,
         #[arg(long, default_value_t = 1)]
         seed: u64,

@@ -863,7 +863,12 @@ fn supervise(
         .map(|a| {
             let sent = a.bytes_sent();
             let received = a.bytes_received();
-            let state = a.state().to_string();
+            // The state the agent itself last reported (teardown stopped every process).
+            let state = a
+                .last_status
+                .and_then(|s| AgentState::from_u32(s.state))
+                .map_or("never reported", |s| s.as_str())
+                .to_string();
             let rejected = a.base_rejected + a.last_status.map_or(0, |s| s.envelopes_rejected);
             let mut r = a.record;
             r.proc = ProcStats {

@@ -170,6 +170,9 @@ pub struct Brain {
     blacklist: Vec<Blacklisted>,
     last_replan: Option<u64>,
     replan_now: bool,
+    /// The last replan could not plan at all (robot off the grid or boxed in by lethal
+    /// cells): that is not "done", so the robot keeps turning and retries every tick.
+    plan_failed: bool,
     frontiers: usize,
     blocked_run: u32,
     spun_rad: f64,
@@ -193,6 +196,7 @@ impl Brain {
             blacklist: Vec::new(),
             last_replan: None,
             replan_now: true,
+            plan_failed: false,
             frontiers: 0,
             blocked_run: 0,
             spun_rad: 0.0,
@@ -276,7 +280,7 @@ impl Brain {
             None => true,
             Some(t) => tick.saturating_sub(t) >= self.cfg.replan_period_ticks.max(1) as u64,
         };
-        if self.goal.is_none() || due || self.replan_now {
+        if self.goal.is_none() || due || self.replan_now || self.plan_failed {
             self.replan(tick, pose_odom, neighbours);
         }
 
@@ -308,8 +312,8 @@ impl Brain {
         let (v, w) = match (cmd, self.goal) {
             (Some(c), Some(_)) => c,
             _ => {
-                if self.spun_rad < std::f64::consts::TAU {
-                    // No goal yet: look around before anything else.
+                if self.spun_rad < std::f64::consts::TAU || self.plan_failed {
+                    // No goal yet (or no plan possible): look around, never declare done.
                     (0.0, self.cfg.robot.max_omega_rps.abs())
                 } else {
                     return stop(self.frontiers, true);
@@ -356,6 +360,7 @@ impl Brain {
         self.stats.replans += 1;
         self.last_replan = Some(tick);
         self.replan_now = false;
+        self.plan_failed = true;
         self.map.refresh();
         let Some(robot_cell) = cell_of(pose.x_m, pose.y_m) else {
             self.goal = None;
@@ -384,9 +389,9 @@ impl Brain {
         let cm = Costmap::build(rect, &self.cfg.costmap, |x, y| map.fused_cell(x, y), &discs);
         let Some(df) = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells) else {
             self.goal = None;
-            self.frontiers = 0;
             return;
         };
+        self.plan_failed = false;
         let clusters = find_frontiers(&cm, &df, self.cfg.min_frontier_cells);
 
         let others: Vec<(f64, f64)> = neighbours
@@ -789,6 +794,33 @@ mod tests {
         }
         let bbox = brain.map().fused_bbox().unwrap();
         eprintln!(
+            "own bbox {:?} fused {:?}",
+            brain.map().own().observed_bbox(),
+            bbox
+        );
+        {
+            let map = brain.map();
+            let rect = bbox.expand(20);
+            let cfg = brain.config().costmap;
+            let t = Instant::now();
+            let cm = Costmap::build(rect, &cfg, |x, y| map.fused_cell(x, y), &[]);
+            let t_cm = t.elapsed();
+            let t = Instant::now();
+            let df = dijkstra(&cm, (20, 20), 8).unwrap();
+            let t_df = t.elapsed();
+            let t = Instant::now();
+            let fr = find_frontiers(&cm, &df, 5);
+            eprintln!(
+                "components on {}x{}: costmap {:?}, dijkstra {:?}, frontiers {:?} ({})",
+                rect.width(),
+                rect.height(),
+                t_cm,
+                t_df,
+                t.elapsed(),
+                fr.len()
+            );
+        }
+        eprintln!(
             "done {done:?}; explored {} cells, bbox {}x{}; integrate_scan mean {:.3} ms; \
              replan decide mean {:.2} ms max {:.2} ms ({replans}); other decide mean {:.3} ms",
             brain.map().explored_cells(),
@@ -831,6 +863,24 @@ mod tests {
         assert_eq!(d.v_mps, 0.0);
         let d = b2.decide(1, Pose2::new(f64::NAN, 0.0, 0.0), &hb, &bad[..3], &[]);
         assert!(!d.done && d.v_mps == 0.0 && d.omega_rps == 0.0);
+    }
+
+    #[test]
+    fn boxed_in_is_not_done() {
+        // Occupied cells all round the robot: no start cell within the recovery radius.
+        let mut brain = Brain::new(BrainConfig::default());
+        for gx in -20i64..=20 {
+            for gy in -20i64..=20 {
+                brain.map_mut().own_mut().set_cell(gx, gy, 60);
+            }
+        }
+        let h = header();
+        let r = vec![f32::INFINITY; 1500];
+        for tick in 0..100 {
+            let yaw = tick as f64 * 0.16;
+            let d = brain.decide(tick, Pose2::new(0.0, 0.0, yaw), &h, &r, &[]);
+            assert!(!d.done && d.v_mps == 0.0, "tick {tick}: {d:?}");
+        }
     }
 
     #[test]

@@ -29,7 +29,7 @@ struct Args {
     #[arg(long, default_value = "log-odds")]
     mapping: Mapping,
     /// Start poses of the whole team in the world frame, "x,y,yaw;…" (known-start mode only).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     known_starts: Option<String>,
     /// Incarnation number (1 for the first start).
     #[arg(long, default_value_t = 1)]

@@ -152,15 +152,15 @@ pub fn run(args: AgentArgs) -> Result<()> {
     };
 
     let pid = std::process::id();
-    cmd_pub
-        .send_copy(CmdMsg {
-            robot_id: me as u32,
-            kind: CMD_HELLO,
-            pid,
-            ..CmdMsg::default()
-        })
-        .context("hello")?;
+    let hello = CmdMsg {
+        robot_id: me as u32,
+        kind: CMD_HELLO,
+        pid,
+        ..CmdMsg::default()
+    };
+    cmd_pub.send_copy(hello).context("hello")?;
     let _ = world_wake.notify();
+    let mut last_hello = Instant::now();
     info!(robot = me, pid, epoch = args.incarnation, "agent ready");
 
     let mut counters = Counters::default();
@@ -236,6 +236,12 @@ pub fn run(args: AgentArgs) -> Result<()> {
         }
 
         let Some(o) = odom else {
+            // The world may not have been listening yet: say hello until the first tick.
+            if last_hello.elapsed() > Duration::from_millis(200) {
+                last_hello = Instant::now();
+                let _ = cmd_pub.send_copy(hello);
+                let _ = world_wake.notify();
+            }
             if last_activity.elapsed() > args.idle_exit {
                 warn!("no tick for {:?}; the world is gone, exiting", args.idle_exit);
                 return Ok(());
@@ -377,6 +383,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
                     .fold(0u64, |m, l| m | (1u64 << l.peer))
             })
             .unwrap_or(0);
+        brain.map_mut().refresh();
         let status = StatusMsg {
             robot_id: me as u32,
             state: state as u32,

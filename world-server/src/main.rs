@@ -26,7 +26,7 @@ struct Args {
     #[arg(long, default_value_t = 3)]
     robots: usize,
     /// Start poses in the world frame, "x,y,yaw;x,y,yaw;…" (yaw in radians).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     starts: Option<String>,
     #[arg(long, default_value_t = 1)]
     seed: u64,

@@ -1,0 +1,109 @@
+//! Brain micro-benchmarks: one 1500-beam scan integration and one replan on a
+//! bookstore-sized (384 × 384 cells) map. Needs `[[bench]] name = "brain", harness = false`.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use ipc_types::frames::Pose2;
+use ipc_types::msg::ScanHeader;
+use ipc_types::tiles::{Tile, TileEncoding, TILE_AREA, TILE_CELLS};
+use robot_agent::brain::{Brain, BrainConfig};
+use robot_agent::mapping::LogOddsMap;
+
+fn header() -> ScanHeader {
+    ScanHeader {
+        beams: 1500,
+        angle_min_rad: -std::f32::consts::FRAC_PI_2,
+        angle_increment_rad: std::f32::consts::PI / 1499.0,
+        range_max_m: 5.0,
+        ..Default::default()
+    }
+}
+
+/// Ranges of a robot at the centre of a 6 m × 4 m room facing +x (every 7th beam no return).
+fn ranges() -> Vec<f32> {
+    let h = header();
+    (0..1500)
+        .map(|i| {
+            if i % 7 == 0 {
+                return f32::INFINITY;
+            }
+            let a = (h.angle_min_rad + h.angle_increment_rad * i as f32) as f64;
+            let (s, c) = a.sin_cos();
+            let tx = if c.abs() > 1e-9 {
+                3.0 / c.abs()
+            } else {
+                f64::INFINITY
+            };
+            let ty = if s.abs() > 1e-9 {
+                2.0 / s.abs()
+            } else {
+                f64::INFINITY
+            };
+            tx.min(ty) as f32
+        })
+        .collect()
+}
+
+/// A 384 × 384 cell map (tiles 0..12 on both axes): free aisles, shelf rows every 3 m, the
+/// top third unknown so frontiers exist.
+fn bookstore_tiles() -> Vec<Tile> {
+    let mut out = Vec::new();
+    for ty in 0..12i32 {
+        for tx in 0..12i32 {
+            let mut data = vec![0u8; TILE_AREA];
+            for cy in 0..TILE_CELLS {
+                for cx in 0..TILE_CELLS {
+                    let gx = tx as usize * TILE_CELLS + cx;
+                    let gy = ty as usize * TILE_CELLS + cy;
+                    let v: i8 = if gy > 256 {
+                        0
+                    } else if gx < 2 || gy < 2 || gx > 381 || (gx % 60 < 5 && gy > 20 && gy < 200) {
+                        80
+                    } else {
+                        -80
+                    };
+                    data[cy * TILE_CELLS + cx] = v as u8;
+                }
+            }
+            out.push(Tile {
+                tx,
+                ty,
+                version: 1,
+                encoding: TileEncoding::LogOddsI8 as u8,
+                data,
+            });
+        }
+    }
+    out
+}
+
+fn bench(c: &mut Criterion) {
+    let h = header();
+    let r = ranges();
+    let mut map = LogOddsMap::default();
+    let mut k = 0u64;
+    c.bench_function("integrate_scan_1500", |b| {
+        b.iter(|| {
+            k += 1;
+            let yaw = (k % 64) as f64 * 0.1;
+            map.integrate_scan(black_box(Pose2::new(0.0, 0.0, yaw)), &h, &r);
+        })
+    });
+
+    let mut brain = Brain::new(BrainConfig::default());
+    for t in bookstore_tiles() {
+        brain.map_mut().own_mut().restore_tile(&t);
+    }
+    let pose = Pose2::new(1.0, 1.0, 0.0);
+    let period = BrainConfig::default().replan_period_ticks as u64;
+    let mut tick = 0u64;
+    c.bench_function("replan_384x384", |b| {
+        b.iter(|| {
+            // Advancing by the replan period makes every call a full replan.
+            tick += period;
+            black_box(brain.decide(tick, pose, &h, &r, &[]))
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
