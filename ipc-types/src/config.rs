@@ -244,5 +244,4 @@ mod tests {
         );
         assert!("bogus".parse::<Mapping>().is_err());
     }
-
 }

@@ -158,7 +158,9 @@ pub fn decode_header(bytes: &[u8]) -> Result<EnvelopeHeader, EnvelopeError> {
     }
     let flags = le_u16(bytes, 6);
     if flags != 0 {
-        return Err(EnvelopeError::Invalid(format!("unknown header flags {flags:#06x}")));
+        return Err(EnvelopeError::Invalid(format!(
+            "unknown header flags {flags:#06x}"
+        )));
     }
     let declared = le_u32(bytes, 32) as usize;
     let actual = bytes.len() - HEADER_LEN;

@@ -321,14 +321,22 @@ fn event_service(
     .map_err(|e| svc_err(name, e))
 }
 
-pub fn notifier(spec: &BusSpec, node: &IpcNode, name: &str) -> Result<Notifier<Ipc>, TransportError> {
+pub fn notifier(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<Notifier<Ipc>, TransportError> {
     event_service(spec, node, name)?
         .notifier_builder()
         .create()
         .map_err(|e| port_err(name, e))
 }
 
-pub fn listener(spec: &BusSpec, node: &IpcNode, name: &str) -> Result<Listener<Ipc>, TransportError> {
+pub fn listener(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<Listener<Ipc>, TransportError> {
     event_service(spec, node, name)?
         .listener_builder()
         .create()

@@ -541,8 +541,7 @@ fn supervise(
                     explored_fraction: explored_now,
                     agent_explored_fraction: per_agent,
                     agent_pose_error_m: errors,
-                    lidar_coverage_fraction: truth.team_seen_cells as f64
-                        / reachable_count as f64,
+                    lidar_coverage_fraction: truth.team_seen_cells as f64 / reachable_count as f64,
                 });
             }
             // Finished: every agent alive and done as of the previous tick.

@@ -41,8 +41,11 @@ pub struct BrainConfig {
     pub robot: RobotConfig,
     /// Side of the own map square (m). Default 64.
     pub extent_m: f64,
-    /// Replan at least every this many ticks. Default 5 (1 s at 5 Hz).
+    /// Replan at least every this many ticks. Default 10 (2 s at 5 Hz); reaching a goal or
+    /// a blocked path replans at once.
     pub replan_period_ticks: u32,
+    /// Offset of the periodic replans within the period (the node uses the robot id).
+    pub replan_phase: u32,
     /// Planner cost of unknown cells relative to free ones. Default 4.
     pub unknown_cost: f64,
     /// Frontier clusters smaller than this are ignored. Default 5.
@@ -84,7 +87,8 @@ impl Default for BrainConfig {
         Self {
             robot: RobotConfig::default(),
             extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
-            replan_period_ticks: 5,
+            replan_period_ticks: 10,
+            replan_phase: 0,
             unknown_cost: 4.0,
             min_frontier_cells: 5,
             goal_reached_m: 0.25,
@@ -276,9 +280,15 @@ impl Brain {
             }
         }
 
+        // Periodic replans fall on ticks where (tick + phase) is a multiple of the period, so
+        // a team whose agents have different phases spreads its replans over the ticks.
+        let period = self.cfg.replan_period_ticks.max(1) as u64;
         let due = match self.last_replan {
             None => true,
-            Some(t) => tick.saturating_sub(t) >= self.cfg.replan_period_ticks.max(1) as u64,
+            Some(t) => {
+                tick.saturating_sub(t) >= 2 * period
+                    || (tick > t && (tick + self.cfg.replan_phase as u64).is_multiple_of(period))
+            }
         };
         if self.goal.is_none() || due || self.replan_now || self.plan_failed {
             self.replan(tick, pose_odom, neighbours);

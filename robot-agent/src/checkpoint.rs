@@ -64,7 +64,8 @@ pub fn write(path: &Path, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
         f.write_all(&crc32fast::hash(&payload).to_le_bytes())
             .map_err(io)?;
         f.write_all(&payload).map_err(io)?;
-        f.sync_data().map_err(io)?;
+        // No fsync: the contract is surviving a killed process (the page cache outlives
+        // it), and an fsync every share period would stall the lockstep clock.
     }
     std::fs::rename(&tmp, path).map_err(io)
 }

@@ -98,6 +98,9 @@ pub fn run(args: AgentArgs) -> Result<()> {
     let mut brain = Brain::new(BrainConfig {
         robot: args.robot,
         extent_m: args.extent_m,
+        // Agents replan and share on different ticks, so the lockstep clock does not wait
+        // for every agent's heavy tick at once.
+        replan_phase: me as u32,
         ..BrainConfig::default()
     });
     let mut outbox = Outbox::new(me as u32, args.incarnation);
@@ -131,10 +134,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
         let _ = brain.map_mut().own_mut().take_dirty_tiles();
     }
     // Frames of the neighbours, where this mode knows them.
-    let my_start = args
-        .known_starts
-        .as_ref()
-        .and_then(|s| s.get(me).copied());
+    let my_start = args.known_starts.as_ref().and_then(|s| s.get(me).copied());
     if let (Some(starts), Some(my_start)) = (&args.known_starts, my_start) {
         for (j, s) in starts.iter().enumerate() {
             if j != me {
@@ -243,7 +243,10 @@ pub fn run(args: AgentArgs) -> Result<()> {
                 let _ = world_wake.notify();
             }
             if last_activity.elapsed() > args.idle_exit {
-                warn!("no tick for {:?}; the world is gone, exiting", args.idle_exit);
+                warn!(
+                    "no tick for {:?}; the world is gone, exiting",
+                    args.idle_exit
+                );
                 return Ok(());
             }
             continue;
@@ -251,7 +254,10 @@ pub fn run(args: AgentArgs) -> Result<()> {
         let tick = o.tick;
         if last_tick.is_some_and(|t| tick <= t) {
             if last_activity.elapsed() > args.idle_exit {
-                warn!("no tick for {:?}; the world is gone, exiting", args.idle_exit);
+                warn!(
+                    "no tick for {:?}; the world is gone, exiting",
+                    args.idle_exit
+                );
                 return Ok(());
             }
             continue;
@@ -338,7 +344,8 @@ pub fn run(args: AgentArgs) -> Result<()> {
         };
 
         // Share: checkpoint first, so nothing shared is ever lost by a crash.
-        let share_due = tick % args.share_period_ticks.max(1) == 0 || outbox.has_answers();
+        let share_due = (tick + me as u64).is_multiple_of(args.share_period_ticks.max(1))
+            || outbox.has_answers();
         if share_due {
             outbox.mark_dirty(brain.map_mut().own_mut().take_dirty_tiles());
             if let Some(path) = &ckpt_path {

@@ -104,7 +104,10 @@ impl Outbox {
         heartbeat: bool,
         mut tile_of: impl FnMut(i32, i32, u64) -> Option<Tile>,
     ) -> Result<Option<Vec<u8>>, EnvelopeError> {
-        if self.unsent.is_empty() && self.answers.is_empty() && extras.requests.is_empty() && !heartbeat
+        if self.unsent.is_empty()
+            && self.answers.is_empty()
+            && extras.requests.is_empty()
+            && !heartbeat
         {
             return Ok(None);
         }
@@ -356,24 +359,36 @@ mod tests {
 
         map.insert((0, 0), 5i8);
         out.mark_dirty([(0, 0)]);
-        let e1 = out.build(1, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        let e1 = out
+            .build(1, Extras::default(), false, tile_of(&map))
+            .unwrap()
+            .unwrap();
         deliver(&mut inbox, &mut store, 2, &e1);
         // First contact: the receiver asks for a full resync.
         assert_eq!(inbox.requests(2).len(), 1);
 
         map.insert((1, 0), 7);
         out.mark_dirty([(1, 0)]);
-        let _lost = out.build(3, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        let _lost = out
+            .build(3, Extras::default(), false, tile_of(&map))
+            .unwrap()
+            .unwrap();
 
         map.insert((2, 0), 9);
         out.mark_dirty([(2, 0)]);
-        let e3 = out.build(5, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        let e3 = out
+            .build(5, Extras::default(), false, tile_of(&map))
+            .unwrap()
+            .unwrap();
         deliver(&mut inbox, &mut store, 6, &e3);
         assert_eq!(store.tiles.len(), 2, "tile (1,0) was lost");
         let reqs = inbox.requests(30);
         assert_eq!(reqs.len(), 1);
         out.request_from(1, reqs[0].since_epoch, reqs[0].since_seq);
-        let e4 = out.build(31, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        let e4 = out
+            .build(31, Extras::default(), false, tile_of(&map))
+            .unwrap()
+            .unwrap();
         deliver(&mut inbox, &mut store, 32, &e4);
         assert_eq!(store.tiles.len(), 3);
         assert!(!inbox.peers[&0].needs_resync);
@@ -389,14 +404,20 @@ mod tests {
         let mut out = Outbox::new(0, 1);
         for _ in 0..10 {
             out.mark_dirty([(0, 0)]);
-            let e = out.build(1, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+            let e = out
+                .build(1, Extras::default(), false, tile_of(&map))
+                .unwrap()
+                .unwrap();
             deliver(&mut inbox, &mut store, 2, &e);
         }
         // New incarnation with a lower sequence number: its tiles still win.
         map.insert((0, 0), 11);
         let mut out2 = Outbox::new(0, 2);
         out2.mark_dirty([(0, 0)]);
-        let e = out2.build(50, Extras::default(), false, tile_of(&map)).unwrap().unwrap();
+        let e = out2
+            .build(50, Extras::default(), false, tile_of(&map))
+            .unwrap()
+            .unwrap();
         let acc = deliver(&mut inbox, &mut store, 51, &e);
         assert!(acc.new_epoch);
         assert_eq!(store.cell(0, 0), 11);
@@ -420,7 +441,13 @@ mod tests {
     fn nothing_to_send_sends_nothing() {
         let map = BTreeMap::new();
         let mut out = Outbox::new(0, 1);
-        assert!(out.build(1, Extras::default(), false, tile_of(&map)).unwrap().is_none());
-        assert!(out.build(1, Extras::default(), true, tile_of(&map)).unwrap().is_some());
+        assert!(out
+            .build(1, Extras::default(), false, tile_of(&map))
+            .unwrap()
+            .is_none());
+        assert!(out
+            .build(1, Extras::default(), true, tile_of(&map))
+            .unwrap()
+            .is_some());
     }
 }

@@ -155,8 +155,13 @@ impl Run {
 
     pub fn report(&self) -> serde_json::Value {
         let p = self.out.join("report.json");
-        let text = std::fs::read_to_string(&p)
-            .unwrap_or_else(|e| panic!("{} unreadable: {e}; stderr:\n{}", p.display(), self.stderr()));
+        let text = std::fs::read_to_string(&p).unwrap_or_else(|e| {
+            panic!(
+                "{} unreadable: {e}; stderr:\n{}",
+                p.display(),
+                self.stderr()
+            )
+        });
         serde_json::from_str(&text).expect("report.json is JSON")
     }
 
@@ -265,7 +270,10 @@ pub fn wait_for<T>(bound: Duration, what: &str, mut f: impl FnMut() -> Option<T>
         if let Some(v) = f() {
             return v;
         }
-        assert!(Instant::now() < deadline, "timed out after {bound:?} waiting for {what}");
+        assert!(
+            Instant::now() < deadline,
+            "timed out after {bound:?} waiting for {what}"
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
 }

@@ -8,7 +8,10 @@ fn assert_clean(run: &Run) {
     let procs = run.leftover_processes();
     assert!(procs.is_empty(), "processes of the run are left: {procs:?}");
     let shm = run.leftover_shm();
-    assert!(shm.is_empty(), "/dev/shm files of the run are left: {shm:?}");
+    assert!(
+        shm.is_empty(),
+        "/dev/shm files of the run are left: {shm:?}"
+    );
 }
 
 fn progress_explored(run: &Run) -> Vec<f64> {
@@ -20,7 +23,12 @@ fn progress_explored(run: &Run) -> Vec<f64> {
         .position(|h| *h == "explored_fraction")
         .expect("explored_fraction column");
     lines
-        .map(|l| l.split(',').nth(col).and_then(|v| v.parse().ok()).expect("number"))
+        .map(|l| {
+            l.split(',')
+                .nth(col)
+                .and_then(|v| v.parse().ok())
+                .expect("number")
+        })
         .collect()
 }
 
@@ -30,7 +38,16 @@ fn three_robots_explore_a_small_world_and_leave_nothing_behind() {
     let map = two_rooms(dir.path());
     let mut run = Run::start_in(
         dir,
-        &["--robots", "3", "--map", map.to_str().unwrap(), "--seed", "1", "--max-sim-time", "900"],
+        &[
+            "--robots",
+            "3",
+            "--map",
+            map.to_str().unwrap(),
+            "--seed",
+            "1",
+            "--max-sim-time",
+            "900",
+        ],
     );
     let code = run.wait(Duration::from_secs(600));
     let r = run.report();
@@ -66,10 +83,16 @@ fn three_robots_explore_a_small_world_and_leave_nothing_behind() {
         "logs/robot-agent-0.jsonl",
         "logs/orchestrator.jsonl",
     ] {
-        assert!(run.out.join(f).exists(), "{f} missing from the run directory");
+        assert!(
+            run.out.join(f).exists(),
+            "{f} missing from the run directory"
+        );
     }
     let p = progress_explored(&run);
-    assert!(p.windows(2).all(|w| w[1] >= w[0] - 1e-12), "explored area dropped");
+    assert!(
+        p.windows(2).all(|w| w[1] >= w[0] - 1e-12),
+        "explored area dropped"
+    );
     assert_clean(&run);
 }
 
@@ -78,13 +101,34 @@ fn same_seed_gives_the_same_run() {
     let dir = tempfile::tempdir().unwrap();
     let map = two_rooms(dir.path());
     let map_s = map.to_str().unwrap().to_string();
-    let mut a = Run::start(&["--robots", "2", "--map", &map_s, "--seed", "7", "--max-sim-time", "900"]);
+    let mut a = Run::start(&[
+        "--robots",
+        "2",
+        "--map",
+        &map_s,
+        "--seed",
+        "7",
+        "--max-sim-time",
+        "900",
+    ]);
     assert_eq!(a.wait(Duration::from_secs(600)), 0, "{}", a.stderr());
-    let mut b = Run::start(&["--robots", "2", "--map", &map_s, "--seed", "7", "--max-sim-time", "900"]);
+    let mut b = Run::start(&[
+        "--robots",
+        "2",
+        "--map",
+        &map_s,
+        "--seed",
+        "7",
+        "--max-sim-time",
+        "900",
+    ]);
     assert_eq!(b.wait(Duration::from_secs(600)), 0, "{}", b.stderr());
     let (ra, rb) = (a.report(), b.report());
     for k in ["explored_fraction", "total_distance_m", "mapping_time_s"] {
-        assert_eq!(ra["team"][k], rb["team"][k], "{k} differs between identical runs");
+        assert_eq!(
+            ra["team"][k], rb["team"][k],
+            "{k} differs between identical runs"
+        );
     }
     assert_clean(&a);
     assert_clean(&b);
@@ -94,37 +138,55 @@ fn same_seed_gives_the_same_run() {
 fn a_killed_agent_comes_back_and_the_run_finishes() {
     let dir = tempfile::tempdir().unwrap();
     let map = two_rooms(dir.path());
-    // Paced at 4× real time so there is time to kill agents mid-run.
+    // Paced at 2× real time so there is time to kill agents mid-run.
     let mut run = Run::start_in(
         dir,
         &[
-            "--robots", "3", "--map", map.to_str().unwrap(), "--seed", "2", "--real-time", "4",
-            "--max-sim-time", "900",
+            "--robots",
+            "3",
+            "--map",
+            map.to_str().unwrap(),
+            "--seed",
+            "2",
+            "--real-time",
+            "2",
+            "--max-sim-time",
+            "900",
         ],
     );
     // Wait until the team is exploring, then SIGKILL agent 1 through the orchestrator.
-    let before = wait_for(Duration::from_secs(60), "a running team", || {
+    let before = wait_for(Duration::from_secs(120), "a running team", || {
         let out = run.client(&["status"]);
         let rows = parse_status(&String::from_utf8_lossy(&out.stdout));
-        (rows.len() == 3 && rows.iter().all(|r| r.2 == "exploring")).then_some(rows)
+        (rows.len() == 3 && rows.iter().all(|r| r.2 == "exploring" && r.1.is_some()))
+            .then_some(rows)
     });
     let old_pid = before[1].1.expect("agent 1 pid");
     let out = run.client(&["kill", "--robot", "1", "--signal", "KILL"]);
-    assert!(out.status.success(), "kill failed: {}", String::from_utf8_lossy(&out.stderr));
-    let new_pid = wait_for(Duration::from_secs(30), "agent 1 back with a new pid", || {
-        let out = run.client(&["status"]);
-        let rows = parse_status(&String::from_utf8_lossy(&out.stdout));
-        rows.get(1)
-            .and_then(|r| r.1.filter(|p| *p != old_pid && r.3 == 1))
-    });
+    assert!(
+        out.status.success(),
+        "kill failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let new_pid = wait_for(
+        Duration::from_secs(60),
+        "agent 1 back with a new pid",
+        || {
+            let out = run.client(&["status"]);
+            let rows = parse_status(&String::from_utf8_lossy(&out.stdout));
+            rows.get(1)
+                .and_then(|r| r.1.filter(|p| *p != old_pid && r.3 == 1))
+        },
+    );
     // An outside kill -9 of agent 2 is handled the same way.
     let rows = parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
     let pid2 = rows[2].1.expect("agent 2 pid");
     // SAFETY: plain kill(2) of an agent of our own run.
     unsafe { libc::kill(pid2 as i32, libc::SIGKILL) };
-    wait_for(Duration::from_secs(30), "agent 2 back", || {
+    wait_for(Duration::from_secs(60), "agent 2 back", || {
         let rows = parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
-        rows.get(2).and_then(|r| r.1.filter(|p| *p != pid2 && r.3 == 1))
+        rows.get(2)
+            .and_then(|r| r.1.filter(|p| *p != pid2 && r.3 == 1))
     });
 
     let code = run.wait(Duration::from_secs(900));
@@ -136,7 +198,10 @@ fn a_killed_agent_comes_back_and_the_run_finishes() {
     assert_eq!(r["team"]["restarts"], 2);
     assert_eq!(r["team"]["collisions"], 0);
     let p = progress_explored(&run);
-    assert!(p.windows(2).all(|w| w[1] >= w[0] - 1e-12), "explored area dropped after a kill");
+    assert!(
+        p.windows(2).all(|w| w[1] >= w[0] - 1e-12),
+        "explored area dropped after a kill"
+    );
     assert_clean(&run);
 }
 
@@ -146,14 +211,25 @@ fn down_tears_the_team_down_and_still_reports() {
     let map = two_rooms(dir.path());
     let mut run = Run::start_in(
         dir,
-        &["--robots", "2", "--map", map.to_str().unwrap(), "--real-time", "2"],
+        &[
+            "--robots",
+            "2",
+            "--map",
+            map.to_str().unwrap(),
+            "--real-time",
+            "2",
+        ],
     );
     wait_for(Duration::from_secs(60), "a running team", || {
         let out = run.client(&["status"]);
         out.status.success().then_some(())
     });
     let out = run.client(&["down"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let code = run.wait(Duration::from_secs(60));
     assert_ne!(code, 0, "an interrupted run is not a finished run");
     let r = run.report();
@@ -169,7 +245,11 @@ fn bad_maps_fail_with_a_message_naming_the_file() {
     let mut run = run;
     let code = run.wait(Duration::from_secs(30));
     assert_ne!(code, 0);
-    assert!(run.stderr().contains("nope.yaml"), "stderr: {}", run.stderr());
+    assert!(
+        run.stderr().contains("nope.yaml"),
+        "stderr: {}",
+        run.stderr()
+    );
 
     let yaml = dir.path().join("bad.yaml");
     std::fs::write(dir.path().join("bad.pgm"), b"P5\n10 10\n255\n\x00\x01").unwrap();

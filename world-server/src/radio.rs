@@ -348,7 +348,10 @@ mod tests {
                 100.0 * out as f64 / pairs as f64
             );
             assert!(los_full < max_d, "distance alone must degrade some links");
-            assert!(walls_to_break_8m <= 3.0, "three shelves must break an 8 m link");
+            assert!(
+                walls_to_break_8m <= 3.0,
+                "three shelves must break an 8 m link"
+            );
             let out_share = out as f64 / pairs as f64;
             assert!(out_share > 0.2, "too few links out of range: {out_share}");
         }

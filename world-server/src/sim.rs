@@ -180,9 +180,8 @@ impl Sim {
         let cells = world.occupied.len();
         // "Seen" counts only reachable free cells (DESIGN §7's denominator), so the truth's
         // seen counts divided by the reachable count is a ground-truth lidar coverage.
-        let reachable = world.reachable_free(
-            &starts.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>(),
-        );
+        let reachable =
+            world.reachable_free(&starts.iter().map(|p| (p.x_m, p.y_m)).collect::<Vec<_>>());
         let mut sim = Sim {
             reachable,
             bodies: starts.iter().map(|&p| Body::new(p)).collect(),

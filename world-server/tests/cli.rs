@@ -5,7 +5,14 @@ use std::process::Command;
 #[test]
 fn missing_map_is_named_in_the_error() {
     let out = Command::new(env!("CARGO_BIN_EXE_world-server"))
-        .args(["--map", "/nonexistent/house.yaml", "--prefix", "seal_cli_t_", "--root", "/tmp/seal-cli-test/"])
+        .args([
+            "--map",
+            "/nonexistent/house.yaml",
+            "--prefix",
+            "seal_cli_t_",
+            "--root",
+            "/tmp/seal-cli-test/",
+        ])
         .output()
         .unwrap();
     assert!(!out.status.success());
@@ -15,7 +22,14 @@ fn missing_map_is_named_in_the_error() {
 #[test]
 fn bad_starts_are_rejected() {
     let out = Command::new(env!("CARGO_BIN_EXE_world-server"))
-        .args(["--starts", "1,2", "--prefix", "seal_cli_t_", "--root", "/tmp/seal-cli-test/"])
+        .args([
+            "--starts",
+            "1,2",
+            "--prefix",
+            "seal_cli_t_",
+            "--root",
+            "/tmp/seal-cli-test/",
+        ])
         .output()
         .unwrap();
     assert!(!out.status.success());

@@ -1,11 +1,9 @@
 //! Dijkstra distance field over a [`Costmap`].
 //!
 //! 8-connected; an edge costs its length in cells (1 or √2) times the mean of the two cells'
-//! costs. Diagonal moves may not cut a lethal corner. The heap is ordered by
-//! `(distance, cell index)`, so ties always break the same way and runs are deterministic.
-
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
+//! costs (quantised to 1/16 of a free cell). Diagonal moves may not cut a lethal corner.
+//! Neighbours are visited in a fixed order and buckets are FIFO, so ties always break the
+//! same way and runs are deterministic.
 
 use super::costmap::Costmap;
 
@@ -96,63 +94,108 @@ pub fn dijkstra(
     let si = cm.index(s.0, s.1)?;
     let w = cm.width() as i64;
     let h = cm.height() as i64;
-    let mut dist = vec![f32::INFINITY; n];
+    // Dial's algorithm: edge costs quantised to 1/SCALE of a free cell, a circular array of
+    // buckets indexed by distance. Every edge weighs at least SCALE > 0, so a bucket never
+    // receives items while it is being processed. Several times faster than a binary heap
+    // on these maps, and just as deterministic (fixed neighbour order, FIFO buckets).
+    const SCALE: f32 = 16.0;
+    const LETHAL_Q: u32 = u32::MAX;
+    // Half of each cell's cost in 1/SCALE units; an edge weighs the sum of its two cells'
+    // halves (× √2 ≈ 181/128 on diagonals).
+    let qc: Vec<u32> = (0..n)
+        .map(|i| {
+            let c = cm.cost_at(i);
+            if c.is_finite() {
+                ((c.min(1e4) * SCALE * 0.5).round() as u32).max(1)
+            } else {
+                LETHAL_Q
+            }
+        })
+        .collect();
+    let max_q = qc
+        .iter()
+        .copied()
+        .filter(|&q| q != LETHAL_Q)
+        .max()
+        .unwrap_or(1);
+    let buckets_n = (((2 * max_q as usize) * 181) >> 7) + 2;
+    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); buckets_n];
+    let mut dist = vec![u32::MAX; n];
     let mut parent = vec![NONE; n];
-    let mut done = vec![false; n];
-    let mut heap = BinaryHeap::new();
-    dist[si] = 0.0;
-    // Non-negative finite f32 order like their bit patterns, which gives a total order.
-    heap.push(Reverse((0f32.to_bits(), si as u32)));
-    const SQRT2: f32 = std::f32::consts::SQRT_2;
-    const NB: [(i64, i64, f32); 8] = [
-        (1, 0, 1.0),
-        (-1, 0, 1.0),
-        (0, 1, 1.0),
-        (0, -1, 1.0),
-        (1, 1, SQRT2),
-        (-1, 1, SQRT2),
-        (1, -1, SQRT2),
-        (-1, -1, SQRT2),
+    let mut queued = 1usize;
+    dist[si] = 0;
+    buckets[0].push(si as u32);
+    const NB: [(i64, i64, bool); 8] = [
+        (1, 0, false),
+        (-1, 0, false),
+        (0, 1, false),
+        (0, -1, false),
+        (1, 1, true),
+        (-1, 1, true),
+        (1, -1, true),
+        (-1, -1, true),
     ];
-    while let Some(Reverse((db, iu))) = heap.pop() {
-        let i = iu as usize;
-        if done[i] {
-            continue;
-        }
-        done[i] = true;
-        let d = f32::from_bits(db);
-        let x = i as i64 % w;
-        let y = i as i64 / w;
-        let ci = cm.cost_at(i);
-        for &(dx, dy, len) in &NB {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 || nx >= w || ny >= h {
-                continue;
+    let mut cur: u64 = 0;
+    while queued > 0 {
+        let b = (cur % buckets_n as u64) as usize;
+        let items = std::mem::take(&mut buckets[b]);
+        queued -= items.len();
+        for &iu in &items {
+            let i = iu as usize;
+            if dist[i] as u64 != cur {
+                continue; // stale entry: reached more cheaply already
             }
-            let j = (ny * w + nx) as usize;
-            if done[j] {
-                continue;
-            }
-            let cj = cm.cost_at(j);
-            if cj.is_infinite() {
-                continue;
-            }
-            if dx != 0 && dy != 0 {
-                let a = (y * w + nx) as usize;
-                let b = (ny * w + x) as usize;
-                if cm.cost_at(a).is_infinite() || cm.cost_at(b).is_infinite() {
+            let d = dist[i];
+            let x = i as i64 % w;
+            let y = i as i64 / w;
+            let qi = qc[i];
+            for &(dx, dy, diagonal) in &NB {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= w || ny >= h {
                     continue;
                 }
-            }
-            // The start may be lethal only if recovery failed, which returned above.
-            let nd = d + len * 0.5 * (ci.min(1e6) + cj);
-            if nd < dist[j] {
-                dist[j] = nd;
-                parent[j] = iu;
-                heap.push(Reverse((nd.to_bits(), j as u32)));
+                let j = (ny * w + nx) as usize;
+                let qj = qc[j];
+                if qj == LETHAL_Q {
+                    continue;
+                }
+                let step = if diagonal {
+                    let a = (y * w + nx) as usize;
+                    let b = (ny * w + x) as usize;
+                    if qc[a] == LETHAL_Q || qc[b] == LETHAL_Q {
+                        continue;
+                    }
+                    (((qi as u64 + qj as u64) * 181) >> 7) as u32
+                } else {
+                    qi + qj
+                };
+                let nd = d.saturating_add(step.max(1));
+                if nd < dist[j] {
+                    dist[j] = nd;
+                    parent[j] = iu;
+                    buckets[(nd as u64 % buckets_n as u64) as usize].push(j as u32);
+                    queued += 1;
+                }
             }
         }
+        // Give the allocation back to the bucket for reuse.
+        let mut items = items;
+        items.clear();
+        if buckets[b].is_empty() {
+            buckets[b] = items;
+        }
+        cur += 1;
     }
+    let dist: Vec<f32> = dist
+        .into_iter()
+        .map(|d| {
+            if d == u32::MAX {
+                f32::INFINITY
+            } else {
+                d as f32 / SCALE
+            }
+        })
+        .collect();
     Some(DistanceField {
         rect: cm.rect(),
         width: cm.width(),
@@ -227,7 +270,8 @@ mod tests {
         let cm = grid(&[".....", ".....", "....."], 4.0);
         let df = dijkstra(&cm, (0, 0), 0).unwrap();
         assert_eq!(df.distance(4, 0), Some(4.0));
-        assert!((df.distance(2, 2).unwrap() - 2.0 * std::f32::consts::SQRT_2).abs() < 1e-5);
+        // Edge costs are quantised to 1/16 of a cell.
+        assert!((df.distance(2, 2).unwrap() - 2.0 * std::f32::consts::SQRT_2).abs() < 2.0 / 16.0);
         let p = df.path_to(4, 2).unwrap();
         assert_eq!(p.first(), Some(&(0, 0)));
         assert_eq!(p.last(), Some(&(4, 2)));
