@@ -239,7 +239,7 @@ mod tests {
         let r = Radio::new(&w, cfg, &mut ChaCha8Rng::seed_from_u64(1));
         let open = r.mean_rssi(&w, (1.0, 1.0), (1.0 + 7.0, 1.0) /* crosses 2 */);
         let free = r.path_rssi(7.0, 0);
-        assert!((free - open - 8.0).abs() < 1e-9);
+        assert!((free - open - 2.0 * cfg.wall_loss_db).abs() < 1e-9);
         assert!((r.path_rssi(1.0, 0) + 40.0).abs() < 1e-12);
         assert!((r.path_rssi(0.0, 0) - r.path_rssi(0.1, 0)).abs() < 1e-12);
         assert_eq!(r.path_rssi(1.0, 100), r.path_rssi(1.0, 8));
@@ -270,27 +270,26 @@ mod tests {
     #[test]
     fn fading_and_delivery() {
         let w = walls_world();
-        let r = Radio::new(
-            &w,
-            RadioConfig::default(),
-            &mut ChaCha8Rng::seed_from_u64(1),
-        );
-        assert_eq!(r.delivery_probability(-90.0), 0.0);
-        assert_eq!(r.delivery_probability(-70.0), 1.0);
-        assert!((r.delivery_probability(-83.0) - 0.5).abs() < 1e-12);
+        let cfg = RadioConfig::default();
+        let r = Radio::new(&w, cfg, &mut ChaCha8Rng::seed_from_u64(1));
+        let mid = 0.5 * (cfg.sensitivity_dbm + cfg.full_delivery_dbm);
+        assert_eq!(r.delivery_probability(cfg.sensitivity_dbm - 2.0), 0.0);
+        assert_eq!(r.delivery_probability(cfg.full_delivery_dbm + 2.0), 1.0);
+        assert!((r.delivery_probability(mid) - 0.5).abs() < 1e-12);
         assert_eq!(r.delivery_probability(f64::NAN), 0.0);
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let n = 20_000;
         let mut delivered = 0;
         let mut in_range = 0;
         for _ in 0..n {
-            let s = r.sample(-83.0, &mut rng);
+            let s = r.sample(mid, &mut rng);
             delivered += s.delivered as usize;
             in_range += s.in_range as usize;
         }
         let (fd, fr) = (delivered as f64 / n as f64, in_range as f64 / n as f64);
         assert!(fd > 0.4 && fd < 0.6, "{fd}");
-        assert!(fr > 0.98, "{fr}");
+        // In range unless fading (σ) pulls the sample below the sensitivity: Φ(4 dB / 2 dB).
+        assert!(fr > 0.95 && fr < 0.995, "{fr}");
         let a = r.sample(-80.0, &mut ChaCha8Rng::seed_from_u64(5));
         let b = r.sample(-80.0, &mut ChaCha8Rng::seed_from_u64(5));
         assert_eq!(a, b);
