@@ -189,13 +189,27 @@ fn a_killed_agent_comes_back_and_the_run_finishes() {
             .and_then(|r| r.1.filter(|p| *p != pid2 && r.3 == 1))
     });
 
+    // A graceful restart through the orchestrator.
+    let out = run.client(&["restart", "--robot", "0"]);
+    assert!(
+        out.status.success(),
+        "restart failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    wait_for(Duration::from_secs(60), "agent 0 restarted", || {
+        let rows = parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
+        rows.first()
+            .and_then(|r| (r.3 == 1 && r.1.is_some()).then_some(()))
+    });
+
     let code = run.wait(Duration::from_secs(900));
     assert_eq!(code, 0, "run did not finish; stderr:\n{}", run.stderr());
     let r = run.report();
+    assert_eq!(r["agents"][0]["restarts"], 1);
     assert_eq!(r["agents"][1]["restarts"], 1);
     assert_eq!(r["agents"][1]["pid"].as_u64().unwrap(), new_pid as u64);
     assert_eq!(r["agents"][2]["restarts"], 1);
-    assert_eq!(r["team"]["restarts"], 2);
+    assert_eq!(r["team"]["restarts"], 3);
     assert_eq!(r["team"]["collisions"], 0);
     let p = progress_explored(&run);
     assert!(
@@ -234,6 +248,34 @@ fn down_tears_the_team_down_and_still_reports() {
     assert_ne!(code, 0, "an interrupted run is not a finished run");
     let r = run.report();
     assert_eq!(r["run"]["finished"], false);
+    assert_clean(&run);
+}
+
+#[test]
+fn ctrl_c_on_up_tears_the_team_down() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = two_rooms(dir.path());
+    let mut run = Run::start_in(
+        dir,
+        &[
+            "--robots",
+            "2",
+            "--map",
+            map.to_str().unwrap(),
+            "--real-time",
+            "2",
+        ],
+    );
+    wait_for(Duration::from_secs(60), "a running team", || {
+        let rows = parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
+        (rows.len() == 2 && rows.iter().all(|r| r.1.is_some())).then_some(())
+    });
+    let pid = run.child.as_ref().unwrap().id();
+    // SAFETY: plain kill(2) of our own child, as a terminal's Ctrl-C would send it.
+    unsafe { libc::kill(pid as i32, libc::SIGINT) };
+    let code = run.wait(Duration::from_secs(60));
+    assert_ne!(code, 0);
+    assert_eq!(run.report()["run"]["finished"], false);
     assert_clean(&run);
 }
 
