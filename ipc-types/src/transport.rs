@@ -154,25 +154,36 @@ fn retry<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> {
     Err(last.expect("at least one attempt"))
 }
 
+/// Opens (or creates) a publish-subscribe service with the run's capacities; every port of
+/// a service is created through here, so all processes request identical settings.
+macro_rules! pubsub_factory {
+    ($spec:expr, $node:expr, $name:expr, $caps:expr, $payload:ty $(, $header:ty)?) => {{
+        let caps: Caps = $caps;
+        let sn = service_name($name)?;
+        retry(|| {
+            $node
+                .service_builder(&sn)
+                .publish_subscribe::<$payload>()
+                $(.user_header::<$header>())?
+                .max_publishers(caps.publishers)
+                .max_subscribers(caps.subscribers)
+                .subscriber_max_buffer_size(caps.buffer)
+                .history_size(0)
+                .max_nodes($spec.max_nodes())
+                .open_or_create()
+        })
+        .map_err(|e| svc_err($name, e))?
+    }};
+}
+
 pub fn publisher<T: Debug + ZeroCopySend + 'static>(
     spec: &BusSpec,
     node: &IpcNode,
     name: &str,
     caps: Caps,
 ) -> Result<Pub<T>, TransportError> {
-    let sn = service_name(name)?;
-    let svc = retry(|| {
-        node.service_builder(&sn)
-            .publish_subscribe::<T>()
-            .max_publishers(caps.publishers)
-            .max_subscribers(caps.subscribers)
-            .subscriber_max_buffer_size(caps.buffer)
-            .history_size(0)
-            .max_nodes(spec.max_nodes())
-            .open_or_create()
-    })
-    .map_err(|e| svc_err(name, e))?;
-    svc.publisher_builder()
+    pubsub_factory!(spec, node, name, caps, T)
+        .publisher_builder()
         .create()
         .map_err(|e| port_err(name, e))
 }
@@ -183,19 +194,8 @@ pub fn subscriber<T: Debug + ZeroCopySend + 'static>(
     name: &str,
     caps: Caps,
 ) -> Result<Sub<T>, TransportError> {
-    let sn = service_name(name)?;
-    let svc = retry(|| {
-        node.service_builder(&sn)
-            .publish_subscribe::<T>()
-            .max_publishers(caps.publishers)
-            .max_subscribers(caps.subscribers)
-            .subscriber_max_buffer_size(caps.buffer)
-            .history_size(0)
-            .max_nodes(spec.max_nodes())
-            .open_or_create()
-    })
-    .map_err(|e| svc_err(name, e))?;
-    svc.subscriber_builder()
+    pubsub_factory!(spec, node, name, caps, T)
+        .subscriber_builder()
         .buffer_size(caps.buffer)
         .create()
         .map_err(|e| port_err(name, e))
@@ -207,21 +207,8 @@ pub fn scan_publisher(
     name: &str,
     beams: usize,
 ) -> Result<ScanPub, TransportError> {
-    let caps = point_to_point();
-    let sn = service_name(name)?;
-    let svc = retry(|| {
-        node.service_builder(&sn)
-            .publish_subscribe::<[f32]>()
-            .user_header::<ScanHeader>()
-            .max_publishers(caps.publishers)
-            .max_subscribers(caps.subscribers)
-            .subscriber_max_buffer_size(caps.buffer)
-            .history_size(0)
-            .max_nodes(spec.max_nodes())
-            .open_or_create()
-    })
-    .map_err(|e| svc_err(name, e))?;
-    svc.publisher_builder()
+    pubsub_factory!(spec, node, name, point_to_point(), [f32], ScanHeader)
+        .publisher_builder()
         .initial_max_slice_len(beams.clamp(1, MAX_BEAMS))
         .allocation_strategy(AllocationStrategy::Static)
         .create()
@@ -233,22 +220,9 @@ pub fn scan_subscriber(
     node: &IpcNode,
     name: &str,
 ) -> Result<ScanSub, TransportError> {
-    let caps = point_to_point();
-    let sn = service_name(name)?;
-    let svc = retry(|| {
-        node.service_builder(&sn)
-            .publish_subscribe::<[f32]>()
-            .user_header::<ScanHeader>()
-            .max_publishers(caps.publishers)
-            .max_subscribers(caps.subscribers)
-            .subscriber_max_buffer_size(caps.buffer)
-            .history_size(0)
-            .max_nodes(spec.max_nodes())
-            .open_or_create()
-    })
-    .map_err(|e| svc_err(name, e))?;
-    svc.subscriber_builder()
-        .buffer_size(caps.buffer)
+    pubsub_factory!(spec, node, name, point_to_point(), [f32], ScanHeader)
+        .subscriber_builder()
+        .buffer_size(point_to_point().buffer)
         .create()
         .map_err(|e| port_err(name, e))
 }
@@ -259,20 +233,8 @@ pub fn bytes_publisher(
     node: &IpcNode,
     name: &str,
 ) -> Result<BytesPub, TransportError> {
-    let caps = broadcast(spec.robots);
-    let sn = service_name(name)?;
-    let svc = retry(|| {
-        node.service_builder(&sn)
-            .publish_subscribe::<[u8]>()
-            .max_publishers(caps.publishers)
-            .max_subscribers(caps.subscribers)
-            .subscriber_max_buffer_size(caps.buffer)
-            .history_size(0)
-            .max_nodes(spec.max_nodes())
-            .open_or_create()
-    })
-    .map_err(|e| svc_err(name, e))?;
-    svc.publisher_builder()
+    pubsub_factory!(spec, node, name, broadcast(spec.robots), [u8])
+        .publisher_builder()
         .initial_max_slice_len(MAX_ENVELOPE_BYTES)
         .allocation_strategy(AllocationStrategy::Static)
         .create()
@@ -284,21 +246,9 @@ pub fn bytes_subscriber(
     node: &IpcNode,
     name: &str,
 ) -> Result<BytesSub, TransportError> {
-    let caps = broadcast(spec.robots);
-    let sn = service_name(name)?;
-    let svc = retry(|| {
-        node.service_builder(&sn)
-            .publish_subscribe::<[u8]>()
-            .max_publishers(caps.publishers)
-            .max_subscribers(caps.subscribers)
-            .subscriber_max_buffer_size(caps.buffer)
-            .history_size(0)
-            .max_nodes(spec.max_nodes())
-            .open_or_create()
-    })
-    .map_err(|e| svc_err(name, e))?;
-    svc.subscriber_builder()
-        .buffer_size(caps.buffer)
+    pubsub_factory!(spec, node, name, broadcast(spec.robots), [u8])
+        .subscriber_builder()
+        .buffer_size(broadcast(spec.robots).buffer)
         .create()
         .map_err(|e| port_err(name, e))
 }

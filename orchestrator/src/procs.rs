@@ -134,21 +134,17 @@ pub fn stop_all(pids: &[u32], grace: Duration) -> Vec<Exit> {
     for &p in &left {
         send_signal(p, libc::SIGTERM);
     }
-    let deadline = Instant::now() + grace;
-    while !left.is_empty() && Instant::now() < deadline {
-        left.retain(|&p| match try_reap(p) {
-            Some(e) => {
-                exits.push(e);
-                false
-            }
-            None => true,
-        });
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    reap_until(&mut left, &mut exits, grace);
     for &p in &left {
         send_signal(p, libc::SIGKILL);
     }
-    let deadline = Instant::now() + Duration::from_secs(5);
+    reap_until(&mut left, &mut exits, Duration::from_secs(5));
+    exits
+}
+
+/// Reaps from `left` into `exits` until `left` is empty or `bound` has passed.
+fn reap_until(left: &mut Vec<u32>, exits: &mut Vec<Exit>, bound: Duration) {
+    let deadline = Instant::now() + bound;
     while !left.is_empty() && Instant::now() < deadline {
         left.retain(|&p| match try_reap(p) {
             Some(e) => {
@@ -159,7 +155,6 @@ pub fn stop_all(pids: &[u32], grace: Duration) -> Vec<Exit> {
         });
         std::thread::sleep(Duration::from_millis(5));
     }
-    exits
 }
 
 /// A /proc reading of a live process.

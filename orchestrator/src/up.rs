@@ -476,17 +476,7 @@ fn supervise(
             .timed_wait(|_| {}, Duration::from_millis(20));
 
         // Shares and statuses first (they were sent before the truth that follows them).
-        for (i, a) in agents.iter_mut().enumerate() {
-            while let Ok(Some(s)) = bus.status[i].receive() {
-                a.pending_status.push_back(*s.payload());
-            }
-            while let Ok(Some(s)) = bus.share[i].receive() {
-                let bytes = s.payload();
-                if let Ok(h) = envelope::decode_header(bytes) {
-                    a.pending_shares.push((h.tick, bytes.to_vec()));
-                }
-            }
-        }
+        drain_agents(&bus, &mut agents);
         while let Ok(Some(sample)) = bus.truth.receive() {
             let truth = *sample.payload();
             drop(sample);
@@ -497,17 +487,7 @@ fn supervise(
             last_truth_at = Instant::now();
             let k = truth.tick;
             // Late statuses and shares of this tick may still be in the buffers.
-            for (i, a) in agents.iter_mut().enumerate() {
-                while let Ok(Some(s)) = bus.status[i].receive() {
-                    a.pending_status.push_back(*s.payload());
-                }
-                while let Ok(Some(s)) = bus.share[i].receive() {
-                    let bytes = s.payload();
-                    if let Ok(h) = envelope::decode_header(bytes) {
-                        a.pending_shares.push((h.tick, bytes.to_vec()));
-                    }
-                }
-            }
+            drain_agents(&bus, &mut agents);
             for a in agents.iter_mut() {
                 consume_due(a, k, dt);
             }
@@ -841,16 +821,8 @@ fn supervise(
         }
     }
     // Final statuses and shares still in flight.
-    for (i, a) in agents.iter_mut().enumerate() {
-        while let Ok(Some(s)) = bus.status[i].receive() {
-            a.pending_status.push_back(*s.payload());
-        }
-        while let Ok(Some(s)) = bus.share[i].receive() {
-            let bytes = s.payload();
-            if let Ok(h) = envelope::decode_header(bytes) {
-                a.pending_shares.push((h.tick, bytes.to_vec()));
-            }
-        }
+    drain_agents(&bus, &mut agents);
+    for a in agents.iter_mut() {
         consume_due(a, u64::MAX, dt);
     }
     drop(bus);
@@ -930,6 +902,22 @@ fn supervise(
         run_dir: run_dir.to_path_buf(),
         message: reason,
     })
+}
+
+/// Moves every status and share envelope waiting in the subscribers into the agents'
+/// pending queues (an envelope whose header does not even parse is dropped here).
+fn drain_agents(bus: &Bus, agents: &mut [AgentSlot]) {
+    for (i, a) in agents.iter_mut().enumerate() {
+        while let Ok(Some(s)) = bus.status[i].receive() {
+            a.pending_status.push_back(*s.payload());
+        }
+        while let Ok(Some(s)) = bus.share[i].receive() {
+            let bytes = s.payload();
+            if let Ok(h) = envelope::decode_header(bytes) {
+                a.pending_shares.push((h.tick, bytes.to_vec()));
+            }
+        }
+    }
 }
 
 /// Applies the statuses and share envelopes of `a` stamped before tick `k`.

@@ -242,22 +242,14 @@ pub fn run(args: AgentArgs) -> Result<()> {
                 let _ = cmd_pub.send_copy(hello);
                 let _ = world_wake.notify();
             }
-            if last_activity.elapsed() > args.idle_exit {
-                warn!(
-                    "no tick for {:?}; the world is gone, exiting",
-                    args.idle_exit
-                );
+            if world_gone(last_activity, args.idle_exit) {
                 return Ok(());
             }
             continue;
         };
         let tick = o.tick;
         if last_tick.is_some_and(|t| tick <= t) {
-            if last_activity.elapsed() > args.idle_exit {
-                warn!(
-                    "no tick for {:?}; the world is gone, exiting",
-                    args.idle_exit
-                );
+            if world_gone(last_activity, args.idle_exit) {
                 return Ok(());
             }
             continue;
@@ -426,6 +418,15 @@ pub fn run(args: AgentArgs) -> Result<()> {
             .context("cmd publish")?;
         let _ = world_wake.notify();
     }
+}
+
+/// No tick for `idle_exit`: the world-server is gone and this agent should exit.
+fn world_gone(last_activity: Instant, idle_exit: Duration) -> bool {
+    let gone = last_activity.elapsed() > idle_exit;
+    if gone {
+        warn!("no tick for {idle_exit:?}; the world is gone, exiting");
+    }
+    gone
 }
 
 fn write_checkpoint(path: &std::path::Path, me: usize, brain: &Brain, outbox: &Outbox, tick: u64) {
