@@ -17,7 +17,10 @@
 //! *and* faces the cluster's unknown side (the lidar sees only 180° ahead); a reached
 //! goal's neighbourhood is blacklisted so an unobservable frontier cannot trap the robot.
 //! Goals without progress for `no_progress_ticks`, or that cannot be planned to, are
-//! blacklisted for `blacklist_ticks`.
+//! blacklisted for `blacklist_ticks`. A spot blacklisted again is excluded four times as
+//! long, and from its third strike for good: a frontier that two visits could not clear
+//! (one the lidar cannot see into, or one left by odometry drift) must not keep the robot
+//! — and with it the team — wandering back to it forever.
 //!
 //! `done` is reported when no eligible reachable frontier cluster remains — but never before
 //! the robot has turned through a full circle, so a first scan that sees only the half-plane
@@ -48,7 +51,10 @@ pub struct BrainConfig {
     pub replan_phase: u32,
     /// Planner cost of unknown cells relative to free ones. Default 4.
     pub unknown_cost: f64,
-    /// Frontier clusters smaller than this are ignored. Default 5.
+    /// Frontier clusters smaller than this are ignored. Default 12 (0.6 m of frontier): on the
+    /// bookstore, smaller slivers between shelf speckles cost minutes of wandering for a
+    /// fraction of a percent of area (seeds 1–4: mapping time 301–467 s with 12 against
+    /// 364–571 s with 5, explored 95.8–98.9 %).
     pub min_frontier_cells: usize,
     /// Distance at which a goal counts as reached (m). Default 0.25.
     pub goal_reached_m: f64,
@@ -90,7 +96,7 @@ impl Default for BrainConfig {
             replan_period_ticks: 10,
             replan_phase: 0,
             unknown_cost: 4.0,
-            min_frontier_cells: 5,
+            min_frontier_cells: 12,
             goal_reached_m: 0.25,
             gain_weight: 1.0,
             neighbour_radius_m: 1.5,
@@ -161,7 +167,12 @@ struct GoalState {
 struct Blacklisted {
     point: (f64, f64),
     until_tick: u64,
+    /// How many times this spot has been blacklisted.
+    strikes: u32,
 }
+
+/// Strikes after which a spot is blacklisted for good.
+const PERMANENT_STRIKES: u32 = 3;
 
 /// The nearest-frontier brain. See the module docs.
 #[derive(Debug, Clone)]
@@ -172,6 +183,8 @@ pub struct Brain {
     safety: SafetyFilter,
     goal: Option<GoalState>,
     blacklist: Vec<Blacklisted>,
+    /// The tick of the latest `decide`, for blacklist expiry.
+    last_tick_seen: u64,
     last_replan: Option<u64>,
     replan_now: bool,
     /// The last replan could not plan at all (robot off the grid or boxed in by lethal
@@ -198,6 +211,7 @@ impl Brain {
             cfg,
             goal: None,
             blacklist: Vec::new(),
+            last_tick_seen: 0,
             last_replan: None,
             replan_now: true,
             plan_failed: false,
@@ -263,7 +277,8 @@ impl Brain {
             self.spun_rad += normalize_angle(pose_odom.yaw_rad - y).abs();
         }
         self.last_yaw = Some(pose_odom.yaw_rad);
-        self.blacklist.retain(|b| b.until_tick > tick);
+        // Expired blacklist entries stay (inactive) so their strikes are remembered.
+        self.last_tick_seen = tick;
 
         // Progress bookkeeping and the no-progress rule.
         if let Some(g) = &mut self.goal {
@@ -351,17 +366,33 @@ impl Brain {
     }
 
     fn blacklist_point(&mut self, point: (f64, f64), tick: u64) {
+        let r = self.cfg.blacklist_radius_m;
+        let strikes = 1 + self
+            .blacklist
+            .iter()
+            .filter(|b| (b.point.0 - point.0).hypot(b.point.1 - point.1) <= r)
+            .map(|b| b.strikes)
+            .max()
+            .unwrap_or(0);
+        let until_tick = if strikes >= PERMANENT_STRIKES {
+            u64::MAX
+        } else {
+            let base = self.cfg.blacklist_ticks as u64;
+            tick.saturating_add(base << (2 * (strikes - 1)))
+        };
         self.blacklist.push(Blacklisted {
             point,
-            until_tick: tick.saturating_add(self.cfg.blacklist_ticks as u64),
+            until_tick,
+            strikes,
         });
     }
 
     fn blacklisted(&self, p: (f64, f64)) -> bool {
         let r = self.cfg.blacklist_radius_m;
+        let now = self.last_tick_seen;
         self.blacklist
             .iter()
-            .any(|b| (b.point.0 - p.0).hypot(b.point.1 - p.1) <= r)
+            .any(|b| b.until_tick > now && (b.point.0 - p.0).hypot(b.point.1 - p.1) <= r)
     }
 
     /// Refresh, costmap, Dijkstra, frontiers, goal choice, path. Leaves `self.goal = None`
