@@ -395,6 +395,7 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
     let info = &record.run;
     let sim_time_s = info.sim_time_s;
     let coverage = Coverage::new(world, reachable);
+    let truth_image = crate::report::images::render_ground_truth(world);
 
     let agents: Vec<AgentReport> = record
         .agents
@@ -415,6 +416,13 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
                 distance_m: finite_or_zero(a.distance_m),
                 collisions: a.collisions,
                 ate_m: start.and_then(|s| ate_m(&a.truth, &a.estimate_odom, s)),
+                map_ssim: match (&a.fused_map, start) {
+                    (Some(m), Some(s)) => {
+                        let img = crate::report::images::render_agent_map(world, m, s);
+                        crate::ssim::map_ssim(&truth_image, &img).ok()
+                    }
+                    _ => None,
+                },
                 explored_fraction: start.map(|s| coverage.agent_fraction(&a.map, s)),
                 final_state: a.final_state.clone(),
             }
@@ -423,8 +431,8 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
 
     let team = TeamReport {
         explored_fraction: coverage.team_fraction(&placed_maps(record)),
-        // SSIM needs the fused-map renderer of a later issue; never invented (DESIGN §8).
-        map_ssim: None,
+        // DESIGN §7: mean over the agents whose final fused map is known.
+        map_ssim: mean_known(agents.iter().map(|a| a.map_ssim)),
         mapping_time_s: finite(record.mapping_time_s),
         time_to_90_s: time_to_90_s(&record.progress),
         total_distance_m: total_distance_m(record),

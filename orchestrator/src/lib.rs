@@ -4,10 +4,13 @@
 //! signals OS processes, `runs` keeps the registry of active runs, `eval` computes the
 //! metrics of DESIGN §7 and `report` writes the run directory of DESIGN §8.
 
+pub mod bench;
 pub mod control;
 pub mod eval;
+pub mod figures;
 pub mod procs;
 pub mod record;
 pub mod report;
 pub mod runs;
+pub mod ssim;
 pub mod up;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use ipc_types::config::{Localization, Mapping, Strategy};
 use ipc_types::msg::{ControlRequest, CTL_DOWN, CTL_KILL, CTL_RESTART, CTL_STATUS};
@@ -90,6 +90,32 @@ enum Cmd {
     Down {
         #[arg(long)]
         run: Option<String>,
+    },
+    /// Run the matrix worlds × methods × trials and write Table I (table.md/.csv/.json).
+    Bench {
+        /// Comma-separated built-in worlds or map YAML files.
+        #[arg(long, default_value = "bookstore,small-house", value_delimiter = ',')]
+        worlds: Vec<String>,
+        /// Comma-separated methods (strategies); ones this build lacks are shown as missing.
+        #[arg(long, default_value = "seal,rrt,voronoi,nearest-frontier", value_delimiter = ',')]
+        methods: Vec<String>,
+        #[arg(long, default_value = "known-start")]
+        localization: String,
+        #[arg(long, default_value_t = 5)]
+        trials: u32,
+        #[arg(long, default_value_t = 3)]
+        robots: usize,
+        #[arg(long, default_value_t = 1800.0)]
+        max_sim_time: f64,
+        #[arg(long, default_value = "bench")]
+        out: PathBuf,
+        /// Only rebuild the tables from the runs already in this folder.
+        #[arg(long)]
+        summarize: Option<PathBuf>,
+    },
+    /// Re-render report.md of a run directory from its report.json.
+    Report {
+        run_dir: PathBuf,
     },
 }
 
@@ -197,6 +223,41 @@ fn run(cli: Cli) -> Result<i32> {
             )?;
             control::check(&resp)?;
             println!("{}", resp.message());
+            Ok(0)
+        }
+        Cmd::Bench {
+            worlds,
+            methods,
+            localization,
+            trials,
+            robots,
+            max_sim_time,
+            out,
+            summarize,
+        } => {
+            let tables = match summarize {
+                Some(dir) => orchestrator::bench::summarize(&dir, &methods)?,
+                None => orchestrator::bench::bench(&orchestrator::bench::BenchArgs {
+                    worlds,
+                    methods,
+                    localization,
+                    trials,
+                    robots,
+                    out,
+                    max_sim_time_s: max_sim_time,
+                })?,
+            };
+            println!("{}", orchestrator::bench::render_markdown(&tables));
+            Ok(0)
+        }
+        Cmd::Report { run_dir } => {
+            let path = run_dir.join("report.json");
+            let rep = orchestrator::report::Report::load(&path)?;
+            let md = orchestrator::report::render_markdown(&rep);
+            std::fs::write(run_dir.join("report.md"), &md)
+                .with_context(|| format!("cannot write {}", run_dir.join("report.md").display()))?;
+            println!("{}", orchestrator::report::summary_table(&rep));
+            println!("re-rendered {}", run_dir.join("report.md").display());
             Ok(0)
         }
         Cmd::Down { run } => {

@@ -77,6 +77,10 @@ pub struct AgentRecord {
     /// Mirror of the agent's own map tiles (in its `odom` frame), from its share envelopes.
     #[serde(skip)]
     pub map: TileStore,
+    /// The agent's final fused map (its own frame), as it left it on a graceful stop; None
+    /// when it could not (killed at teardown).
+    #[serde(skip)]
+    pub fused_map: Option<TileStore>,
     /// Final state string ("done", "exploring", …).
     pub final_state: String,
 }

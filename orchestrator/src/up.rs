@@ -841,7 +841,9 @@ fn supervise(
                 .map_or("never reported", |s| s.as_str())
                 .to_string();
             let rejected = a.base_rejected + a.last_status.map_or(0, |s| s.envelopes_rejected);
+            let fused_map = read_fused_map(&run_dir.join("checkpoints"), a.id);
             let mut r = a.record;
+            r.fused_map = fused_map;
             r.proc = ProcStats {
                 pids: a.pids,
                 peak_rss_mb: (a.peak_rss_mb > 0.0).then_some(a.peak_rss_mb),
@@ -902,6 +904,29 @@ fn supervise(
         run_dir: run_dir.to_path_buf(),
         message: reason,
     })
+}
+
+/// The final fused map an agent left at its graceful stop (see robot-agent's node).
+fn read_fused_map(dir: &Path, robot: usize) -> Option<ipc_types::tiles::TileStore> {
+    let path = dir.join(format!("agent-{robot}.fused"));
+    let bytes = std::fs::read(&path).ok()?;
+    match ipc_types::tilefile::decode(&bytes) {
+        Ok((id, _, tiles)) if id as usize == robot => {
+            let mut store = ipc_types::tiles::TileStore::default();
+            for t in &tiles {
+                store.insert(t);
+            }
+            Some(store)
+        }
+        Ok(_) => {
+            warn!("{} belongs to another robot; ignored", path.display());
+            None
+        }
+        Err(e) => {
+            warn!("{}: {e}; map_ssim of robot {robot} unknown", path.display());
+            None
+        }
+    }
 }
 
 /// Moves every status and share envelope waiting in the subscribers into the agents'

@@ -179,9 +179,12 @@ pub fn run(args: AgentArgs) -> Result<()> {
 
     loop {
         if transport::termination_requested() {
-            info!("termination requested; writing checkpoint");
+            info!("termination requested; writing checkpoint and final fused map");
             if let Some(path) = &ckpt_path {
                 write_checkpoint(path, me, &brain, &outbox, last_tick.unwrap_or(0));
+            }
+            if let Some(dir) = &args.checkpoint_dir {
+                write_fused_map(&fused_map_path(dir, me), me, &mut brain, last_tick.unwrap_or(0));
             }
             return Ok(());
         }
@@ -417,6 +420,66 @@ pub fn run(args: AgentArgs) -> Result<()> {
             })
             .context("cmd publish")?;
         let _ = world_wake.notify();
+    }
+}
+
+/// Where an agent leaves its final fused map for evaluation (`map_ssim`, DESIGN §7).
+pub fn fused_map_path(dir: &std::path::Path, robot: usize) -> PathBuf {
+    dir.join(format!("agent-{robot}.fused"))
+}
+
+/// The fused occupancy view (what planning uses) as log-odds tiles in this agent's frame.
+fn fused_tiles(brain: &mut Brain) -> Vec<ipc_types::tiles::Tile> {
+    use ipc_types::tiles::{split_cell, Tile, TileEncoding, TILE_AREA, TILE_CELLS};
+    brain.map_mut().refresh();
+    let map = brain.map();
+    let Some(b) = map.fused_bbox() else {
+        return Vec::new();
+    };
+    let (tx0, _) = split_cell(b.min_gx);
+    let (tx1, _) = split_cell(b.max_gx);
+    let (ty0, _) = split_cell(b.min_gy);
+    let (ty1, _) = split_cell(b.max_gy);
+    let mut out = Vec::new();
+    for ty in ty0..=ty1 {
+        for tx in tx0..=tx1 {
+            let mut data = vec![0u8; TILE_AREA];
+            let mut any = false;
+            for cy in 0..TILE_CELLS {
+                for cx in 0..TILE_CELLS {
+                    let gx = tx as i64 * TILE_CELLS as i64 + cx as i64;
+                    let gy = ty as i64 * TILE_CELLS as i64 + cy as i64;
+                    let q = map.fused_cell(gx, gy);
+                    any |= q != 0;
+                    data[cy * TILE_CELLS + cx] = q as u8;
+                }
+            }
+            if any {
+                out.push(Tile {
+                    tx,
+                    ty,
+                    version: 0,
+                    encoding: TileEncoding::LogOddsI8 as u8,
+                    data,
+                });
+            }
+        }
+    }
+    out
+}
+
+fn write_fused_map(path: &std::path::Path, me: usize, brain: &mut Brain, tick: u64) {
+    let tiles = fused_tiles(brain);
+    let result = ipc_types::tilefile::encode(me as u32, tick, &tiles)
+        .map_err(|e| e.to_string())
+        .and_then(|bytes| {
+            let tmp = path.with_extension("fused.tmp");
+            std::fs::write(&tmp, bytes)
+                .and_then(|_| std::fs::rename(&tmp, path))
+                .map_err(|e| e.to_string())
+        });
+    if let Err(e) = result {
+        warn!("cannot write the final fused map {}: {e}", path.display());
     }
 }
 

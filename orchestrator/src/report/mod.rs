@@ -94,6 +94,9 @@ pub struct AgentReport {
     #[serde(default)]
     pub collisions: u32,
     pub ate_m: Option<f64>,
+    /// SSIM of this agent's final fused map against the ground truth (DESIGN §7).
+    #[serde(default)]
+    pub map_ssim: Option<f64>,
     /// Explored fraction of this agent's final map alone (null if its start is unknown).
     #[serde(default)]
     pub explored_fraction: Option<f64>,

@@ -3,3 +3,5 @@
 pub mod frontier;
 
 pub use frontier::{find_frontiers, FrontierCluster};
+pub mod rrt;
+pub mod voronoi;
