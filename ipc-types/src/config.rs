@@ -198,6 +198,8 @@ pub enum Localization {
 #[serde(rename_all = "kebab-case")]
 pub enum Mapping {
     LogOdds,
+    /// SEAL's Gaussian-process exploration map (DESIGN §6.1–6.3).
+    Gp,
 }
 
 macro_rules! kebab_names {
@@ -230,7 +232,7 @@ macro_rules! kebab_names {
 
 kebab_names!(Strategy { NearestFrontier => "nearest-frontier" });
 kebab_names!(Localization { KnownStart => "known-start" });
-kebab_names!(Mapping { LogOdds => "log-odds" });
+kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 
 #[cfg(test)]
 mod tests {

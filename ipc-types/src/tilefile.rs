@@ -48,7 +48,8 @@ pub fn decode(bytes: &[u8]) -> Result<(u32, u64, Vec<Tile>), TileFileError> {
     if bytes.len() < HEADER || &bytes[..8] != MAGIC {
         return Err(TileFileError::BadMagic);
     }
-    let u32_at = |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+    let u32_at =
+        |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
     let version = u32_at(8);
     if version != VERSION {
         return Err(TileFileError::Version(version));
@@ -61,8 +62,8 @@ pub fn decode(bytes: &[u8]) -> Result<(u32, u64, Vec<Tile>), TileFileError> {
     if crc32fast::hash(payload) != u32_at(24) {
         return Err(TileFileError::Checksum);
     }
-    let raw =
-        zstd::bulk::decompress(payload, MAX_BYTES).map_err(|e| TileFileError::Body(e.to_string()))?;
+    let raw = zstd::bulk::decompress(payload, MAX_BYTES)
+        .map_err(|e| TileFileError::Body(e.to_string()))?;
     let (tiles, _): (Vec<Tile>, usize) = bincode::serde::decode_from_slice(&raw, config())
         .map_err(|e| TileFileError::Body(e.to_string()))?;
     for tile in &tiles {

@@ -9,6 +9,28 @@
 //! * [`TileEncoding::LogOddsI8`] (1): one signed byte per cell, log-odds × [`LOGODDS_SCALE`],
 //!   0 = never observed; an observed cell is never 0 (it is kept at ±1 at least), so
 //!   "explored" is `value != 0`.
+//! * [`TileEncoding::GpMeanVarU8`] (2): the Gaussian-process exploration map (DESIGN §6.1,
+//!   paper §V-A) at the GP resolution [`GP_CELL_M`] = 0.1 m = 2 × [`CELL_M`], so a tile holds
+//!   [`GP_TILE_CELLS`]² = 16 × 16 GP cells covering the same 1.6 m square as a log-odds tile.
+//!   Layout: [`GP_TILE_AREA`] mean bytes followed by [`GP_TILE_AREA`] variance bytes (planar,
+//!   which compresses better than interleaving), both row-major with `cy` outer; 512 bytes in
+//!   all. Quantisation:
+//!   - mean `μ ∈ [−1, 1]` (occupancy regression target: +1 hit, −1 free):
+//!     `q = round((μ + 1) · 127)` clamped to `0..=254`, decoded as `q / 127 − 1`
+//!     (`255` decodes as `+1.0`); error bound `1/254 ≈ 0.0039` inside `[−1, 1]`.
+//!   - variance ratio `v = σ²/σ²_prior ∈ [0, 1]`: `q = round(v · 255)`, decoded `q / 255`;
+//!     error bound `1/510 ≈ 0.002`. The exploration belief is `b = 1 − v` (Eq. 8).
+//!   - a never-observed cell is the prior: mean byte 127 (μ = 0), variance byte 255 (v = 1).
+//!
+//!   Every byte value decodes to something valid, so a GP tile is rejected only for its
+//!   length. The i8 occupancy view of a GP cell ([`gp_view`], used by [`TileStore::cell`] /
+//!   [`TileStore::at`] and by the agents' planners) is 0 (unknown) exactly when
+//!   `b < θ` with θ = [`GP_THETA`]; otherwise `round(μ · GP_VIEW_SCALE)` clamped to ±127 and
+//!   never 0, so it is occupied (≥ [`LOGODDS_OCCUPIED_Q`]) for `μ ≳ 0.19` and free for
+//!   `μ < 0`. Each GP cell covers 2 × 2 map cells (nearest-neighbour upsampling).
+//!
+//! Versioning: the `encoding` byte is the format version of the cell data; a receiver that
+//! does not know an encoding rejects the tile (never guesses).
 
 use serde::{Deserialize, Serialize};
 
@@ -23,16 +45,43 @@ pub const LOGODDS_SCALE: f32 = 16.0;
 /// A cell with quantised log-odds at or above this is occupied, at or below minus this free.
 pub const LOGODDS_OCCUPIED_Q: i8 = 10;
 
+/// GP cell size: 0.1 m (two map cells). The GP map is regressed at this resolution and
+/// upsampled (nearest) to [`CELL_M`] for the i8 view; the world's thinnest walls (0.05–0.1 m)
+/// still land in one GP cell, and a 4× smaller cell count keeps one scan's update in budget.
+pub const GP_CELL_M: f64 = 0.1;
+/// Map cells per GP cell side.
+pub const GP_CELL_FACTOR: usize = 2;
+/// GP cells per tile side.
+pub const GP_TILE_CELLS: usize = TILE_CELLS / GP_CELL_FACTOR;
+/// GP cells per tile.
+pub const GP_TILE_AREA: usize = GP_TILE_CELLS * GP_TILE_CELLS;
+/// Default exploration threshold θ of Eq. 8: a cell is explored when its belief
+/// `b = 1 − σ²/σ²_prior ≥ θ`. 0.5 = "the data explain at least half the prior variance";
+/// with the default GP config one scan explores cells within ≈ 0.15 m of its training
+/// points, so the explored region tracks what the lidar actually swept (lower values grow
+/// explored halos behind walls and past beam ends, higher ones need several passes).
+/// Agents and the orchestrator's mirror both use this value.
+pub const GP_THETA: f32 = 0.5;
+/// i8 view of a GP cell: `round(μ · GP_VIEW_SCALE)`; with [`LOGODDS_OCCUPIED_Q`] = 10 a
+/// cell is occupied from μ ≈ 0.19 on.
+pub const GP_VIEW_SCALE: f32 = 50.0;
+/// Mean byte of the prior (μ = 0).
+pub const GP_PRIOR_MEAN_Q: u8 = 127;
+/// Variance byte of the prior (σ² = σ²_prior).
+pub const GP_PRIOR_VAR_Q: u8 = 255;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum TileEncoding {
     LogOddsI8 = 1,
+    GpMeanVarU8 = 2,
 }
 
 impl TileEncoding {
     pub fn from_u8(v: u8) -> Option<Self> {
         match v {
             1 => Some(Self::LogOddsI8),
+            2 => Some(Self::GpMeanVarU8),
             _ => None,
         }
     }
@@ -40,6 +89,7 @@ impl TileEncoding {
     pub fn data_len(&self) -> usize {
         match self {
             Self::LogOddsI8 => TILE_AREA,
+            Self::GpMeanVarU8 => 2 * GP_TILE_AREA,
         }
     }
 }
@@ -102,6 +152,76 @@ pub fn dequantize_logodds(q: i8) -> f32 {
     q as f32 / LOGODDS_SCALE
 }
 
+/// Quantises a GP mean (see the module docs); NaN maps to the prior.
+pub fn gp_quantize_mean(mu: f32) -> u8 {
+    if mu.is_nan() {
+        return GP_PRIOR_MEAN_Q;
+    }
+    ((mu.clamp(-1.0, 1.0) + 1.0) * 127.0)
+        .round()
+        .clamp(0.0, 254.0) as u8
+}
+
+/// Decodes a GP mean byte.
+pub fn gp_dequantize_mean(q: u8) -> f32 {
+    (q.min(254) as f32 / 127.0) - 1.0
+}
+
+/// Quantises a GP variance ratio `σ²/σ²_prior` (clamped to `[0, 1]`; NaN maps to the prior).
+pub fn gp_quantize_var_ratio(v: f32) -> u8 {
+    if v.is_nan() {
+        return GP_PRIOR_VAR_Q;
+    }
+    (v.clamp(0.0, 1.0) * 255.0).round() as u8
+}
+
+/// Decodes a GP variance-ratio byte.
+pub fn gp_dequantize_var_ratio(q: u8) -> f32 {
+    q as f32 / 255.0
+}
+
+/// The i8 occupancy view of a GP cell with mean `mu` and variance ratio `var_ratio` under
+/// threshold `theta`: 0 (unknown) exactly when `1 − var_ratio < theta` (or either value is
+/// NaN), else `round(mu · GP_VIEW_SCALE)` clamped to ±127 and never 0 (an explored cell of
+/// mean ≈ 0 is "uncertain", +1).
+pub fn gp_view(mu: f32, var_ratio: f32, theta: f32) -> i8 {
+    let explored = 1.0 - var_ratio >= theta;
+    if !explored || mu.is_nan() {
+        return 0;
+    }
+    let q = (mu * GP_VIEW_SCALE).round().clamp(-127.0, 127.0) as i8;
+    if q == 0 {
+        if mu < 0.0 {
+            -1
+        } else {
+            1
+        }
+    } else {
+        q
+    }
+}
+
+/// The i8 view ([`TILE_AREA`] cells at [`CELL_M`]) of a [`TileEncoding::GpMeanVarU8`] tile's
+/// data under threshold `theta` (nearest upsampling). `data` must have the encoding's length.
+pub fn gp_tile_view(data: &[u8], theta: f32) -> Vec<i8> {
+    let mut out = vec![0i8; TILE_AREA];
+    if data.len() != 2 * GP_TILE_AREA {
+        return out;
+    }
+    let (means, vars) = data.split_at(GP_TILE_AREA);
+    for cy in 0..TILE_CELLS {
+        for cx in 0..TILE_CELLS {
+            let g = (cy / GP_CELL_FACTOR) * GP_TILE_CELLS + cx / GP_CELL_FACTOR;
+            out[cy * TILE_CELLS + cx] = gp_view(
+                gp_dequantize_mean(means[g]),
+                gp_dequantize_var_ratio(vars[g]),
+                theta,
+            );
+        }
+    }
+    out
+}
+
 /// Tile index and in-tile offset of a global cell index.
 pub fn split_cell(c: i64) -> (i32, usize) {
     let t = c.div_euclid(TILE_CELLS as i64);
@@ -150,32 +270,76 @@ pub fn composite_version(epoch: u32, seq: u64) -> u64 {
     ((epoch as u64) << 40) | (seq & ((1u64 << 40) - 1))
 }
 
-/// A set of [`TileEncoding::LogOddsI8`] tiles received from one sender, newest version kept.
-/// Used by agents for their neighbours' maps and by the orchestrator to mirror every
-/// agent's own map.
+/// A set of tiles received from one sender, newest version kept. Used by agents for their
+/// neighbours' maps and by the orchestrator to mirror every agent's own map.
+///
+/// Every encoding is stored as its i8 occupancy view in [`Self::tiles`] (log-odds tiles as
+/// they are, GP tiles through [`gp_tile_view`] with [`GP_THETA`]), so [`Self::cell`] /
+/// [`Self::at`] and everything built on them work for both mappings. GP tiles also keep
+/// their raw bytes in [`Self::gp`] for [`Self::gp_at`] (belief / variance images, fusion).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct TileStore {
-    /// (tx, ty) → (version, cells). A BTreeMap so iteration order never depends on hashing.
+    /// (tx, ty) → (version, i8 view cells). A BTreeMap so iteration order never depends on
+    /// hashing.
     pub tiles: std::collections::BTreeMap<(i32, i32), (u64, Vec<i8>)>,
+    /// (tx, ty) → raw [`TileEncoding::GpMeanVarU8`] data, for the tiles that were GP tiles.
+    #[serde(default)]
+    pub gp: std::collections::BTreeMap<(i32, i32), Vec<u8>>,
 }
 
 impl TileStore {
     /// Inserts a validated tile if it is newer than what is stored; returns whether it was.
     pub fn insert(&mut self, tile: &Tile) -> bool {
-        if tile.validate().is_err() {
-            return false;
-        }
         if let Some((v, _)) = self.tiles.get(&(tile.tx, tile.ty)) {
             if *v >= tile.version {
                 return false;
             }
         }
-        let cells: Vec<i8> = tile.data.iter().map(|&b| b as i8).collect();
-        self.tiles.insert((tile.tx, tile.ty), (tile.version, cells));
+        let Ok(enc) = tile.validate() else {
+            return false;
+        };
+        let key = (tile.tx, tile.ty);
+        let cells: Vec<i8> = match enc {
+            TileEncoding::LogOddsI8 => {
+                self.gp.remove(&key);
+                tile.data.iter().map(|&b| b as i8).collect()
+            }
+            TileEncoding::GpMeanVarU8 => {
+                self.gp.insert(key, tile.data.clone());
+                gp_tile_view(&tile.data, GP_THETA)
+            }
+        };
+        self.tiles.insert(key, (tile.version, cells));
         true
     }
 
-    /// Quantised log-odds at a global cell index of the sender's frame (0 = unknown).
+    /// Raw GP values `(mean, variance ratio σ²/σ²_prior)` of a global GP cell index (cells of
+    /// [`GP_CELL_M`]) of the sender's frame; `None` where the store holds no GP tile.
+    pub fn gp_cell(&self, gx: i64, gy: i64) -> Option<(f32, f32)> {
+        let t = GP_TILE_CELLS as i64;
+        let key = (gx.div_euclid(t) as i32, gy.div_euclid(t) as i32);
+        let data = self.gp.get(&key)?;
+        let i = gy.rem_euclid(t) as usize * GP_TILE_CELLS + gx.rem_euclid(t) as usize;
+        Some((
+            gp_dequantize_mean(*data.get(i)?),
+            gp_dequantize_var_ratio(*data.get(GP_TILE_AREA + i)?),
+        ))
+    }
+
+    /// Raw GP values `(mean, variance ratio)` at a metric point of the sender's frame; `None`
+    /// where the store holds no GP tile (or for non-finite / absurd coordinates). A GP cell
+    /// inside a stored tile that the sender never observed reads as the prior `(0, 1)`.
+    pub fn gp_at(&self, x_m: f64, y_m: f64) -> Option<(f32, f32)> {
+        let gx = (x_m / GP_CELL_M).floor();
+        let gy = (y_m / GP_CELL_M).floor();
+        if !(gx.is_finite() && gy.is_finite() && gx.abs() < 1e12 && gy.abs() < 1e12) {
+            return None;
+        }
+        self.gp_cell(gx as i64, gy as i64)
+    }
+
+    /// i8 occupancy view (quantised log-odds, or [`gp_view`] of a GP tile) at a global cell
+    /// index of the sender's frame (0 = unknown).
     pub fn cell(&self, gx: i64, gy: i64) -> i8 {
         let (tx, cx) = split_cell(gx);
         let (ty, cy) = split_cell(gy);
@@ -185,7 +349,7 @@ impl TileStore {
         }
     }
 
-    /// Quantised log-odds at a metric point of the sender's frame.
+    /// i8 occupancy view at a metric point of the sender's frame.
     pub fn at(&self, x_m: f64, y_m: f64) -> i8 {
         if !(x_m.is_finite() && y_m.is_finite()) {
             return 0;
@@ -204,5 +368,139 @@ impl TileStore {
     /// Forgets everything (a sender restarted without its checkpoint).
     pub fn clear(&mut self) {
         self.tiles.clear();
+        self.gp.clear();
+    }
+}
+
+#[cfg(test)]
+mod gp_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn gp_tile(tx: i32, ty: i32, version: u64, data: Vec<u8>) -> Tile {
+        Tile {
+            tx,
+            ty,
+            version,
+            encoding: TileEncoding::GpMeanVarU8 as u8,
+            data,
+        }
+    }
+
+    #[test]
+    fn gp_validate_lengths() {
+        let mut t = gp_tile(0, 0, 1, vec![0; 2 * GP_TILE_AREA]);
+        assert_eq!(t.validate(), Ok(TileEncoding::GpMeanVarU8));
+        t.data.pop();
+        assert!(t.validate().is_err());
+        t.data = vec![0; TILE_AREA + 1];
+        assert!(t.validate().is_err());
+        // A log-odds-sized GP tile is wrong too.
+        t.data = vec![0; TILE_AREA];
+        assert!(t.validate().is_err());
+    }
+
+    #[test]
+    fn prior_is_unknown_and_theta_decides() {
+        assert_eq!(gp_dequantize_mean(GP_PRIOR_MEAN_Q), 0.0);
+        assert_eq!(gp_dequantize_var_ratio(GP_PRIOR_VAR_Q), 1.0);
+        assert_eq!(gp_view(0.0, 1.0, GP_THETA), 0);
+        assert_eq!(gp_view(-0.9, 0.51, 0.5), 0);
+        assert!(gp_view(-0.9, 0.5, 0.5) < 0);
+        assert!(gp_view(0.9, 0.1, 0.5) >= LOGODDS_OCCUPIED_Q);
+        assert_eq!(gp_view(0.0, 0.1, 0.5), 1);
+        assert_eq!(gp_view(-0.001, 0.1, 0.5), -1);
+        assert_eq!(gp_view(f32::NAN, 0.1, 0.5), 0);
+        assert_eq!(gp_view(0.5, f32::NAN, 0.5), 0);
+    }
+
+    #[test]
+    fn store_keeps_raw_values_and_view() {
+        let mut data = vec![GP_PRIOR_MEAN_Q; GP_TILE_AREA];
+        data.extend(vec![GP_PRIOR_VAR_Q; GP_TILE_AREA]);
+        // GP cell (3, 2) of tile (1, -1): free and explored.
+        let i = 2 * GP_TILE_CELLS + 3;
+        data[i] = gp_quantize_mean(-0.8);
+        data[GP_TILE_AREA + i] = gp_quantize_var_ratio(0.2);
+        let mut s = TileStore::default();
+        assert!(s.insert(&gp_tile(1, -1, 5, data.clone())));
+        assert!(!s.insert(&gp_tile(1, -1, 5, data.clone())), "not newer");
+        let x = (GP_TILE_CELLS as f64 + 3.5) * GP_CELL_M;
+        let y = (-(GP_TILE_CELLS as f64) + 2.5) * GP_CELL_M;
+        let (m, v) = s.gp_at(x, y).unwrap();
+        assert!((m + 0.8).abs() <= 1.0 / 254.0 + 1e-6);
+        assert!((v - 0.2).abs() <= 1.0 / 510.0 + 1e-6);
+        assert!(s.at(x, y) < 0);
+        // The 2×2 map cells of that GP cell are explored, nothing else.
+        assert_eq!(s.observed_cells(), 4);
+        assert_eq!(s.gp_at(x + GP_CELL_M, y), Some((0.0, 1.0)));
+        assert_eq!(s.gp_at(-100.0, y), None);
+        assert_eq!(s.gp_at(f64::NAN, y), None);
+        // A newer log-odds tile replaces the GP data.
+        let lo = Tile {
+            tx: 1,
+            ty: -1,
+            version: 6,
+            encoding: TileEncoding::LogOddsI8 as u8,
+            data: vec![0; TILE_AREA],
+        };
+        assert!(s.insert(&lo));
+        assert_eq!(s.gp_at(x, y), None);
+        assert_eq!(s.observed_cells(), 0);
+        s.insert(&gp_tile(0, 0, 1, data));
+        s.clear();
+        assert!(s.tiles.is_empty() && s.gp.is_empty());
+    }
+
+    proptest! {
+        #[test]
+        fn gp_round_trip_within_bound(mu in -1.0f32..=1.0, v in 0.0f32..=1.0) {
+            let m2 = gp_dequantize_mean(gp_quantize_mean(mu));
+            let v2 = gp_dequantize_var_ratio(gp_quantize_var_ratio(v));
+            prop_assert!((m2 - mu).abs() <= 1.0 / 254.0 + 1e-6);
+            prop_assert!((v2 - v).abs() <= 1.0 / 510.0 + 1e-6);
+        }
+
+        #[test]
+        fn hostile_gp_tiles_never_panic(
+            tx in any::<i32>(),
+            ty in any::<i32>(),
+            version in any::<u64>(),
+            encoding in any::<u8>(),
+            data in proptest::collection::vec(any::<u8>(), 0..1200),
+            x in any::<f64>(),
+            y in any::<f64>(),
+        ) {
+            let t = Tile { tx, ty, version, encoding, data };
+            let ok = t.validate().is_ok();
+            let mut s = TileStore::default();
+            let inserted = s.insert(&t);
+            prop_assert!(!inserted || ok);
+            if encoding == 2 {
+                prop_assert_eq!(ok, t.data.len() == 2 * GP_TILE_AREA);
+            }
+            let _ = s.at(x, y);
+            let _ = s.gp_at(x, y);
+            let _ = s.observed_cells();
+            if inserted && encoding == 2 {
+                // Every cell view agrees with the decoded raw values.
+                for g in 0..GP_TILE_AREA {
+                    let (gx, gy) = (g % GP_TILE_CELLS, g / GP_TILE_CELLS);
+                    let m = gp_dequantize_mean(t.data[g]);
+                    let v = gp_dequantize_var_ratio(t.data[GP_TILE_AREA + g]);
+                    let view = s.tiles[&(tx, ty)].1[(2 * gy) * TILE_CELLS + 2 * gx + 1];
+                    prop_assert_eq!(view != 0, 1.0 - v >= GP_THETA);
+                    prop_assert_eq!(view, gp_view(m, v, GP_THETA));
+                }
+            }
+        }
+
+        #[test]
+        fn any_bytes_decode_in_range(b in any::<u8>()) {
+            let m = gp_dequantize_mean(b);
+            let v = gp_dequantize_var_ratio(b);
+            prop_assert!((-1.0..=1.0).contains(&m));
+            prop_assert!((0.0..=1.0).contains(&v));
+        }
     }
 }

@@ -198,9 +198,10 @@ pub fn bench(args: &BenchArgs) -> Result<Vec<Table>> {
         .worlds
         .iter()
         .flat_map(|w| {
-            args.methods.iter().filter(|m| implemented(m)).flat_map(move |m| {
-                (1..=args.trials).map(move |k| (w.clone(), m.clone(), k))
-            })
+            args.methods
+                .iter()
+                .filter(|m| implemented(m))
+                .flat_map(move |m| (1..=args.trials).map(move |k| (w.clone(), m.clone(), k)))
         })
         .collect();
     for m in args.methods.iter().filter(|m| !implemented(m)) {
@@ -209,7 +210,13 @@ pub fn bench(args: &BenchArgs) -> Result<Vec<Table>> {
     let total = todo.len();
     let started = Instant::now();
     for (i, (world, method, trial)) in todo.iter().enumerate() {
-        let dir = run_dir(&args.out, &world_label(world), method, &args.localization, *trial);
+        let dir = run_dir(
+            &args.out,
+            &world_label(world),
+            method,
+            &args.localization,
+            *trial,
+        );
         let label = format!("[{}/{total}] {world} {method} trial {trial}", i + 1);
         if dir.join(COMPLETE_MARK).exists() {
             eprintln!("{label}: done before, skipped");
@@ -258,11 +265,16 @@ pub fn bench(args: &BenchArgs) -> Result<Vec<Table>> {
                 r["team"]["mapping_time_s"]
                     .as_f64()
                     .map_or("—".to_string(), |t| format!("{t:.0} s")),
-                r["team"]["total_distance_m"].as_f64().map_or("—".to_string(), |d| format!("{d:.0}"))
+                r["team"]["total_distance_m"]
+                    .as_f64()
+                    .map_or("—".to_string(), |d| format!("{d:.0}"))
             ),
             None => format!(
                 "no report ({})",
-                String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
+                String::from_utf8_lossy(&out.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
             ),
         };
         let done = i + 1;
@@ -319,7 +331,11 @@ fn mean_std(v: &[f64]) -> (Option<f64>, Option<f64>) {
 
 /// Builds one table from the runs of the given methods.
 pub fn build_table(title: &str, methods: &[String], runs: &[&FoundRun]) -> Table {
-    let missing: Vec<String> = methods.iter().filter(|m| !implemented(m)).cloned().collect();
+    let missing: Vec<String> = methods
+        .iter()
+        .filter(|m| !implemented(m))
+        .cloned()
+        .collect();
     let rows = ROWS
         .iter()
         .map(|spec| {
@@ -439,7 +455,10 @@ pub fn render_markdown(tables: &[Table]) -> String {
             s.push_str(&format!(" {} |\n", r.paper));
         }
         if !t.missing.is_empty() {
-            s.push_str(&format!("\nMissing in this build: {}.\n", t.missing.join(", ")));
+            s.push_str(&format!(
+                "\nMissing in this build: {}.\n",
+                t.missing.join(", ")
+            ));
         }
     }
     s
@@ -494,6 +513,25 @@ pub fn summarize(dir: &Path, methods: &[String]) -> Result<Vec<Table>> {
     for (w, rs) in &worlds {
         tables.push(build_table(w, &methods, rs));
     }
+    for (w, rs) in &worlds {
+        let per_method: Vec<(String, Vec<PathBuf>)> = methods
+            .iter()
+            .map(|m| {
+                let mut dirs: Vec<PathBuf> = rs
+                    .iter()
+                    .filter(|r| &r.method == m)
+                    .filter_map(|r| r.path.parent().map(Path::to_path_buf))
+                    .collect();
+                dirs.sort();
+                (m.clone(), dirs)
+            })
+            .filter(|(_, d)| !d.is_empty())
+            .collect();
+        let world = world_server::world::World::builtin(w).ok();
+        if let Err(e) = crate::plots::write_bench_figures(dir, w, world.as_ref(), &per_method) {
+            eprintln!("bench: cannot draw the figures of {w}: {e:#}");
+        }
+    }
     std::fs::write(dir.join("table.md"), render_markdown(&tables))?;
     std::fs::write(dir.join("table.csv"), render_csv(&tables))?;
     std::fs::write(dir.join("table.json"), serde_json::to_vec_pretty(&tables)?)?;
@@ -504,7 +542,13 @@ pub fn summarize(dir: &Path, methods: &[String]) -> Result<Vec<Table>> {
 mod tests {
     use super::*;
 
-    fn report(world: &str, method: &str, time: f64, explored: f64, ate: Option<f64>) -> serde_json::Value {
+    fn report(
+        world: &str,
+        method: &str,
+        time: f64,
+        explored: f64,
+        ate: Option<f64>,
+    ) -> serde_json::Value {
         serde_json::json!({
             "run": {"world": world, "strategy": method},
             "team": {"mapping_time_s": time, "total_distance_m": 100.0, "explored_fraction": explored,
@@ -523,8 +567,20 @@ mod tests {
     #[test]
     fn aggregation_means_stds_best_and_missing() {
         let dir = tempfile::tempdir().unwrap();
-        write(dir.path(), "bookstore", "nearest-frontier", 1, &report("bookstore", "nearest-frontier", 300.0, 0.9, Some(0.5)));
-        write(dir.path(), "bookstore", "nearest-frontier", 2, &report("bookstore", "nearest-frontier", 500.0, 1.0, None));
+        write(
+            dir.path(),
+            "bookstore",
+            "nearest-frontier",
+            1,
+            &report("bookstore", "nearest-frontier", 300.0, 0.9, Some(0.5)),
+        );
+        write(
+            dir.path(),
+            "bookstore",
+            "nearest-frontier",
+            2,
+            &report("bookstore", "nearest-frontier", 500.0, 1.0, None),
+        );
         let methods = vec!["seal".to_string(), "nearest-frontier".to_string()];
         let tables = summarize(dir.path(), &methods).unwrap();
         assert_eq!(tables.len(), 2, "overall + one world");

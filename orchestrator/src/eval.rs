@@ -688,6 +688,7 @@ pub(crate) mod tests {
             distance_m: 0.025,
             collisions: id as u32,
             map: store_with(&[(0, 0), (1, 1), (-1, 0)], if id == 0 { -20 } else { 40 }),
+            fused_map: None,
             final_state: "done".into(),
         };
         let _ = world;

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod control;
 pub mod eval;
 pub mod figures;
+pub mod plots;
 pub mod procs;
 pub mod record;
 pub mod report;

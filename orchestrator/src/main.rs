@@ -97,7 +97,11 @@ enum Cmd {
         #[arg(long, default_value = "bookstore,small-house", value_delimiter = ',')]
         worlds: Vec<String>,
         /// Comma-separated methods (strategies); ones this build lacks are shown as missing.
-        #[arg(long, default_value = "seal,rrt,voronoi,nearest-frontier", value_delimiter = ',')]
+        #[arg(
+            long,
+            default_value = "seal,rrt,voronoi,nearest-frontier",
+            value_delimiter = ','
+        )]
         methods: Vec<String>,
         #[arg(long, default_value = "known-start")]
         localization: String,
@@ -114,9 +118,7 @@ enum Cmd {
         summarize: Option<PathBuf>,
     },
     /// Re-render report.md of a run directory from its report.json.
-    Report {
-        run_dir: PathBuf,
-    },
+    Report { run_dir: PathBuf },
 }
 
 fn main() {

@@ -897,6 +897,9 @@ fn supervise(
     let rep = eval::evaluate(&record, world);
     report::write_run_dir(run_dir, &record, world, &rep)
         .with_context(|| format!("cannot write the run directory {}", run_dir.display()))?;
+    if let Err(e) = crate::plots::write_run_plots(run_dir, &record, world) {
+        warn!("cannot draw the run's plots: {e:#}");
+    }
     println!("{}", report::summary_table(&rep));
     println!("run directory: {}", run_dir.display());
     Ok(UpOutcome {

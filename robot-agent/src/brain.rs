@@ -26,7 +26,7 @@
 //! the robot has turned through a full circle, so a first scan that sees only the half-plane
 //! ahead (or a scan that is all garbage) cannot end the exploration.
 
-use ipc_types::config::RobotConfig;
+use ipc_types::config::{Mapping, RobotConfig};
 use ipc_types::frames::{normalize_angle, Pose2};
 use ipc_types::msg::ScanHeader;
 use ipc_types::tiles::CELL_M;
@@ -34,7 +34,7 @@ use ipc_types::tiles::CELL_M;
 use crate::control::follower::rotate_towards;
 use crate::control::{FollowerConfig, PathFollower, SafetyConfig, SafetyFilter};
 use crate::exploration::find_frontiers;
-use crate::mapping::{cell_center, cell_of, LogOddsMap, TeamMap};
+use crate::mapping::{cell_center, cell_of, FusionConfig, GpConfig, GpMap, LogOddsMap, TeamMap};
 use crate::planning::{dijkstra, Costmap, CostmapConfig};
 
 /// Brain parameters (all with documented defaults).
@@ -44,6 +44,13 @@ pub struct BrainConfig {
     pub robot: RobotConfig,
     /// Side of the own map square (m). Default 64.
     pub extent_m: f64,
+    /// Map representation: log-odds (default) or the GP exploration map. Frontiers,
+    /// costmap, planner and `done` read the same i8 view for both.
+    pub mapping: Mapping,
+    /// GP map parameters (used with [`Mapping::Gp`]).
+    pub gp: GpConfig,
+    /// GP fusion (Eq. 7) parameters (used with [`Mapping::Gp`]).
+    pub fusion: FusionConfig,
     /// Replan at least every this many ticks. Default 10 (2 s at 5 Hz); reaching a goal or
     /// a blocked path replans at once.
     pub replan_period_ticks: u32,
@@ -93,6 +100,9 @@ impl Default for BrainConfig {
         Self {
             robot: RobotConfig::default(),
             extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
+            mapping: Mapping::LogOdds,
+            gp: GpConfig::default(),
+            fusion: FusionConfig::default(),
             replan_period_ticks: 10,
             replan_phase: 0,
             unknown_cost: 4.0,
@@ -204,8 +214,16 @@ impl Brain {
         costmap.robot_radius_m = cfg.robot.radius_m;
         costmap.unknown_cost = cfg.unknown_cost;
         let cfg = BrainConfig { costmap, ..cfg };
+        let map = match cfg.mapping {
+            Mapping::LogOdds => TeamMap::new(LogOddsMap::new(cfg.extent_m)),
+            Mapping::Gp => {
+                let mut m = TeamMap::new(GpMap::new(cfg.extent_m, cfg.gp));
+                m.set_fusion_config(cfg.fusion);
+                m
+            }
+        };
         Brain {
-            map: TeamMap::new(LogOddsMap::new(cfg.extent_m)),
+            map,
             follower: PathFollower::new(cfg.follower),
             safety: SafetyFilter { cfg: cfg.safety },
             cfg,
@@ -680,9 +698,16 @@ mod tests {
 
     /// Runs one brain in the two-room world from world pose `start` for at most `ticks`.
     fn run(world: &World, start: Pose2, ticks: u64) -> RunResult {
+        run_with(world, start, ticks, Mapping::LogOdds)
+    }
+
+    fn run_with(world: &World, start: Pose2, ticks: u64, mapping: Mapping) -> RunResult {
         let h = header();
         let robot = RobotConfig::default();
-        let mut brain = Brain::new(BrainConfig::default());
+        let mut brain = Brain::new(BrainConfig {
+            mapping,
+            ..BrainConfig::default()
+        });
         let mut truth = start;
         let odom_from_world = start.inverse();
         let mut done_tick = None;
@@ -760,6 +785,78 @@ mod tests {
         assert!(r.done_tick.is_some(), "never finished");
         assert!(r.coverage >= 0.9, "coverage {}", r.coverage);
         assert!(r.min_clearance > 0.0);
+    }
+
+    #[test]
+    fn gp_explores_two_rooms_until_done() {
+        let t0 = std::time::Instant::now();
+        let r = run_with(
+            &World::two_rooms(),
+            Pose2::new(0.8, 1.5, 0.3),
+            4000,
+            Mapping::Gp,
+        );
+        eprintln!(
+            "gp: done at tick {:?}, coverage {:.3}, min clearance {:.3} m, {:?}",
+            r.done_tick,
+            r.coverage,
+            r.min_clearance,
+            t0.elapsed()
+        );
+        assert!(r.done_tick.is_some(), "never finished");
+        assert!(r.coverage >= 0.9, "coverage {}", r.coverage);
+        assert!(r.min_clearance > 0.0);
+    }
+
+    #[test]
+    fn gp_explores_big_rooms_until_done() {
+        let t0 = std::time::Instant::now();
+        let r = run_with(
+            &World::two_big_rooms(),
+            Pose2::new(0.6, 0.6, 0.0),
+            12_000,
+            Mapping::Gp,
+        );
+        eprintln!(
+            "gp big: done at tick {:?}, coverage {:.3}, min clearance {:.3} m, {:?}",
+            r.done_tick,
+            r.coverage,
+            r.min_clearance,
+            t0.elapsed()
+        );
+        assert!(r.done_tick.is_some(), "never finished");
+        assert!(r.coverage >= 0.9, "coverage {}", r.coverage);
+        assert!(r.min_clearance > 0.0);
+    }
+
+    /// GP run on the bookstore-sized world (`--ignored --nocapture` in release).
+    #[test]
+    #[ignore]
+    fn gp_bookstore_sized_until_done() {
+        let t0 = std::time::Instant::now();
+        let r = run_with(
+            &World::bookstore_like(),
+            Pose2::new(1.0, 1.0, 0.3),
+            12_000,
+            Mapping::Gp,
+        );
+        eprintln!(
+            "gp bookstore: done at tick {:?}, coverage {:.3}, min clearance {:.3} m, {:?}",
+            r.done_tick,
+            r.coverage,
+            r.min_clearance,
+            t0.elapsed()
+        );
+        assert!(r.done_tick.is_some(), "never finished");
+        assert!(r.coverage >= 0.9, "coverage {}", r.coverage);
+    }
+
+    #[test]
+    fn gp_deterministic() {
+        let w = World::two_big_rooms();
+        let a = run_with(&w, Pose2::new(4.5, 0.8, 2.0), 300, Mapping::Gp);
+        let b = run_with(&w, Pose2::new(4.5, 0.8, 2.0), 300, Mapping::Gp);
+        assert_eq!(a.trace, b.trace);
     }
 
     #[test]

@@ -101,6 +101,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
         // Agents replan and share on different ticks, so the lockstep clock does not wait
         // for every agent's heavy tick at once.
         replan_phase: me as u32,
+        mapping: args.mapping,
         ..BrainConfig::default()
     });
     let mut outbox = Outbox::new(me as u32, args.incarnation);
@@ -184,7 +185,12 @@ pub fn run(args: AgentArgs) -> Result<()> {
                 write_checkpoint(path, me, &brain, &outbox, last_tick.unwrap_or(0));
             }
             if let Some(dir) = &args.checkpoint_dir {
-                write_fused_map(&fused_map_path(dir, me), me, &mut brain, last_tick.unwrap_or(0));
+                write_fused_map(
+                    &fused_map_path(dir, me),
+                    me,
+                    &mut brain,
+                    last_tick.unwrap_or(0),
+                );
             }
             return Ok(());
         }

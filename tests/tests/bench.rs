@@ -6,8 +6,22 @@ use seal_tests::{orchestrator, two_rooms};
 
 fn bench(dir: &std::path::Path, map: &std::path::Path, trials: &str) -> std::process::Output {
     Command::new(orchestrator())
-        .args(["bench", "--worlds", map.to_str().unwrap(), "--methods", "nearest-frontier,seal"])
-        .args(["--trials", trials, "--robots", "2", "--max-sim-time", "600", "--out"])
+        .args([
+            "bench",
+            "--worlds",
+            map.to_str().unwrap(),
+            "--methods",
+            "nearest-frontier,seal",
+        ])
+        .args([
+            "--trials",
+            trials,
+            "--robots",
+            "2",
+            "--max-sim-time",
+            "600",
+            "--out",
+        ])
         .arg(dir.join("bench"))
         .env("SEAL_STATE_DIR", dir.join("state"))
         .output()
@@ -19,18 +33,36 @@ fn bench_writes_the_tables_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let map = two_rooms(dir.path());
     let out = bench(dir.path(), &map, "2");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let b = dir.path().join("bench");
-    for f in ["table.md", "table.csv", "table.json"] {
+    for f in [
+        "table.md",
+        "table.csv",
+        "table.json",
+        "figures/progress-two-rooms.png",
+        "figures/localization-two-rooms.png",
+        "figures/maps-two-rooms.png",
+    ] {
         assert!(b.join(f).exists(), "{f} missing");
     }
     let md = std::fs::read_to_string(b.join("table.md")).unwrap();
-    assert!(md.contains("| Mapping time (s) |") && md.contains("missing"), "{md}");
+    assert!(
+        md.contains("| Mapping time (s) |") && md.contains("missing"),
+        "{md}"
+    );
     let tables: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(b.join("table.json")).unwrap()).unwrap();
     let cell = &tables[0]["rows"][0]["cells"][0];
     assert_eq!(cell["runs"], 2, "two trials of nearest-frontier aggregated");
-    assert_eq!(cell["sources"].as_array().unwrap().len(), 2, "every cell traces to its runs");
+    assert_eq!(
+        cell["sources"].as_array().unwrap().len(),
+        2,
+        "every cell traces to its runs"
+    );
 
     // An interrupted bench: trial 2 never completed. The rerun only runs trial 2.
     let t2 = b.join("runs/two-rooms/nearest-frontier/known-start/trial-2");

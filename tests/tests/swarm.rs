@@ -82,6 +82,9 @@ fn three_robots_explore_a_small_world_and_leave_nothing_behind() {
         "logs/world-server.jsonl",
         "logs/robot-agent-0.jsonl",
         "logs/orchestrator.jsonl",
+        "plots/progress.png",
+        "plots/localization.png",
+        "plots/trajectories.png",
     ] {
         assert!(
             run.out.join(f).exists(),

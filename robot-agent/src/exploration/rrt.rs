@@ -143,12 +143,8 @@ impl RrtDetector {
     pub fn new(cfg: RrtConfig, seed: u64, start: (f64, f64)) -> Self {
         Self {
             cfg,
-            global: Tree {
-                nodes: vec![start],
-            },
-            local: Tree {
-                nodes: vec![start],
-            },
+            global: Tree { nodes: vec![start] },
+            local: Tree { nodes: vec![start] },
             rng: SplitMix64::new(seed),
             detected: Vec::new(),
         }
@@ -178,7 +174,10 @@ impl RrtDetector {
                     sample
                 } else {
                     let k = self.cfg.eta_m / d;
-                    (near.0 + (sample.0 - near.0) * k, near.1 + (sample.1 - near.1) * k)
+                    (
+                        near.0 + (sample.0 - near.0) * k,
+                        near.1 + (sample.1 - near.1) * k,
+                    )
                 };
                 match check_segment(cm, near, new) {
                     Segment::Unknown => {
@@ -189,7 +188,11 @@ impl RrtDetector {
                         }
                     }
                     Segment::Free => {
-                        let tree = if local { &mut self.local } else { &mut self.global };
+                        let tree = if local {
+                            &mut self.local
+                        } else {
+                            &mut self.global
+                        };
                         if local || tree.nodes.len() < self.cfg.max_global_nodes {
                             tree.nodes.push(new);
                         }
@@ -365,7 +368,10 @@ mod tests {
         let cm = half_known();
         assert_eq!(check_segment(&cm, (0.5, 1.0), (1.5, 1.0)), Segment::Free);
         assert_eq!(check_segment(&cm, (1.5, 1.0), (2.5, 1.0)), Segment::Unknown);
-        assert_eq!(check_segment(&cm, (0.5, 1.0), (-0.5, 1.0)), Segment::Blocked);
+        assert_eq!(
+            check_segment(&cm, (0.5, 1.0), (-0.5, 1.0)),
+            Segment::Blocked
+        );
     }
 
     #[test]
@@ -382,7 +388,10 @@ mod tests {
         for p in &f {
             assert!((p.0 - 2.0).abs() < 0.6, "{p:?}");
         }
-        assert!(f.len() < d.detected(), "mean shift merges nearby detections");
+        assert!(
+            f.len() < d.detected(),
+            "mean shift merges nearby detections"
+        );
         // Same seed, same result.
         let mut d2 = RrtDetector::new(RrtConfig::default(), 7, (0.5, 1.0));
         for _ in 0..5 {
@@ -393,7 +402,13 @@ mod tests {
 
     #[test]
     fn mean_shift_merges_clusters() {
-        let pts = [(0.0, 0.0), (0.05, 0.0), (0.0, 0.05), (3.0, 3.0), (3.05, 3.0)];
+        let pts = [
+            (0.0, 0.0),
+            (0.05, 0.0),
+            (0.0, 0.05),
+            (3.0, 3.0),
+            (3.05, 3.0),
+        ];
         let c = mean_shift(&pts, 0.3);
         assert_eq!(c.len(), 2);
     }

@@ -1,18 +1,26 @@
-//! Occupancy mapping (DESIGN §6.1–6.2, baseline log-odds variant).
+//! Occupancy mapping (DESIGN §6.1–6.2): the baseline log-odds grid and SEAL's GP map.
 //!
 //! * [`logodds::LogOddsMap`]: the robot's own grid in its `odom` frame, stored directly in the
 //!   shared tile encoding ([`ipc_types::tiles::TileEncoding::LogOddsI8`]) so sharing is a copy.
-//! * [`team::TeamMap`]: the own grid fused with neighbours' tiles placed by
-//!   `odom_self_from_odom_j`; everything downstream (frontiers, planner) reads the fused grid.
+//! * [`gp::GpMap`]: the Gaussian-process exploration map (mean and variance per 0.1 m cell,
+//!   [`ipc_types::tiles::TileEncoding::GpMeanVarU8`] tiles).
+//! * [`own::OwnMap`]: either of the two behind one interface.
+//! * [`team::TeamMap`]: the own map fused with neighbours' tiles placed by
+//!   `odom_self_from_odom_j` (log-odds: sum; GP: the Eq. 7 mixture); everything downstream
+//!   (frontiers, planner) reads the fused i8 grid.
 //!
 //! Cell addressing everywhere: global cell index `g = floor(x_m / CELL_M)` in the own `odom`
 //! frame, the same convention as the tiles.
 
+pub mod gp;
 pub mod logodds;
+pub mod own;
 pub mod team;
 
+pub use gp::{GpConfig, GpMap};
 pub use logodds::LogOddsMap;
-pub use team::TeamMap;
+pub use own::OwnMap;
+pub use team::{FusionConfig, TeamMap};
 
 use ipc_types::tiles::CELL_M;
 

@@ -12,27 +12,76 @@
 //! the summation order (irrelevant for integers anyway) and every iteration are
 //! deterministic.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use ipc_types::frames::Pose2;
 use ipc_types::msg::ScanHeader;
-use ipc_types::tiles::{Tile, TileStore, CELL_M, TILE_CELLS};
+use ipc_types::tiles::{
+    gp_view, Tile, TileStore, CELL_M, GP_CELL_FACTOR, GP_CELL_M, GP_TILE_CELLS, TILE_CELLS,
+};
 
-use super::{cell_center, CellRect, LogOddsMap};
+use super::{cell_center, CellRect, LogOddsMap, OwnMap};
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 struct Neighbour {
     store: TileStore,
     /// `odom_self_from_odom_j`; tiles of a neighbour without one are kept but not fused.
     transform: Option<Pose2>,
     /// `odom_j_from_odom_self`, cached.
     inverse: Option<Pose2>,
+    /// Pose confidence of the transform in `[0, 1]` (GP fusion weight factor; 1 for known
+    /// start poses).
+    confidence: f32,
+}
+
+impl Default for Neighbour {
+    fn default() -> Self {
+        Self {
+            store: TileStore::default(),
+            transform: None,
+            inverse: None,
+            confidence: 1.0,
+        }
+    }
+}
+
+/// Parameters of the GP mixture fusion (Eq. 7).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionConfig {
+    /// EM iterations per tile (E-step per cell, M-step per tile). Default 2.
+    pub em_iters: usize,
+    /// Variance floor τ² (in units of σ²_prior) added to every source's variance in the
+    /// E-step likelihood, so a near-certain source does not win by sharpness alone.
+    /// Default 0.05.
+    pub tau2: f32,
+    /// Floor of a mixing proportion after the M-step (keeps a source from being switched
+    /// off for a whole tile by one iteration). Default 0.01.
+    pub min_mix: f32,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        Self {
+            em_iters: 2,
+            tau2: 0.05,
+            min_mix: 0.01,
+        }
+    }
+}
+
+/// The fused GP grid: per own GP cell, mean and variance ratio σ'²/σ²_prior (may exceed 1
+/// where sources disagree).
+#[derive(Debug, Clone)]
+struct GpFused {
+    mu: Vec<f32>,
+    var: Vec<f32>,
+    theta: f32,
 }
 
 /// Own map + neighbours' tiles, fused into one grid in the own `odom` frame.
 #[derive(Debug, Clone)]
 pub struct TeamMap {
-    own: LogOddsMap,
+    own: OwnMap,
     neighbours: BTreeMap<u32, Neighbour>,
     fused: Vec<i8>,
     fused_observed: usize,
@@ -41,6 +90,9 @@ pub struct TeamMap {
     pending: Vec<CellRect>,
     /// A transform changed or a neighbour was forgotten: recompute everything.
     full: bool,
+    /// Present when the own map is a GP map.
+    gp: Option<GpFused>,
+    fusion: FusionConfig,
 }
 
 impl Default for TeamMap {
@@ -50,9 +102,19 @@ impl Default for TeamMap {
 }
 
 impl TeamMap {
-    /// A team map around an own map (which may already hold data, e.g. from a checkpoint).
-    pub fn new(own: LogOddsMap) -> Self {
+    /// A team map around an own map (which may already hold data, e.g. from a checkpoint):
+    /// a [`LogOddsMap`], a [`super::GpMap`] or an [`OwnMap`].
+    pub fn new(own: impl Into<OwnMap>) -> Self {
+        let own = own.into();
         let n = own.raw().len();
+        let gp = own.as_gp().map(|g| {
+            let (gside, _) = g.gp_geometry();
+            GpFused {
+                mu: vec![0.0; gside * gside],
+                var: vec![1.0; gside * gside],
+                theta: g.config().theta,
+            }
+        });
         Self {
             own,
             neighbours: BTreeMap::new(),
@@ -61,21 +123,30 @@ impl TeamMap {
             fused_bbox: None,
             pending: Vec::new(),
             full: true,
+            gp,
+            fusion: FusionConfig::default(),
         }
     }
 
+    /// Replaces the GP fusion parameters (full recompute on the next refresh).
+    pub fn set_fusion_config(&mut self, cfg: FusionConfig) {
+        self.fusion = cfg;
+        self.full = true;
+    }
+
     /// The own map.
-    pub fn own(&self) -> &LogOddsMap {
+    pub fn own(&self) -> &OwnMap {
         &self.own
     }
 
     /// The own map, mutable (restore from a checkpoint, take dirty tiles). Changes made through
     /// it reach the fused grid on the next [`Self::refresh`] via the own dirty tracking.
-    pub fn own_mut(&mut self) -> &mut LogOddsMap {
+    pub fn own_mut(&mut self) -> &mut OwnMap {
         &mut self.own
     }
 
-    /// Integrates a scan into the own map (see [`LogOddsMap::integrate_scan`]).
+    /// Integrates a scan into the own map (see [`LogOddsMap::integrate_scan`],
+    /// [`super::GpMap::integrate_scan`]).
     pub fn integrate_scan(&mut self, pose_odom: Pose2, header: &ScanHeader, ranges: &[f32]) {
         self.own.integrate_scan(pose_odom, header, ranges);
     }
@@ -106,18 +177,58 @@ impl TeamMap {
     /// neighbour's tiles (full recompute on the next refresh). Non-finite transforms are
     /// refused (returns false).
     pub fn set_neighbour_transform(&mut self, robot: u32, odom_self_from_odom_j: Pose2) -> bool {
-        if !odom_self_from_odom_j.is_finite() {
+        self.set_neighbour_estimate(robot, odom_self_from_odom_j, 1.0)
+    }
+
+    /// Sets an estimated `odom_self_from_odom_j` with a pose confidence in `[0, 1]` (from the
+    /// estimate's covariance / hypothesis belief; the GP fusion multiplies the neighbour's
+    /// per-cell weights by it, the log-odds fusion ignores it). A changed transform or
+    /// confidence re-places / re-weights that neighbour's tiles (full recompute on the next
+    /// refresh). Non-finite transforms or confidences are refused (returns false).
+    pub fn set_neighbour_estimate(
+        &mut self,
+        robot: u32,
+        odom_self_from_odom_j: Pose2,
+        confidence: f64,
+    ) -> bool {
+        if !odom_self_from_odom_j.is_finite() || !confidence.is_finite() {
             return false;
         }
+        let confidence = confidence.clamp(0.0, 1.0) as f32;
         let nb = self.neighbours.entry(robot).or_default();
-        if nb.transform != Some(odom_self_from_odom_j) {
+        if nb.transform != Some(odom_self_from_odom_j) || nb.confidence != confidence {
             nb.transform = Some(odom_self_from_odom_j);
             nb.inverse = Some(odom_self_from_odom_j.inverse());
+            nb.confidence = confidence;
             if !nb.store.tiles.is_empty() {
                 self.full = true;
             }
         }
         true
+    }
+
+    /// A neighbour's pose confidence (1 unless set by [`Self::set_neighbour_estimate`]).
+    pub fn neighbour_confidence(&self, robot: u32) -> Option<f64> {
+        self.neighbours.get(&robot).map(|n| n.confidence as f64)
+    }
+
+    /// Fused GP `(μ', σ'²/σ²_prior)` of a global own-frame GP cell ([`GP_CELL_M`]), as of
+    /// the last refresh; `None` for a log-odds team map or outside the grid. The variance
+    /// ratio exceeds 1 where the sources disagree.
+    pub fn fused_gp_cell(&self, ggx: i64, ggy: i64) -> Option<(f32, f32)> {
+        let g = self.gp.as_ref()?;
+        let i = self.own.as_gp()?.gp_index(ggx, ggy)?;
+        Some((g.mu[i], g.var[i]))
+    }
+
+    /// Fused GP values at a metric point of the own frame (see [`Self::fused_gp_cell`]).
+    pub fn fused_gp_at(&self, x_m: f64, y_m: f64) -> Option<(f32, f32)> {
+        let gx = (x_m / GP_CELL_M).floor();
+        let gy = (y_m / GP_CELL_M).floor();
+        if !(gx.is_finite() && gy.is_finite() && gx.abs() < 1e12 && gy.abs() < 1e12) {
+            return None;
+        }
+        self.fused_gp_cell(gx as i64, gy as i64)
     }
 
     /// Drops everything known about a neighbour (full recompute on the next refresh).
@@ -166,6 +277,10 @@ impl TeamMap {
 
     /// Brings the fused grid up to date (incremental; see the module docs).
     pub fn refresh(&mut self) {
+        if self.gp.is_some() {
+            self.refresh_gp();
+            return;
+        }
         if self.full {
             self.full_recompute();
             return;
@@ -254,6 +369,281 @@ impl TeamMap {
                     }
                 }
             }
+        }
+    }
+}
+
+impl TeamMap {
+    /// GP branch of [`Self::refresh`]: re-fuses the own tiles touched by own scans or by
+    /// newly placed neighbour tiles (all of them after a transform change).
+    fn refresh_gp(&mut self) {
+        let mut tiles: BTreeSet<(i32, i32)> = BTreeSet::new();
+        let mut rects = Vec::new();
+        if self.full {
+            self.full = false;
+            self.pending.clear();
+            self.own.take_fuse_dirty();
+            let (Some(g), Some(own)) = (self.gp.as_mut(), self.own.as_gp()) else {
+                return;
+            };
+            for i in 0..g.mu.len() {
+                let (m, v) = own.gp_value_at_index(i);
+                g.mu[i] = m;
+                g.var[i] = v;
+            }
+            self.fused.copy_from_slice(own.raw());
+            self.fused_observed = own.observed_cells();
+            self.fused_bbox = own.observed_bbox();
+            for nb in self.neighbours.values() {
+                if let Some(t) = nb.transform {
+                    for &(tx, ty) in nb.store.gp.keys() {
+                        if let Some(r) = placed_tile_rect(&t, tx, ty) {
+                            rects.push(r);
+                        }
+                    }
+                }
+            }
+        } else {
+            tiles.extend(self.own.take_fuse_dirty());
+            rects.append(&mut self.pending);
+        }
+        let bounds = self.own.bounds();
+        for r in rects {
+            let Some(r) = r.intersect(&bounds) else {
+                continue;
+            };
+            let (t0x, t0y) = LogOddsMap::tile_of(r.min_gx, r.min_gy);
+            let (t1x, t1y) = LogOddsMap::tile_of(r.max_gx, r.max_gy);
+            for ty in t0y..=t1y {
+                for tx in t0x..=t1x {
+                    tiles.insert((tx, ty));
+                }
+            }
+        }
+        let mut scratch = FuseScratch::default();
+        for (tx, ty) in tiles {
+            self.recompute_gp_tile(tx, ty, &mut scratch);
+        }
+    }
+
+    /// Fuses one own-frame tile from the own GP map and every placed neighbour (Eq. 7).
+    fn recompute_gp_tile(&mut self, tx: i32, ty: i32, sc: &mut FuseScratch) {
+        let Some(own) = self.own.as_gp() else {
+            return;
+        };
+        let placed: Vec<(&TileStore, Pose2, f32)> = self
+            .neighbours
+            .values()
+            .filter_map(|n| n.inverse.map(|inv| (&n.store, inv, n.confidence)))
+            .filter(|(s, _, _)| !s.gp.is_empty())
+            .collect();
+        let s = 1 + placed.len();
+        let t = GP_TILE_CELLS as i64;
+        let (g0x, g0y) = (tx as i64 * t, ty as i64 * t);
+        sc.cells.clear();
+        sc.vals.clear();
+        for cy in 0..t {
+            for cx in 0..t {
+                let (ggx, ggy) = (g0x + cx, g0y + cy);
+                let Some(i) = own.gp_index(ggx, ggy) else {
+                    continue;
+                };
+                sc.cells.push((i, ggx, ggy));
+                sc.vals.push(own.gp_value_at_index(i));
+                let (x, y) = (
+                    (ggx as f64 + 0.5) * GP_CELL_M,
+                    (ggy as f64 + 0.5) * GP_CELL_M,
+                );
+                for (store, inv, _) in &placed {
+                    let (xj, yj) = inv.transform_point(x, y);
+                    sc.vals.push(store.gp_at(xj, yj).unwrap_or((0.0, 1.0)));
+                }
+            }
+        }
+        let conf: Vec<f32> = std::iter::once(1.0)
+            .chain(placed.iter().map(|p| p.2))
+            .collect();
+        if s == 1 {
+            sc.out.clear();
+            sc.out.extend_from_slice(&sc.vals);
+        } else {
+            fuse_tile_em(
+                &sc.vals,
+                s,
+                &conf,
+                &self.fusion,
+                &mut sc.out,
+                &mut sc.weights,
+            );
+        }
+        let (side, min_g) = {
+            let b = own.bounds();
+            (b.width(), b.min_gx)
+        };
+        let (gside, min_gg) = own.gp_geometry();
+        let Some(g) = self.gp.as_mut() else {
+            return;
+        };
+        for (k, &(i, _, _)) in sc.cells.iter().enumerate() {
+            let (m, v) = sc.out[k];
+            g.mu[i] = m;
+            g.var[i] = v;
+            let q = gp_view(m, v, g.theta);
+            let (lx, ly) = (i % gside, i / gside);
+            let _ = min_gg;
+            for dy in 0..GP_CELL_FACTOR {
+                for dx in 0..GP_CELL_FACTOR {
+                    let (mx, my) = (lx * GP_CELL_FACTOR + dx, ly * GP_CELL_FACTOR + dy);
+                    let j = my * side + mx;
+                    let old = self.fused[j];
+                    if old != q {
+                        if old == 0 {
+                            self.fused_observed += 1;
+                        } else if q == 0 {
+                            self.fused_observed -= 1;
+                        }
+                        self.fused[j] = q;
+                    }
+                    if q != 0 {
+                        let (gx, gy) = (min_g + mx as i64, min_g + my as i64);
+                        match &mut self.fused_bbox {
+                            Some(b) => b.include(gx, gy),
+                            None => self.fused_bbox = Some(CellRect::point(gx, gy)),
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct FuseScratch {
+    cells: Vec<(usize, i64, i64)>,
+    vals: Vec<(f32, f32)>,
+    out: Vec<(f32, f32)>,
+    weights: Vec<f32>,
+}
+
+/// Information a source holds about a cell: its precision gained over the prior,
+/// `σ²_prior/σ² − 1` (0 for a cell it never observed).
+#[inline]
+fn information(v: f32) -> f32 {
+    if v > 0.0 && v < 1.0 {
+        1.0 / v - 1.0
+    } else if v <= 0.0 {
+        1e6
+    } else {
+        0.0
+    }
+}
+
+/// One cell of Eq. 7. `src[j] = (μ_j, σ²_j/σ²_prior)`, `conf[j]` the sender's pose
+/// confidence, `mix[j]` the tile's mixing proportion (M-step). E-step: the consensus
+/// `μ⁰ = Σ w⁰_j μ_j` with `w⁰_j ∝ mix_j·conf_j·I_j` (`I_j` = [`information`]), then
+/// `w_j ∝ mix_j·conf_j·I_j·N(μ⁰; μ_j, σ²_j + τ²)` — how well source j's GP explains the
+/// consensus, times its confidence; a source that never saw the cell (I = 0) gets no weight.
+/// When no source has weight, the first (own) source keeps the cell (the prior stays the
+/// prior). Returns
+/// `(μ', σ'²)` with `μ' = Σ w_j μ_j`, `σ'² = Σ w_j (σ²_j + (μ_j − μ')²)`; `w` (same length
+/// as `src`) receives the weights, which sum to one.
+pub fn fuse_cell(
+    src: &[(f32, f32)],
+    conf: &[f32],
+    mix: &[f32],
+    tau2: f32,
+    w: &mut [f32],
+) -> (f32, f32) {
+    let n = src.len();
+    let mut total = 0.0f32;
+    for j in 0..n {
+        w[j] = mix[j] * conf[j].max(0.0) * information(src[j].1);
+        total += w[j];
+    }
+    if total > 0.0 && total.is_finite() {
+        let mu0: f32 = (0..n).map(|j| w[j] * src[j].0).sum::<f32>() / total;
+        let mut t2 = 0.0f32;
+        for j in 0..n {
+            if w[j] > 0.0 {
+                let s2 = src[j].1.max(0.0) + tau2.max(1e-6);
+                let d = mu0 - src[j].0;
+                w[j] *= (-0.5 * d * d / s2).exp() / s2.sqrt();
+            }
+            t2 += w[j];
+        }
+        total = t2;
+    }
+    if !(total > 0.0 && total.is_finite()) {
+        // Nobody explains the cell: it keeps the first (own) source's value, so an unseen
+        // cell stays at the prior.
+        w[..n].fill(0.0);
+        w[0] = 1.0;
+        total = 1.0;
+    }
+    for x in w.iter_mut().take(n) {
+        *x /= total;
+    }
+    let mu: f32 = (0..n).map(|j| w[j] * src[j].0).sum();
+    let var: f32 = (0..n)
+        .map(|j| w[j] * (src[j].1 + (src[j].0 - mu).powi(2)))
+        .sum();
+    (mu, var)
+}
+
+/// Eq. 7 over one tile: `vals` holds `s` sources per cell (cell-major); `cfg.em_iters`
+/// rounds of the E-step per cell ([`fuse_cell`]) and the M-step per tile (mixing
+/// proportion of a source = its mean responsibility over the cells some source observed,
+/// floored at `min_mix` and renormalised). `out` receives `(μ', σ'²)` per cell, `weights`
+/// the final per-cell weights (cell-major).
+pub fn fuse_tile_em(
+    vals: &[(f32, f32)],
+    s: usize,
+    conf: &[f32],
+    cfg: &FusionConfig,
+    out: &mut Vec<(f32, f32)>,
+    weights: &mut Vec<f32>,
+) {
+    let cells = vals.len().checked_div(s).unwrap_or(0);
+    out.clear();
+    out.resize(cells, (0.0, 1.0));
+    weights.clear();
+    weights.resize(cells * s, 0.0);
+    if s == 0 {
+        return;
+    }
+    let mut mix = vec![1.0 / s as f32; s];
+    for it in 0..cfg.em_iters.max(1) {
+        for c in 0..cells {
+            let src = &vals[c * s..(c + 1) * s];
+            out[c] = fuse_cell(src, conf, &mix, cfg.tau2, &mut weights[c * s..(c + 1) * s]);
+        }
+        if it + 1 == cfg.em_iters.max(1) {
+            break;
+        }
+        // M-step.
+        let mut acc = vec![0.0f32; s];
+        let mut used = 0usize;
+        for c in 0..cells {
+            if vals[c * s..(c + 1) * s]
+                .iter()
+                .any(|v| information(v.1) > 0.0)
+            {
+                used += 1;
+                for j in 0..s {
+                    acc[j] += weights[c * s + j];
+                }
+            }
+        }
+        if used == 0 {
+            break;
+        }
+        let mut sum = 0.0;
+        for j in 0..s {
+            mix[j] = (acc[j] / used as f32).max(cfg.min_mix);
+            sum += mix[j];
+        }
+        for m in &mut mix {
+            *m /= sum;
         }
     }
 }
@@ -408,5 +798,166 @@ mod tests {
         b.refresh();
         assert_eq!(a.fused, b.fused);
         assert_eq!(a.explored_cells(), b.explored_cells());
+    }
+
+    // ---- GP fusion (Eq. 7) ----
+
+    use crate::mapping::{GpConfig, GpMap};
+    use ipc_types::tiles::{gp_quantize_mean, gp_quantize_var_ratio, GP_TILE_AREA};
+
+    fn gp_tile(tx: i32, ty: i32, mu: f32, v: f32, version: u64) -> Tile {
+        let mut data = vec![gp_quantize_mean(mu); GP_TILE_AREA];
+        data.extend(vec![gp_quantize_var_ratio(v); GP_TILE_AREA]);
+        Tile {
+            tx,
+            ty,
+            version,
+            encoding: TileEncoding::GpMeanVarU8 as u8,
+            data,
+        }
+    }
+
+    #[test]
+    fn fusion_identical_inputs_add_no_variance() {
+        let src = [(-0.7f32, 0.1f32), (-0.7, 0.1), (-0.7, 0.1)];
+        let mut w = [0.0; 3];
+        let (m, v) = fuse_cell(&src, &[1.0; 3], &[1.0 / 3.0; 3], 0.05, &mut w);
+        assert!((m + 0.7).abs() < 1e-6 && (v - 0.1).abs() < 1e-6, "{m} {v}");
+        assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn fusion_disagreement_raises_variance_by_the_spread() {
+        let src = [(0.8f32, 0.1f32), (-0.6, 0.1)];
+        let mut w = [0.0; 2];
+        let (m, v) = fuse_cell(&src, &[1.0; 2], &[0.5; 2], 0.05, &mut w);
+        assert!((w[0] + w[1] - 1.0).abs() < 1e-6);
+        assert!(w[0] > 0.0 && w[1] > 0.0);
+        let expect_m = w[0] * 0.8 - w[1] * 0.6;
+        let within = w[0] * 0.1 + w[1] * 0.1;
+        let spread = w[0] * (0.8 - m).powi(2) + w[1] * (-0.6 - m).powi(2);
+        assert!((m - expect_m).abs() < 1e-6);
+        assert!((v - (within + spread)).abs() < 1e-6);
+        assert!(spread > 0.3 && v > 0.1, "disagreement must show: {v}");
+        // A zero-confidence neighbour does not count at all.
+        let (m, v) = fuse_cell(&src, &[1.0, 0.0], &[0.5; 2], 0.05, &mut w);
+        assert_eq!((m, v, w), (0.8, 0.1, [1.0, 0.0]));
+    }
+
+    #[test]
+    fn fusion_unseen_stays_prior_and_unseen_sources_are_ignored() {
+        let mut w = [0.0; 3];
+        let prior = [(0.0f32, 1.0f32); 3];
+        assert_eq!(
+            fuse_cell(&prior, &[1.0; 3], &[1.0 / 3.0; 3], 0.05, &mut w),
+            (0.0, 1.0)
+        );
+        assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        let src = [(-0.9f32, 0.04f32), (0.0, 1.0), (0.0, 1.0)];
+        assert_eq!(
+            fuse_cell(&src, &[1.0; 3], &[1.0 / 3.0; 3], 0.05, &mut w),
+            (-0.9, 0.04)
+        );
+        // EM over a tile: weights per cell sum to one.
+        let vals: Vec<(f32, f32)> = (0..256)
+            .flat_map(|c| {
+                let a = (c as f32 / 128.0) - 1.0;
+                [(a, 0.1), (-a, 0.2), (0.0, 1.0)]
+            })
+            .collect();
+        let (mut out, mut wt) = (Vec::new(), Vec::new());
+        fuse_tile_em(
+            &vals,
+            3,
+            &[1.0; 3],
+            &FusionConfig::default(),
+            &mut out,
+            &mut wt,
+        );
+        assert_eq!(out.len(), 256);
+        for c in 0..256 {
+            let s: f32 = wt[c * 3..c * 3 + 3].iter().sum();
+            assert!((s - 1.0).abs() < 1e-5);
+            assert_eq!(wt[c * 3 + 2], 0.0, "unseen source weighted");
+        }
+    }
+
+    fn gp_team() -> TeamMap {
+        TeamMap::new(GpMap::new(20.0, GpConfig::default()))
+    }
+
+    #[test]
+    fn gp_neighbour_tiles_are_placed_fused_and_replaced() {
+        let mut t = gp_team();
+        assert!(t.set_neighbour_transform(3, Pose2::new(1.6, 0.0, 0.0)));
+        assert!(t.insert_neighbour_tile(3, &gp_tile(0, 0, -0.8, 0.1, 1)));
+        t.refresh();
+        // Neighbour tile (0,0) lands on own GP cells 16..32 in x.
+        let (m, v) = t.fused_gp_cell(20, 5).unwrap();
+        assert!((m + 0.8).abs() < 0.01 && (v - 0.1).abs() < 0.01, "{m} {v}");
+        assert!(t.fused_cell(40, 10) < 0);
+        assert_eq!(t.fused_cell(10, 10), 0);
+        assert_eq!(t.fused_gp_cell(5, 5), Some((0.0, 1.0)));
+        assert_eq!(t.explored_cells(), TILE_AREA);
+        // A second, disagreeing neighbour on the same place raises the variance.
+        t.set_neighbour_transform(4, Pose2::new(1.6, 0.0, 0.0));
+        t.insert_neighbour_tile(4, &gp_tile(0, 0, 0.8, 0.1, 1));
+        t.refresh();
+        let (m, v) = t.fused_gp_cell(20, 5).unwrap();
+        assert!(m.abs() < 0.05 && v > 0.6, "{m} {v}");
+        assert_eq!(t.fused_cell(40, 10), 0, "disagreement reads unexplored");
+        // Low confidence in neighbour 4: neighbour 3 dominates again.
+        t.set_neighbour_estimate(4, Pose2::new(1.6, 0.0, 0.0), 0.0);
+        t.refresh();
+        let (m, _) = t.fused_gp_cell(20, 5).unwrap();
+        assert!((m + 0.8).abs() < 0.01);
+        // Transform change re-places.
+        t.set_neighbour_transform(3, Pose2::IDENTITY);
+        t.refresh();
+        assert!(t.fused_cell(5, 5) < 0);
+        assert_eq!(t.fused_gp_cell(20, 5).unwrap().1, 1.0);
+        t.forget_neighbour(3);
+        t.forget_neighbour(4);
+        t.refresh();
+        assert_eq!(t.explored_cells(), 0);
+        assert_eq!(t.fused_gp_cell(5, 5), Some((0.0, 1.0)));
+    }
+
+    #[test]
+    fn gp_own_only_and_incremental_equals_full() {
+        let mut a = gp_team();
+        a.integrate_scan(Pose2::new(0.3, 0.1, 0.2), &scan_header(), &[2.0; 361]);
+        a.refresh();
+        assert_eq!(a.explored_cells(), a.own().observed_cells());
+        for gy in -50..50 {
+            for gx in -50..50 {
+                assert_eq!(a.fused_cell(gx, gy), a.own().cell(gx, gy));
+            }
+        }
+        a.set_neighbour_transform(2, Pose2::new(0.7, -0.4, 0.5));
+        for (i, tx) in (-2..2).enumerate() {
+            a.insert_neighbour_tile(2, &gp_tile(tx, 0, -0.5 + 0.3 * i as f32, 0.2, 1));
+            a.integrate_scan(
+                Pose2::new(0.1 * i as f64, 0.0, 0.3 * i as f64),
+                &scan_header(),
+                &[2.5; 361],
+            );
+            a.refresh();
+        }
+        let mut b = a.clone();
+        b.full = true;
+        b.refresh();
+        let (ga, gb) = (a.gp.as_ref().unwrap(), b.gp.as_ref().unwrap());
+        if let Some(i) = (0..ga.mu.len()).find(|&i| ga.mu[i] != gb.mu[i] || ga.var[i] != gb.var[i])
+        {
+            panic!(
+                "cell {i}: incremental ({}, {}) full ({}, {})",
+                ga.mu[i], ga.var[i], gb.mu[i], gb.var[i]
+            );
+        }
+        assert!(a.fused == b.fused);
+        assert_eq!(a.explored_cells(), b.explored_cells());
+        // Log-odds tiles sent to a GP team map are stored but carry no GP values.
+        assert!(a.insert_neighbour_tile(5, &uniform_tile(0, 0, -20, 1)));
     }
 }

@@ -1,0 +1,295 @@
+//! The figures of a run directory (`plots/`) and of a bench (`figures/`): exploration
+//! progress over time (paper Fig. 4 left), localization error over time (Fig. 4 right),
+//! final maps side by side (Fig. 3) and true vs estimated trajectories (Fig. 5).
+
+use std::path::Path;
+
+use anyhow::Result;
+use ipc_types::Pose2;
+use world_server::world::World;
+
+use crate::figures::{self, AgentPaths, LinePlot, Series};
+use crate::record::RunRecord;
+use crate::report::images::render_ground_truth;
+use crate::report::GreyImage;
+
+/// Continuous pixel coordinates of a world point on an image rendered on the world grid
+/// (top row = largest y).
+pub fn world_to_pixel(world: &World) -> impl Fn(f64, f64) -> (f64, f64) + '_ {
+    move |x, y| {
+        let c = (x - world.origin_x_m) / world.resolution_m;
+        let r = world.height as f64 - (y - world.origin_y_m) / world.resolution_m;
+        (c, r)
+    }
+}
+
+/// `plots/progress.png`, `plots/localization.png`, `plots/trajectories.png` of one run.
+pub fn write_run_plots(dir: &Path, record: &RunRecord, world: &World) -> Result<()> {
+    let plots = dir.join("plots");
+    std::fs::create_dir_all(&plots)?;
+    let title = format!(
+        "{} · {} · {} · {} robots · seed {}",
+        record.run.world,
+        record.run.strategy,
+        record.run.localization,
+        record.run.robots,
+        record.run.seed
+    );
+    let mut progress = vec![Series {
+        label: "team".into(),
+        points: record
+            .progress
+            .iter()
+            .map(|p| (p.sim_time_s, p.explored_fraction * 100.0))
+            .collect(),
+    }];
+    for a in &record.agents {
+        progress.push(Series {
+            label: format!("agent {} alone", a.id),
+            points: record
+                .progress
+                .iter()
+                .filter_map(|p| {
+                    p.agent_explored_fraction
+                        .get(a.id)
+                        .map(|f| (p.sim_time_s, f * 100.0))
+                })
+                .collect(),
+        });
+    }
+    figures::write_line_plot(
+        &plots.join("progress.png"),
+        &LinePlot {
+            title: format!("Explored area — {title}"),
+            x_label: "simulated time (s)".into(),
+            y_label: "explored (% of reachable free area)".into(),
+            series: progress,
+            y_range: Some((0.0, 100.0)),
+        },
+    )?;
+    let errors: Vec<Series> = record
+        .agents
+        .iter()
+        .map(|a| Series {
+            label: format!("agent {}", a.id),
+            points: record
+                .progress
+                .iter()
+                .filter_map(|p| {
+                    p.agent_pose_error_m
+                        .get(a.id)
+                        .copied()
+                        .flatten()
+                        .map(|e| (p.sim_time_s, e))
+                })
+                .collect(),
+        })
+        .collect();
+    figures::write_line_plot(
+        &plots.join("localization.png"),
+        &LinePlot {
+            title: format!("Own-pose error ({}) — {title}", record.run.localization),
+            x_label: "simulated time (s)".into(),
+            y_label: "position error (m)".into(),
+            series: errors,
+            y_range: None,
+        },
+    )?;
+    let paths: Vec<AgentPaths> = record
+        .agents
+        .iter()
+        .map(|a| {
+            let start = record.starts.get(a.id).copied().unwrap_or(Pose2::IDENTITY);
+            (
+                format!("agent {}", a.id),
+                a.truth.iter().map(|s| (s.pose.x_m, s.pose.y_m)).collect(),
+                a.estimate_odom
+                    .iter()
+                    .map(|s| {
+                        let w = start.compose(&s.pose);
+                        (w.x_m, w.y_m)
+                    })
+                    .collect(),
+            )
+        })
+        .collect();
+    figures::write_trajectory_plot(
+        &plots.join("trajectories.png"),
+        &format!("True (solid) and estimated (dashed) paths — {title}"),
+        &render_ground_truth(world),
+        world_to_pixel(world),
+        &paths,
+    )?;
+    Ok(())
+}
+
+/// Reads `progress.csv` of a run: (sim time, team explored fraction, mean own-pose error
+/// over the agents that have one).
+pub fn read_progress(path: &Path) -> Vec<(f64, f64, Option<f64>)> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Vec::new();
+    };
+    let mut lines = text.lines();
+    let Some(header) = lines.next() else {
+        return Vec::new();
+    };
+    let cols: Vec<&str> = header.split(',').collect();
+    let t = cols.iter().position(|c| *c == "sim_time_s");
+    let e = cols.iter().position(|c| *c == "explored_fraction");
+    let errs: Vec<usize> = cols
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.ends_with("_pose_error_m"))
+        .map(|(i, _)| i)
+        .collect();
+    let (Some(t), Some(e)) = (t, e) else {
+        return Vec::new();
+    };
+    lines
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let time: f64 = f.get(t)?.parse().ok()?;
+            let explored: f64 = f.get(e)?.parse().ok()?;
+            let vals: Vec<f64> = errs
+                .iter()
+                .filter_map(|&i| f.get(i)?.parse::<f64>().ok())
+                .collect();
+            let err = (!vals.is_empty()).then(|| vals.iter().sum::<f64>() / vals.len() as f64);
+            Some((time, explored, err))
+        })
+        .collect()
+}
+
+/// Mean over runs of a per-run time series, sampled every `step_s`; a run that ended holds
+/// its last value (it finished: its area no longer grows).
+pub fn mean_series(runs: &[Vec<(f64, f64)>], step_s: f64) -> Vec<(f64, f64)> {
+    let end = runs
+        .iter()
+        .filter_map(|r| r.last().map(|p| p.0))
+        .fold(0.0f64, f64::max);
+    let mut out = Vec::new();
+    let mut t = 0.0;
+    while t <= end + 1e-9 && !runs.is_empty() {
+        let mut sum = 0.0;
+        let mut n = 0usize;
+        for r in runs {
+            // Last sample at or before t.
+            if let Some(p) = r.iter().take_while(|p| p.0 <= t + 1e-9).last() {
+                sum += p.1;
+                n += 1;
+            }
+        }
+        if n > 0 {
+            out.push((t, sum / n as f64));
+        }
+        t += step_s;
+    }
+    out
+}
+
+/// Figures of a bench for one world: progress and localization error per method (mean over
+/// trials), the final team maps of trial 1 per method next to the ground truth, and trial
+/// 1's trajectories per method.
+pub fn write_bench_figures(
+    dir: &Path,
+    world_label: &str,
+    world: Option<&World>,
+    methods: &[(String, Vec<std::path::PathBuf>)],
+) -> Result<()> {
+    let figs = dir.join("figures");
+    std::fs::create_dir_all(&figs)?;
+    let mut progress = Vec::new();
+    let mut errors = Vec::new();
+    let mut maps: Vec<(String, GreyImage)> = Vec::new();
+    if let Some(w) = world {
+        maps.push(("ground truth".into(), render_ground_truth(w)));
+    }
+    for (method, runs) in methods {
+        let series: Vec<Vec<(f64, f64, Option<f64>)>> = runs
+            .iter()
+            .map(|r| read_progress(&r.join("progress.csv")))
+            .collect();
+        let explored: Vec<Vec<(f64, f64)>> = series
+            .iter()
+            .map(|s| s.iter().map(|p| (p.0, p.1 * 100.0)).collect())
+            .collect();
+        let err: Vec<Vec<(f64, f64)>> = series
+            .iter()
+            .map(|s| s.iter().filter_map(|p| p.2.map(|e| (p.0, e))).collect())
+            .filter(|s: &Vec<(f64, f64)>| !s.is_empty())
+            .collect();
+        progress.push(Series {
+            label: format!("{method} ({} runs)", runs.len()),
+            points: mean_series(&explored, 5.0),
+        });
+        errors.push(Series {
+            label: format!("{method} ({} runs)", err.len()),
+            points: mean_series(&err, 5.0),
+        });
+        if let Some(first) = runs.first() {
+            if let Ok(img) = crate::report::read_pgm(&first.join("maps/team.pgm")) {
+                maps.push((format!("{method} (team map, trial 1)"), img));
+            }
+        }
+    }
+    figures::write_line_plot(
+        &figs.join(format!("progress-{world_label}.png")),
+        &LinePlot {
+            title: format!("Exploration progress — {world_label} (mean over trials)"),
+            x_label: "simulated time (s)".into(),
+            y_label: "explored (% of reachable free area)".into(),
+            series: progress,
+            y_range: Some((0.0, 100.0)),
+        },
+    )?;
+    figures::write_line_plot(
+        &figs.join(format!("localization-{world_label}.png")),
+        &LinePlot {
+            title: format!("Own-pose error — {world_label} (mean over agents and trials)"),
+            x_label: "simulated time (s)".into(),
+            y_label: "position error (m)".into(),
+            series: errors,
+            y_range: None,
+        },
+    )?;
+    if !maps.is_empty() {
+        let cols = maps.len().min(3);
+        figures::write_image_grid(
+            &figs.join(format!("maps-{world_label}.png")),
+            &format!("Final maps — {world_label}"),
+            &maps,
+            cols,
+        )?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_series_holds_finished_runs() {
+        let a = vec![(0.0, 0.0), (10.0, 50.0), (20.0, 100.0)];
+        let b = vec![(0.0, 0.0), (10.0, 100.0)];
+        let m = mean_series(&[a, b], 10.0);
+        assert_eq!(m, vec![(0.0, 0.0), (10.0, 75.0), (20.0, 100.0)]);
+    }
+
+    #[test]
+    fn progress_csv_is_read_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("progress.csv");
+        std::fs::write(
+            &p,
+            "sim_time_s,wall_time_s,explored_fraction,lidar_coverage_fraction,agent_0_explored_fraction,agent_0_pose_error_m,agent_1_explored_fraction,agent_1_pose_error_m\n\
+             0,0.1,0,0,0,,0,\n1,0.2,0.5,0.6,0.3,0.1,0.2,0.3\n",
+        )
+        .unwrap();
+        let r = read_progress(&p);
+        assert_eq!(r.len(), 2);
+        assert_eq!(r[0].2, None);
+        assert!((r[1].2.unwrap() - 0.2).abs() < 1e-12);
+        assert_eq!(r[1].1, 0.5);
+    }
+}
