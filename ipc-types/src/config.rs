@@ -182,6 +182,10 @@ pub struct SimConfig {
 #[serde(rename_all = "kebab-case")]
 pub enum Strategy {
     NearestFrontier,
+    /// RRT frontier detection with market assignment (rrt_exploration).
+    Rrt,
+    /// Frontiers inside the robot's own Voronoi cell of the team (Hu et al.).
+    Voronoi,
 }
 
 /// How an agent knows where it and its neighbours are (`--localization`).
@@ -230,7 +234,7 @@ macro_rules! kebab_names {
     };
 }
 
-kebab_names!(Strategy { NearestFrontier => "nearest-frontier" });
+kebab_names!(Strategy { NearestFrontier => "nearest-frontier", Rrt => "rrt", Voronoi => "voronoi" });
 kebab_names!(Localization { KnownStart => "known-start" });
 kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 

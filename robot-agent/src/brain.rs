@@ -56,6 +56,11 @@ pub struct BrainConfig {
     pub replan_period_ticks: u32,
     /// Offset of the periodic replans within the period (the node uses the robot id).
     pub replan_phase: u32,
+    /// Goal choice (`--strategy`): nearest-frontier, rrt or voronoi.
+    pub strategy: ipc_types::config::Strategy,
+    /// Seed of the RRT strategy's trees (the node uses the robot id).
+    pub rrt_seed: u64,
+    pub rrt: crate::exploration::rrt::RrtConfig,
     /// Planner cost of unknown cells relative to free ones. Default 4.
     pub unknown_cost: f64,
     /// Frontier clusters smaller than this are ignored. Default 12 (0.6 m of frontier): on the
@@ -105,6 +110,9 @@ impl Default for BrainConfig {
             fusion: FusionConfig::default(),
             replan_period_ticks: 10,
             replan_phase: 0,
+            strategy: ipc_types::config::Strategy::NearestFrontier,
+            rrt_seed: 0,
+            rrt: crate::exploration::rrt::RrtConfig::default(),
             unknown_cost: 4.0,
             min_frontier_cells: 12,
             goal_reached_m: 0.25,
@@ -193,6 +201,8 @@ pub struct Brain {
     safety: SafetyFilter,
     goal: Option<GoalState>,
     blacklist: Vec<Blacklisted>,
+    /// The RRT strategy's trees (created at the first replan).
+    rrt: Option<crate::exploration::rrt::RrtDetector>,
     /// The tick of the latest `decide`, for blacklist expiry.
     last_tick_seen: u64,
     last_replan: Option<u64>,
@@ -229,6 +239,7 @@ impl Brain {
             cfg,
             goal: None,
             blacklist: Vec::new(),
+            rrt: None,
             last_tick_seen: 0,
             last_replan: None,
             replan_now: true,
@@ -459,9 +470,30 @@ impl Brain {
             .flatten()
             .filter(|p| p.0.is_finite() && p.1.is_finite())
             .collect();
+        // Voronoi strategy: only clusters whose goal lies in this robot's cell of the team
+        // (falling back to all when its own cell has none left, so it never idles while
+        // the team still has frontiers).
+        let teammates: Vec<(u32, (f64, f64))> = neighbours
+            .iter()
+            .filter_map(|n| {
+                n.pose
+                    .filter(|p| p.is_finite())
+                    .map(|p| (n.id, (p.x_m, p.y_m)))
+            })
+            .collect();
+        let me = (u32::MAX, (pose.x_m, pose.y_m));
+        let in_cell = |p: (f64, f64)| {
+            crate::exploration::voronoi::in_own_cell(
+                p,
+                me,
+                &teammates,
+                crate::exploration::voronoi::COMM_RANGE_M,
+            )
+        };
         let current = self.goal.map(|g| g.point);
-        // (score, gy, gx, cluster index)
+        // (score, gy, gx, cluster index), per restriction.
         let mut best: Option<(f64, i64, i64, usize)> = None;
+        let mut best_in_cell: Option<(f64, i64, i64, usize)> = None;
         let mut eligible = 0usize;
         for (ci, c) in clusters.iter().enumerate() {
             let mut goal: Option<((i64, i64), f32)> = None;
@@ -493,13 +525,64 @@ impl Brain {
             if best.is_none_or(|b| (key.0, key.1, key.2) < (b.0, b.1, b.2)) {
                 best = Some(key);
             }
+            if in_cell(p) && best_in_cell.is_none_or(|b| (key.0, key.1, key.2) < (b.0, b.1, b.2)) {
+                best_in_cell = Some(key);
+            }
         }
         self.frontiers = eligible;
-        let Some((_, gy, gx, ci)) = best else {
+        if self.cfg.strategy == ipc_types::config::Strategy::Voronoi && best_in_cell.is_some() {
+            best = best_in_cell;
+        }
+        let Some((_, mut gx, mut gy, ci)) = best.map(|(s, gy, gx, ci)| (s, gx, gy, ci)) else {
             self.goal = None;
             self.follower.clear();
             return;
         };
+        let n = clusters[ci].normal;
+        let mut look_yaw_override: Option<f64> = None;
+        // RRT strategy: the trees' frontier points, chosen by market revenue; the frontier
+        // clusters above only decide when exploration is over (no reachable frontier left).
+        if self.cfg.strategy == ipc_types::config::Strategy::Rrt {
+            use crate::exploration::rrt::{info_gain, reachable_near, revenue, RrtDetector};
+            let rcfg = self.cfg.rrt;
+            let det = self.rrt.get_or_insert_with(|| {
+                RrtDetector::new(rcfg, self.cfg.rrt_seed ^ 0x5eed, (pose.x_m, pose.y_m))
+            });
+            det.grow(&cm, (pose.x_m, pose.y_m));
+            let points = det.frontiers(&cm);
+            // (revenue, goal cell, frontier point)
+            type Bid = (f64, (i64, i64), (f64, f64));
+            let mut market: Option<Bid> = None;
+            for p in points {
+                if others
+                    .iter()
+                    .any(|o| (o.0 - p.0).hypot(o.1 - p.1) <= rcfg.taken_radius_m)
+                    || self.blacklisted(p)
+                {
+                    continue;
+                }
+                let Some((cell, d)) = reachable_near(&df, p, 0.5) else {
+                    continue;
+                };
+                if self.blacklisted(cell_center(cell.0, cell.1)) {
+                    continue;
+                }
+                let dist = (p.0 - pose.x_m).hypot(p.1 - pose.y_m);
+                let gain = info_gain(&cm, p, rcfg.info_radius_m);
+                if gain < rcfg.min_info_gain_m2 {
+                    continue;
+                }
+                let r = revenue(&rcfg, gain, d as f64 * CELL_M, dist);
+                if market.is_none_or(|m| r > m.0) {
+                    market = Some((r, cell, p));
+                }
+            }
+            if let Some((_, cell, p)) = market {
+                (gx, gy) = cell;
+                let c = cell_center(cell.0, cell.1);
+                look_yaw_override = Some((p.1 - c.1).atan2(p.0 - c.0));
+            }
+        }
         let Some(path) = df.path_to(gx, gy) else {
             // Cannot happen for a reachable member, but never trust it blindly.
             self.blacklist_point(cell_center(gx, gy), tick);
@@ -508,8 +591,9 @@ impl Brain {
             return;
         };
         let point = cell_center(gx, gy);
-        let n = clusters[ci].normal;
-        let look_yaw = if n.0.hypot(n.1) > 1e-9 {
+        let look_yaw = if let Some(y) = look_yaw_override {
+            y
+        } else if n.0.hypot(n.1) > 1e-9 {
             n.1.atan2(n.0)
         } else {
             (point.1 - pose.y_m).atan2(point.0 - pose.x_m)

@@ -102,6 +102,8 @@ pub fn run(args: AgentArgs) -> Result<()> {
         // for every agent's heavy tick at once.
         replan_phase: me as u32,
         mapping: args.mapping,
+        strategy: args.strategy,
+        rrt_seed: me as u64,
         ..BrainConfig::default()
     });
     let mut outbox = Outbox::new(me as u32, args.incarnation);

@@ -319,3 +319,34 @@ fn client_commands_without_a_run_fail_clearly() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no `orchestrator up` is running"));
 }
+
+#[test]
+fn rrt_and_voronoi_strategies_finish_a_small_world() {
+    for strategy in ["rrt", "voronoi"] {
+        let dir = tempfile::tempdir().unwrap();
+        let map = two_rooms(dir.path());
+        let mut run = Run::start_in(
+            dir,
+            &[
+                "--robots",
+                "3",
+                "--map",
+                map.to_str().unwrap(),
+                "--strategy",
+                strategy,
+                "--max-sim-time",
+                "1200",
+            ],
+        );
+        let code = run.wait(Duration::from_secs(600));
+        assert_eq!(code, 0, "{strategy}: {}", run.stderr());
+        let r = run.report();
+        assert_eq!(r["run"]["strategy"], strategy);
+        assert!(
+            r["team"]["explored_fraction"].as_f64().unwrap() >= 0.9,
+            "{strategy}"
+        );
+        assert_eq!(r["team"]["collisions"], 0, "{strategy}");
+        assert_clean(&run);
+    }
+}

@@ -37,20 +37,24 @@ pub struct RrtConfig {
     pub hysteresis_gain: f64,
     /// Points announced by a neighbour within this distance are taken.
     pub taken_radius_m: f64,
+    /// Points with less unknown area around them are dropped (rrt_exploration's filter
+    /// drops points below an information threshold too).
+    pub min_info_gain_m2: f64,
 }
 
 impl Default for RrtConfig {
     fn default() -> Self {
         Self {
             eta_m: 0.5,
-            iterations: 150,
-            max_global_nodes: 4000,
+            iterations: 60,
+            max_global_nodes: 1500,
             bandwidth_m: 0.3,
             info_radius_m: 1.0,
             revenue_gain: 3.0,
             hysteresis_radius_m: 3.0,
             hysteresis_gain: 2.0,
             taken_radius_m: 1.0,
+            min_info_gain_m2: 0.25,
         }
     }
 }
