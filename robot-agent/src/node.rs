@@ -265,6 +265,16 @@ pub fn run(args: AgentArgs) -> Result<()> {
             }
             continue;
         }
+        // A tick is processed only once all three of its sensor messages are in: a wake-up
+        // that races the world's publishing would otherwise see this tick's odometry with
+        // the previous tick's scan or radio, and the run would depend on timing.
+        let complete = scan_header.tick == tick && radio.is_some_and(|r| r.tick == tick);
+        if !complete {
+            if world_gone(last_activity, args.idle_exit) {
+                return Ok(());
+            }
+            continue;
+        }
         last_tick = Some(tick);
         last_activity = Instant::now();
         let pose = Pose2::new(o.x_m, o.y_m, o.yaw_rad);

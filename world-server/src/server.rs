@@ -143,7 +143,6 @@ pub fn run(args: ServerArgs) -> Result<()> {
         }
         // 1. Sensors and truth of this tick.
         for (i, p) in ports.iter().enumerate() {
-            p.odom.send_copy(sim.odom(i)).context("odom publish")?;
             let header = sim.scan(i, &mut scan_buf);
             let mut sample = p
                 .scan
@@ -153,6 +152,8 @@ pub fn run(args: ServerArgs) -> Result<()> {
             let sample = sample.write_from_slice(&scan_buf);
             sample.send().context("scan publish")?;
             p.radio.send_copy(sim.radio(i)).context("radio publish")?;
+            // Odometry last: an agent takes the tick from it (and waits for the other two).
+            p.odom.send_copy(sim.odom(i)).context("odom publish")?;
         }
         truth_pub.send_copy(sim.truth()).context("truth publish")?;
         for p in &ports {
