@@ -51,7 +51,9 @@ pub struct BrainConfig {
     pub gp: GpConfig,
     /// GP fusion (Eq. 7) parameters (used with [`Mapping::Gp`]).
     pub fusion: FusionConfig,
-    /// Replan at least every this many ticks. Default 10 (2 s at 5 Hz); reaching a goal or
+    /// Replan at least every this many ticks. Default 15 (3 s at 5 Hz; bookstore seeds 1–2:
+    /// explored 96.4 / 98.0 % in 265 / 297 s, against 98.2 / 95.8 % in 301 / 467 s with 10,
+    /// and about a fifth less CPU per agent); reaching a goal or
     /// a blocked path replans at once.
     pub replan_period_ticks: u32,
     /// Offset of the periodic replans within the period (the node uses the robot id).
@@ -108,7 +110,7 @@ impl Default for BrainConfig {
             mapping: Mapping::LogOdds,
             gp: GpConfig::default(),
             fusion: FusionConfig::default(),
-            replan_period_ticks: 10,
+            replan_period_ticks: 15,
             replan_phase: 0,
             strategy: ipc_types::config::Strategy::NearestFrontier,
             rrt_seed: 0,
