@@ -105,8 +105,8 @@ pub fn render_markdown(report: &Report) -> String {
     md.push_str(
         "\n## Agents\n\n| id | pid | pids | restarts | peak RSS (MB) | CPU % (real time) | \
          sent (B) | received (B) | max envelope (B) | rejected envelopes | distance (m) | \
-         collisions | ATE (m) | explored | final state |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+         collisions | ATE (m) | map SSIM | explored | final state |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for a in &report.agents {
         let pids = if a.pids.is_empty() {
@@ -120,7 +120,7 @@ pub fn render_markdown(report: &Report) -> String {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             a.id,
             opt_u32(a.pid),
             pids,
@@ -134,6 +134,7 @@ pub fn render_markdown(report: &Report) -> String {
             num(a.distance_m, 2),
             a.collisions,
             opt(a.ate_m, 3),
+            opt(a.map_ssim, 3),
             percent(a.explored_fraction),
             cell(&a.final_state),
         );
