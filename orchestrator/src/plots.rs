@@ -264,9 +264,90 @@ pub fn write_bench_figures(
     Ok(())
 }
 
+/// SEAL's GP maps of every agent (paper Fig. 3): `maps/gp-mean-<i>.png` (μ from −1 free,
+/// white, to +1 occupied, black), `maps/gp-variance-<i>.png` (σ²/σ²_prior, black = certain,
+/// white = prior) and `maps/gp-belief-<i>.png` (b = 1 − σ²/σ²_prior, white = explored), in
+/// `world` on the world grid, from the agents' own shared GP tiles. Returns how many agents
+/// had GP tiles.
+pub fn write_gp_maps(dir: &Path, record: &RunRecord, world: &World) -> Result<usize> {
+    let maps = dir.join("maps");
+    std::fs::create_dir_all(&maps)?;
+    let mut written = 0;
+    for a in &record.agents {
+        if a.map.gp.is_empty() {
+            continue;
+        }
+        let Some(start) = record.starts.get(a.id).copied() else {
+            continue;
+        };
+        let odom_from_world = start.inverse();
+        let mut mean = GreyImage::filled(world.width, world.height, 128);
+        let mut var = GreyImage::filled(world.width, world.height, 255);
+        let mut belief = GreyImage::filled(world.width, world.height, 0);
+        for row in 0..world.height {
+            let cy = (world.height - 1 - row) as i64;
+            for col in 0..world.width {
+                let (x, y) = world.cell_center(col as i64, cy);
+                let (ox, oy) = odom_from_world.transform_point(x, y);
+                if let Some((mu, v)) = a.map.gp_at(ox, oy) {
+                    let i = row * world.width + col;
+                    mean.pixels[i] = ((1.0 - mu.clamp(-1.0, 1.0)) * 127.5).round() as u8;
+                    var.pixels[i] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                    belief.pixels[i] = ((1.0 - v.clamp(0.0, 1.0)) * 255.0).round() as u8;
+                }
+            }
+        }
+        mean.write_png(&maps.join(format!("gp-mean-{}.png", a.id)))?;
+        var.write_png(&maps.join(format!("gp-variance-{}.png", a.id)))?;
+        belief.write_png(&maps.join(format!("gp-belief-{}.png", a.id)))?;
+        written += 1;
+    }
+    Ok(written)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gp_maps_show_a_gp_tile_where_it_is() {
+        use ipc_types::tiles::{Tile, TileEncoding, GP_TILE_AREA};
+        let world = crate::eval::tests::boxed_world(40, 40, 0.0, 0.0);
+        let mut record = crate::eval::tests::sample_record(&world);
+        record.agents.truncate(1);
+        record.starts = vec![Pose2::IDENTITY];
+        // One GP tile at the odom origin (1.6 m square): occupied (mean byte 254) and
+        // certain (variance byte 0).
+        let mut data = vec![254u8; GP_TILE_AREA];
+        data.extend(vec![0u8; GP_TILE_AREA]);
+        let mut store = ipc_types::tiles::TileStore::default();
+        assert!(store.insert(&Tile {
+            tx: 0,
+            ty: 0,
+            version: 1,
+            encoding: TileEncoding::GpMeanVarU8 as u8,
+            data,
+        }));
+        record.agents[0].map = store;
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(write_gp_maps(dir.path(), &record, &world).unwrap(), 1);
+        let read = |name: &str| {
+            let f = std::fs::File::open(dir.path().join("maps").join(name)).unwrap();
+            let mut r = png::Decoder::new(std::io::BufReader::new(f))
+                .read_info()
+                .unwrap();
+            let mut buf = vec![0; r.output_buffer_size()];
+            r.next_frame(&mut buf).unwrap();
+            buf
+        };
+        let (mean, var) = (read("gp-mean-0.png"), read("gp-variance-0.png"));
+        // World cell (5, 5) (0.25 m, 0.25 m) is inside the tile: black mean, black variance;
+        // cell (35, 35) (1.75 m) is outside: prior grey / white.
+        let px = |img: &[u8], cx: usize, cy: usize| img[(world.height - 1 - cy) * world.width + cx];
+        assert!(px(&mean, 5, 5) < 10 && px(&var, 5, 5) < 10);
+        assert_eq!(px(&mean, 35, 35), 128);
+        assert_eq!(px(&var, 35, 35), 255);
+    }
 
     #[test]
     fn mean_series_holds_finished_runs() {

@@ -900,6 +900,11 @@ fn supervise(
     if let Err(e) = crate::plots::write_run_plots(run_dir, &record, world) {
         warn!("cannot draw the run's plots: {e:#}");
     }
+    if args.mapping == Mapping::Gp {
+        if let Err(e) = crate::plots::write_gp_maps(run_dir, &record, world) {
+            warn!("cannot draw the GP maps: {e:#}");
+        }
+    }
     println!("{}", report::summary_table(&rep));
     println!("run directory: {}", run_dir.display());
     Ok(UpOutcome {
