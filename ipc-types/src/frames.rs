@@ -64,6 +64,43 @@ impl Pose2 {
     }
 }
 
+/// Parses poses written `"x,y,yaw;x,y,yaw;…"` (metres, radians; whitespace and one
+/// trailing `;` tolerated). The error says which pose is wrong and why.
+pub fn parse_poses(spec: &str) -> Result<Vec<Pose2>, String> {
+    let mut out = Vec::new();
+    let parts: Vec<&str> = spec.split(';').map(str::trim).collect();
+    for (i, part) in parts.iter().enumerate() {
+        if part.is_empty() {
+            if i + 1 == parts.len() && i > 0 {
+                continue;
+            }
+            return Err(format!("pose {i} is empty"));
+        }
+        let nums: Vec<&str> = part.split(',').map(str::trim).collect();
+        if nums.len() != 3 {
+            return Err(format!(
+                "pose {i} {part:?} has {} fields, expected x,y,yaw",
+                nums.len()
+            ));
+        }
+        let mut v = [0.0; 3];
+        for (k, n) in nums.iter().enumerate() {
+            let x: f64 = n
+                .parse()
+                .map_err(|_| format!("pose {i}: {n:?} is not a number"))?;
+            if !x.is_finite() {
+                return Err(format!("pose {i}: {n:?} is not finite"));
+            }
+            v[k] = x;
+        }
+        out.push(Pose2::new(v[0], v[1], v[2]));
+    }
+    if out.is_empty() {
+        return Err("no poses".into());
+    }
+    Ok(out)
+}
+
 /// Wraps an angle into (-π, π].
 pub fn normalize_angle(a: f64) -> f64 {
     if !a.is_finite() {
@@ -96,6 +133,16 @@ mod tests {
         assert!((x - 1.0).abs() < 1e-12 && (y - 3.0).abs() < 1e-12);
         let p = a_from_b.compose(&Pose2::new(1.0, 0.0, 0.0));
         assert!((p.x_m - x).abs() < 1e-12 && (p.y_m - y).abs() < 1e-12);
+    }
+
+    #[test]
+    fn poses_parse_and_refuse_garbage() {
+        let p = parse_poses(" 0.5,1.7,0 ; -1,2,3.1;").unwrap();
+        assert_eq!(p.len(), 2);
+        assert_eq!(p[1].x_m, -1.0);
+        for bad in ["", "1,2", "1,2,x", "1,2,inf", ";1,2,3"] {
+            assert!(parse_poses(bad).is_err(), "{bad:?}");
+        }
     }
 
     #[test]

@@ -63,25 +63,6 @@ fn main() {
     }
 }
 
-fn parse_starts(spec: &str) -> Result<Vec<ipc_types::Pose2>> {
-    spec.split(';')
-        .filter(|s| !s.trim().is_empty())
-        .enumerate()
-        .map(|(i, p)| {
-            let v: Vec<f64> = p
-                .split(',')
-                .map(|x| x.trim().parse::<f64>())
-                .collect::<Result<_, _>>()
-                .with_context(|| format!("start {i} {p:?} is not three numbers"))?;
-            anyhow::ensure!(
-                v.len() == 3 && v.iter().all(|x| x.is_finite()),
-                "start {i} {p:?} must be x,y,yaw"
-            );
-            Ok(ipc_types::Pose2::new(v[0], v[1], v[2]))
-        })
-        .collect()
-}
-
 fn run(args: Args) -> Result<()> {
     anyhow::ensure!(
         args.robot_id < args.robots,
@@ -103,7 +84,10 @@ fn run(args: Args) -> Result<()> {
         None => SimConfig::default(),
     };
     let known_starts = match (&args.localization, &args.known_starts) {
-        (Localization::KnownStart, Some(s)) => Some(parse_starts(s)?),
+        (Localization::KnownStart, Some(s)) => Some(
+            ipc_types::frames::parse_poses(s)
+                .map_err(|e| anyhow::anyhow!("--known-starts {s:?}: {e}"))?,
+        ),
         (Localization::KnownStart, None) => {
             anyhow::bail!("--localization known-start needs --known-starts")
         }

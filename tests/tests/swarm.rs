@@ -222,11 +222,11 @@ fn a_killed_agent_comes_back_and_the_run_finishes() {
     assert_clean(&run);
 }
 
-#[test]
-fn down_tears_the_team_down_and_still_reports() {
+/// Two robots in the two-room world at 2× real time, both agents up.
+fn running_pair() -> Run {
     let dir = tempfile::tempdir().unwrap();
     let map = two_rooms(dir.path());
-    let mut run = Run::start_in(
+    let run = Run::start_in(
         dir,
         &[
             "--robots",
@@ -238,9 +238,15 @@ fn down_tears_the_team_down_and_still_reports() {
         ],
     );
     wait_for(Duration::from_secs(60), "a running team", || {
-        let out = run.client(&["status"]);
-        out.status.success().then_some(())
+        let rows = parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
+        (rows.len() == 2 && rows.iter().all(|r| r.1.is_some())).then_some(())
     });
+    run
+}
+
+#[test]
+fn down_tears_the_team_down_and_still_reports() {
+    let mut run = running_pair();
     let out = run.client(&["down"]);
     assert!(
         out.status.success(),
@@ -256,23 +262,7 @@ fn down_tears_the_team_down_and_still_reports() {
 
 #[test]
 fn ctrl_c_on_up_tears_the_team_down() {
-    let dir = tempfile::tempdir().unwrap();
-    let map = two_rooms(dir.path());
-    let mut run = Run::start_in(
-        dir,
-        &[
-            "--robots",
-            "2",
-            "--map",
-            map.to_str().unwrap(),
-            "--real-time",
-            "2",
-        ],
-    );
-    wait_for(Duration::from_secs(60), "a running team", || {
-        let rows = parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
-        (rows.len() == 2 && rows.iter().all(|r| r.1.is_some())).then_some(())
-    });
+    let mut run = running_pair();
     let pid = run.child.as_ref().unwrap().id();
     // SAFETY: plain kill(2) of our own child, as a terminal's Ctrl-C would send it.
     unsafe { libc::kill(pid as i32, libc::SIGINT) };

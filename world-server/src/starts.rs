@@ -28,42 +28,10 @@ use crate::world::{World, WorldError};
 /// Parses `"x,y,yaw;x,y,yaw"` (metres, radians; whitespace tolerated, a trailing `;`
 /// allowed).
 pub fn parse_starts(spec: &str) -> Result<Vec<Pose2>, WorldError> {
-    let err = |reason: String| WorldError::StartsSyntax {
+    ipc_types::frames::parse_poses(spec).map_err(|reason| WorldError::StartsSyntax {
         spec: spec.to_string(),
         reason,
-    };
-    let mut out = Vec::new();
-    let parts: Vec<&str> = spec.split(';').map(str::trim).collect();
-    for (i, part) in parts.iter().enumerate() {
-        if part.is_empty() {
-            if i + 1 == parts.len() && i > 0 {
-                continue;
-            }
-            return Err(err(format!("pose {i} is empty")));
-        }
-        let nums: Vec<&str> = part.split(',').map(str::trim).collect();
-        if nums.len() != 3 {
-            return Err(err(format!(
-                "pose {i} {part:?} has {} fields, expected x,y,yaw",
-                nums.len()
-            )));
-        }
-        let mut v = [0.0; 3];
-        for (k, n) in nums.iter().enumerate() {
-            let x: f64 = n
-                .parse()
-                .map_err(|_| err(format!("pose {i}: {n:?} is not a number")))?;
-            if !x.is_finite() {
-                return Err(err(format!("pose {i}: {n:?} is not finite")));
-            }
-            v[k] = x;
-        }
-        out.push(Pose2::new(v[0], v[1], v[2]));
-    }
-    if out.is_empty() {
-        return Err(err("no poses".into()));
-    }
-    Ok(out)
+    })
 }
 
 /// Checks each start's disc is free, the discs do not overlap (centre distance >
