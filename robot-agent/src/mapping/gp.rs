@@ -500,10 +500,7 @@ impl GpMap {
     }
 
     fn slot_tile(&self, slot: usize) -> (i32, i32) {
-        (
-            self.min_t + (slot % self.tiles_side) as i32,
-            self.min_t + (slot / self.tiles_side) as i32,
-        )
+        super::slot_tile(self.min_t, self.tiles_side, slot)
     }
 
     /// Sets a GP cell (dense index) and refreshes its view cells, counters and dirty flags.
@@ -812,26 +809,12 @@ impl GpMap {
 
     /// Tiles changed since the last call (sorted by `(tx, ty)`), for sharing.
     pub fn take_dirty_tiles(&mut self) -> Vec<(i32, i32)> {
-        let mut out = Vec::new();
-        for slot in 0..self.dirty_share.len() {
-            if std::mem::take(&mut self.dirty_share[slot]) {
-                out.push(self.slot_tile(slot));
-            }
-        }
-        out.sort_unstable();
-        out
+        super::drain_dirty(&mut self.dirty_share, self.min_t, self.tiles_side)
     }
 
     /// Tiles changed since the last call, for the team-map fusion.
     pub(crate) fn take_fuse_dirty(&mut self) -> Vec<(i32, i32)> {
-        let mut out = Vec::new();
-        for slot in 0..self.dirty_fuse.len() {
-            if std::mem::take(&mut self.dirty_fuse[slot]) {
-                out.push(self.slot_tile(slot));
-            }
-        }
-        out.sort_unstable();
-        out
+        super::drain_dirty(&mut self.dirty_fuse, self.min_t, self.tiles_side)
     }
 
     /// The tile `(tx, ty)` as a [`TileEncoding::GpMeanVarU8`] tile; `None` outside the grid.

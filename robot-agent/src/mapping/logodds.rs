@@ -158,10 +158,7 @@ impl LogOddsMap {
     }
 
     fn slot_tile(&self, slot: usize) -> (i32, i32) {
-        (
-            self.min_t + (slot % self.tiles_side) as i32,
-            self.min_t + (slot / self.tiles_side) as i32,
-        )
+        super::slot_tile(self.min_t, self.tiles_side, slot)
     }
 
     /// Marks the tile of a dense index dirty on both channels.
@@ -365,27 +362,13 @@ impl LogOddsMap {
 
     /// Tiles changed since the last call (sorted by `(tx, ty)`), for sharing.
     pub fn take_dirty_tiles(&mut self) -> Vec<(i32, i32)> {
-        let mut out = Vec::new();
-        for slot in 0..self.dirty_share.len() {
-            if std::mem::take(&mut self.dirty_share[slot]) {
-                out.push(self.slot_tile(slot));
-            }
-        }
-        out.sort_unstable();
-        out
+        super::drain_dirty(&mut self.dirty_share, self.min_t, self.tiles_side)
     }
 
     /// Tiles changed since the last call, for the team-map fusion (independent of the
     /// sharing channel so the node and the team map never steal each other's updates).
     pub(crate) fn take_fuse_dirty(&mut self) -> Vec<(i32, i32)> {
-        let mut out = Vec::new();
-        for slot in 0..self.dirty_fuse.len() {
-            if std::mem::take(&mut self.dirty_fuse[slot]) {
-                out.push(self.slot_tile(slot));
-            }
-        }
-        out.sort_unstable();
-        out
+        super::drain_dirty(&mut self.dirty_fuse, self.min_t, self.tiles_side)
     }
 
     /// The tile `(tx, ty)` in the shared encoding with the caller's `version`; `None` outside

@@ -117,3 +117,24 @@ impl CellRect {
         gx >= self.min_gx && gx <= self.max_gx && gy >= self.min_gy && gy <= self.max_gy
     }
 }
+
+/// Clears a map's per-tile dirty flags and returns the tiles that were set, sorted (one
+/// helper for both maps' two dirty channels: sharing and team-map fusion).
+/// `min_t` is the grid's first tile index on both axes, `tiles_side` its tiles per side.
+pub(crate) fn drain_dirty(flags: &mut [bool], min_t: i32, tiles_side: usize) -> Vec<(i32, i32)> {
+    let mut out: Vec<(i32, i32)> = flags
+        .iter_mut()
+        .enumerate()
+        .filter_map(|(slot, f)| std::mem::take(f).then(|| slot_tile(min_t, tiles_side, slot)))
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+/// Tile index of a slot of a square tile grid starting at tile `(min_t, min_t)`.
+pub(crate) fn slot_tile(min_t: i32, tiles_side: usize, slot: usize) -> (i32, i32) {
+    (
+        min_t + (slot % tiles_side) as i32,
+        min_t + (slot / tiles_side) as i32,
+    )
+}
