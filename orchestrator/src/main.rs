@@ -6,7 +6,9 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use ipc_types::config::{Localization, Mapping, Strategy};
-use ipc_types::msg::{ControlRequest, CTL_DOWN, CTL_KILL, CTL_RESTART, CTL_STATUS};
+use ipc_types::msg::{
+    ControlRequest, ControlResponse, CTL_DOWN, CTL_KILL, CTL_RESTART, CTL_STATUS,
+};
 use orchestrator::up::{RestartPolicy, UpArgs};
 use orchestrator::{control, runs, up};
 
@@ -186,47 +188,15 @@ fn run(cli: Cli) -> Result<i32> {
             }
         }
         Cmd::Status { run } => {
-            let r = runs::resolve(run.as_deref())?;
-            let resp = control::request(
-                &r,
-                ControlRequest {
-                    kind: CTL_STATUS,
-                    ..Default::default()
-                },
-            )?;
+            let (r, resp) = ask(run.as_deref(), CTL_STATUS, 0, 0)?;
             control::print_status(&r, &resp);
             Ok(0)
         }
         Cmd::Kill { robot, signal, run } => {
-            let r = runs::resolve(run.as_deref())?;
             let sig = control::parse_signal(&signal)?;
-            let resp = control::request(
-                &r,
-                ControlRequest {
-                    kind: CTL_KILL,
-                    robot,
-                    signal: sig,
-                    _pad: 0,
-                },
-            )?;
-            control::check(&resp)?;
-            println!("{}", resp.message());
-            Ok(0)
+            acted(run.as_deref(), CTL_KILL, robot, sig)
         }
-        Cmd::Restart { robot, run } => {
-            let r = runs::resolve(run.as_deref())?;
-            let resp = control::request(
-                &r,
-                ControlRequest {
-                    kind: CTL_RESTART,
-                    robot,
-                    ..Default::default()
-                },
-            )?;
-            control::check(&resp)?;
-            println!("{}", resp.message());
-            Ok(0)
-        }
+        Cmd::Restart { robot, run } => acted(run.as_deref(), CTL_RESTART, robot, 0),
         Cmd::Bench {
             worlds,
             methods,
@@ -262,18 +232,34 @@ fn run(cli: Cli) -> Result<i32> {
             println!("re-rendered {}", run_dir.join("report.md").display());
             Ok(0)
         }
-        Cmd::Down { run } => {
-            let r = runs::resolve(run.as_deref())?;
-            let resp = control::request(
-                &r,
-                ControlRequest {
-                    kind: CTL_DOWN,
-                    ..Default::default()
-                },
-            )?;
-            control::check(&resp)?;
-            println!("{}", resp.message());
-            Ok(0)
-        }
+        Cmd::Down { run } => acted(run.as_deref(), CTL_DOWN, 0, 0),
     }
+}
+
+/// Sends one control request to the selected running `up`.
+fn ask(
+    run: Option<&str>,
+    kind: u32,
+    robot: u32,
+    signal: i32,
+) -> Result<(runs::ActiveRun, ControlResponse)> {
+    let r = runs::resolve(run)?;
+    let resp = control::request(
+        &r,
+        ControlRequest {
+            kind,
+            robot,
+            signal,
+            _pad: 0,
+        },
+    )?;
+    Ok((r, resp))
+}
+
+/// A request that acts on the run (`kill`, `restart`, `down`): fails when the run refused it.
+fn acted(run: Option<&str>, kind: u32, robot: u32, signal: i32) -> Result<i32> {
+    let (_, resp) = ask(run, kind, robot, signal)?;
+    control::check(&resp)?;
+    println!("{}", resp.message());
+    Ok(0)
 }
