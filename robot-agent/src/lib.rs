@@ -8,6 +8,7 @@ pub mod brain;
 pub mod checkpoint;
 pub mod control;
 pub mod exploration;
+pub mod localization;
 pub mod mapping;
 pub mod node;
 pub mod planning;
