@@ -195,6 +195,22 @@ pub enum Localization {
     /// Baseline: dead reckoning from start poses the orchestrator hands over; neighbours'
     /// frames are aligned with those start poses.
     KnownStart,
+    /// Baseline: dead reckoning only; neighbours' frames are unknown, so their maps are not
+    /// fused and their positions are not estimated.
+    Odometry,
+    /// Baseline: dead reckoning for the own pose, neighbours' frames from the RSSI pose
+    /// graph alone (DGORL, no map coupling).
+    Dgorl,
+    /// SEAL: particle-filter own pose against the own map belief, DGORL frames coupled with
+    /// the maps (wall attenuation in the RSSI likelihood, map-overlap scoring and refinement).
+    Seal,
+}
+
+impl Localization {
+    /// Whether the mode is handed the team's start poses.
+    pub fn uses_known_starts(&self) -> bool {
+        matches!(self, Localization::KnownStart)
+    }
 }
 
 /// Map representation (`--mapping`).
@@ -235,7 +251,7 @@ macro_rules! kebab_names {
 }
 
 kebab_names!(Strategy { NearestFrontier => "nearest-frontier", Rrt => "rrt", Voronoi => "voronoi" });
-kebab_names!(Localization { KnownStart => "known-start" });
+kebab_names!(Localization { KnownStart => "known-start", Odometry => "odometry", Dgorl => "dgorl", Seal => "seal" });
 kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 
 #[cfg(test)]

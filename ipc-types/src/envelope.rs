@@ -24,12 +24,14 @@ use crate::frames::Pose2;
 use crate::tiles::Tile;
 
 pub const MAGIC: [u8; 4] = *b"SEAL";
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 pub const HEADER_LEN: usize = 40;
 /// Upper bound on the decompressed body, so a hostile zstd frame cannot balloon memory.
 pub const MAX_BODY_DECOMPRESSED: usize = 8 * 1024 * 1024;
 /// Upper bound on tiles in one envelope.
 pub const MAX_TILES_PER_ENVELOPE: usize = 4096;
+/// Upper bound on trajectory points in one envelope.
+pub const MAX_TRAJECTORY_POINTS: usize = 256;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EnvelopeHeader {
@@ -56,6 +58,25 @@ pub struct ResyncCover {
     pub since_seq: u64,
 }
 
+/// One of the sender's own-pose estimates (its `odom` frame) at a tick: the trajectory
+/// neighbours pair with their RSSI measurements (DGORL range edges, DESIGN §6.4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrajPoint {
+    pub tick: u64,
+    pub x_m: f32,
+    pub y_m: f32,
+    pub yaw_rad: f32,
+}
+
+/// The sender's current estimate of another robot's frame, `odom_sender_from_odom_robot`,
+/// with its confidence in `[0, 1]` (used for the consistency of triples of robots).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrameEstimate {
+    pub robot: u32,
+    pub transform: Pose2,
+    pub confidence: f32,
+}
+
 /// The body of a share envelope.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ShareBody {
@@ -68,6 +89,11 @@ pub struct ShareBody {
     pub tiles: Vec<Tile>,
     pub resync_requests: Vec<ResyncRequest>,
     pub covers: Vec<ResyncCover>,
+    /// The sender's recent own-pose estimates, oldest first (localization modes without
+    /// known start poses; empty otherwise).
+    pub trajectory: Vec<TrajPoint>,
+    /// The sender's estimates of other robots' frames.
+    pub frames: Vec<FrameEstimate>,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -208,6 +234,32 @@ fn validate(body: &ShareBody) -> Result<(), EnvelopeError> {
             body.tiles.len()
         )));
     }
+    if body.trajectory.len() > MAX_TRAJECTORY_POINTS {
+        return Err(EnvelopeError::Invalid(format!(
+            "{} trajectory points, over the limit of {MAX_TRAJECTORY_POINTS}",
+            body.trajectory.len()
+        )));
+    }
+    if body
+        .trajectory
+        .iter()
+        .any(|p| !(p.x_m.is_finite() && p.y_m.is_finite() && p.yaw_rad.is_finite()))
+    {
+        return Err(EnvelopeError::Invalid("non-finite trajectory point".into()));
+    }
+    if body.frames.len() > crate::config::MAX_ROBOTS {
+        return Err(EnvelopeError::Invalid(format!(
+            "{} frame estimates, more than robots",
+            body.frames.len()
+        )));
+    }
+    if body
+        .frames
+        .iter()
+        .any(|f| !f.transform.is_finite() || !(0.0..=1.0).contains(&f.confidence))
+    {
+        return Err(EnvelopeError::Invalid("invalid frame estimate".into()));
+    }
     if let Some(p) = &body.pose_odom {
         if !finite_pose(p) {
             return Err(EnvelopeError::Invalid("non-finite pose".into()));
@@ -252,6 +304,17 @@ mod tests {
             covers: vec![ResyncCover {
                 for_robot: 1,
                 since_seq: 3,
+            }],
+            trajectory: vec![TrajPoint {
+                tick: 4,
+                x_m: 1.0,
+                y_m: -2.0,
+                yaw_rad: 0.3,
+            }],
+            frames: vec![FrameEstimate {
+                robot: 2,
+                transform: Pose2::new(0.5, 0.8, -0.1),
+                confidence: 0.9,
             }],
         }
     }

@@ -134,9 +134,28 @@ impl AgentState {
     }
 }
 
-/// Agent → orchestrator: what the agent believes and how much it talked, once per tick.
+/// An agent's estimate of where a neighbour is relative to itself (for `ale_m`, DESIGN §7).
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("seal.StatusMsg.v1")]
+#[type_name("seal.NeighbourEstimate.v1")]
+#[repr(C)]
+pub struct NeighbourEstimate {
+    pub peer: u32,
+    /// 1 when the estimate is present.
+    pub valid: u8,
+    pub _pad: [u8; 3],
+    /// The tick of the neighbour's pose the estimate is built on.
+    pub tick: u64,
+    /// Neighbour position minus own position at `tick`, along the own `odom` axes (m).
+    pub dx_m: f32,
+    pub dy_m: f32,
+    /// Confidence of the frame estimate in `[0, 1]`.
+    pub confidence: f32,
+    pub _pad2: u32,
+}
+
+/// Agent → orchestrator: what the agent believes and how much it talked, once per tick.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("seal.StatusMsg.v2")]
 #[repr(C)]
 pub struct StatusMsg {
     pub robot_id: u32,
@@ -151,6 +170,8 @@ pub struct StatusMsg {
     pub yaw_rad: f64,
     /// Pose uncertainty (m, 1-σ position), NaN when the mode has none.
     pub pose_sigma_m: f64,
+    /// Entropy of the own-pose belief (paper Eq. 14, nats), NaN when the mode has none.
+    pub pose_entropy: f64,
     /// Cells the agent's (fused) map marks explored.
     pub explored_cells: u64,
     pub bytes_sent: u64,
@@ -162,7 +183,44 @@ pub struct StatusMsg {
     /// Bit j set: robot j is inside radio range this tick.
     pub neighbours_mask: u64,
     pub frontiers: u32,
-    pub _pad: u32,
+    /// Entries used in `neighbour`.
+    pub neighbours: u32,
+    pub neighbour: [NeighbourEstimate; MAX_ROBOTS],
+}
+
+impl Default for StatusMsg {
+    fn default() -> Self {
+        Self {
+            robot_id: 0,
+            state: 0,
+            tick: 0,
+            pid: 0,
+            epoch: 0,
+            x_m: 0.0,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+            pose_sigma_m: f64::NAN,
+            pose_entropy: f64::NAN,
+            explored_cells: 0,
+            bytes_sent: 0,
+            bytes_received: 0,
+            envelopes_sent: 0,
+            envelopes_received: 0,
+            envelopes_rejected: 0,
+            max_envelope_bytes: 0,
+            neighbours_mask: 0,
+            frontiers: 0,
+            neighbours: 0,
+            neighbour: [NeighbourEstimate::default(); MAX_ROBOTS],
+        }
+    }
+}
+
+impl StatusMsg {
+    /// The used neighbour estimates (bounded by [`MAX_ROBOTS`] whatever `neighbours` says).
+    pub fn neighbour_estimates(&self) -> &[NeighbourEstimate] {
+        &self.neighbour[..(self.neighbours as usize).min(MAX_ROBOTS)]
+    }
 }
 
 /// Ground truth of one robot.

@@ -279,6 +279,22 @@ fn matched_pairs<'a>(truth: &'a [Stamped], estimate: &'a [Stamped]) -> Vec<(&'a 
 
 /// Absolute trajectory error: RMSE of position error, the estimate mapped into `world` by
 /// `start ∘ estimate`. None when no sample pair matches (or none is finite).
+/// Mean error of an agent's relative-position estimates (DESIGN §7 `ale_m`); None without
+/// any estimate (e.g. the odometry mode, which places no neighbour).
+pub fn ale_m(samples: &[crate::record::RelativeSample]) -> Option<f64> {
+    let errs: Vec<f64> = samples
+        .iter()
+        .map(|s| s.error_m)
+        .filter(|e| e.is_finite())
+        .collect();
+    (!errs.is_empty()).then(|| errs.iter().sum::<f64>() / errs.len() as f64)
+}
+
+/// Share of the (sample, teammate) slots that had an estimate; None without slots.
+fn coverage_of(estimated: u64, slots: u64) -> Option<f64> {
+    (slots > 0).then(|| estimated as f64 / slots as f64)
+}
+
 pub fn ate_m(truth: &[Stamped], estimate_odom: &[Stamped], start: Pose2) -> Option<f64> {
     let (mut sum_sq, mut n) = (0.0, 0usize);
     for (t, e) in matched_pairs(truth, estimate_odom) {
@@ -416,6 +432,8 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
                 distance_m: finite_or_zero(a.distance_m),
                 collisions: a.collisions,
                 ate_m: start.and_then(|s| ate_m(&a.truth, &a.estimate_odom, s)),
+                ale_m: ale_m(&a.relative),
+                ale_coverage: coverage_of(a.relative.len() as u64, a.relative_slots),
                 map_ssim: match (&a.fused_map, start) {
                     (Some(m), Some(s)) => {
                         let img = crate::report::images::render_agent_map(world, m, s);
@@ -437,8 +455,12 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
         time_to_90_s: time_to_90_s(&record.progress),
         total_distance_m: total_distance_m(record),
         ate_m: mean_known(agents.iter().map(|a| a.ate_m)),
-        // Agents do not report their neighbour estimates in this mode.
-        ale_m: None,
+        // DESIGN §7: mean over the agents that estimated any neighbour.
+        ale_m: mean_known(agents.iter().map(|a| a.ale_m)),
+        ale_coverage: coverage_of(
+            record.agents.iter().map(|a| a.relative.len() as u64).sum(),
+            record.agents.iter().map(|a| a.relative_slots).sum(),
+        ),
         collisions: record.agents.iter().map(|a| a.collisions as u64).sum(),
         restarts: record.agents.iter().map(|a| a.restarts as u64).sum(),
         lidar_coverage_fraction: record
@@ -655,6 +677,7 @@ pub(crate) mod tests {
             agent_explored_fraction: vec![],
             agent_pose_error_m: vec![],
             lidar_coverage_fraction: f,
+            agent_relative_error_m: vec![],
         };
         let p = vec![sample(1.0, 0.5), sample(2.0, 0.9), sample(3.0, 0.95)];
         assert_eq!(time_to_90_s(&p), Some(2.0));
@@ -685,6 +708,20 @@ pub(crate) mod tests {
             envelopes_rejected: 0,
             truth: vec![stamped(0.0, 0.25, 0.25, 0.0), stamped(1.0, 0.28, 0.26, 0.0)],
             estimate_odom: vec![stamped(0.0, 0.0, 0.0, 0.0), stamped(1.0, 0.03, 0.01, 0.0)],
+            relative: if id == 0 {
+                [0.2, 0.4]
+                    .iter()
+                    .map(|&e| crate::record::RelativeSample {
+                        sim_time_s: 1.0,
+                        peer: 1,
+                        error_m: e,
+                        confidence: 0.9,
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
+            relative_slots: 4,
             distance_m: 0.025,
             collisions: id as u32,
             map: store_with(&[(0, 0), (1, 1), (-1, 0)], if id == 0 { -20 } else { 40 }),
@@ -720,6 +757,7 @@ pub(crate) mod tests {
                 agent_explored_fraction: vec![0.03, 0.04],
                 agent_pose_error_m: vec![Some(0.01), None],
                 lidar_coverage_fraction: 0.1,
+                agent_relative_error_m: vec![Some(0.3), None],
             }],
             mapping_time_s: Some(9.5),
             config: serde_json::json!({"robots": 2}),
@@ -740,7 +778,12 @@ pub(crate) mod tests {
         assert_eq!(r.team.collisions, 1);
         assert_eq!(r.team.restarts, 2);
         assert_eq!(r.team.map_ssim, None);
-        assert_eq!(r.team.ale_m, None);
+        // ALE: agent 0 estimated its neighbour twice (0.2 m, 0.4 m); agent 1 never did.
+        assert!((r.agents[0].ale_m.unwrap() - 0.3).abs() < 1e-12);
+        assert_eq!(r.agents[1].ale_m, None);
+        assert!((r.team.ale_m.unwrap() - 0.3).abs() < 1e-12);
+        assert_eq!(r.agents[0].ale_coverage, Some(0.5));
+        assert_eq!(r.team.ale_coverage, Some(0.25));
         assert!(r.team.explored_fraction > 0.0);
         assert!(r.agents[0].ate_m.unwrap() < 0.02);
         assert!(r.team.ate_m.is_some());

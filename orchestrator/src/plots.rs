@@ -95,6 +95,37 @@ pub fn write_run_plots(dir: &Path, record: &RunRecord, world: &World) -> Result<
             y_range: None,
         },
     )?;
+    let relative: Vec<Series> = record
+        .agents
+        .iter()
+        .map(|a| Series {
+            label: format!("agent {}", a.id),
+            points: record
+                .progress
+                .iter()
+                .filter_map(|p| {
+                    p.agent_relative_error_m
+                        .get(a.id)
+                        .copied()
+                        .flatten()
+                        .map(|e| (p.sim_time_s, e))
+                })
+                .collect(),
+        })
+        .collect();
+    figures::write_line_plot(
+        &plots.join("relative-localization.png"),
+        &LinePlot {
+            title: format!(
+                "Neighbour-position error ({}) — {title}",
+                record.run.localization
+            ),
+            x_label: "simulated time (s)".into(),
+            y_label: "relative position error (m)".into(),
+            series: relative,
+            y_range: None,
+        },
+    )?;
     let paths: Vec<AgentPaths> = record
         .agents
         .iter()

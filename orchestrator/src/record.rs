@@ -44,6 +44,20 @@ pub struct ProgressSample {
     pub agent_pose_error_m: Vec<Option<f64>>,
     /// Fraction of reachable free cells any lidar has seen (ground-truth coverage).
     pub lidar_coverage_fraction: f64,
+    /// Per agent: mean error of its estimates of its neighbours' relative positions at this
+    /// sample (None when it has none).
+    #[serde(default)]
+    pub agent_relative_error_m: Vec<Option<f64>>,
+}
+
+/// One relative-localization sample (DESIGN §7 `ale_m`): an agent's estimate of where a
+/// neighbour was relative to itself at some tick, against the truth of that tick.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct RelativeSample {
+    pub sim_time_s: f64,
+    pub peer: usize,
+    pub error_m: f64,
+    pub confidence: f64,
 }
 
 /// Process metering of one OS process (summed over incarnations for an agent).
@@ -71,6 +85,13 @@ pub struct AgentRecord {
     pub truth: Vec<Stamped>,
     /// The agent's own pose estimate in its `odom` frame, as reported in its status.
     pub estimate_odom: Vec<Stamped>,
+    /// Estimates of neighbours' relative positions, taken at the progress samples.
+    #[serde(default)]
+    pub relative: Vec<RelativeSample>,
+    /// (progress sample, teammate) pairs at which this agent was running: the denominator
+    /// of `ale_coverage`.
+    #[serde(default)]
+    pub relative_slots: u64,
     /// True path length, metres.
     pub distance_m: f64,
     pub collisions: u32,

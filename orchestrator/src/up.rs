@@ -515,6 +515,7 @@ fn supervise(
                     .zip(starts)
                     .map(|(a, s)| pose_error(a, s, &truth, dt))
                     .collect();
+                let rel_errors = sample_relative(&mut agents, starts, k, dt);
                 progress.push(ProgressSample {
                     sim_time_s: truth.sim_time_s,
                     wall_time_s: wall_start.elapsed().as_secs_f64(),
@@ -522,6 +523,7 @@ fn supervise(
                     agent_explored_fraction: per_agent,
                     agent_pose_error_m: errors,
                     lidar_coverage_fraction: truth.team_seen_cells as f64 / reachable_count as f64,
+                    agent_relative_error_m: rel_errors,
                 });
             }
             // Finished: every agent alive and done as of the previous tick.
@@ -991,6 +993,78 @@ fn consume_due(a: &mut AgentSlot, k: u64, dt: f64) {
             }
         }
     }
+}
+
+/// Estimates older than this many ticks are not counted (the agent has not heard from that
+/// neighbour for 10 s).
+const RELATIVE_MAX_AGE_TICKS: u64 = 50;
+
+/// True pose of a robot at a tick, from the recorded truth.
+fn truth_at(a: &AgentSlot, tick: u64, dt: f64) -> Option<Pose2> {
+    let t = tick as f64 * dt;
+    let tr = &a.record.truth;
+    let i = tr.partition_point(|s| s.sim_time_s < t - dt * 0.25);
+    tr.get(i)
+        .filter(|s| (s.sim_time_s - t).abs() < dt * 0.25)
+        .map(|s| s.pose)
+}
+
+/// Records every running agent's estimates of its neighbours' relative positions at a
+/// progress sample (DESIGN §7 `ale_m`): the estimated vector from the agent to the
+/// neighbour, along the agent's `odom` axes, against the true vector of the same tick
+/// rotated into those axes by the agent's true start. Returns each agent's mean error.
+fn sample_relative(
+    agents: &mut [AgentSlot],
+    starts: &[Pose2],
+    k: u64,
+    dt: f64,
+) -> Vec<Option<f64>> {
+    let n = agents.len();
+    let mut out = vec![None; n];
+    for i in 0..n {
+        let Some(s) = agents[i].last_status else {
+            continue;
+        };
+        if agents[i].pid.is_none() || s.epoch != agents[i].incarnation {
+            continue;
+        }
+        let mut errs = Vec::new();
+        let mut samples = Vec::new();
+        for e in s.neighbour_estimates() {
+            let j = e.peer as usize;
+            if e.valid != 1 || j >= n || j == i || e.tick + RELATIVE_MAX_AGE_TICKS < k {
+                continue;
+            }
+            let (Some(ti), Some(tj)) = (
+                truth_at(&agents[i], e.tick, dt),
+                truth_at(&agents[j], e.tick, dt),
+            ) else {
+                continue;
+            };
+            let (dx, dy) = (e.dx_m as f64, e.dy_m as f64);
+            if !(dx.is_finite() && dy.is_finite()) {
+                continue;
+            }
+            let (sn, cs) = starts[i].yaw_rad.sin_cos();
+            let (wx, wy) = (tj.x_m - ti.x_m, tj.y_m - ti.y_m);
+            let (tx, ty) = (cs * wx + sn * wy, -sn * wx + cs * wy);
+            let err = (dx - tx).hypot(dy - ty);
+            errs.push(err);
+            samples.push(crate::record::RelativeSample {
+                sim_time_s: k as f64 * dt,
+                peer: j,
+                error_m: err,
+                confidence: e.confidence as f64,
+            });
+        }
+        let a = &mut agents[i];
+        a.record.relative_slots += (n - 1) as u64;
+        a.record.relative.extend(samples);
+        if !errs.is_empty() {
+            out[i] = Some(errs.iter().sum::<f64>() / errs.len() as f64);
+        }
+    }
+    out
 }
 
 /// Position error of the agent's latest estimate against the truth of the same tick.

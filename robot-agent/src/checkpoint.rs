@@ -12,7 +12,7 @@ use ipc_types::tiles::Tile;
 use serde::{Deserialize, Serialize};
 
 const MAGIC: &[u8; 8] = b"SEALCKPT";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 const MAX_CHECKPOINT_BYTES: usize = 64 * 1024 * 1024;
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
@@ -28,6 +28,19 @@ pub struct Checkpoint {
     pub tile_seq: Vec<((i32, i32), u64)>,
     /// Tiles changed but not yet shared.
     pub unsent: Vec<(i32, i32)>,
+    /// Localization state at `tick` (modes that estimate poses).
+    pub localization: Option<LocalizationCheckpoint>,
+}
+
+/// What a restarted agent needs to continue its pose estimate: the estimate and the raw
+/// odometry at the checkpoint tick (the world's odometry keeps integrating while the agent
+/// is down, so `estimate ∘ odom⁻¹ ∘ odom_now` continues it) and the frames of neighbours.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct LocalizationCheckpoint {
+    pub estimate: ipc_types::Pose2,
+    pub odom: ipc_types::Pose2,
+    /// (robot, `odom_self_from_odom_robot`, confidence, map-supported).
+    pub frames: Vec<(u32, ipc_types::Pose2, f64, bool)>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -128,6 +141,11 @@ mod tests {
             }],
             tile_seq: vec![((-1, 4), 98)],
             unsent: vec![(0, 0)],
+            localization: Some(LocalizationCheckpoint {
+                estimate: ipc_types::Pose2::new(1.0, 2.0, 0.5),
+                odom: ipc_types::Pose2::new(1.1, 1.9, 0.45),
+                frames: vec![(1, ipc_types::Pose2::new(0.0, 0.8, 0.0), 0.9, true)],
+            }),
         }
     }
 

@@ -91,6 +91,10 @@ fn run(args: Args) -> Result<()> {
         (Localization::KnownStart, None) => {
             anyhow::bail!("--localization known-start needs --known-starts")
         }
+        (mode, Some(_)) => {
+            anyhow::bail!("--known-starts is only for --localization known-start, not {mode}")
+        }
+        (_, None) => None,
     };
     if let Some(s) = &known_starts {
         anyhow::ensure!(
@@ -120,6 +124,8 @@ fn run(args: Args) -> Result<()> {
         checkpoint_dir: args.checkpoint_dir,
         robot: cfg.robot,
         lidar: cfg.lidar,
+        radio: cfg.radio,
+        odom_noise: cfg.odom_noise,
         share_period_ticks: args.share_period_ticks.max(1),
         idle_exit: Duration::from_secs(120),
         extent_m: args.extent_m,

@@ -10,7 +10,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use ipc_types::config::{LidarConfig, Localization, Mapping, RobotConfig, Strategy};
+use ipc_types::config::{
+    LidarConfig, Localization, Mapping, OdomNoiseConfig, RadioConfig, RobotConfig, Strategy,
+};
 use ipc_types::envelope::{self, EnvelopeHeader, ShareBody};
 use ipc_types::msg::{
     AgentState, CmdMsg, OdomMsg, RadioMsg, ScanHeader, StatusMsg, CMD_CONTROL, CMD_HELLO,
@@ -22,6 +24,7 @@ use tracing::{info, warn};
 
 use crate::brain::{Brain, BrainConfig, NeighbourView};
 use crate::checkpoint::{self, Checkpoint};
+use crate::localization::manager::{Localizer, LocalizerConfig};
 use crate::share::{Extras, Inbox, Outbox};
 
 /// Everything the agent needs, resolved by `main`.
@@ -41,6 +44,10 @@ pub struct AgentArgs {
     pub checkpoint_dir: Option<PathBuf>,
     pub robot: RobotConfig,
     pub lidar: LidarConfig,
+    /// Radio calibration (path-loss model for RSSI ranging).
+    pub radio: RadioConfig,
+    /// Odometry noise calibration (the particle filter's motion model).
+    pub odom_noise: OdomNoiseConfig,
     /// Share every this many ticks.
     pub share_period_ticks: u64,
     /// Exit when no tick arrives for this long (the world is gone).
@@ -106,6 +113,28 @@ pub fn run(args: AgentArgs) -> Result<()> {
         rrt_seed: me as u64,
         ..BrainConfig::default()
     });
+    // Frames of the neighbours, where this mode knows them.
+    let my_start = args.known_starts.as_ref().and_then(|s| s.get(me).copied());
+    let mut known = BTreeMap::new();
+    if let (Some(starts), Some(my_start)) = (&args.known_starts, my_start) {
+        for (j, s) in starts.iter().enumerate() {
+            if j != me {
+                known.insert(j as u32, my_start.inverse().compose(s));
+            }
+        }
+    }
+    let mut loc = Localizer::new(
+        LocalizerConfig {
+            radio: args.radio,
+            odom_noise: args.odom_noise,
+            mapping: args.mapping,
+            ..LocalizerConfig::new(args.localization, me as u32)
+        },
+        known.clone(),
+    );
+    for (&j, t) in &known {
+        brain.map_mut().set_neighbour_transform(j, *t);
+    }
     let mut outbox = Outbox::new(me as u32, args.incarnation);
     let mut inbox = Inbox::new(me as u32, args.robots as u32);
     let ckpt_path = args
@@ -119,6 +148,9 @@ pub fn run(args: AgentArgs) -> Result<()> {
                     brain.map_mut().own_mut().restore_tile(t);
                 }
                 outbox.restore(ck.seq, &ck.tile_seq, &ck.unsent);
+                if let Some(l) = &ck.localization {
+                    loc.restore(l);
+                }
                 info!(
                     tiles = ck.own_tiles.len(),
                     seq = ck.seq,
@@ -136,24 +168,6 @@ pub fn run(args: AgentArgs) -> Result<()> {
         // Restored tiles were shared before; nothing new to send for them.
         let _ = brain.map_mut().own_mut().take_dirty_tiles();
     }
-    // Frames of the neighbours, where this mode knows them.
-    let my_start = args.known_starts.as_ref().and_then(|s| s.get(me).copied());
-    if let (Some(starts), Some(my_start)) = (&args.known_starts, my_start) {
-        for (j, s) in starts.iter().enumerate() {
-            if j != me {
-                let odom_me_from_odom_j = my_start.inverse().compose(s);
-                brain
-                    .map_mut()
-                    .set_neighbour_transform(j as u32, odom_me_from_odom_j);
-            }
-        }
-    }
-    let transform_of = |j: u32| -> Option<Pose2> {
-        let starts = args.known_starts.as_ref()?;
-        let s = starts.get(j as usize)?;
-        Some(my_start?.inverse().compose(s))
-    };
-
     let pid = std::process::id();
     let hello = CmdMsg {
         robot_id: me as u32,
@@ -183,8 +197,19 @@ pub fn run(args: AgentArgs) -> Result<()> {
     loop {
         if transport::termination_requested() {
             info!("termination requested; writing checkpoint and final fused map");
+            let st = loc.stats();
+            info!(
+                mode = %loc.mode(),
+                corrections = st.corrections,
+                range_edges = st.edges,
+                solves = st.solves,
+                matches_tried = st.matches_tried,
+                matches_accepted = st.matches_accepted,
+                matches_rejected_by_rssi = st.matches_rejected_by_rssi,
+                "localization summary"
+            );
             if let Some(path) = &ckpt_path {
-                write_checkpoint(path, me, &brain, &outbox, last_tick.unwrap_or(0));
+                write_checkpoint(path, me, &brain, &outbox, &loc, last_tick.unwrap_or(0));
             }
             if let Some(dir) = &args.checkpoint_dir {
                 write_fused_map(
@@ -277,8 +302,11 @@ pub fn run(args: AgentArgs) -> Result<()> {
         }
         last_tick = Some(tick);
         last_activity = Instant::now();
-        let pose = Pose2::new(o.x_m, o.y_m, o.yaw_rad);
+        let odom_pose = Pose2::new(o.x_m, o.y_m, o.yaw_rad);
         let radio_now = radio.filter(|r| r.tick == tick);
+        if let Some(r) = &radio_now {
+            loc.record_radio(tick, r);
+        }
 
         // Envelopes from earlier ticks, in (tick, sender) order, filtered by the radio.
         pending.sort_by_key(|p| (p.tick, p.sender));
@@ -298,8 +326,9 @@ pub fn run(args: AgentArgs) -> Result<()> {
             let _ = p.bytes;
             match inbox.accept(tick, &p.header, p.body) {
                 Ok(acc) => {
+                    loc.on_share(acc.sender, &acc.trajectory, &acc.frames);
                     if acc.new_epoch {
-                        if let Some(t) = transform_of(acc.sender) {
+                        if let Some(t) = loc.transform_of(acc.sender) {
                             brain.map_mut().set_neighbour_transform(acc.sender, t);
                         }
                     }
@@ -319,6 +348,13 @@ pub fn run(args: AgentArgs) -> Result<()> {
 
         // Map and decision. The scan belongs to this tick when its stamp says so.
         let scan_ok = scan_header.tick == tick && !ranges.is_empty();
+        let pose = loc.update_own(
+            tick,
+            odom_pose,
+            brain.map().own(),
+            &scan_header,
+            if scan_ok { &ranges } else { &[] },
+        );
         if scan_ok {
             brain.on_scan(pose, &scan_header, &ranges);
         }
@@ -327,7 +363,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
             .iter()
             .filter(|(_, p)| p.last_heard_tick + 50 >= tick)
             .map(|(&id, p)| {
-                let t = transform_of(id);
+                let t = loc.transform_of(id);
                 NeighbourView {
                     id,
                     pose: match (t, p.pose_odom) {
@@ -362,13 +398,15 @@ pub fn run(args: AgentArgs) -> Result<()> {
         if share_due {
             outbox.mark_dirty(brain.map_mut().own_mut().take_dirty_tiles());
             if let Some(path) = &ckpt_path {
-                write_checkpoint(path, me, &brain, &outbox, tick);
+                write_checkpoint(path, me, &brain, &outbox, &loc, tick);
             }
             let extras = Extras {
                 pose_odom: Some(pose),
                 goal_odom: decision_goal,
                 done,
                 requests: inbox.requests(tick),
+                trajectory: loc.trajectory_to_share(),
+                frames: loc.frames_to_share(),
             };
             let heartbeat = tick % (args.share_period_ticks.max(1) * 5) == 0;
             let map = brain.map();
@@ -403,8 +441,10 @@ pub fn run(args: AgentArgs) -> Result<()> {
                     .fold(0u64, |m, l| m | (1u64 << l.peer))
             })
             .unwrap_or(0);
+        loc.update_frames(tick, brain.map_mut());
         brain.map_mut().refresh();
-        let status = StatusMsg {
+        let estimates = loc.neighbour_estimates(&loc.latest_peer_poses());
+        let mut status = StatusMsg {
             robot_id: me as u32,
             state: state as u32,
             tick,
@@ -413,7 +453,8 @@ pub fn run(args: AgentArgs) -> Result<()> {
             x_m: pose.x_m,
             y_m: pose.y_m,
             yaw_rad: pose.yaw_rad,
-            pose_sigma_m: f64::NAN,
+            pose_sigma_m: loc.pose_sigma_m(),
+            pose_entropy: loc.pose_entropy(),
             explored_cells: brain.map().explored_cells() as u64,
             bytes_sent: counters.bytes_sent,
             bytes_received: counters.bytes_received,
@@ -423,8 +464,12 @@ pub fn run(args: AgentArgs) -> Result<()> {
             max_envelope_bytes: counters.max_envelope_bytes,
             neighbours_mask: mask,
             frontiers,
-            _pad: 0,
+            ..StatusMsg::default()
         };
+        for (slot, e) in status.neighbour.iter_mut().zip(&estimates) {
+            *slot = *e;
+        }
+        status.neighbours = estimates.len().min(status.neighbour.len()) as u32;
         let _ = status_pub.send_copy(status);
         cmd_pub
             .send_copy(CmdMsg {
@@ -510,7 +555,14 @@ fn world_gone(last_activity: Instant, idle_exit: Duration) -> bool {
     gone
 }
 
-fn write_checkpoint(path: &std::path::Path, me: usize, brain: &Brain, outbox: &Outbox, tick: u64) {
+fn write_checkpoint(
+    path: &std::path::Path,
+    me: usize,
+    brain: &Brain,
+    outbox: &Outbox,
+    loc: &Localizer,
+    tick: u64,
+) {
     let own = brain.map().own();
     let ck = Checkpoint {
         robot_id: me as u32,
@@ -520,6 +572,7 @@ fn write_checkpoint(path: &std::path::Path, me: usize, brain: &Brain, outbox: &O
         own_tiles: own.all_tiles(0),
         tile_seq: outbox.tile_seq(),
         unsent: outbox.unsent(),
+        localization: loc.checkpoint(),
     };
     if let Err(e) = checkpoint::write(path, &ck) {
         warn!("{e}");

@@ -14,7 +14,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use ipc_types::envelope::{
-    self, EnvelopeError, EnvelopeHeader, ResyncCover, ResyncRequest, ShareBody,
+    self, EnvelopeError, EnvelopeHeader, FrameEstimate, ResyncCover, ResyncRequest, ShareBody,
+    TrajPoint,
 };
 use ipc_types::tiles::Tile;
 use ipc_types::Pose2;
@@ -31,6 +32,10 @@ pub struct Extras {
     pub goal_odom: Option<(f64, f64)>,
     pub done: bool,
     pub requests: Vec<ResyncRequest>,
+    /// Recent own-pose estimates (localization modes without known starts); a non-empty
+    /// trajectory makes the envelope go out even with no changed tile.
+    pub trajectory: Vec<TrajPoint>,
+    pub frames: Vec<FrameEstimate>,
 }
 
 /// Sender side.
@@ -107,6 +112,7 @@ impl Outbox {
         if self.unsent.is_empty()
             && self.answers.is_empty()
             && extras.requests.is_empty()
+            && extras.trajectory.is_empty()
             && !heartbeat
         {
             return Ok(None);
@@ -156,6 +162,8 @@ impl Outbox {
                 tiles: tiles.clone(),
                 resync_requests: extras.requests.clone(),
                 covers: covers.clone(),
+                trajectory: extras.trajectory.clone(),
+                frames: extras.frames.clone(),
             };
             match envelope::encode(&header, &body, self.zstd_level) {
                 Ok(bytes) => {
@@ -205,6 +213,10 @@ pub struct Accepted {
     pub requests_for_me: Vec<(u32, u64)>,
     /// The sender restarted (or is new): a map of its older epoch may be stale.
     pub new_epoch: bool,
+    /// The sender's recent own-pose estimates.
+    pub trajectory: Vec<TrajPoint>,
+    /// The sender's estimates of other robots' frames.
+    pub frames: Vec<FrameEstimate>,
 }
 
 /// Receiver side.
@@ -295,6 +307,8 @@ impl Inbox {
             tiles,
             requests_for_me,
             new_epoch,
+            trajectory: body.trajectory,
+            frames: body.frames,
         })
     }
 

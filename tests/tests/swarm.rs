@@ -340,3 +340,53 @@ fn rrt_and_voronoi_strategies_finish_a_small_world() {
         assert_clean(&run);
     }
 }
+
+/// Issue: localization without global positions. Every `--localization` mode runs the
+/// bookstore with three robots, finishes, and reports its mode's fields: the own-pose ATE
+/// always, the neighbour-position ALE where the mode estimates neighbours (null in
+/// `odometry`, which places none).
+#[test]
+fn every_localization_mode_runs_the_bookstore_and_reports_its_fields() {
+    for mode in ["seal", "dgorl", "odometry", "known-start"] {
+        let mut run = Run::start(&[
+            "--robots",
+            "3",
+            "--localization",
+            mode,
+            "--max-sim-time",
+            "1500",
+        ]);
+        let code = run.wait(Duration::from_secs(900));
+        assert_eq!(code, 0, "{mode}: {}", run.stderr());
+        let r = run.report();
+        assert_eq!(r["run"]["localization"], mode);
+        assert_eq!(r["run"]["finished"], true, "{mode}");
+        assert_eq!(r["team"]["collisions"], 0, "{mode}");
+        assert!(r["team"]["ate_m"].as_f64().is_some(), "{mode}: ate_m");
+        let ale = &r["team"]["ale_m"];
+        if mode == "odometry" {
+            assert!(ale.is_null(), "odometry places no neighbour, ale {ale}");
+        } else {
+            assert!(ale.as_f64().is_some(), "{mode}: ale_m");
+            assert!(r["team"]["ale_coverage"].as_f64().unwrap() > 0.0, "{mode}");
+        }
+        for a in r["agents"].as_array().unwrap() {
+            assert!(a.get("ale_m").is_some(), "{mode}: agents[].ale_m");
+        }
+        assert!(run.out.join("plots/relative-localization.png").exists());
+        let csv = std::fs::read_to_string(run.out.join("progress.csv")).unwrap();
+        assert!(csv
+            .lines()
+            .next()
+            .unwrap()
+            .contains("agent_0_relative_error_m"));
+        if mode == "seal" {
+            // SEAL corrects its own pose against its map: better than dead reckoning on
+            // the same seed, which drifts by decimetres over a bookstore run.
+            let ate = r["team"]["ate_m"].as_f64().unwrap();
+            assert!(ate < 0.2, "seal ate {ate}");
+            assert!(r["team"]["explored_fraction"].as_f64().unwrap() >= 0.95);
+        }
+        assert_clean(&run);
+    }
+}

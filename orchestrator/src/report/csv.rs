@@ -17,7 +17,8 @@ fn opt(v: Option<f64>) -> String {
 }
 
 /// The CSV text. Header: `sim_time_s,wall_time_s,explored_fraction,lidar_coverage_fraction`,
-/// then per agent `agent_<id>_explored_fraction,agent_<id>_pose_error_m`. Unknown values
+/// then per agent `agent_<id>_explored_fraction,agent_<id>_pose_error_m,agent_<id>_relative_error_m`
+/// (the last: mean error of the agent's neighbour-position estimates, DESIGN §7 `ale_m`). Unknown values
 /// (None, NaN, missing entries) are empty fields.
 pub fn progress_csv(record: &RunRecord) -> String {
     let columns = record
@@ -36,7 +37,10 @@ pub fn progress_csv(record: &RunRecord) -> String {
     let mut out = String::from("sim_time_s,wall_time_s,explored_fraction,lidar_coverage_fraction");
     for i in 0..columns {
         let id = id_of(i);
-        let _ = write!(out, ",agent_{id}_explored_fraction,agent_{id}_pose_error_m");
+        let _ = write!(
+            out,
+            ",agent_{id}_explored_fraction,agent_{id}_pose_error_m,agent_{id}_relative_error_m"
+        );
     }
     out.push('\n');
     for p in &record.progress {
@@ -51,9 +55,10 @@ pub fn progress_csv(record: &RunRecord) -> String {
         for i in 0..columns {
             let _ = write!(
                 out,
-                ",{},{}",
+                ",{},{},{}",
                 opt(p.agent_explored_fraction.get(i).copied()),
-                opt(p.agent_pose_error_m.get(i).copied().flatten())
+                opt(p.agent_pose_error_m.get(i).copied().flatten()),
+                opt(p.agent_relative_error_m.get(i).copied().flatten())
             );
         }
         out.push('\n');
@@ -74,10 +79,10 @@ mod tests {
         assert_eq!(
             lines[0],
             "sim_time_s,wall_time_s,explored_fraction,lidar_coverage_fraction,\
-             agent_0_explored_fraction,agent_0_pose_error_m,\
-             agent_1_explored_fraction,agent_1_pose_error_m"
+             agent_0_explored_fraction,agent_0_pose_error_m,agent_0_relative_error_m,\
+             agent_1_explored_fraction,agent_1_pose_error_m,agent_1_relative_error_m"
         );
-        assert_eq!(lines[1], "1,0.2,0.05,0.1,0.03,0.01,0.04,");
+        assert_eq!(lines[1], "1,0.2,0.05,0.1,0.03,0.01,0.3,0.04,,");
         assert_eq!(lines.len(), 2);
         let mut empty = record.clone();
         empty.agents.clear();

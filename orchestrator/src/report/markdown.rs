@@ -82,7 +82,7 @@ pub fn render_markdown(report: &Report) -> String {
     }
 
     md.push_str("\n## Team metrics\n\n| metric | value |\n|---|---|\n");
-    let rows: [(&str, String); 11] = [
+    let rows: [(&str, String); 12] = [
         ("explored fraction", percent(Some(t.explored_fraction))),
         (
             "lidar coverage fraction",
@@ -94,6 +94,7 @@ pub fn render_markdown(report: &Report) -> String {
         ("total distance (m)", num(t.total_distance_m, 2)),
         ("ATE (m, mean over agents)", opt(t.ate_m, 3)),
         ("ALE (m)", opt(t.ale_m, 3)),
+        ("ALE coverage", percent(t.ale_coverage)),
         ("collisions", t.collisions.to_string()),
         ("restarts", t.restarts.to_string()),
         ("agents", report.agents.len().to_string()),
@@ -105,8 +106,8 @@ pub fn render_markdown(report: &Report) -> String {
     md.push_str(
         "\n## Agents\n\n| id | pid | pids | restarts | peak RSS (MB) | CPU % (real time) | \
          sent (B) | received (B) | max envelope (B) | rejected envelopes | distance (m) | \
-         collisions | ATE (m) | map SSIM | explored | final state |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+         collisions | ATE (m) | ALE (m) | map SSIM | explored | final state |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for a in &report.agents {
         let pids = if a.pids.is_empty() {
@@ -120,7 +121,7 @@ pub fn render_markdown(report: &Report) -> String {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             a.id,
             opt_u32(a.pid),
             pids,
@@ -134,6 +135,7 @@ pub fn render_markdown(report: &Report) -> String {
             num(a.distance_m, 2),
             a.collisions,
             opt(a.ate_m, 3),
+            opt(a.ale_m, 3),
             opt(a.map_ssim, 3),
             percent(a.explored_fraction),
             cell(&a.final_state),
@@ -193,13 +195,22 @@ pub fn summary_table(report: &Report) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:>5} {:>8} {:>8} {:>8} {:>7} {:>10} {:>10} {:>9} {:>7}",
-        "agent", "pid", "restarts", "RSS MB", "CPU %", "sent", "received", "dist m", "ATE m"
+        "{:>5} {:>8} {:>8} {:>8} {:>7} {:>10} {:>10} {:>9} {:>7} {:>7}",
+        "agent",
+        "pid",
+        "restarts",
+        "RSS MB",
+        "CPU %",
+        "sent",
+        "received",
+        "dist m",
+        "ATE m",
+        "ALE m"
     );
     for a in &report.agents {
         let _ = writeln!(
             out,
-            "{:>5} {:>8} {:>8} {:>8} {:>7} {:>10} {:>10} {:>9} {:>7}",
+            "{:>5} {:>8} {:>8} {:>8} {:>7} {:>10} {:>10} {:>9} {:>7} {:>7}",
             a.id,
             opt_u32(a.pid),
             a.restarts,
@@ -209,6 +220,7 @@ pub fn summary_table(report: &Report) -> String {
             human_bytes(a.bytes_received),
             num(a.distance_m, 2),
             opt(a.ate_m, 3),
+            opt(a.ale_m, 3),
         );
     }
     let t = &report.team;
@@ -255,7 +267,8 @@ mod tests {
         let report = evaluate_with_reachable(&record, &world, &flood(&world, &[(0.25, 0.25)]));
         let md = render_markdown(&report);
         assert!(md.contains("| map SSIM | — |"));
-        assert!(md.contains("| ALE (m) | — |"));
+        assert!(md.contains("| ALE (m) | 0.300 |"));
+        assert!(md.contains("| ALE coverage | 25.0 % |"), "{md}");
         assert!(md.contains("—: not computable in this mode"));
         assert!(md.contains("(maps/agent-1.png)"));
         assert!(md.contains("(trajectories/agent-0-estimate.tum)"));

@@ -61,8 +61,13 @@ pub struct TeamReport {
     pub total_distance_m: f64,
     /// Mean of the agents' known ATEs.
     pub ate_m: Option<f64>,
-    /// Not computable in this mode: null.
+    /// Mean over agents of their mean relative-position error (DESIGN §7); null when no
+    /// agent estimated a neighbour (odometry mode).
     pub ale_m: Option<f64>,
+    /// Share of (progress sample, teammate) pairs for which the agents had an estimate of
+    /// the teammate's relative position (so a low ALE from few estimates shows as such).
+    #[serde(default)]
+    pub ale_coverage: Option<f64>,
     pub collisions: u64,
     pub restarts: u64,
     /// Ground-truth lidar coverage at the last progress sample.
@@ -94,6 +99,11 @@ pub struct AgentReport {
     #[serde(default)]
     pub collisions: u32,
     pub ate_m: Option<f64>,
+    /// Mean error of this agent's estimates of its neighbours' relative positions.
+    #[serde(default)]
+    pub ale_m: Option<f64>,
+    #[serde(default)]
+    pub ale_coverage: Option<f64>,
     /// SSIM of this agent's final fused map against the ground truth (DESIGN §7).
     #[serde(default)]
     pub map_ssim: Option<f64>,
@@ -262,6 +272,7 @@ mod tests {
             "total_distance_m",
             "ate_m",
             "ale_m",
+            "ale_coverage",
             "collisions",
             "restarts",
             "lidar_coverage_fraction",
@@ -269,7 +280,8 @@ mod tests {
             assert!(v["team"].get(key).is_some(), "team.{key}");
         }
         assert!(v["team"]["map_ssim"].is_null());
-        assert!(v["team"]["ale_m"].is_null());
+        assert!((v["team"]["ale_m"].as_f64().unwrap() - 0.3).abs() < 1e-12);
+        assert_eq!(v["team"]["ale_coverage"].as_f64(), Some(0.25));
         assert!(v["team"]["time_to_90_s"].is_null());
         for a in v["agents"].as_array().unwrap() {
             for key in [

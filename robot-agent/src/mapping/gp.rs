@@ -618,7 +618,9 @@ impl GpMap {
             }
             let a = pose.yaw_rad + amin + inc * i as f64;
             let (s, c) = a.sin_cos();
-            let (x, y) = (pose.x_m + c * r, pose.y_m + s * r);
+            // Inside the wall, like the log-odds map ([`super::logodds::HIT_NUDGE_M`]).
+            let rh = r + super::logodds::HIT_NUDGE_M;
+            let (x, y) = (pose.x_m + c * rh, pose.y_m + s * rh);
             if !inside(x, y) {
                 continue;
             }

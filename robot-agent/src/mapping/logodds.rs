@@ -21,6 +21,12 @@ pub const FREE_STEP: i8 = -6;
 /// Quantised log-odds added to a beam's hit cell (≈ +0.875 nats): one hit makes a cell
 /// occupied (≥ [`ipc_types::tiles::LOGODDS_OCCUPIED_Q`]), two misses make it free.
 pub const OCC_STEP: i8 = 14;
+/// A return is marked this far behind its measured range (half a cell): a lidar range
+/// ends on the wall's surface, which is a cell boundary, and `floor` of a point on a boundary
+/// picks the wall cell only when the beam travels in +x / +y — without the nudge, walls
+/// seen from their positive side would be mapped one cell towards the robot and the map
+/// (and a scan matcher using it) would be biased by half a cell.
+pub const HIT_NUDGE_M: f64 = CELL_M * 0.5;
 /// Saturation bound of a cell of the own map.
 pub const CLAMP_Q: i8 = 100;
 /// Default side of the own map's square (metres).
@@ -261,8 +267,9 @@ impl LogOddsMap {
             }
             let a = pose_odom.yaw_rad + amin + inc * i as f64;
             let (s, c) = a.sin_cos();
-            let ex = (ox + c * r / CELL_M).floor();
-            let ey = (oy + s * r / CELL_M).floor();
+            let rh = r + HIT_NUDGE_M;
+            let ex = (ox + c * rh / CELL_M).floor();
+            let ey = (oy + s * rh / CELL_M).floor();
             if ex >= 0.0 && ey >= 0.0 && ex < side as f64 && ey < side as f64 {
                 let idx = ey as usize * self.side + ex as usize;
                 self.update(idx, OCC_STEP);
@@ -274,7 +281,7 @@ impl LogOddsMap {
             let (len, hit) = if r.is_nan() || r > rmax {
                 (rmax, false)
             } else if r >= 0.0 {
-                (r, true)
+                (r + HIT_NUDGE_M, true)
             } else {
                 continue;
             };
@@ -507,7 +514,8 @@ mod tests {
             range_max_m: 5.0,
             ..Default::default()
         };
-        m.integrate_scan(Pose2::new(0.025, 0.025, 0.0), &h, &[1.0]);
+        // The return ends on the wall's surface x = 1.0 (the boundary of cell 20).
+        m.integrate_scan(Pose2::new(0.02, 0.025, 0.0), &h, &[0.98]);
         // Cells 0..19 free, cell 20 (x = 1.0..1.05) occupied.
         for gx in 0..20 {
             assert_eq!(m.cell(gx, 0), FREE_STEP, "gx {gx}");
@@ -518,6 +526,12 @@ mod tests {
         assert_eq!(m.observed_cells(), 21);
         let b = m.observed_bbox().unwrap();
         assert_eq!((b.min_gx, b.max_gx, b.min_gy, b.max_gy), (0, 20, 0, 0));
+        // The same wall cell seen from its other side (surface x = 1.05, beam towards −x)
+        // is the same cell, not the free one in front of it.
+        let mut m = LogOddsMap::new(16.0);
+        m.integrate_scan(Pose2::new(2.02, 0.025, std::f64::consts::PI), &h, &[0.97]);
+        assert_eq!(m.cell(20, 0), OCC_STEP);
+        assert_eq!(m.cell(21, 0), FREE_STEP);
     }
 
     #[test]

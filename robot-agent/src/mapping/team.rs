@@ -207,6 +207,19 @@ impl TeamMap {
         true
     }
 
+    /// Stops placing a neighbour's tiles (its frame is no longer known well enough); the
+    /// tiles stay stored for when it is.
+    pub fn clear_neighbour_transform(&mut self, robot: u32) {
+        if let Some(nb) = self.neighbours.get_mut(&robot) {
+            if nb.transform.take().is_some() {
+                nb.inverse = None;
+                if !nb.store.tiles.is_empty() {
+                    self.full = true;
+                }
+            }
+        }
+    }
+
     /// A neighbour's pose confidence (1 unless set by [`Self::set_neighbour_estimate`]).
     pub fn neighbour_confidence(&self, robot: u32) -> Option<f64> {
         self.neighbours.get(&robot).map(|n| n.confidence as f64)
