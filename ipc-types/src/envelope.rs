@@ -94,6 +94,9 @@ pub struct ShareBody {
     pub trajectory: Vec<TrajPoint>,
     /// The sender's estimates of other robots' frames.
     pub frames: Vec<FrameEstimate>,
+    /// The sender's own-pose confidence in `[0, 1]` (1 − normalised Eq. 14 entropy of its
+    /// particle filter; 1 in modes without one): weights its map in the receivers' fusion.
+    pub pose_confidence: f32,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -260,6 +263,11 @@ fn validate(body: &ShareBody) -> Result<(), EnvelopeError> {
     {
         return Err(EnvelopeError::Invalid("invalid frame estimate".into()));
     }
+    if !(0.0..=1.0).contains(&body.pose_confidence) {
+        return Err(EnvelopeError::Invalid(
+            "pose confidence outside [0, 1]".into(),
+        ));
+    }
     if let Some(p) = &body.pose_odom {
         if !finite_pose(p) {
             return Err(EnvelopeError::Invalid("non-finite pose".into()));
@@ -316,6 +324,7 @@ mod tests {
                 transform: Pose2::new(0.5, 0.8, -0.1),
                 confidence: 0.9,
             }],
+            pose_confidence: 0.7,
         }
     }
 

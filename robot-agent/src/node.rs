@@ -326,7 +326,12 @@ pub fn run(args: AgentArgs) -> Result<()> {
             let _ = p.bytes;
             match inbox.accept(tick, &p.header, p.body) {
                 Ok(acc) => {
-                    loc.on_share(acc.sender, &acc.trajectory, &acc.frames);
+                    loc.on_share(
+                        acc.sender,
+                        &acc.trajectory,
+                        &acc.frames,
+                        acc.pose_confidence,
+                    );
                     if acc.new_epoch {
                         if let Some(t) = loc.transform_of(acc.sender) {
                             brain.map_mut().set_neighbour_transform(acc.sender, t);
@@ -407,6 +412,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
                 requests: inbox.requests(tick),
                 trajectory: loc.trajectory_to_share(),
                 frames: loc.frames_to_share(),
+                pose_confidence: loc.pose_confidence() as f32,
             };
             let heartbeat = tick % (args.share_period_ticks.max(1) * 5) == 0;
             let map = brain.map();

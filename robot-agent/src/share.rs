@@ -36,6 +36,7 @@ pub struct Extras {
     /// trajectory makes the envelope go out even with no changed tile.
     pub trajectory: Vec<TrajPoint>,
     pub frames: Vec<FrameEstimate>,
+    pub pose_confidence: f32,
 }
 
 /// Sender side.
@@ -164,6 +165,7 @@ impl Outbox {
                 covers: covers.clone(),
                 trajectory: extras.trajectory.clone(),
                 frames: extras.frames.clone(),
+                pose_confidence: extras.pose_confidence,
             };
             match envelope::encode(&header, &body, self.zstd_level) {
                 Ok(bytes) => {
@@ -217,6 +219,8 @@ pub struct Accepted {
     pub trajectory: Vec<TrajPoint>,
     /// The sender's estimates of other robots' frames.
     pub frames: Vec<FrameEstimate>,
+    /// The sender's own-pose confidence.
+    pub pose_confidence: f32,
 }
 
 /// Receiver side.
@@ -309,6 +313,7 @@ impl Inbox {
             new_epoch,
             trajectory: body.trajectory,
             frames: body.frames,
+            pose_confidence: body.pose_confidence,
         })
     }
 

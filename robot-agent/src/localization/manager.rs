@@ -130,6 +130,10 @@ struct PeerLoc {
     last_match: Option<MatchResult>,
     /// Best DGORL transforms of the last solves (stability gate).
     recent: std::collections::VecDeque<Pose2>,
+    /// The neighbour's own-pose confidence, from its last share.
+    pose_confidence: f64,
+    /// What was last set on the team map: (frame, fusion confidence).
+    applied: Option<(Pose2, f64)>,
 }
 
 /// Counters of what the localization did (for logs and tests).
@@ -248,6 +252,8 @@ impl Localizer {
             new_edges: 0,
             last_match: None,
             recent: std::collections::VecDeque::new(),
+            pose_confidence: 1.0,
+            applied: None,
         })
     }
 
@@ -311,13 +317,25 @@ impl Localizer {
         self.pf.as_ref().map_or(f64::NAN, |p| p.entropy())
     }
 
-    /// Own-pose confidence in `[0, 1]` (1 in the dead-reckoning modes).
+    /// Own-pose confidence in `[0, 1]`: one minus the Eq. 14 entropy normalised by its
+    /// maximum `ln N` (0 when the particles are spread over as many bins as there are
+    /// particles, 1 when they share one); 1 in the dead-reckoning modes. This is what weighs
+    /// this robot's map in its neighbours' fusion.
     pub fn pose_confidence(&self) -> f64 {
-        self.pf.as_ref().map_or(1.0, |p| p.confidence())
+        self.pf.as_ref().map_or(1.0, |p| {
+            let n = p.particles().len().max(2) as f64;
+            (1.0 - p.entropy() / n.ln()).clamp(0.0, 1.0)
+        })
     }
 
     fn estimates_frames(&self) -> bool {
         matches!(self.cfg.mode, Localization::Dgorl | Localization::Seal)
+    }
+
+    /// Trajectories are shared where a neighbour can place them: the modes estimating
+    /// frames (range edges) and known-start (its neighbours' positions, for `ale_m`).
+    fn shares_trajectory(&self) -> bool {
+        self.cfg.mode != Localization::Odometry
     }
 
     /// Keeps this tick's RSSI of every neighbour in range.
@@ -342,14 +360,23 @@ impl Localizer {
     }
 
     /// A neighbour's share: its trajectory pairs with the waiting RSSI into range edges.
-    pub fn on_share(&mut self, peer: u32, trajectory: &[TrajPoint], frames: &[FrameEstimate]) {
-        if peer == self.cfg.me || !self.estimates_frames() {
+    pub fn on_share(
+        &mut self,
+        peer: u32,
+        trajectory: &[TrajPoint],
+        frames: &[FrameEstimate],
+        pose_confidence: f32,
+    ) {
+        if peer == self.cfg.me || !self.shares_trajectory() {
             return;
         }
         let keep = self.cfg.history_ticks;
         let mut edges = Vec::new();
         let p = self.peer(peer);
         p.frames_of_peer = frames.to_vec();
+        if pose_confidence.is_finite() {
+            p.pose_confidence = (pose_confidence as f64).clamp(0.0, 1.0);
+        }
         for tp in trajectory {
             let pose = Pose2::new(tp.x_m as f64, tp.y_m as f64, tp.yaw_rad as f64);
             if !pose.is_finite() {
@@ -408,7 +435,7 @@ impl Localizer {
 
     /// Own estimates of the last ticks, for the share envelope.
     pub fn trajectory_to_share(&self) -> Vec<TrajPoint> {
-        if !self.estimates_frames() {
+        if !self.shares_trajectory() {
             return Vec::new();
         }
         let n = self.history.len();
@@ -496,11 +523,30 @@ impl Localizer {
             if !(tick + 7 * id as u64).is_multiple_of(period) {
                 continue;
             }
-            let before = self.peers[&id].frame;
             self.solve_peer(id, team, &mut own_field);
-            let after = self.peers[&id].frame;
-            if after != before {
-                apply_frame(team, id, after);
+            let p = self.peers.get_mut(&id).expect("peer exists");
+            // The fusion weight of the neighbour's map: how sure we are of its frame times
+            // how sure it is of its own pose. Re-placing a map costs a full refresh, so a
+            // weight change alone is applied only when it is a large one.
+            let want = p.frame.filter(|f| f.used).map(|f| {
+                (
+                    f.transform,
+                    (f.confidence * p.pose_confidence).clamp(0.0, 1.0),
+                )
+            });
+            let changed = match (want, p.applied) {
+                (Some((t, c)), Some((t0, c0))) => t != t0 || (c - c0).abs() > 0.1,
+                (None, None) => false,
+                _ => true,
+            };
+            if changed {
+                match want {
+                    Some((t, c)) => {
+                        team.set_neighbour_estimate(id, t, c);
+                    }
+                    None => team.clear_neighbour_transform(id),
+                }
+                p.applied = want;
             }
         }
     }
@@ -692,15 +738,6 @@ fn sigma_xy(cov: &Matrix3<f64>) -> f64 {
         v.max(0.0).sqrt()
     } else {
         f64::INFINITY
-    }
-}
-
-fn apply_frame(team: &mut TeamMap, id: u32, frame: Option<FrameState>) {
-    match frame.filter(|f| f.used) {
-        Some(f) => {
-            team.set_neighbour_estimate(id, f.transform, f.confidence);
-        }
-        None => team.clear_neighbour_transform(id),
     }
 }
 
