@@ -324,12 +324,15 @@ pub struct AgentRow {
     pub bytes_out_per_s: f32,
     pub bytes_sent: u64,
     pub bytes_received: u64,
+    /// The agent's own-pose uncertainty (m, 1 σ) and Eq. 14 entropy; NaN without a filter.
+    pub pose_sigma_m: f32,
+    pub pose_entropy: f32,
 }
 
 pub const CONTROL_MESSAGE_LEN: usize = 160;
 
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("seal.ControlResponse.v1")]
+#[type_name("seal.ControlResponse.v2")]
 #[repr(C)]
 pub struct ControlResponse {
     pub ok: u32,

@@ -49,12 +49,22 @@ pub fn print_status(run: &ActiveRun, r: &ControlResponse) {
         r.world_pid
     );
     println!(
-        "{:>5} {:>8} {:>11} {:>8} {:>7} {:>8} {:>10} {:>10} {:>10}",
-        "robot", "pid", "state", "restarts", "CPU %", "RSS MB", "in B/s", "out B/s", "neighbours"
+        "{:>5} {:>8} {:>11} {:>8} {:>7} {:>8} {:>10} {:>10} {:>10} {:>9} {:>9}",
+        "robot",
+        "pid",
+        "state",
+        "restarts",
+        "CPU %",
+        "RSS MB",
+        "in B/s",
+        "out B/s",
+        "neighbours",
+        "pose σ m",
+        "pose H"
     );
     for a in r.agents() {
         println!(
-            "{:>5} {:>8} {:>11} {:>8} {:>7.1} {:>8.1} {:>10.0} {:>10.0} {:>10}",
+            "{:>5} {:>8} {:>11} {:>8} {:>7.1} {:>8.1} {:>10.0} {:>10.0} {:>10} {:>9} {:>9}",
             a.id,
             if a.pid == 0 {
                 "-".to_string()
@@ -67,8 +77,18 @@ pub fn print_status(run: &ActiveRun, r: &ControlResponse) {
             a.rss_mb,
             a.bytes_in_per_s,
             a.bytes_out_per_s,
-            a.neighbours
+            a.neighbours,
+            finite_or_dash(a.pose_sigma_m, 3),
+            finite_or_dash(a.pose_entropy, 2)
         );
+    }
+}
+
+fn finite_or_dash(v: f32, decimals: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.decimals$}")
+    } else {
+        "-".to_string()
     }
 }
 

@@ -41,7 +41,7 @@ enum Cmd {
         seed: u64,
         #[arg(long, default_value = "nearest-frontier")]
         strategy: Strategy,
-        #[arg(long, default_value = "known-start")]
+        #[arg(long, default_value = "seal")]
         localization: Localization,
         #[arg(long, default_value = "log-odds")]
         mapping: Mapping,
@@ -105,7 +105,7 @@ enum Cmd {
             value_delimiter = ','
         )]
         methods: Vec<String>,
-        #[arg(long, default_value = "known-start")]
+        #[arg(long, default_value = "seal")]
         localization: String,
         #[arg(long, default_value_t = 5)]
         trials: u32,

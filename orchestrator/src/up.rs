@@ -1110,6 +1110,8 @@ fn fill_status(
             restarts: a.restarts,
             alive: a.pid.is_some() as u32,
             neighbours: a.last_status.map_or(0, |s| s.neighbours_mask.count_ones()),
+            pose_sigma_m: a.last_status.map_or(f32::NAN, |s| s.pose_sigma_m as f32),
+            pose_entropy: a.last_status.map_or(f32::NAN, |s| s.pose_entropy as f32),
             cpu_percent: a.cpu_percent as f32,
             rss_mb: a.live_sample.rss_mb as f32,
             bytes_in_per_s: a.bytes_in_per_s as f32,

@@ -24,7 +24,7 @@ struct Args {
     root: String,
     #[arg(long, default_value = "nearest-frontier")]
     strategy: Strategy,
-    #[arg(long, default_value = "known-start")]
+    #[arg(long, default_value = "seal")]
     localization: Localization,
     #[arg(long, default_value = "log-odds")]
     mapping: Mapping,

@@ -33,6 +33,8 @@ fn known_start_mode_needs_the_starts() {
             "seal_cli_t_",
             "--root",
             "/tmp/seal-cli-test/",
+            "--localization",
+            "known-start",
         ])
         .output()
         .unwrap();

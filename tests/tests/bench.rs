@@ -65,7 +65,7 @@ fn bench_writes_the_tables_and_resumes() {
     );
 
     // An interrupted bench: trial 2 never completed. The rerun only runs trial 2.
-    let t2 = b.join("runs/two-rooms/nearest-frontier/known-start/trial-2");
+    let t2 = b.join("runs/two-rooms/nearest-frontier/seal/trial-2");
     std::fs::remove_file(t2.join(".bench-complete")).unwrap();
     let out = bench(dir.path(), &map, "2");
     assert!(out.status.success());
