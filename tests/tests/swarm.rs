@@ -390,3 +390,29 @@ fn every_localization_mode_runs_the_bookstore_and_reports_its_fields() {
         assert_clean(&run);
     }
 }
+
+/// Issue: SEAL GP mapping. Three robots with `--mapping gp` (and the default SEAL
+/// localization) finish the bookstore, and each sends at most the paper's 1.2 MB.
+#[test]
+fn gp_mapping_finishes_the_bookstore_within_the_paper_byte_budget() {
+    let mut run = Run::start(&["--robots", "3", "--mapping", "gp", "--max-sim-time", "1200"]);
+    let code = run.wait(Duration::from_secs(900));
+    assert_eq!(code, 0, "{}", run.stderr());
+    let r = run.report();
+    assert_eq!(r["run"]["mapping"], "gp");
+    assert_eq!(r["run"]["finished"], true);
+    assert!(r["team"]["explored_fraction"].as_f64().unwrap() >= 0.95);
+    assert_eq!(r["team"]["collisions"], 0);
+    for a in r["agents"].as_array().unwrap() {
+        let sent = a["bytes_sent"].as_u64().unwrap();
+        assert!(sent <= 1_200_000, "agent {} sent {sent} B", a["id"]);
+        assert!(sent > 0);
+    }
+    for i in 0..3 {
+        for kind in ["mean", "variance", "belief"] {
+            let f = format!("maps/gp-{kind}-{i}.png");
+            assert!(run.out.join(&f).exists(), "{f} missing");
+        }
+    }
+    assert_clean(&run);
+}
