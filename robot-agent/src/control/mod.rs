@@ -5,3 +5,4 @@ pub mod safety;
 
 pub use follower::{FollowerConfig, FollowerOutput, PathFollower};
 pub use safety::{SafetyConfig, SafetyFilter};
+pub mod cbf;

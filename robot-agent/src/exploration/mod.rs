@@ -3,5 +3,6 @@
 pub mod frontier;
 
 pub use frontier::{find_frontiers, FrontierCluster};
+pub mod hull;
 pub mod rrt;
 pub mod voronoi;
