@@ -186,6 +186,9 @@ pub enum Strategy {
     Rrt,
     /// Frontiers inside the robot's own Voronoi cell of the team (Hu et al.).
     Voronoi,
+    /// SEAL: Algorithm 2 linearized-convex-hull region goals, chosen by gain − travel −
+    /// overlap with neighbours' goals, with a barrier-certificate velocity filter.
+    Seal,
 }
 
 /// How an agent knows where it and its neighbours are (`--localization`).
@@ -250,7 +253,7 @@ macro_rules! kebab_names {
     };
 }
 
-kebab_names!(Strategy { NearestFrontier => "nearest-frontier", Rrt => "rrt", Voronoi => "voronoi" });
+kebab_names!(Strategy { NearestFrontier => "nearest-frontier", Rrt => "rrt", Voronoi => "voronoi", Seal => "seal" });
 kebab_names!(Localization { KnownStart => "known-start", Odometry => "odometry", Dgorl => "dgorl", Seal => "seal" });
 kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 

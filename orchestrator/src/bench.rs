@@ -581,11 +581,12 @@ mod tests {
             2,
             &report("bookstore", "nearest-frontier", 500.0, 1.0, None),
         );
-        let methods = vec!["seal".to_string(), "nearest-frontier".to_string()];
+        // "learned-drl": Hu et al.'s learned controller, which this build does not have.
+        let methods = vec!["learned-drl".to_string(), "nearest-frontier".to_string()];
         let tables = summarize(dir.path(), &methods).unwrap();
         assert_eq!(tables.len(), 2, "overall + one world");
         let t = &tables[0];
-        assert_eq!(t.missing, vec!["seal".to_string()]);
+        assert_eq!(t.missing, vec!["learned-drl".to_string()]);
         let time = &t.rows[0];
         assert_eq!(time.cells[0].runs, 0);
         assert_eq!(time.cells[1].mean, Some(400.0));

@@ -409,6 +409,10 @@ fn supervise(
                 .display()
                 .to_string(),
         ];
+        if args.strategy == Strategy::Seal {
+            a.push("--debug-dir".into());
+            a.push(run_dir.join("maps").display().to_string());
+        }
         if args.localization == Localization::KnownStart {
             a.push("--known-starts".into());
             a.push(starts_spec(starts));

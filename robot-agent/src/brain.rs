@@ -100,6 +100,12 @@ pub struct BrainConfig {
     pub follower: FollowerConfig,
     /// Safety filter parameters.
     pub safety: SafetyConfig,
+    /// Algorithm 2 parameters (`--strategy seal`).
+    pub hull: crate::exploration::hull::HullConfig,
+    /// Region utility weights (`--strategy seal`).
+    pub utility: crate::exploration::hull::Utility,
+    /// Barrier-certificate filter (`--strategy seal`).
+    pub cbf: crate::control::cbf::CbfConfig,
 }
 
 impl Default for BrainConfig {
@@ -131,6 +137,9 @@ impl Default for BrainConfig {
             costmap: CostmapConfig::default(),
             follower: FollowerConfig::default(),
             safety: SafetyConfig::default(),
+            hull: crate::exploration::hull::HullConfig::default(),
+            utility: crate::exploration::hull::Utility::default(),
+            cbf: crate::control::cbf::CbfConfig::default(),
         }
     }
 }
@@ -172,6 +181,8 @@ pub struct BrainStats {
     pub reached: u64,
     /// Ticks on which the safety filter stopped forward motion.
     pub blocked_ticks: u64,
+    /// Ticks on which the barrier certificates changed the command (`seal`).
+    pub barrier_ticks: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -217,6 +228,10 @@ pub struct Brain {
     spun_rad: f64,
     last_yaw: Option<f64>,
     stats: BrainStats,
+    /// Predicted regions at the last replan (`seal`).
+    regions: usize,
+    /// The last Algorithm 2 prediction (`seal`), for debug pictures.
+    last_hull: Option<crate::exploration::hull::HullPrediction>,
 }
 
 impl Brain {
@@ -251,7 +266,24 @@ impl Brain {
             spun_rad: 0.0,
             last_yaw: None,
             stats: BrainStats::default(),
+            regions: 0,
+            last_hull: None,
         }
+    }
+
+    /// The last Algorithm 2 prediction (`--strategy seal`), for debug pictures.
+    pub fn last_hull(&self) -> Option<&crate::exploration::hull::HullPrediction> {
+        self.last_hull.as_ref()
+    }
+
+    /// The current goal, if any.
+    pub fn goal(&self) -> Option<(f64, f64)> {
+        self.goal.map(|g| g.point)
+    }
+
+    /// Predicted unexplored regions at the last replan (`--strategy seal`).
+    pub fn regions(&self) -> usize {
+        self.regions
     }
 
     /// The effective configuration.
@@ -376,6 +408,11 @@ impl Brain {
                 }
             }
         };
+        let (v, w) = if self.cfg.strategy == ipc_types::config::Strategy::Seal {
+            self.barrier(pose_odom, v, w, header, ranges, neighbours)
+        } else {
+            (v, w)
+        };
         let s = self.safety.filter(v, w, header, ranges, &self.cfg.robot);
         if s.blocked {
             self.stats.blocked_ticks += 1;
@@ -394,6 +431,53 @@ impl Brain {
             done: false,
             frontiers: self.frontiers,
         }
+    }
+
+    /// The barrier-certificate filter (DESIGN §6.7) against the neighbours' estimated
+    /// positions and the scan's nearby returns, both in the own `odom` frame.
+    fn barrier(
+        &mut self,
+        pose: Pose2,
+        v: f64,
+        w: f64,
+        header: &ScanHeader,
+        ranges: &[f32],
+        neighbours: &[NeighbourView],
+    ) -> (f64, f64) {
+        use crate::control::cbf::{filter, Obstacle};
+        let mut cfg = self.cfg.cbf;
+        cfg.v_max = self.cfg.robot.max_v_mps;
+        cfg.omega_max = self.cfg.robot.max_omega_rps;
+        let others: Vec<Obstacle> = neighbours
+            .iter()
+            .filter_map(|n| n.pose)
+            .filter(|p| p.is_finite())
+            .map(|p| Obstacle {
+                x: p.x_m,
+                y: p.y_m,
+                vx: 0.0,
+                vy: 0.0,
+                radius_m: self.cfg.robot.radius_m,
+            })
+            .collect();
+        let amin = header.angle_min_rad as f64;
+        let inc = header.angle_increment_rad as f64;
+        let points: Vec<(f64, f64)> = ranges
+            .iter()
+            .enumerate()
+            .take(header.beams as usize)
+            .step_by(5)
+            .filter(|(_, r)| r.is_finite() && (**r as f64) <= cfg.obstacle_range_m)
+            .map(|(i, &r)| {
+                let a = pose.yaw_rad + amin + inc * i as f64;
+                (pose.x_m + r as f64 * a.cos(), pose.y_m + r as f64 * a.sin())
+            })
+            .collect();
+        let (v2, w2, modified) = filter(pose, v, w, &others, &points, &cfg);
+        if modified {
+            self.stats.barrier_ticks += 1;
+        }
+        (v2, w2)
     }
 
     fn blacklist_point(&mut self, point: (f64, f64), tick: u64) {
@@ -584,6 +668,48 @@ impl Brain {
                 let c = cell_center(cell.0, cell.1);
                 look_yaw_override = Some((p.1 - c.1).atan2(p.0 - c.0));
             }
+        }
+        // SEAL strategy (Algorithm 2): the predicted unexplored regions inside the linearized
+        // hull, chosen by gain − travel − overlap with the neighbours' goals; the frontier
+        // clusters above remain the fallback where the hull predicts nothing (an open
+        // boundary at lidar range) and decide, with the regions, when exploration is over.
+        if self.cfg.strategy == ipc_types::config::Strategy::Seal {
+            use crate::exploration::hull::{choose_region, predict};
+            let map = &self.map;
+            let view = |x: i64, y: i64| map.fused_cell(x, y);
+            let pred = predict(&view, rect, (pose.x_m, pose.y_m), &self.cfg.hull);
+            let goals: Vec<(f64, f64)> = neighbours.iter().filter_map(|n| n.goal).collect();
+            let mut gains = Vec::with_capacity(pred.regions.len());
+            let mut travel = Vec::with_capacity(pred.regions.len());
+            let mut cells = Vec::with_capacity(pred.regions.len());
+            for r in &pred.regions {
+                let cell = cell_of(r.goal.0, r.goal.1);
+                let d = cell
+                    .filter(|_| !self.blacklisted(r.goal))
+                    .and_then(|(x, y)| df.distance(x, y))
+                    .filter(|d| d.is_finite());
+                // Gain: the GP variance left in the region where the map has one, else its
+                // unknown area (m²).
+                let gain = match map.fused_gp_at(r.centroid.0, r.centroid.1) {
+                    Some((_, var)) => var.clamp(0.0, 1.0) as f64 * r.area_m2(),
+                    None => r.area_m2(),
+                };
+                gains.push(gain);
+                travel.push(d.map(|d| d as f64 * CELL_M));
+                cells.push(cell);
+            }
+            self.regions = pred.regions.len();
+            if let Some(i) =
+                choose_region(&pred.regions, &gains, &travel, &goals, &self.cfg.utility)
+            {
+                if let Some(c) = cells[i] {
+                    (gx, gy) = c;
+                    let g = pred.regions[i].goal;
+                    let t = pred.regions[i].centroid;
+                    look_yaw_override = Some((t.1 - g.1).atan2(t.0 - g.0));
+                }
+            }
+            self.last_hull = Some(pred);
         }
         let Some(path) = df.path_to(gx, gy) else {
             // Cannot happen for a reachable member, but never trust it blindly.

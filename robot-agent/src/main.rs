@@ -37,6 +37,9 @@ struct Args {
     /// Folder for this agent's checkpoint.
     #[arg(long)]
     checkpoint_dir: Option<PathBuf>,
+    /// Folder for debug pictures (the hull of `--strategy seal`).
+    #[arg(long)]
+    debug_dir: Option<PathBuf>,
     /// Robot, lidar and radio calibration (YAML, SimConfig fields).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -122,6 +125,7 @@ fn run(args: Args) -> Result<()> {
         known_starts,
         incarnation: args.incarnation.max(1),
         checkpoint_dir: args.checkpoint_dir,
+        debug_dir: args.debug_dir,
         robot: cfg.robot,
         lidar: cfg.lidar,
         radio: cfg.radio,

@@ -42,6 +42,9 @@ pub struct AgentArgs {
     pub incarnation: u32,
     /// Folder for checkpoints.
     pub checkpoint_dir: Option<PathBuf>,
+    /// Folder for debug pictures (`--strategy seal`: `hull-<id>-<t>s.png` at a few moments
+    /// and `hull-<id>.png` at the end).
+    pub debug_dir: Option<PathBuf>,
     pub robot: RobotConfig,
     pub lidar: LidarConfig,
     /// Radio calibration (path-loss model for RSSI ranging).
@@ -210,6 +213,9 @@ pub fn run(args: AgentArgs) -> Result<()> {
             );
             if let Some(path) = &ckpt_path {
                 write_checkpoint(path, me, &brain, &outbox, &loc, last_tick.unwrap_or(0));
+            }
+            if let (Some(dir), Some(h)) = (&args.debug_dir, brain.last_hull()) {
+                write_hull_png(&dir.join(format!("hull-{me}.png")), h, &brain);
             }
             if let Some(dir) = &args.checkpoint_dir {
                 write_fused_map(
@@ -447,6 +453,12 @@ pub fn run(args: AgentArgs) -> Result<()> {
                     .fold(0u64, |m, l| m | (1u64 << l.peer))
             })
             .unwrap_or(0);
+        if let (Some(dir), Some(h)) = (&args.debug_dir, brain.last_hull()) {
+            if HULL_PICTURE_TICKS.contains(&tick) {
+                let t = tick as f64 * 0.2;
+                write_hull_png(&dir.join(format!("hull-{me}-{t:.0}s.png")), h, &brain);
+            }
+        }
         loc.update_frames(tick, brain.map_mut());
         brain.map_mut().refresh();
         let estimates = loc.neighbour_estimates(&loc.latest_peer_poses());
@@ -549,6 +561,32 @@ fn write_fused_map(path: &std::path::Path, me: usize, brain: &mut Brain, tick: u
         });
     if let Err(e) = result {
         warn!("cannot write the final fused map {}: {e}", path.display());
+    }
+}
+
+/// Ticks at which a SEAL agent draws its Algorithm 2 state (30, 90 and 180 s at 5 Hz).
+const HULL_PICTURE_TICKS: [u64; 3] = [150, 450, 900];
+
+/// Writes the last hull prediction over the fused map as a PNG (failures are logged).
+fn write_hull_png(
+    path: &std::path::Path,
+    pred: &crate::exploration::hull::HullPrediction,
+    brain: &Brain,
+) {
+    let map = brain.map();
+    let view = |x: i64, y: i64| map.fused_cell(x, y);
+    let (w, h, rgb) = crate::exploration::hull::debug_rgb(pred, &view, brain.goal());
+    let result = std::fs::File::create(path)
+        .map_err(|e| e.to_string())
+        .and_then(|f| {
+            let mut enc = png::Encoder::new(std::io::BufWriter::new(f), w as u32, h as u32);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            let mut wr = enc.write_header().map_err(|e| e.to_string())?;
+            wr.write_image_data(&rgb).map_err(|e| e.to_string())
+        });
+    if let Err(e) = result {
+        warn!("cannot write {}: {e}", path.display());
     }
 }
 

@@ -11,7 +11,7 @@ fn bench(dir: &std::path::Path, map: &std::path::Path, trials: &str) -> std::pro
             "--worlds",
             map.to_str().unwrap(),
             "--methods",
-            "nearest-frontier,seal",
+            "nearest-frontier,learned-drl",
         ])
         .args([
             "--trials",

@@ -311,8 +311,8 @@ fn client_commands_without_a_run_fail_clearly() {
 }
 
 #[test]
-fn rrt_and_voronoi_strategies_finish_a_small_world() {
-    for strategy in ["rrt", "voronoi"] {
+fn seal_rrt_and_voronoi_strategies_finish_a_small_world() {
+    for strategy in ["seal", "rrt", "voronoi"] {
         let dir = tempfile::tempdir().unwrap();
         let map = two_rooms(dir.path());
         let mut run = Run::start_in(
@@ -337,6 +337,13 @@ fn rrt_and_voronoi_strategies_finish_a_small_world() {
             "{strategy}"
         );
         assert_eq!(r["team"]["collisions"], 0, "{strategy}");
+        if strategy == "seal" {
+            // Algorithm 2's state at the end of the run, drawn by every agent.
+            for i in 0..3 {
+                let f = format!("maps/hull-{i}.png");
+                assert!(run.out.join(&f).exists(), "{f} missing");
+            }
+        }
         assert_clean(&run);
     }
 }
