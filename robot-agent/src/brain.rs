@@ -477,6 +477,13 @@ impl Brain {
         if modified {
             self.stats.barrier_ticks += 1;
         }
+        // The barrier acts on a point ahead of the axle, so it can also refuse a turn next
+        // to a wall; a round body turning in place never gets closer to anything, so once
+        // forward motion is stopped the commanded turn is let through (otherwise the robot
+        // can freeze in a corner).
+        if v2.abs() < 1e-3 {
+            return (0.0, w);
+        }
         (v2, w2)
     }
 
@@ -581,6 +588,9 @@ impl Brain {
         let mut best: Option<(f64, i64, i64, usize)> = None;
         let mut best_in_cell: Option<(f64, i64, i64, usize)> = None;
         let mut eligible = 0usize;
+        // Reachable, not blacklisted frontier cells of the eligible clusters (seal: the
+        // predicted regions worth a visit are the ones a real frontier opens onto).
+        let mut frontier_cells: Vec<(i64, i64)> = Vec::new();
         for (ci, c) in clusters.iter().enumerate() {
             let mut goal: Option<((i64, i64), f32)> = None;
             for &(cell, d) in &c.members {
@@ -595,6 +605,14 @@ impl Brain {
                 continue;
             };
             eligible += 1;
+            if self.cfg.strategy == ipc_types::config::Strategy::Seal {
+                frontier_cells.extend(
+                    c.members
+                        .iter()
+                        .filter(|(m, d)| d.is_finite() && !self.blacklisted(cell_center(m.0, m.1)))
+                        .map(|(m, _)| *m),
+                );
+            }
             let p = cell_center(cell.0, cell.1);
             let mut score =
                 d as f64 * CELL_M - self.cfg.gain_weight * (c.size() as f64).sqrt() * CELL_M;
@@ -682,8 +700,16 @@ impl Brain {
             let mut gains = Vec::with_capacity(pred.regions.len());
             let mut travel = Vec::with_capacity(pred.regions.len());
             let mut cells = Vec::with_capacity(pred.regions.len());
+            // A region counts when a live frontier cell lies within this many cells of its
+            // goal: a region behind a wall (inside the convex hull but outside the building)
+            // opens onto no frontier and would otherwise be revisited until blacklisted.
+            const OPENS_ONTO_CELLS: i64 = 10;
             for r in &pred.regions {
-                let cell = cell_of(r.goal.0, r.goal.1);
+                let cell = cell_of(r.goal.0, r.goal.1).filter(|&(x, y)| {
+                    frontier_cells.iter().any(|&(fx, fy)| {
+                        (fx - x).abs() <= OPENS_ONTO_CELLS && (fy - y).abs() <= OPENS_ONTO_CELLS
+                    })
+                });
                 let d = cell
                     .filter(|_| !self.blacklisted(r.goal))
                     .and_then(|(x, y)| df.distance(x, y))
