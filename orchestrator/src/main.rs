@@ -39,11 +39,14 @@ enum Cmd {
         starts: Option<String>,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        #[arg(long, default_value = "nearest-frontier")]
+        /// Exploration strategy; the default is SEAL's hull goals.
+        #[arg(long, default_value = "seal")]
         strategy: Strategy,
+        /// Localization mode; the default is SEAL's (no start poses given).
         #[arg(long, default_value = "seal")]
         localization: Localization,
-        #[arg(long, default_value = "log-odds")]
+        /// Map representation; the default is SEAL's GP exploration map.
+        #[arg(long, default_value = "gp")]
         mapping: Mapping,
         /// Give up after this much simulated time (the run then counts as not finished).
         #[arg(long, default_value_t = 1800.0)]

@@ -311,23 +311,18 @@ fn client_commands_without_a_run_fail_clearly() {
 }
 
 #[test]
-fn seal_rrt_and_voronoi_strategies_finish_a_small_world() {
+fn seal_rrt_and_voronoi_strategies_finish_the_bookstore() {
     for strategy in ["seal", "rrt", "voronoi"] {
-        let dir = tempfile::tempdir().unwrap();
-        let map = two_rooms(dir.path());
-        let mut run = Run::start_in(
-            dir,
-            &[
-                "--robots",
-                "3",
-                "--map",
-                map.to_str().unwrap(),
-                "--strategy",
-                strategy,
-                "--max-sim-time",
-                "1200",
-            ],
-        );
+        let mut run = Run::start(&[
+            "--robots",
+            "3",
+            "--strategy",
+            strategy,
+            "--mapping",
+            "log-odds",
+            "--max-sim-time",
+            "1500",
+        ]);
         let code = run.wait(Duration::from_secs(600));
         assert_eq!(code, 0, "{strategy}: {}", run.stderr());
         let r = run.report();
@@ -355,11 +350,17 @@ fn seal_rrt_and_voronoi_strategies_finish_a_small_world() {
 #[test]
 fn every_localization_mode_runs_the_bookstore_and_reports_its_fields() {
     for mode in ["seal", "dgorl", "odometry", "known-start"] {
+        // The localization comparison of the issue: frontier goals on the log-odds map, so
+        // only the localization differs between the modes.
         let mut run = Run::start(&[
             "--robots",
             "3",
             "--localization",
             mode,
+            "--strategy",
+            "nearest-frontier",
+            "--mapping",
+            "log-odds",
             "--max-sim-time",
             "1500",
         ]);
