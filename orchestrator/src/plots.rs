@@ -261,6 +261,15 @@ pub fn write_bench_figures(
             if let Ok(img) = crate::report::read_pgm(&first.join("maps/team.pgm")) {
                 maps.push((format!("{method} (team map, trial 1)"), img));
             }
+            // Fig. 5: true and estimated paths of the method's first trial, as that run
+            // drew them.
+            let traj = first.join("plots/trajectories.png");
+            if traj.exists() {
+                std::fs::copy(
+                    &traj,
+                    figs.join(format!("trajectories-{world_label}-{method}.png")),
+                )?;
+            }
         }
     }
     figures::write_line_plot(

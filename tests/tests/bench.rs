@@ -46,6 +46,7 @@ fn bench_writes_the_tables_and_resumes() {
         "figures/progress-two-rooms.png",
         "figures/localization-two-rooms.png",
         "figures/maps-two-rooms.png",
+        "figures/trajectories-two-rooms-nearest-frontier.png",
     ] {
         assert!(b.join(f).exists(), "{f} missing");
     }

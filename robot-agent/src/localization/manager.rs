@@ -676,10 +676,9 @@ impl Localizer {
                         }
                         if accepted && rssi_ok {
                             self.stats.matches_accepted += 1;
-                            if let Some(h) = h {
-                                // The hypothesis index may have moved after re-weighting;
-                                // refine the one nearest to the match.
-                                let _ = h;
+                            if h.is_some() {
+                                // The hypotheses were re-sorted by the re-weighting: refine
+                                // the one nearest to the match.
                                 if let Some(idx) =
                                     nearest_hypothesis(p.dgorl.hypotheses(), &m.transform)
                                 {
