@@ -12,7 +12,7 @@
 //! robot has zero variance and does not drift.
 
 use ipc_types::config::OdomNoiseConfig;
-use ipc_types::frames::{normalize_angle, Pose2};
+use ipc_types::frames::Pose2;
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -28,23 +28,7 @@ pub struct Odometry {
     pub omega_rps: f64,
 }
 
-/// `(δrot1, δtrans, δrot2)` of the motion from `a` to `b`.
-pub fn decompose(a: Pose2, b: Pose2) -> (f64, f64, f64) {
-    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-    let mut trans = dx.hypot(dy);
-    let dtheta = normalize_angle(b.yaw_rad - a.yaw_rad);
-    let mut rot1 = if trans < 1e-6 {
-        trans = 0.0;
-        0.0
-    } else {
-        normalize_angle(dy.atan2(dx) - a.yaw_rad)
-    };
-    if rot1.abs() > std::f64::consts::FRAC_PI_2 {
-        rot1 = normalize_angle(rot1 + std::f64::consts::PI);
-        trans = -trans;
-    }
-    (rot1, trans, normalize_angle(dtheta - rot1))
-}
+pub use ipc_types::frames::decompose_motion as decompose;
 
 impl Odometry {
     /// Starts at the odom-frame identity with the robot at `true_start`.
@@ -99,6 +83,7 @@ impl Odometry {
 mod tests {
     use super::*;
     use crate::physics::integrate_arc;
+    use ipc_types::frames::normalize_angle;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 

@@ -299,25 +299,7 @@ struct Reference {
     rmax: f64,
 }
 
-/// `(δrot1, δtrans, δrot2)` of the motion from `a` to `b`, as the simulator decomposes it
-/// (`δrot1 = 0` for `δtrans < 1e-6`; backward motion as a negative `δtrans` with `δrot1`
-/// folded into (−π/2, π/2]).
-pub fn decompose_motion(a: Pose2, b: Pose2) -> (f64, f64, f64) {
-    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-    let mut trans = dx.hypot(dy);
-    let dtheta = normalize_angle(b.yaw_rad - a.yaw_rad);
-    let mut rot1 = if trans < 1e-6 {
-        trans = 0.0;
-        0.0
-    } else {
-        normalize_angle(dy.atan2(dx) - a.yaw_rad)
-    };
-    if rot1.abs() > std::f64::consts::FRAC_PI_2 {
-        rot1 = normalize_angle(rot1 + std::f64::consts::PI);
-        trans = -trans;
-    }
-    (rot1, trans, normalize_angle(dtheta - rot1))
-}
+pub use ipc_types::frames::decompose_motion;
 
 impl ParticleFilter {
     /// All particles at `initial` with equal weights. A zero particle count is raised to 1.
