@@ -67,24 +67,7 @@ pub fn write_run_plots(dir: &Path, record: &RunRecord, world: &World) -> Result<
             y_range: Some((0.0, 100.0)),
         },
     )?;
-    let errors: Vec<Series> = record
-        .agents
-        .iter()
-        .map(|a| Series {
-            label: format!("agent {}", a.id),
-            points: record
-                .progress
-                .iter()
-                .filter_map(|p| {
-                    p.agent_pose_error_m
-                        .get(a.id)
-                        .copied()
-                        .flatten()
-                        .map(|e| (p.sim_time_s, e))
-                })
-                .collect(),
-        })
-        .collect();
+    let errors = per_agent_series(record, |p| &p.agent_pose_error_m);
     figures::write_line_plot(
         &plots.join("localization.png"),
         &LinePlot {
@@ -95,24 +78,7 @@ pub fn write_run_plots(dir: &Path, record: &RunRecord, world: &World) -> Result<
             y_range: None,
         },
     )?;
-    let relative: Vec<Series> = record
-        .agents
-        .iter()
-        .map(|a| Series {
-            label: format!("agent {}", a.id),
-            points: record
-                .progress
-                .iter()
-                .filter_map(|p| {
-                    p.agent_relative_error_m
-                        .get(a.id)
-                        .copied()
-                        .flatten()
-                        .map(|e| (p.sim_time_s, e))
-                })
-                .collect(),
-        })
-        .collect();
+    let relative = per_agent_series(record, |p| &p.agent_relative_error_m);
     figures::write_line_plot(
         &plots.join("relative-localization.png"),
         &LinePlot {
@@ -152,6 +118,31 @@ pub fn write_run_plots(dir: &Path, record: &RunRecord, world: &World) -> Result<
         &paths,
     )?;
     Ok(())
+}
+
+/// One series per agent of an optional per-agent progress column over simulated time.
+fn per_agent_series(
+    record: &RunRecord,
+    column: impl Fn(&crate::record::ProgressSample) -> &Vec<Option<f64>>,
+) -> Vec<Series> {
+    record
+        .agents
+        .iter()
+        .map(|a| Series {
+            label: format!("agent {}", a.id),
+            points: record
+                .progress
+                .iter()
+                .filter_map(|p| {
+                    column(p)
+                        .get(a.id)
+                        .copied()
+                        .flatten()
+                        .map(|e| (p.sim_time_s, e))
+                })
+                .collect(),
+        })
+        .collect()
 }
 
 /// Reads `progress.csv` of a run: (sim time, team explored fraction, mean own-pose error
