@@ -136,6 +136,10 @@ pub struct Table {
     /// Methods this build cannot run.
     pub missing: Vec<String>,
     pub rows: Vec<TableRow>,
+    /// For a one-world table: what the Map SSIM gives this world's ground truth for an
+    /// empty, a one-cell-off and a 0.1 m-grid map (the scale the row is read against).
+    #[serde(default)]
+    pub ssim_references: Option<crate::ssim::SsimReferences>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -397,6 +401,7 @@ pub fn build_table(title: &str, methods: &[String], runs: &[&FoundRun]) -> Table
         methods: methods.to_vec(),
         missing,
         rows,
+        ssim_references: None,
     }
 }
 
@@ -460,6 +465,15 @@ pub fn render_markdown(tables: &[Table]) -> String {
                 t.missing.join(", ")
             ));
         }
+        if let Some(r) = &t.ssim_references {
+            s.push_str(&format!(
+                "\nMap SSIM scale of this world (the same SSIM against its ground truth): a map \
+                 that knows nothing (all unknown) scores {:.3}; the ground truth moved by one \
+                 0.05 m cell scores {:.3}; the ground truth drawn on a 0.1 m grid (the GP's \
+                 cells) scores {:.3}.\n",
+                r.all_unknown, r.truth_shifted_one_cell, r.truth_at_double_cell
+            ));
+        }
     }
     s
 }
@@ -488,6 +502,20 @@ pub fn render_csv(tables: &[Table]) -> String {
     s
 }
 
+/// The world runs of one world label ran in: the map YAML their config.json names (a
+/// `--map` world), else the built-in world of that name; `None` when neither loads.
+fn world_of_runs(label: &str, runs: &[&FoundRun]) -> Option<world_server::world::World> {
+    let map = runs.iter().find_map(|r| {
+        let text = std::fs::read_to_string(r.path.parent()?.join("config.json")).ok()?;
+        let config: serde_json::Value = serde_json::from_str(&text).ok()?;
+        config["map"].as_str().map(PathBuf::from)
+    });
+    match map {
+        Some(p) => world_server::world::World::load_yaml(&p).ok(),
+        None => world_server::world::World::builtin(label).ok(),
+    }
+}
+
 /// Aggregates every run under `dir/runs` and writes `table.{md,csv,json}` into `dir`.
 pub fn summarize(dir: &Path, methods: &[String]) -> Result<Vec<Table>> {
     let runs = find_runs(dir);
@@ -511,7 +539,11 @@ pub fn summarize(dir: &Path, methods: &[String]) -> Result<Vec<Table>> {
         &all,
     )];
     for (w, rs) in &worlds {
-        tables.push(build_table(w, &methods, rs));
+        let mut t = build_table(w, &methods, rs);
+        t.ssim_references = world_of_runs(w, rs).and_then(|world| {
+            crate::ssim::reference_points(&crate::report::images::render_ground_truth(&world)).ok()
+        });
+        tables.push(t);
     }
     for (w, rs) in &worlds {
         let per_method: Vec<(String, Vec<PathBuf>)> = methods
@@ -527,7 +559,7 @@ pub fn summarize(dir: &Path, methods: &[String]) -> Result<Vec<Table>> {
             })
             .filter(|(_, d)| !d.is_empty())
             .collect();
-        let world = world_server::world::World::builtin(w).ok();
+        let world = world_of_runs(w, rs);
         if let Err(e) = crate::plots::write_bench_figures(dir, w, world.as_ref(), &per_method) {
             eprintln!("bench: cannot draw the figures of {w}: {e:#}");
         }

@@ -18,7 +18,7 @@
 //! The unit tests compare with values scikit-image computed on fixed images
 //! (`orchestrator/tests/data/ssim_reference.json`, made by `make_ssim_reference.py` beside it).
 
-use crate::report::images::{GreyImage, UNKNOWN};
+use crate::report::images::{GreyImage, FREE, OCCUPIED, UNKNOWN};
 
 /// Gaussian standard deviation of the window, in pixels.
 pub const SIGMA: f64 = 1.5;
@@ -272,6 +272,67 @@ pub fn map_ssim(truth: &GreyImage, map: &GreyImage) -> Result<f64, SsimError> {
     ssim_map_images(&crop(truth, bbox), &crop(map, bbox))
 }
 
+/// What [`map_ssim`] gives a world's ground truth for three maps made from it, so a table's
+/// Map SSIM can be read against this world's scale (the metric counts every flat pixel of
+/// the box, so a map with no information at all already scores well above 0).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SsimReferences {
+    /// A map that knows nothing: every pixel unknown (205).
+    pub all_unknown: f64,
+    /// The ground truth itself moved by one pixel (one map cell), mean over the four
+    /// directions (pixels moved in are unknown): a perfect map one cell off.
+    pub truth_shifted_one_cell: f64,
+    /// The ground truth at twice the cell size (each 2×2 block occupied if any pixel is,
+    /// else free if any pixel is, else unknown) drawn back at full size: a perfect map on the
+    /// GP's 0.1 m grid.
+    pub truth_at_double_cell: f64,
+}
+
+/// [`SsimReferences`] of `truth`.
+pub fn reference_points(truth: &GreyImage) -> Result<SsimReferences, SsimError> {
+    let (w, h) = (truth.width, truth.height);
+    let all_unknown = map_ssim(truth, &GreyImage::filled(w, h, UNKNOWN))?;
+    let mut shifted = 0.0;
+    for (dx, dy) in [(1isize, 0isize), (-1, 0), (0, 1), (0, -1)] {
+        let mut img = GreyImage::filled(w, h, UNKNOWN);
+        for row in 0..h {
+            for col in 0..w {
+                let (sc, sr) = (col as isize - dx, row as isize - dy);
+                if sc >= 0 && sr >= 0 && (sc as usize) < w && (sr as usize) < h {
+                    img.pixels[row * w + col] = truth.pixels[sr as usize * w + sc as usize];
+                }
+            }
+        }
+        shifted += map_ssim(truth, &img)? / 4.0;
+    }
+    let mut coarse = GreyImage::filled(w, h, UNKNOWN);
+    for by in (0..h).step_by(2) {
+        for bx in (0..w).step_by(2) {
+            let block: Vec<u8> = (by..(by + 2).min(h))
+                .flat_map(|r| (bx..(bx + 2).min(w)).map(move |c| (r, c)))
+                .map(|(r, c)| truth.pixels[r * w + c])
+                .collect();
+            let v = if block.contains(&OCCUPIED) {
+                OCCUPIED
+            } else if block.contains(&FREE) {
+                FREE
+            } else {
+                UNKNOWN
+            };
+            for r in by..(by + 2).min(h) {
+                for c in bx..(bx + 2).min(w) {
+                    coarse.pixels[r * w + c] = v;
+                }
+            }
+        }
+    }
+    Ok(SsimReferences {
+        all_unknown,
+        truth_shifted_one_cell: shifted,
+        truth_at_double_cell: map_ssim(truth, &coarse)?,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -510,5 +571,36 @@ mod tests {
         }
         assert!((map_ssim(&truth, &map).unwrap() - 1.0).abs() < 1e-12);
         assert!(ssim_map_images(&truth, &map).unwrap() < 0.9);
+    }
+
+    #[test]
+    fn reference_points_order_a_perfect_a_shifted_and_an_empty_map() {
+        // A room: free inside, one-pixel walls, unknown outside; walls on odd columns so the
+        // double-cell version really differs.
+        let (w, h) = (41, 33);
+        let mut truth = GreyImage::filled(w, h, UNKNOWN);
+        for r in 3..=29 {
+            for c in 3..=37 {
+                let wall = r == 3 || r == 29 || c == 3 || c == 37 || (c == 19 && r < 20);
+                truth.pixels[r * w + c] = if wall { OCCUPIED } else { FREE };
+            }
+        }
+        let refs = reference_points(&truth).unwrap();
+        assert_eq!(
+            refs.all_unknown,
+            map_ssim(&truth, &GreyImage::filled(w, h, UNKNOWN)).unwrap()
+        );
+        assert!((map_ssim(&truth, &truth).unwrap() - 1.0).abs() < 1e-12);
+        for v in [
+            refs.all_unknown,
+            refs.truth_shifted_one_cell,
+            refs.truth_at_double_cell,
+        ] {
+            assert!(v > 0.0 && v < 1.0, "{refs:?}");
+        }
+        assert!(refs.truth_shifted_one_cell > refs.all_unknown, "{refs:?}");
+        assert!(refs.truth_at_double_cell > refs.all_unknown, "{refs:?}");
+        // A truth that has nothing known cannot be referenced.
+        assert!(reference_points(&GreyImage::filled(w, h, UNKNOWN)).is_err());
     }
 }

@@ -55,6 +55,18 @@ fn bench_writes_the_tables_and_resumes() {
         md.contains("| Mapping time (s) |") && md.contains("missing"),
         "{md}"
     );
+    // The world's table carries the Map SSIM scale of its own ground truth.
+    assert!(md.contains("Map SSIM scale of this world"), "{md}");
+    let refs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("table.json")).unwrap()).unwrap();
+    let r = &refs[1]["ssim_references"];
+    let empty = r["all_unknown"].as_f64().unwrap();
+    let shifted = r["truth_shifted_one_cell"].as_f64().unwrap();
+    assert!(empty > 0.0 && empty < shifted && shifted < 1.0, "{r}");
+    assert!(
+        refs[0]["ssim_references"].is_null(),
+        "no scale for the all-worlds table"
+    );
     let tables: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(b.join("table.json")).unwrap()).unwrap();
     let cell = &tables[0]["rows"][0]["cells"][0];

@@ -165,6 +165,14 @@ pub fn render_markdown(report: &Report) -> String {
                 id = a.id
             );
         }
+        if let Some(ssim) = a.map_ssim {
+            let _ = writeln!(
+                md,
+                "* [agent {id} final fused map](maps/fused-{id}.png) ([PGM](maps/fused-{id}.pgm), \
+                 [YAML](maps/fused-{id}.yaml)): the map `map_ssim` scores, {ssim:.3}",
+                id = a.id
+            );
+        }
     }
     md.push_str("\n## Trajectories\n\nTUM files in `world` (`evo_ape tum TRUTH ESTIMATE`):\n\n");
     for a in &report.agents {

@@ -198,6 +198,14 @@ pub fn write_run_dir(
                     &format!("agent-{}", agent.id),
                     world,
                 )?;
+                // The map `map_ssim` scores: the agent's own final fused map.
+                if let Some(fused) = &agent.fused_map {
+                    images::render_agent_map(world, fused, start).write_map_files(
+                        &maps_dir,
+                        &format!("fused-{}", agent.id),
+                        world,
+                    )?;
+                }
                 let est_path = traj_dir.join(format!("agent-{}-estimate.tum", agent.id));
                 tum::write_tum(&est_path, &agent.estimate_odom, &start)?;
             }
@@ -327,9 +335,12 @@ mod tests {
 
     #[test]
     fn write_run_dir_produces_every_file() {
-        let world = boxed_world(10, 10, 0.0, 0.0);
-        let record = sample_record(&world);
+        let world = boxed_world(20, 20, 0.0, 0.0);
+        let mut record = sample_record(&world);
+        // Agent 1 left a final fused map (its own map, for the test); agent 0 none.
+        record.agents[1].fused_map = Some(record.agents[1].map.clone());
         let report = evaluate_with_reachable(&record, &world, &flood(&world, &[(0.25, 0.25)]));
+        assert!(report.agents[1].map_ssim.is_some() && report.agents[0].map_ssim.is_none());
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("run");
         std::fs::create_dir_all(dir.join("logs")).unwrap();
@@ -341,11 +352,14 @@ mod tests {
             "report.md".into(),
             "progress.csv".into(),
         ];
-        for stem in ["ground_truth", "team", "agent-0", "agent-1"] {
+        for stem in ["ground_truth", "team", "agent-0", "agent-1", "fused-1"] {
             for ext in ["png", "pgm", "yaml"] {
                 expected.push(format!("maps/{stem}.{ext}"));
             }
         }
+        assert!(!dir.join("maps/fused-0.png").exists());
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert!(md.contains("maps/fused-1.png") && !md.contains("maps/fused-0.png"));
         for i in 0..2 {
             expected.push(format!("trajectories/agent-{i}-truth.tum"));
             expected.push(format!("trajectories/agent-{i}-estimate.tum"));
@@ -360,7 +374,7 @@ mod tests {
         let loaded = Report::load(&dir.join("report.json")).unwrap();
         assert_close(&loaded, &report);
         let gt = read_pgm(&dir.join("maps/ground_truth.pgm")).unwrap();
-        assert_eq!((gt.width, gt.height), (10, 10));
+        assert_eq!((gt.width, gt.height), (20, 20));
         let config: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap())
                 .unwrap();
