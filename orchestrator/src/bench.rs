@@ -82,6 +82,15 @@ const ROWS: &[RowSpec] = &[
         paper: "0.04±0.02 / 0.5±0.09 / N/A",
         read: |r| r["team"]["ate_m"].as_f64(),
     },
+    // Not a Table I row: the same ATE after a best-fit rigid alignment (as `evo_ape --align`),
+    // for comparison with papers that align.
+    RowSpec {
+        name: "ATE after rigid alignment",
+        unit: "m",
+        higher_is_better: false,
+        paper: "not in Table I",
+        read: |r| r["team"]["ate_aligned_m"].as_f64(),
+    },
     RowSpec {
         name: "ALE",
         unit: "m",
@@ -627,10 +636,11 @@ mod tests {
         let explored = &t.rows[2];
         assert!((explored.cells[1].mean.unwrap() - 95.0).abs() < 1e-9);
         let ate = &t.rows[4];
+        assert_eq!(ate.name, "ATE");
         assert_eq!((ate.cells[1].n, ate.cells[1].runs), (1, 2));
         let ssim = &t.rows[3];
         assert_eq!(ssim.cells[1].mean, None);
-        let comm = &t.rows[8];
+        let comm = t.rows.iter().find(|r| r.name == "Communication").unwrap();
         assert_eq!(comm.cells[1].mean, Some(2.0));
         let md = std::fs::read_to_string(dir.path().join("table.md")).unwrap();
         assert!(md.contains("missing") && md.contains("400 ± 100") && md.contains(PAPER_COLUMN));

@@ -277,8 +277,6 @@ fn matched_pairs<'a>(truth: &'a [Stamped], estimate: &'a [Stamped]) -> Vec<(&'a 
     pairs
 }
 
-/// Absolute trajectory error: RMSE of position error, the estimate mapped into `world` by
-/// `start ∘ estimate`. None when no sample pair matches (or none is finite).
 /// Mean error of an agent's relative-position estimates (DESIGN §7 `ale_m`); None without
 /// any estimate (e.g. the odometry mode, which places no neighbour).
 pub fn ale_m(samples: &[crate::record::RelativeSample]) -> Option<f64> {
@@ -295,6 +293,8 @@ fn coverage_of(estimated: u64, slots: u64) -> Option<f64> {
     (slots > 0).then(|| estimated as f64 / slots as f64)
 }
 
+/// Absolute trajectory error: RMSE of position error, the estimate mapped into `world` by
+/// `start ∘ estimate`. None when no sample pair matches (or none is finite).
 pub fn ate_m(truth: &[Stamped], estimate_odom: &[Stamped], start: Pose2) -> Option<f64> {
     let (mut sum_sq, mut n) = (0.0, 0usize);
     for (t, e) in matched_pairs(truth, estimate_odom) {
@@ -305,6 +305,54 @@ pub fn ate_m(truth: &[Stamped], estimate_odom: &[Stamped], start: Pose2) -> Opti
         }
     }
     (n > 0).then(|| (sum_sq / n as f64).sqrt())
+}
+
+/// ATE after the rigid motion (rotation + translation in the plane, no scale) that best fits
+/// the placed estimate onto the truth (Umeyama/Kabsch in 2-D; `evo_ape tum … --align` does
+/// the same in 3-D): what is left of the error once a constant offset of the whole
+/// trajectory (e.g. an early heading error) is taken out. Not DESIGN §7's `ate_m`, which
+/// aligns nothing; reported beside it for comparison with papers that align. None without
+/// two finite matched pairs.
+pub fn ate_aligned_m(truth: &[Stamped], estimate_odom: &[Stamped], start: Pose2) -> Option<f64> {
+    let pairs: Vec<((f64, f64), (f64, f64))> = matched_pairs(truth, estimate_odom)
+        .into_iter()
+        .map(|(t, e)| {
+            let p = start.compose(e);
+            ((p.x_m, p.y_m), (t.x_m, t.y_m))
+        })
+        .filter(|((ex, ey), (tx, ty))| {
+            ex.is_finite() && ey.is_finite() && tx.is_finite() && ty.is_finite()
+        })
+        .collect();
+    if pairs.len() < 2 {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let (mut ecx, mut ecy, mut tcx, mut tcy) = (0.0, 0.0, 0.0, 0.0);
+    for ((ex, ey), (tx, ty)) in &pairs {
+        ecx += ex;
+        ecy += ey;
+        tcx += tx;
+        tcy += ty;
+    }
+    let (ecx, ecy, tcx, tcy) = (ecx / n, ecy / n, tcx / n, tcy / n);
+    // The rotation R(θ) minimising Σ |R e' − t'|² over centred points.
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for ((ex, ey), (tx, ty)) in &pairs {
+        let (ex, ey, tx, ty) = (ex - ecx, ey - ecy, tx - tcx, ty - tcy);
+        dot += ex * tx + ey * ty;
+        cross += ex * ty - ey * tx;
+    }
+    let (s, c) = cross.atan2(dot).sin_cos();
+    let sum_sq: f64 = pairs
+        .iter()
+        .map(|((ex, ey), (tx, ty))| {
+            let (ex, ey) = (ex - ecx, ey - ecy);
+            let (rx, ry) = (c * ex - s * ey, s * ex + c * ey);
+            (rx - (tx - tcx)).powi(2) + (ry - (ty - tcy)).powi(2)
+        })
+        .sum();
+    Some((sum_sq / n).sqrt())
 }
 
 /// Simulated time of the first progress sample whose team explored fraction reaches 0.9.
@@ -432,6 +480,7 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
                 distance_m: finite_or_zero(a.distance_m),
                 collisions: a.collisions,
                 ate_m: start.and_then(|s| ate_m(&a.truth, &a.estimate_odom, s)),
+                ate_aligned_m: start.and_then(|s| ate_aligned_m(&a.truth, &a.estimate_odom, s)),
                 ale_m: ale_m(&a.relative),
                 ale_coverage: coverage_of(a.relative.len() as u64, a.relative_slots),
                 map_ssim: match (&a.fused_map, start) {
@@ -455,6 +504,7 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
         time_to_90_s: time_to_90_s(&record.progress),
         total_distance_m: total_distance_m(record),
         ate_m: mean_known(agents.iter().map(|a| a.ate_m)),
+        ate_aligned_m: mean_known(agents.iter().map(|a| a.ate_aligned_m)),
         // DESIGN §7: mean over the agents that estimated any neighbour.
         ale_m: mean_known(agents.iter().map(|a| a.ale_m)),
         ale_coverage: coverage_of(
@@ -589,6 +639,43 @@ pub(crate) mod tests {
             .map(|k| stamped(k as f64 * 0.2, 0.02 * k as f64, 0.4, 0.0))
             .collect();
         assert!((ate_m(&truth, &est2, start).unwrap() - 0.4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn aligned_ate_removes_a_rigid_offset_and_keeps_the_rest() {
+        // A curved true path; the estimate is the same path turned by 5° about a far point
+        // and shifted: unaligned it is off by decimetres, aligned by nothing.
+        let truth: Vec<Stamped> = (0..80)
+            .map(|k| {
+                let a = k as f64 * 0.05;
+                stamped(k as f64 * 0.2, 2.0 * a.cos(), 3.0 * a.sin(), a)
+            })
+            .collect();
+        let off = Pose2::new(0.3, -0.2, 5f64.to_radians());
+        let est: Vec<Stamped> = truth
+            .iter()
+            .map(|s| Stamped {
+                sim_time_s: s.sim_time_s,
+                pose: off.compose(&s.pose),
+            })
+            .collect();
+        let start = Pose2::IDENTITY;
+        assert!(ate_m(&truth, &est, start).unwrap() > 0.2);
+        let aligned = ate_aligned_m(&truth, &est, start).unwrap();
+        assert!(aligned < 1e-9, "aligned {aligned}");
+        // A non-rigid error (the estimate's y stretched by 10 %) survives the alignment, and
+        // the alignment never makes the error larger.
+        let stretched: Vec<Stamped> = truth
+            .iter()
+            .map(|s| stamped(s.sim_time_s, s.pose.x_m, 1.1 * s.pose.y_m, s.pose.yaw_rad))
+            .collect();
+        let (raw, fit) = (
+            ate_m(&truth, &stretched, start).unwrap(),
+            ate_aligned_m(&truth, &stretched, start).unwrap(),
+        );
+        assert!(fit > 0.05 && fit <= raw + 1e-12, "raw {raw} aligned {fit}");
+        // Fewer than two matched pairs: nothing to align.
+        assert_eq!(ate_aligned_m(&truth[..1], &est[..1], start), None);
     }
 
     #[test]

@@ -82,7 +82,7 @@ pub fn render_markdown(report: &Report) -> String {
     }
 
     md.push_str("\n## Team metrics\n\n| metric | value |\n|---|---|\n");
-    let rows: [(&str, String); 12] = [
+    let rows: [(&str, String); 13] = [
         ("explored fraction", percent(Some(t.explored_fraction))),
         (
             "lidar coverage fraction",
@@ -93,6 +93,7 @@ pub fn render_markdown(report: &Report) -> String {
         ("time to 90 % (s)", opt(t.time_to_90_s, 1)),
         ("total distance (m)", num(t.total_distance_m, 2)),
         ("ATE (m, mean over agents)", opt(t.ate_m, 3)),
+        ("ATE after rigid alignment (m)", opt(t.ate_aligned_m, 3)),
         ("ALE (m)", opt(t.ale_m, 3)),
         ("ALE coverage", percent(t.ale_coverage)),
         ("collisions", t.collisions.to_string()),

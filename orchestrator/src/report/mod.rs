@@ -53,7 +53,7 @@ pub struct TeamReport {
     /// Share of reachable free cells the team's final maps mark observed (DESIGN §7).
     #[serde(deserialize_with = "f64_or_nan")]
     pub explored_fraction: f64,
-    /// Not computable yet (a later issue adds SSIM): always null for now.
+    /// Mean over the agents whose final fused map is known (DESIGN §7); null otherwise.
     pub map_ssim: Option<f64>,
     pub mapping_time_s: Option<f64>,
     pub time_to_90_s: Option<f64>,
@@ -61,6 +61,9 @@ pub struct TeamReport {
     pub total_distance_m: f64,
     /// Mean of the agents' known ATEs.
     pub ate_m: Option<f64>,
+    /// Mean of the agents' ATEs after a best-fit rigid alignment ([`crate::eval::ate_aligned_m`]).
+    #[serde(default)]
+    pub ate_aligned_m: Option<f64>,
     /// Mean over agents of their mean relative-position error (DESIGN §7); null when no
     /// agent estimated a neighbour (odometry mode).
     pub ale_m: Option<f64>,
@@ -99,6 +102,9 @@ pub struct AgentReport {
     #[serde(default)]
     pub collisions: u32,
     pub ate_m: Option<f64>,
+    /// ATE after a best-fit rigid alignment ([`crate::eval::ate_aligned_m`]).
+    #[serde(default)]
+    pub ate_aligned_m: Option<f64>,
     /// Mean error of this agent's estimates of its neighbours' relative positions.
     #[serde(default)]
     pub ale_m: Option<f64>,
