@@ -210,8 +210,8 @@ pub fn mean_series(runs: &[Vec<(f64, f64)>], step_s: f64) -> Vec<(f64, f64)> {
 }
 
 /// Figures of a bench for one world: progress and localization error per method (mean over
-/// trials), the final team maps of trial 1 per method next to the ground truth, and trial
-/// 1's trajectories per method.
+/// trials), the final team maps and team GP belief maps of trial 1 per method next to the
+/// ground truth, and trial 1's trajectories per method.
 pub fn write_bench_figures(
     dir: &Path,
     world_label: &str,
@@ -251,6 +251,10 @@ pub fn write_bench_figures(
         if let Some(first) = runs.first() {
             if let Ok(img) = crate::report::read_pgm(&first.join("maps/team.pgm")) {
                 maps.push((format!("{method} (team map, trial 1)"), img));
+            }
+            // Fig. 3's SEAL belief map (GP mapping only): white where the team's GP is sure.
+            if let Ok(img) = crate::report::read_pgm(&first.join("maps/gp-belief-team.pgm")) {
+                maps.push((format!("{method} (GP belief, trial 1)"), img));
             }
             // Fig. 5: true and estimated paths of the method's first trial, as that run
             // drew them.
@@ -304,6 +308,8 @@ pub fn write_gp_maps(dir: &Path, record: &RunRecord, world: &World) -> Result<us
     let maps = dir.join("maps");
     std::fs::create_dir_all(&maps)?;
     let mut written = 0;
+    // The team's belief: per pixel the largest of the agents' beliefs.
+    let mut team_belief = GreyImage::filled(world.width, world.height, 0);
     for a in &record.agents {
         if a.map.gp.is_empty() {
             continue;
@@ -325,6 +331,7 @@ pub fn write_gp_maps(dir: &Path, record: &RunRecord, world: &World) -> Result<us
                     mean.pixels[i] = ((1.0 - mu.clamp(-1.0, 1.0)) * 127.5).round() as u8;
                     var.pixels[i] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
                     belief.pixels[i] = ((1.0 - v.clamp(0.0, 1.0)) * 255.0).round() as u8;
+                    team_belief.pixels[i] = team_belief.pixels[i].max(belief.pixels[i]);
                 }
             }
         }
@@ -332,6 +339,10 @@ pub fn write_gp_maps(dir: &Path, record: &RunRecord, world: &World) -> Result<us
         var.write_png(&maps.join(format!("gp-variance-{}.png", a.id)))?;
         belief.write_png(&maps.join(format!("gp-belief-{}.png", a.id)))?;
         written += 1;
+    }
+    if written > 0 {
+        team_belief.write_png(&maps.join("gp-belief-team.png"))?;
+        team_belief.write_pgm(&maps.join("gp-belief-team.pgm"))?;
     }
     Ok(written)
 }
@@ -378,6 +389,10 @@ mod tests {
         assert!(px(&mean, 5, 5) < 10 && px(&var, 5, 5) < 10);
         assert_eq!(px(&mean, 35, 35), 128);
         assert_eq!(px(&var, 35, 35), 255);
+        // The team belief (the bench's Fig. 3 panel) is white where the agent was sure.
+        let team = crate::report::read_pgm(&dir.path().join("maps/gp-belief-team.pgm")).unwrap();
+        assert!(team.get(5, world.height - 1 - 5) > 245);
+        assert_eq!(team.get(35, world.height - 1 - 35), 0);
     }
 
     #[test]
