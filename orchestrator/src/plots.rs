@@ -145,9 +145,20 @@ fn per_agent_series(
         .collect()
 }
 
+/// One row of a run's progress.csv as the bench figures use it: time, team explored
+/// fraction, and the mean over agents of the own-pose and neighbour-position errors (None
+/// where no agent had one).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProgressRow {
+    pub t_s: f64,
+    pub explored: f64,
+    pub pose_error_m: Option<f64>,
+    pub relative_error_m: Option<f64>,
+}
+
 /// Reads `progress.csv` of a run: (sim time, team explored fraction, mean own-pose error
 /// over the agents that have one).
-pub fn read_progress(path: &Path) -> Vec<(f64, f64, Option<f64>)> {
+pub fn read_progress(path: &Path) -> Vec<ProgressRow> {
     let Ok(text) = std::fs::read_to_string(path) else {
         return Vec::new();
     };
@@ -158,26 +169,36 @@ pub fn read_progress(path: &Path) -> Vec<(f64, f64, Option<f64>)> {
     let cols: Vec<&str> = header.split(',').collect();
     let t = cols.iter().position(|c| *c == "sim_time_s");
     let e = cols.iter().position(|c| *c == "explored_fraction");
-    let errs: Vec<usize> = cols
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| c.ends_with("_pose_error_m"))
-        .map(|(i, _)| i)
-        .collect();
+    let columns_ending = |suffix: &str| -> Vec<usize> {
+        cols.iter()
+            .enumerate()
+            .filter(|(_, c)| c.ends_with(suffix))
+            .map(|(i, _)| i)
+            .collect()
+    };
+    let (pose_cols, rel_cols) = (
+        columns_ending("_pose_error_m"),
+        columns_ending("_relative_error_m"),
+    );
     let (Some(t), Some(e)) = (t, e) else {
         return Vec::new();
     };
     lines
         .filter_map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            let time: f64 = f.get(t)?.parse().ok()?;
-            let explored: f64 = f.get(e)?.parse().ok()?;
-            let vals: Vec<f64> = errs
-                .iter()
-                .filter_map(|&i| f.get(i)?.parse::<f64>().ok())
-                .collect();
-            let err = (!vals.is_empty()).then(|| vals.iter().sum::<f64>() / vals.len() as f64);
-            Some((time, explored, err))
+            let mean_of = |idx: &[usize]| {
+                let vals: Vec<f64> = idx
+                    .iter()
+                    .filter_map(|&i| f.get(i)?.parse::<f64>().ok())
+                    .collect();
+                (!vals.is_empty()).then(|| vals.iter().sum::<f64>() / vals.len() as f64)
+            };
+            Some(ProgressRow {
+                t_s: f.get(t)?.parse().ok()?,
+                explored: f.get(e)?.parse().ok()?,
+                pose_error_m: mean_of(&pose_cols),
+                relative_error_m: mean_of(&rel_cols),
+            })
         })
         .collect()
 }
@@ -209,8 +230,8 @@ pub fn mean_series(runs: &[Vec<(f64, f64)>], step_s: f64) -> Vec<(f64, f64)> {
     out
 }
 
-/// Figures of a bench for one world: progress and localization error per method (mean over
-/// trials), the final team maps and team GP belief maps of trial 1 per method next to the
+/// Figures of a bench for one world: progress, own-pose error and neighbour-position error
+/// per method (mean over trials), the final team maps and team GP belief maps of trial 1 per method next to the
 /// ground truth, and trial 1's trajectories per method.
 pub fn write_bench_figures(
     dir: &Path,
@@ -222,24 +243,33 @@ pub fn write_bench_figures(
     std::fs::create_dir_all(&figs)?;
     let mut progress = Vec::new();
     let mut errors = Vec::new();
+    let mut relative = Vec::new();
     let mut maps: Vec<(String, GreyImage)> = Vec::new();
     if let Some(w) = world {
         maps.push(("ground truth".into(), render_ground_truth(w)));
     }
     for (method, runs) in methods {
-        let series: Vec<Vec<(f64, f64, Option<f64>)>> = runs
+        let series: Vec<Vec<ProgressRow>> = runs
             .iter()
             .map(|r| read_progress(&r.join("progress.csv")))
             .collect();
         let explored: Vec<Vec<(f64, f64)>> = series
             .iter()
-            .map(|s| s.iter().map(|p| (p.0, p.1 * 100.0)).collect())
+            .map(|s| s.iter().map(|p| (p.t_s, p.explored * 100.0)).collect())
             .collect();
-        let err: Vec<Vec<(f64, f64)>> = series
-            .iter()
-            .map(|s| s.iter().filter_map(|p| p.2.map(|e| (p.0, e))).collect())
-            .filter(|s: &Vec<(f64, f64)>| !s.is_empty())
-            .collect();
+        // Per run, the points where `value` is known; runs without any are left out.
+        let known = |value: fn(&ProgressRow) -> Option<f64>| -> Vec<Vec<(f64, f64)>> {
+            series
+                .iter()
+                .map(|s| {
+                    s.iter()
+                        .filter_map(|p| value(p).map(|e| (p.t_s, e)))
+                        .collect()
+                })
+                .filter(|s: &Vec<(f64, f64)>| !s.is_empty())
+                .collect()
+        };
+        let (err, rel) = (known(|p| p.pose_error_m), known(|p| p.relative_error_m));
         progress.push(Series {
             label: format!("{method} ({} runs)", runs.len()),
             points: mean_series(&explored, 5.0),
@@ -247,6 +277,10 @@ pub fn write_bench_figures(
         errors.push(Series {
             label: format!("{method} ({} runs)", err.len()),
             points: mean_series(&err, 5.0),
+        });
+        relative.push(Series {
+            label: format!("{method} ({} runs)", rel.len()),
+            points: mean_series(&rel, 5.0),
         });
         if let Some(first) = runs.first() {
             if let Ok(img) = crate::report::read_pgm(&first.join("maps/team.pgm")) {
@@ -284,6 +318,18 @@ pub fn write_bench_figures(
             x_label: "simulated time (s)".into(),
             y_label: "position error (m)".into(),
             series: errors,
+            y_range: None,
+        },
+    )?;
+    figures::write_line_plot(
+        &figs.join(format!("relative-localization-{world_label}.png")),
+        &LinePlot {
+            title: format!(
+                "Neighbour-position error — {world_label} (mean over agents and trials)"
+            ),
+            x_label: "simulated time (s)".into(),
+            y_label: "relative position error (m)".into(),
+            series: relative,
             y_range: None,
         },
     )?;
@@ -415,8 +461,21 @@ mod tests {
         .unwrap();
         let r = read_progress(&p);
         assert_eq!(r.len(), 2);
-        assert_eq!(r[0].2, None);
-        assert!((r[1].2.unwrap() - 0.2).abs() < 1e-12);
-        assert_eq!(r[1].1, 0.5);
+        assert_eq!(r[0].pose_error_m, None);
+        assert!((r[1].pose_error_m.unwrap() - 0.2).abs() < 1e-12);
+        assert_eq!(r[1].explored, 0.5);
+        assert_eq!(r[1].relative_error_m, None, "no relative-error columns");
+        std::fs::write(
+            &p,
+            "sim_time_s,explored_fraction,agent_0_pose_error_m,agent_0_relative_error_m,agent_1_pose_error_m,agent_1_relative_error_m\n\
+             2,0.7,0.1,0.4,0.3,\n",
+        )
+        .unwrap();
+        let r = read_progress(&p);
+        assert_eq!(
+            r[0].relative_error_m,
+            Some(0.4),
+            "mean over the agents that had one"
+        );
     }
 }

@@ -45,6 +45,7 @@ fn bench_writes_the_tables_and_resumes() {
         "table.json",
         "figures/progress-two-rooms.png",
         "figures/localization-two-rooms.png",
+        "figures/relative-localization-two-rooms.png",
         "figures/maps-two-rooms.png",
         "figures/trajectories-two-rooms-nearest-frontier.png",
     ] {
