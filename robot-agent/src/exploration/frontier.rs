@@ -11,6 +11,7 @@
 //! puts the unknown side into the 180° field of view — reaching the centroid of a long,
 //! curved cluster may not even be possible.
 
+use super::N8;
 use crate::mapping::cell_center;
 use crate::planning::{CellClass, Costmap, DistanceField};
 
@@ -37,17 +38,6 @@ impl FrontierCluster {
         self.members.len()
     }
 }
-
-const N8: [(i64, i64); 8] = [
-    (1, 0),
-    (-1, 0),
-    (0, 1),
-    (0, -1),
-    (1, 1),
-    (-1, 1),
-    (1, -1),
-    (-1, -1),
-];
 
 /// Finds the frontier clusters of `cm` reachable in `df`, sorted by `(goal_distance, goal_cell)`.
 pub fn find_frontiers(cm: &Costmap, df: &DistanceField, min_cells: usize) -> Vec<FrontierCluster> {

@@ -42,6 +42,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::N8;
 use crate::localization::OccupancyView;
 use crate::mapping::{cell_center, CellRect};
 
@@ -853,16 +854,6 @@ fn project_corners(
 }
 
 const N4: [(i64, i64); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
-const N8: [(i64, i64); 8] = [
-    (1, 0),
-    (-1, 0),
-    (0, 1),
-    (0, -1),
-    (1, 1),
-    (-1, 1),
-    (1, -1),
-    (-1, -1),
-];
 
 /// Runs Algorithm 2 on `rect` of `map` for a robot at `robot_xy` (m, the view's frame); see
 /// the module docs for the steps. Deterministic (seeded Hough).
