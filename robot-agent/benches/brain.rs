@@ -1,12 +1,15 @@
-//! Brain micro-benchmarks: one 1500-beam scan integration and one replan on a
-//! bookstore-sized (384 × 384 cells) map. Needs `[[bench]] name = "brain", harness = false`.
+//! Brain micro-benchmarks: one 1500-beam scan integration, one replan on a bookstore-sized
+//! (384 × 384 cells) map, and one SEAL Algorithm 2 prediction (hull, Hough lines, corners,
+//! regions) on the same map. Needs `[[bench]] name = "brain", harness = false`.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ipc_types::frames::Pose2;
 use ipc_types::msg::ScanHeader;
+use ipc_types::tiles::TileStore;
 use ipc_types::tiles::{Tile, TileEncoding, TILE_AREA, TILE_CELLS};
 use robot_agent::brain::{Brain, BrainConfig};
-use robot_agent::mapping::LogOddsMap;
+use robot_agent::exploration::hull::{predict, HullConfig};
+use robot_agent::mapping::{CellRect, LogOddsMap};
 
 fn header() -> ScanHeader {
     ScanHeader {
@@ -43,9 +46,9 @@ fn ranges() -> Vec<f32> {
         .collect()
 }
 
-/// A 384 × 384 cell map (tiles 0..12 on both axes): free aisles, shelf rows every 3 m, the
-/// top third unknown so frontiers exist.
-fn bookstore_tiles() -> Vec<Tile> {
+/// A 384 × 384 cell map (tiles 0..12 on both axes): free aisles, shelf rows every 3 m, and
+/// unknown where `unknown(gx, gy)` says so (frontiers exist along its edge).
+fn bookstore_tiles(unknown: impl Fn(usize, usize) -> bool) -> Vec<Tile> {
     let mut out = Vec::new();
     for ty in 0..12i32 {
         for tx in 0..12i32 {
@@ -54,7 +57,7 @@ fn bookstore_tiles() -> Vec<Tile> {
                 for cx in 0..TILE_CELLS {
                     let gx = tx as usize * TILE_CELLS + cx;
                     let gy = ty as usize * TILE_CELLS + cy;
-                    let v: i8 = if gy > 256 {
+                    let v: i8 = if unknown(gx, gy) {
                         0
                     } else if gx < 2 || gy < 2 || gx > 381 || (gx % 60 < 5 && gy > 20 && gy < 200) {
                         80
@@ -90,7 +93,7 @@ fn bench(c: &mut Criterion) {
     });
 
     let mut brain = Brain::new(BrainConfig::default());
-    for t in bookstore_tiles() {
+    for t in bookstore_tiles(|_, gy| gy > 256) {
         brain.map_mut().own_mut().restore_tile(&t);
     }
     let pose = Pose2::new(1.0, 1.0, 0.0);
@@ -102,6 +105,32 @@ fn bench(c: &mut Criterion) {
             tick += period;
             black_box(brain.decide(tick, pose, &h, &r, &[]))
         })
+    });
+
+    // The top-right quarter unknown: the observed area is an L, so the hull of the
+    // observations encloses unknown cells for Algorithm 2 to predict.
+    let mut store = TileStore::default();
+    for t in bookstore_tiles(|gx, gy| gy > 192 && gx > 192) {
+        store.insert(&t);
+    }
+    let rect = CellRect {
+        min_gx: 0,
+        min_gy: 0,
+        max_gx: 383,
+        max_gy: 383,
+    };
+    let cfg = HullConfig::default();
+    // The scene must give the algorithm real work: walls to find and regions to predict.
+    let p = predict(&store, rect, (1.0, 1.0), &cfg);
+    assert!(!p.lines.is_empty() && !p.regions.is_empty());
+    eprintln!(
+        "hull_predict_384x384: {} lines, {} corners, {} regions",
+        p.lines.len(),
+        p.corners.len(),
+        p.regions.len()
+    );
+    c.bench_function("hull_predict_384x384", |b| {
+        b.iter(|| black_box(predict(&store, rect, (1.0, 1.0), &cfg)))
     });
 }
 

@@ -1738,33 +1738,11 @@ mod tests {
     }
 
     #[test]
-    fn timing_bookstore_window() {
+    fn bookstore_window_yields_regions_and_a_debug_image() {
+        // Cost: `hull_predict_384x384` in benches/brain.rs.
         let (g, win) = bookstore();
-        let cfg = HullConfig::default();
-        let mut times = Vec::new();
-        let mut pred = None;
-        for _ in 0..5 {
-            let t0 = std::time::Instant::now();
-            let p = predict(&g, win, (5.0, 3.8), &cfg);
-            times.push(t0.elapsed().as_secs_f64() * 1e3);
-            pred = Some(p);
-        }
-        let pred = pred.unwrap();
-        times.sort_by(f64::total_cmp);
-        eprintln!(
-            "predict 400x300: min {:.2} ms, median {:.2} ms, max {:.2} ms; {} contour cells, {} lines, {} corners, {} hull vertices, {} regions",
-            times[0],
-            times[2],
-            times[4],
-            pred.contour_occupied.len(),
-            pred.lines.len(),
-            pred.corners.len(),
-            pred.predicted_hull.len(),
-            pred.regions.len()
-        );
+        let pred = predict(&g, win, (5.0, 3.8), &HullConfig::default());
         assert!(!pred.regions.is_empty());
-        // Loose bound (debug builds and loaded CI); the release number is what is reported.
-        assert!(times[2] < 2000.0);
         let (w, h, rgb) = debug_rgb(&pred, &g, Some((5.0, 3.8)));
         assert_eq!((w, h, rgb.len()), (400, 300, 400 * 300 * 3));
     }
@@ -1814,32 +1792,10 @@ mod tests {
     }
 
     #[test]
-    fn timing_raycast_bookstore() {
+    fn raycast_bookstore_regions_have_reachable_goals() {
         let (g, win) = raycast_bookstore();
-        let cfg = HullConfig::default();
-        let mut times = Vec::new();
-        let mut pred = None;
-        for _ in 0..5 {
-            let t0 = std::time::Instant::now();
-            let p = predict(&g, win, (14.0, 3.7), &cfg);
-            times.push(t0.elapsed().as_secs_f64() * 1e3);
-            pred = Some(p);
-        }
-        let pred = pred.unwrap();
-        times.sort_by(f64::total_cmp);
-        eprintln!(
-            "predict 400x300 ray-cast: min {:.2} ms, median {:.2} ms, max {:.2} ms; {} contour cells, {} lines, {} corners, {} hull vertices, {} regions",
-            times[0],
-            times[2],
-            times[4],
-            pred.contour_occupied.len(),
-            pred.lines.len(),
-            pred.corners.len(),
-            pred.predicted_hull.len(),
-            pred.regions.len()
-        );
+        let pred = predict(&g, win, (14.0, 3.7), &HullConfig::default());
         assert!(!pred.lines.is_empty() && !pred.regions.is_empty());
-        assert!(times[2] < 2000.0);
         // `HULL_DUMP_PPM=/tmp/x.ppm` writes the debug image (binary PPM) for a look.
         if let Ok(path) = std::env::var("HULL_DUMP_PPM") {
             let (w, h, rgb) = debug_rgb(&pred, &g, pred.regions.first().map(|r| r.goal));

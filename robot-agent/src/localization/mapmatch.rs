@@ -770,12 +770,10 @@ mod tests {
             max_points: 300,
             ..Default::default()
         };
-        let t0 = std::time::Instant::now();
+        // Cost: `mapmatch_global` in benches/localization.rs.
         let m = match_map(&field, &pts, &w, &cfg).expect("a match");
-        eprintln!("global: {m:?} in {:?}", t0.elapsed());
         assert!(close(&m.transform, &T, 0.05, 1.0), "{m:?}");
         assert!(m.score > 0.45, "{m:?}");
-        assert!(t0.elapsed().as_secs_f64() < 0.5, "{:?}", t0.elapsed());
     }
 
     #[test]
