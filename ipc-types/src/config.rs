@@ -66,6 +66,17 @@ impl LidarConfig {
             0.0
         }
     }
+    /// A scan header with this lidar's geometry (`beams`, angles, range); robot, tick and
+    /// time left at zero for the caller to fill.
+    pub fn scan_header(&self) -> crate::msg::ScanHeader {
+        crate::msg::ScanHeader {
+            beams: self.beams.min(u32::MAX as usize) as u32,
+            angle_min_rad: self.angle_min_rad() as f32,
+            angle_increment_rad: self.angle_increment_rad() as f32,
+            range_max_m: self.range_max_m as f32,
+            ..Default::default()
+        }
+    }
 }
 
 /// Odometry noise, the velocity-proportional α-model of Probabilistic Robotics (Thrun et
@@ -259,6 +270,17 @@ kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn scan_header_carries_the_lidar_geometry() {
+        let h = LidarConfig::default().scan_header();
+        assert_eq!(h.beams, 1500);
+        assert_eq!(h.angle_min_rad, -std::f32::consts::FRAC_PI_2);
+        let last = h.angle_min_rad + h.angle_increment_rad * 1499.0;
+        assert!((last - std::f32::consts::FRAC_PI_2).abs() < 1e-5, "{last}");
+        assert_eq!(h.range_max_m, 5.0);
+        assert_eq!((h.robot_id, h.tick, h.sim_time_s), (0, 0, 0.0));
+    }
     use super::*;
 
     #[test]

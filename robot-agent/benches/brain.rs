@@ -11,14 +11,9 @@ use robot_agent::brain::{Brain, BrainConfig};
 use robot_agent::exploration::hull::{predict, HullConfig};
 use robot_agent::mapping::{CellRect, LogOddsMap};
 
+/// The default lidar's header (1500 beams over 180°, 5 m).
 fn header() -> ScanHeader {
-    ScanHeader {
-        beams: 1500,
-        angle_min_rad: -std::f32::consts::FRAC_PI_2,
-        angle_increment_rad: std::f32::consts::PI / 1499.0,
-        range_max_m: 5.0,
-        ..Default::default()
-    }
+    ipc_types::config::LidarConfig::default().scan_header()
 }
 
 /// Ranges of a robot at the centre of a 6 m × 4 m room facing +x (every 7th beam no return).

@@ -10,14 +10,9 @@ use ipc_types::tiles::CELL_M;
 use robot_agent::mapping::team::{fuse_tile_em, FusionConfig};
 use robot_agent::mapping::{GpConfig, GpMap};
 
+/// The default lidar's header (1500 beams over 180°, 5 m).
 fn header() -> ScanHeader {
-    ScanHeader {
-        beams: 1500,
-        angle_min_rad: -std::f32::consts::FRAC_PI_2,
-        angle_increment_rad: std::f32::consts::PI / 1499.0,
-        range_max_m: 5.0,
-        ..Default::default()
-    }
+    ipc_types::config::LidarConfig::default().scan_header()
 }
 
 /// A 7 m × 5 m room (0.05 m cells) with a shelf and a table; `true` = wall.

@@ -174,14 +174,9 @@ fn read_pgm(b: &[u8]) -> Option<(usize, usize, Vec<u8>)> {
     Some((w, h, data))
 }
 
+/// The default lidar's header (1500 beams over 180°, 5 m).
 fn header() -> ScanHeader {
-    ScanHeader {
-        beams: 1500,
-        angle_min_rad: -std::f32::consts::FRAC_PI_2,
-        angle_increment_rad: std::f32::consts::PI / 1499.0,
-        range_max_m: 5.0,
-        ..Default::default()
-    }
+    ipc_types::config::LidarConfig::default().scan_header()
 }
 
 fn scan(g: &Grid, p: Pose2, rng: &mut ChaCha8Rng) -> Vec<f32> {

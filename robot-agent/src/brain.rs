@@ -908,14 +908,9 @@ mod tests {
         }
     }
 
+    /// The default lidar's header (1500 beams over 180°, 5 m).
     fn header() -> ScanHeader {
-        ScanHeader {
-            beams: 1500,
-            angle_min_rad: -std::f32::consts::FRAC_PI_2,
-            angle_increment_rad: std::f32::consts::PI / 1499.0,
-            range_max_m: 5.0,
-            ..Default::default()
-        }
+        ipc_types::config::LidarConfig::default().scan_header()
     }
 
     fn scan(world: &World, p: Pose2, h: &ScanHeader) -> Vec<f32> {

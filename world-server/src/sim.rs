@@ -335,10 +335,7 @@ impl Sim {
             beams: 0,
             tick: self.tick,
             sim_time_s: self.sim_time_s(),
-            angle_min_rad: l.angle_min_rad() as f32,
-            angle_increment_rad: l.angle_increment_rad() as f32,
-            range_max_m: l.range_max_m as f32,
-            _pad: 0,
+            ..l.scan_header()
         };
         let Some(body) = self.bodies.get(robot) else {
             return h;

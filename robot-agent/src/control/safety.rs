@@ -128,13 +128,7 @@ mod tests {
 
     fn scan_wall(dist: f32) -> (ScanHeader, Vec<f32>) {
         // A flat wall at x = dist in front of the robot.
-        let h = ScanHeader {
-            beams: 1500,
-            angle_min_rad: -std::f32::consts::FRAC_PI_2,
-            angle_increment_rad: std::f32::consts::PI / 1499.0,
-            range_max_m: 5.0,
-            ..Default::default()
-        };
+        let h = ipc_types::config::LidarConfig::default().scan_header();
         let r = (0..1500)
             .map(|i| {
                 let a = h.angle_min_rad + h.angle_increment_rad * i as f32;
