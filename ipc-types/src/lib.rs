@@ -11,6 +11,7 @@ pub mod frames;
 pub mod logging;
 pub mod msg;
 pub mod names;
+pub mod scan;
 pub mod tilefile;
 pub mod tiles;
 pub mod transport;

@@ -3,8 +3,10 @@
 //! regions) on the same map. Needs `[[bench]] name = "brain", harness = false`.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use ipc_types::config::{Mapping, Strategy};
 use ipc_types::frames::Pose2;
 use ipc_types::msg::ScanHeader;
+use ipc_types::scan::Scan;
 use ipc_types::tiles::TileStore;
 use ipc_types::tiles::{Tile, TileEncoding, TILE_AREA, TILE_CELLS};
 use robot_agent::brain::{Brain, BrainConfig};
@@ -77,17 +79,25 @@ fn bookstore_tiles(unknown: impl Fn(usize, usize) -> bool) -> Vec<Tile> {
 fn bench(c: &mut Criterion) {
     let h = header();
     let r = ranges();
+    let scan = Scan::new(&h, &r).expect("valid bench scan");
     let mut map = LogOddsMap::default();
     let mut k = 0u64;
     c.bench_function("integrate_scan_1500", |b| {
         b.iter(|| {
             k += 1;
             let yaw = (k % 64) as f64 * 0.1;
-            map.integrate_scan(black_box(Pose2::new(0.0, 0.0, yaw)), &h, &r);
+            map.integrate_scan(black_box(Pose2::new(0.0, 0.0, yaw)), &scan);
         })
     });
 
-    let mut brain = Brain::new(BrainConfig::default());
+    // The nearest-frontier log-odds brain: the replan's shared part (costmap, Dijkstra,
+    // frontiers) on a bookstore-sized log-odds map.
+    let nf = BrainConfig {
+        strategy: Strategy::NearestFrontier,
+        mapping: Mapping::LogOdds,
+        ..BrainConfig::default()
+    };
+    let mut brain = Brain::new(nf);
     for t in bookstore_tiles(|_, gy| gy > 256) {
         brain.map_mut().own_mut().restore_tile(&t);
     }
@@ -98,7 +108,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             // Advancing by the replan period makes every call a full replan.
             tick += period;
-            black_box(brain.decide(tick, pose, &h, &r, &[]))
+            black_box(brain.decide(tick, pose, Some(&scan), &[]))
         })
     });
 

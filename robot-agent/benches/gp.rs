@@ -6,6 +6,7 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ipc_types::frames::Pose2;
 use ipc_types::msg::ScanHeader;
+use ipc_types::scan::Scan;
 use ipc_types::tiles::CELL_M;
 use robot_agent::mapping::team::{fuse_tile_em, FusionConfig};
 use robot_agent::mapping::{GpConfig, GpMap};
@@ -103,14 +104,14 @@ fn bench(c: &mut Criterion) {
     let mut map = GpMap::new(64.0, GpConfig::default());
     // Warm the map up with one lap so the bench measures the steady state.
     for (p, r) in &data {
-        map.integrate_scan(*p, &h, r);
+        map.integrate_scan(*p, &Scan::new(&h, r).expect("valid bench scan"));
     }
     let mut k = 0usize;
     c.bench_function("gp_update_1500_beams", |b| {
         b.iter(|| {
             k += 1;
             let (p, r) = &data[k % data.len()];
-            map.integrate_scan(black_box(*p), &h, r);
+            map.integrate_scan(black_box(*p), &Scan::new(&h, r).expect("valid bench scan"));
         })
     });
 

@@ -17,6 +17,7 @@
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ipc_types::frames::Pose2;
 use ipc_types::msg::ScanHeader;
+use ipc_types::scan::Scan;
 use ipc_types::tiles::CELL_M;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -218,7 +219,10 @@ fn bench_pf(c: &mut Criterion) {
             let (from, to) = if at_fwd { (fwd, pose) } else { (pose, fwd) };
             at_fwd = !at_fwd;
             pf.predict(from, to);
-            pf.correct(&view, &h, black_box(&ranges))
+            pf.correct(
+                &view,
+                &Scan::new(&h, black_box(&ranges)).expect("valid bench scan"),
+            )
         };
         // The first scans build the own scan map.
         for _ in 0..3 {

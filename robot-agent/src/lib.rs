@@ -1,9 +1,11 @@
 //! One robot's brain (DESIGN §1, §6): a library with a thin `main`.
 //!
-//! `node` is the iceoryx2 tick loop; `share` the share protocol; `checkpoint` crash-safe
-//! state; `mapping`, `exploration`, `planning`, `control` and `brain` the robot's
-//! algorithms, reachable from unit tests without spawning anything.
+//! `agent` is one robot's whole tick as a pure step (no IPC); `node` the iceoryx2 loop
+//! around it; `share` the share protocol; `checkpoint` crash-safe state; `mapping`,
+//! `localization`, `exploration`, `planning`, `control` and `brain` the robot's algorithms,
+//! reachable from unit tests without spawning anything.
 
+pub mod agent;
 pub mod brain;
 pub mod checkpoint;
 pub mod control;
@@ -13,3 +15,4 @@ pub mod mapping;
 pub mod node;
 pub mod planning;
 pub mod share;
+pub mod timing;

@@ -130,6 +130,7 @@ fn run(args: Args) -> Result<()> {
         lidar: cfg.lidar,
         radio: cfg.radio,
         odom_noise: cfg.odom_noise,
+        control_period_s: cfg.clock.control_period_s,
         share_period_ticks: args.share_period_ticks.max(1),
         idle_exit: Duration::from_secs(120),
         extent_m: args.extent_m,

@@ -40,6 +40,26 @@
 //! reference component counts as 0, non-finite obstacles or points are ignored.
 
 use ipc_types::frames::Pose2;
+use ipc_types::scan::{BeamKind, Scan};
+
+/// Every this many beams of a scan become barrier points ([`scan_obstacles`]): 1500 beams
+/// over 180° are 0.6° apart, so every fifth is 3° — about 5 cm at 1 m, finer than the body.
+pub const SCAN_BEAM_STRIDE: usize = 5;
+
+/// The returns of every [`SCAN_BEAM_STRIDE`]-th beam within `cfg.obstacle_range_m`, as points
+/// in the frame `pose` lives in.
+pub fn scan_obstacles(pose: Pose2, scan: &Scan, cfg: &CbfConfig) -> Vec<(f64, f64)> {
+    scan.beams()
+        .step_by(SCAN_BEAM_STRIDE)
+        .filter_map(|b| match b.classify(cfg.obstacle_range_m) {
+            BeamKind::Hit(r) => {
+                let a = b.heading_rad(pose.yaw_rad);
+                Some((pose.x_m + r * a.cos(), pose.y_m + r * a.sin()))
+            }
+            BeamKind::NoReturn | BeamKind::Invalid => None,
+        })
+        .collect()
+}
 
 /// Filter parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -8,7 +8,7 @@
 //! robot never reverses (`v ≥ 0`), and the output is clamped to the body's limits.
 
 use ipc_types::config::RobotConfig;
-use ipc_types::msg::ScanHeader;
+use ipc_types::scan::Scan;
 
 /// Safety filter parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,30 +54,19 @@ pub struct SafetyFilter {
 
 impl SafetyFilter {
     /// Free distance between the front of the body and the nearest return in the corridor
-    /// (negative when a return is inside the front margin; ∞ if none). `None` when the
-    /// header is unusable, which callers must treat as "not clear".
-    pub fn clearance(
-        &self,
-        header: &ScanHeader,
-        ranges: &[f32],
-        robot: &RobotConfig,
-    ) -> Option<f64> {
-        let amin = header.angle_min_rad as f64;
-        let inc = header.angle_increment_rad as f64;
-        let rmax = header.range_max_m as f64;
-        if !(amin.is_finite() && inc.is_finite() && rmax.is_finite() && rmax > 0.0) {
-            return None;
-        }
+    /// (negative when a return is inside the front margin; ∞ if none). `None` without a
+    /// usable scan, which callers must treat as "not clear".
+    pub fn clearance(&self, scan: Option<&Scan>, robot: &RobotConfig) -> Option<f64> {
+        let scan = scan?;
+        let rmax = scan.range_max_m();
         let half_w = robot.radius_m + self.cfg.lateral_margin_m;
-        let n = (header.beams as usize).min(ranges.len());
         let mut x_min = f64::INFINITY;
-        for (i, &r) in ranges.iter().enumerate().take(n) {
-            let r = r as f64;
+        for b in scan.beams() {
             // No return (> max, ∞, NaN) or nonsense (negative) cannot block.
-            if !(r > 0.0 && r <= rmax) {
+            let Some(r) = b.positive_hit(rmax) else {
                 continue;
-            }
-            let (s, c) = (amin + inc * i as f64).sin_cos();
+            };
+            let (s, c) = b.angle_rad().sin_cos();
             let (x, y) = (r * c, r * s);
             if x > 0.0 && y.abs() <= half_w && x < x_min {
                 x_min = x;
@@ -86,13 +75,13 @@ impl SafetyFilter {
         Some(x_min - robot.radius_m - self.cfg.front_margin_m)
     }
 
-    /// Filters a command against the latest scan (robot frame).
+    /// Filters a command against the latest scan (robot frame); without one, forward
+    /// motion stops.
     pub fn filter(
         &self,
         v_mps: f64,
         omega_rps: f64,
-        header: &ScanHeader,
-        ranges: &[f32],
+        scan: Option<&Scan>,
         robot: &RobotConfig,
     ) -> SafetyOutput {
         let vmax = robot.max_v_mps.abs();
@@ -107,7 +96,7 @@ impl SafetyFilter {
         } else {
             0.0
         };
-        let clearance = self.clearance(header, ranges, robot);
+        let clearance = self.clearance(scan, robot);
         let allowed = match clearance {
             Some(c) if c > 0.0 => c / self.cfg.horizon_s.max(1e-3),
             _ => 0.0,
@@ -125,6 +114,18 @@ impl SafetyFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ipc_types::msg::ScanHeader;
+
+    fn filter(
+        f: &SafetyFilter,
+        v: f64,
+        w: f64,
+        h: &ScanHeader,
+        r: &[f32],
+        robot: &RobotConfig,
+    ) -> SafetyOutput {
+        f.filter(v, w, Scan::new(h, r).ok().as_ref(), robot)
+    }
 
     fn scan_wall(dist: f32) -> (ScanHeader, Vec<f32>) {
         // A flat wall at x = dist in front of the robot.
@@ -148,16 +149,16 @@ mod tests {
         let robot = RobotConfig::default();
         let f = SafetyFilter::default();
         let (h, r) = scan_wall(0.13);
-        let o = f.filter(0.2, 0.3, &h, &r, &robot);
+        let o = filter(&f, 0.2, 0.3, &h, &r, &robot);
         assert_eq!(o.v_mps, 0.0);
         assert!(o.blocked);
         assert_eq!(o.omega_rps, 0.3, "rotation stays allowed");
         let (h, r) = scan_wall(4.0);
-        let o = f.filter(0.2, -0.3, &h, &r, &robot);
+        let o = filter(&f, 0.2, -0.3, &h, &r, &robot);
         assert_eq!((o.v_mps, o.omega_rps, o.blocked), (0.2, -0.3, false));
         // Slows down on approach.
         let (h, r) = scan_wall(0.2);
-        let o = f.filter(0.2, 0.0, &h, &r, &robot);
+        let o = filter(&f, 0.2, 0.0, &h, &r, &robot);
         assert!(o.v_mps > 0.0 && o.v_mps < 0.2);
     }
 
@@ -169,7 +170,7 @@ mod tests {
         let wall = 1.0f64;
         for _ in 0..200 {
             let (h, r) = scan_wall((wall - x) as f32);
-            let o = f.filter(0.2, 0.0, &h, &r, &robot);
+            let o = filter(&f, 0.2, 0.0, &h, &r, &robot);
             x += o.v_mps * 0.2;
             assert!(wall - x > robot.radius_m, "touched the wall at {x}");
         }
@@ -181,14 +182,14 @@ mod tests {
         let robot = RobotConfig::default();
         let f = SafetyFilter::default();
         let (mut h, r) = scan_wall(2.0);
-        let o = f.filter(f64::NAN, f64::INFINITY, &h, &r, &robot);
+        let o = filter(&f, f64::NAN, f64::INFINITY, &h, &r, &robot);
         assert_eq!((o.v_mps, o.omega_rps), (0.0, 0.0));
-        let o = f.filter(5.0, 5.0, &h, &r[..3], &robot);
+        let o = filter(&f, 5.0, 5.0, &h, &r[..3], &robot);
         assert_eq!((o.v_mps, o.omega_rps), (0.2, 0.8));
         h.angle_increment_rad = f32::NAN;
-        let o = f.filter(0.2, 0.0, &h, &r, &robot);
+        let o = filter(&f, 0.2, 0.0, &h, &r, &robot);
         assert_eq!(o.v_mps, 0.0);
-        let o = f.filter(-0.2, 0.0, &h, &[], &robot);
+        let o = filter(&f, -0.2, 0.0, &h, &[], &robot);
         assert_eq!(o.v_mps, 0.0);
     }
 }

@@ -11,6 +11,7 @@
 //! puts the unknown side into the 180° field of view — reaching the centroid of a long,
 //! curved cluster may not even be possible.
 
+use super::strategy::{GoalChoice, GoalSource, GoalStrategy, PlanContext};
 use super::N8;
 use crate::mapping::cell_center;
 use crate::planning::{CellClass, Costmap, DistanceField};
@@ -118,6 +119,21 @@ pub fn find_frontiers(cm: &Costmap, df: &DistanceField, min_cells: usize) -> Vec
             .then((a.goal_cell.1, a.goal_cell.0).cmp(&(b.goal_cell.1, b.goal_cell.0)))
     });
     out
+}
+
+/// The `nearest-frontier` strategy (explore_lite style): the eligible cluster with the
+/// lowest `path − gain·√size` score (see [`super::strategy::Candidate`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NearestFrontier;
+
+impl GoalStrategy for NearestFrontier {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
+        ctx.nearest_frontier(GoalSource::Frontier)
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalStrategy> {
+        Box::new(*self)
+    }
 }
 
 #[cfg(test)]

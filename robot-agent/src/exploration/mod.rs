@@ -1,12 +1,19 @@
-//! Exploration goals: frontier clusters (the nearest-frontier baseline, explore_lite style),
-//! RRT frontier detection, Voronoi-cell frontiers and SEAL's hull goals (Algorithm 2).
+//! Exploration goals: frontier clusters, and one goal strategy per `--strategy` behind
+//! [`strategy::GoalStrategy`] — nearest-frontier (explore_lite style, `frontier`), RRT
+//! frontier detection with market assignment (`rrt`), Voronoi-cell frontiers (`voronoi`)
+//! and SEAL's hull goals (Algorithm 2: `hull` predicts, `seal` chooses).
 
+pub mod blacklist;
 pub mod frontier;
-
-pub use frontier::{find_frontiers, FrontierCluster};
 pub mod hull;
 pub mod rrt;
+pub mod seal;
+pub mod strategy;
 pub mod voronoi;
+
+pub use blacklist::Blacklist;
+pub use frontier::{find_frontiers, FrontierCluster};
+pub use strategy::{make_strategy, GoalChoice, GoalSource, GoalStrategy, NeighbourView};
 
 /// The 8-neighbourhood of a grid cell, 4-neighbours first (frontier clustering, hull regions).
 pub(crate) const N8: [(i64, i64); 8] = [

@@ -18,7 +18,10 @@
 //!
 //! Randomness comes from a seeded SplitMix64, so runs are deterministic.
 
-use crate::mapping::cell_of;
+use ipc_types::tiles::CELL_M;
+
+use super::strategy::{GoalChoice, GoalSource, GoalStrategy, LookAt, PlanContext};
+use crate::mapping::{cell_center, cell_of};
 use crate::planning::{CellClass, Costmap, DistanceField};
 
 /// Parameters (defaults from rrt_exploration's launch files and assigner).
@@ -335,6 +338,83 @@ pub fn revenue(cfg: &RrtConfig, gain_m2: f64, cost_m: f64, distance_to_robot_m: 
         gain_m2
     };
     cfg.revenue_gain * gain - cost_m
+}
+
+/// The `rrt` strategy: the trees' frontier points, chosen by market revenue; where no point
+/// bids, the nearest-frontier choice. The frontier clusters alone decide when exploration
+/// is over (no reachable frontier left).
+#[derive(Debug, Clone)]
+pub struct RrtMarket {
+    cfg: RrtConfig,
+    seed: u64,
+    /// The trees, created at the first replan (rooted at the robot's position then).
+    detector: Option<RrtDetector>,
+}
+
+impl RrtMarket {
+    pub fn new(cfg: RrtConfig, seed: u64) -> Self {
+        RrtMarket {
+            cfg,
+            seed,
+            detector: None,
+        }
+    }
+}
+
+impl GoalStrategy for RrtMarket {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
+        let rcfg = self.cfg;
+        let robot = (ctx.pose.x_m, ctx.pose.y_m);
+        let seed = self.seed;
+        let det = self
+            .detector
+            .get_or_insert_with(|| RrtDetector::new(rcfg, seed ^ 0x5eed, robot));
+        det.grow(ctx.costmap, robot);
+        let points = det.frontiers(ctx.costmap);
+        let others = ctx.neighbour_points();
+        // (revenue, goal cell, frontier point)
+        type Bid = (f64, (i64, i64), (f64, f64));
+        let mut market: Option<Bid> = None;
+        for p in points {
+            if others
+                .iter()
+                .any(|o| (o.0 - p.0).hypot(o.1 - p.1) <= rcfg.taken_radius_m)
+                || ctx.blacklisted(p)
+            {
+                continue;
+            }
+            let Some((cell, d)) = reachable_near(ctx.dist, p, 0.5) else {
+                continue;
+            };
+            if ctx.blacklisted(cell_center(cell.0, cell.1)) {
+                continue;
+            }
+            let dist = (p.0 - robot.0).hypot(p.1 - robot.1);
+            let gain = info_gain(ctx.costmap, p, rcfg.info_radius_m);
+            if gain < rcfg.min_info_gain_m2 {
+                continue;
+            }
+            let r = revenue(&rcfg, gain, d as f64 * CELL_M, dist);
+            if market.is_none_or(|m| r > m.0) {
+                market = Some((r, cell, p));
+            }
+        }
+        match market {
+            Some((_, cell, p)) => {
+                let c = cell_center(cell.0, cell.1);
+                Some(GoalChoice {
+                    cell,
+                    look: LookAt::Yaw((p.1 - c.1).atan2(p.0 - c.0)),
+                    source: GoalSource::Market,
+                })
+            }
+            None => ctx.nearest_frontier(GoalSource::Fallback),
+        }
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalStrategy> {
+        Box::new(self.clone())
+    }
 }
 
 #[cfg(test)]

@@ -5,6 +5,9 @@
 //! reproduced; inside its cell a robot goes for the nearest frontier like the
 //! nearest-frontier baseline.
 
+use super::strategy::{best_of, GoalChoice, GoalSource, GoalStrategy, LookAt, PlanContext};
+use crate::mapping::cell_center;
+
 /// Communication range of the partition (Hu et al.).
 pub const COMM_RANGE_M: f64 = 8.0;
 
@@ -26,6 +29,47 @@ pub fn in_own_cell(
             let theirs = d2(p, *q);
             mine < theirs || (mine == theirs && me.0 < *id)
         })
+}
+
+/// The `voronoi` strategy: the nearest-frontier choice among the clusters whose goal lies
+/// in this robot's cell of the team, falling back to all clusters when its own cell has
+/// none left (so it never idles while the team still has frontiers).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct VoronoiCells;
+
+impl GoalStrategy for VoronoiCells {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
+        let teammates: Vec<(u32, (f64, f64))> = ctx
+            .neighbours
+            .iter()
+            .filter_map(|n| {
+                n.pose
+                    .filter(|p| p.is_finite())
+                    .map(|p| (n.id, (p.x_m, p.y_m)))
+            })
+            .collect();
+        let me = (u32::MAX, (ctx.pose.x_m, ctx.pose.y_m));
+        let mine = ctx.candidates.iter().filter(|c| {
+            in_own_cell(
+                cell_center(c.cell.0, c.cell.1),
+                me,
+                &teammates,
+                COMM_RANGE_M,
+            )
+        });
+        match best_of(mine) {
+            Some(c) => Some(GoalChoice {
+                cell: c.cell,
+                look: LookAt::ClusterNormal(c.cluster),
+                source: GoalSource::Frontier,
+            }),
+            None => ctx.nearest_frontier(GoalSource::Fallback),
+        }
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalStrategy> {
+        Box::new(*self)
+    }
 }
 
 #[cfg(test)]

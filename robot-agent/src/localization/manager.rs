@@ -17,7 +17,8 @@ use std::collections::BTreeMap;
 
 use ipc_types::config::{Localization, Mapping, OdomNoiseConfig, RadioConfig};
 use ipc_types::envelope::{FrameEstimate, TrajPoint};
-use ipc_types::msg::{NeighbourEstimate, RadioMsg, ScanHeader};
+use ipc_types::msg::{NeighbourEstimate, RadioMsg};
+use ipc_types::scan::Scan;
 use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
 use ipc_types::Pose2;
 use nalgebra::Matrix3;
@@ -98,6 +99,17 @@ impl LocalizerConfig {
             match_points: 400,
             map_support_gain: 20.0,
             rssi_slack: 30.0,
+        }
+    }
+
+    /// The tick-valued periods rescaled from the default 5 Hz to a control period of
+    /// `period_s` (same durations in seconds; unchanged at 0.2 s).
+    pub fn with_control_period(self, period_s: f64) -> Self {
+        use crate::timing::rescale_ticks;
+        Self {
+            solve_period_ticks: rescale_ticks(self.solve_period_ticks, period_s),
+            history_ticks: rescale_ticks(self.history_ticks, period_s),
+            ..self
         }
     }
 }
@@ -264,8 +276,7 @@ impl Localizer {
         tick: u64,
         odom: Pose2,
         own_map: &V,
-        header: &ScanHeader,
-        ranges: &[f32],
+        scan: Option<&Scan>,
     ) -> Pose2 {
         if let Some(ck) = self.restore.take() {
             self.offset = ck.estimate.compose(&ck.odom.inverse());
@@ -279,10 +290,8 @@ impl Localizer {
                 if let Some(prev) = self.last_odom {
                     pf.predict(prev, odom);
                 }
-                if header.tick == tick && !ranges.is_empty() {
-                    if let super::pf::Correction::Updated { .. } =
-                        pf.correct(own_map, header, ranges)
-                    {
+                if let Some(scan) = scan.filter(|s| s.tick() == tick && !s.is_empty()) {
+                    if let super::pf::Correction::Updated { .. } = pf.correct(own_map, scan) {
                         self.stats.corrections += 1;
                     }
                 }
@@ -834,8 +843,7 @@ mod tests {
             BTreeMap::new(),
         );
         let empty = |_: i64, _: i64| 0i8;
-        let h = ScanHeader::default();
-        let p = loc.update_own(1, Pose2::new(1.0, 0.0, 0.1), &empty, &h, &[]);
+        let p = loc.update_own(1, Pose2::new(1.0, 0.0, 0.1), &empty, None);
         assert_eq!(p, Pose2::new(1.0, 0.0, 0.1));
         assert!(
             loc.trajectory_to_share().is_empty(),
@@ -851,7 +859,7 @@ mod tests {
             estimate: Pose2::new(2.0, 0.0, 0.1),
             ..ck
         });
-        let q = again.update_own(5, Pose2::new(1.5, 0.0, 0.1), &empty, &h, &[]);
+        let q = again.update_own(5, Pose2::new(1.5, 0.0, 0.1), &empty, None);
         assert!((q.x_m - 2.5).abs() < 1e-9 && q.y_m.abs() < 1e-9, "{q:?}");
         assert_eq!(again.trajectory_to_share().len(), 1);
     }

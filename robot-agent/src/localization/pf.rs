@@ -67,7 +67,7 @@
 
 use ipc_types::config::OdomNoiseConfig;
 use ipc_types::frames::{normalize_angle, Pose2};
-use ipc_types::msg::ScanHeader;
+use ipc_types::scan::Scan;
 use ipc_types::tiles::CELL_M;
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -397,23 +397,19 @@ impl ParticleFilter {
 
     /// Integrates a scan into the own scan map at `pose` (every `scan_map_beam_stride`-th
     /// beam).
-    fn integrate(&mut self, pose: Pose2, header: &ScanHeader, ranges: &[f32]) {
+    fn integrate(&mut self, pose: Pose2, scan: &Scan) {
         let Some(sm) = self.scan_map.as_mut() else {
             return;
         };
         let k = self.cfg.scan_map_beam_stride.max(1);
-        let n = (header.beams as usize).min(ranges.len());
         if k == 1 {
-            sm.0.integrate_scan(pose, header, &ranges[..n]);
+            sm.0.integrate_scan(pose, scan);
             return;
         }
-        let sub: Vec<f32> = ranges[..n].iter().step_by(k).copied().collect();
-        let h = ScanHeader {
-            beams: sub.len() as u32,
-            angle_increment_rad: header.angle_increment_rad * k as f32,
-            ..*header
-        };
-        sm.0.integrate_scan(pose, &h, &sub);
+        let sub = scan.strided(k);
+        if let Ok(view) = sub.view() {
+            sm.0.integrate_scan(pose, &view);
+        }
     }
 
     /// The particles and their normalised weights.
@@ -477,27 +473,15 @@ impl ParticleFilter {
     /// Weights the particles by a scan against `map` (see the module docs). `ranges` are the
     /// scan's ranges in metres; values above `range_max`, infinities, NaN and negative values
     /// are no returns and are skipped.
-    pub fn correct<V: OccupancyView + ?Sized>(
-        &mut self,
-        map: &V,
-        header: &ScanHeader,
-        ranges: &[f32],
-    ) -> Correction {
+    pub fn correct<V: OccupancyView + ?Sized>(&mut self, map: &V, scan: &Scan) -> Correction {
         if self.since_trans_m < self.cfg.min_trans_m && self.since_rot_rad < self.cfg.min_rot_rad {
             return Correction::Skipped;
         }
-        let Some(points) = scan_points(
-            header,
-            ranges,
-            self.cfg.beams_used,
-            self.cfg.endpoint_offset_m,
-        ) else {
-            return Correction::Skipped;
-        };
+        let points = scan_points(scan, self.cfg.beams_used, self.cfg.endpoint_offset_m);
         if points.len() < self.cfg.min_beams.max(1) {
             return Correction::Skipped;
         }
-        let rmax = (header.range_max_m as f64).min(30.0);
+        let rmax = scan.range_max_m().min(30.0);
         let mean = self.mean();
         let Some((gx, gy)) = cell_of(mean.x_m, mean.y_m) else {
             return Correction::Skipped;
@@ -534,7 +518,7 @@ impl ParticleFilter {
         if self.reference.as_ref().expect("just built").occupied < self.cfg.min_occupied_cells {
             // Too little map: the first scans build it (own scan map) at the estimate.
             if self.scan_map.is_some() {
-                self.integrate(self.estimate(), header, ranges);
+                self.integrate(self.estimate(), scan);
                 self.since_trans_m = 0.0;
                 self.since_rot_rad = 0.0;
             }
@@ -593,7 +577,7 @@ impl ParticleFilter {
             self.resample();
         }
         if self.scan_map.is_some() {
-            self.integrate(self.estimate(), header, ranges);
+            self.integrate(self.estimate(), scan);
         }
         Correction::Updated { ess, resampled }
     }
@@ -710,39 +694,22 @@ impl ParticleFilter {
 }
 
 /// Endpoints `(x, y)` in the robot frame (ranges extended by `offset_m`) of up to
-/// `max_beams` beams with a return, evenly spaced over the returns; `None` for nonsensical
-/// header values.
-fn scan_points(
-    header: &ScanHeader,
-    ranges: &[f32],
-    max_beams: usize,
-    offset_m: f64,
-) -> Option<Vec<(f64, f64)>> {
-    let amin = header.angle_min_rad as f64;
-    let inc = header.angle_increment_rad as f64;
-    let rmax = header.range_max_m;
-    if !amin.is_finite() || !inc.is_finite() || !rmax.is_finite() || rmax <= 0.0 {
-        return None;
-    }
-    let n = (header.beams as usize).min(ranges.len());
-    let valid: Vec<usize> = (0..n)
-        .filter(|&i| {
-            let r = ranges[i];
-            r > 0.0 && r <= rmax
-        })
+/// `max_beams` beams with a return, evenly spaced over the returns.
+fn scan_points(scan: &Scan, max_beams: usize, offset_m: f64) -> Vec<(f64, f64)> {
+    let rmax = scan.range_max_m();
+    let valid: Vec<(f64, f64)> = scan
+        .beams()
+        .filter_map(|b| b.positive_hit(rmax).map(|r| (b.angle_rad(), r)))
         .collect();
     let m = valid.len();
     let take = max_beams.max(1).min(m);
-    Some(
-        (0..take)
-            .map(|k| {
-                let i = valid[((2 * k + 1) * m) / (2 * take)];
-                let a = amin + inc * i as f64;
-                let r = ranges[i] as f64 + offset_m;
-                (r * a.cos(), r * a.sin())
-            })
-            .collect(),
-    )
+    (0..take)
+        .map(|k| {
+            let (a, r) = valid[((2 * k + 1) * m) / (2 * take)];
+            let r = r + offset_m;
+            (r * a.cos(), r * a.sin())
+        })
+        .collect()
 }
 
 /// How the per-cell beam likelihood is derived from the map.
@@ -973,6 +940,12 @@ fn refine(model: &BeamModel, start: Pose2, points: &[(f64, f64)], levels: usize)
 pub(crate) mod tests {
     use super::*;
     use crate::mapping::LogOddsMap;
+    use ipc_types::msg::ScanHeader;
+
+    /// The validated view of a test scan (the test worlds write valid headers).
+    pub(crate) fn view<'a>(h: &ScanHeader, ranges: &'a [f32]) -> Scan<'a> {
+        Scan::new(h, ranges).expect("valid test header")
+    }
 
     /// A grid world at the map resolution (cell `(i, j)` covers `[i·CELL_M, (i+1)·CELL_M)`),
     /// with an exact grid raycaster.
@@ -1215,8 +1188,8 @@ pub(crate) mod tests {
 
         pub fn integrate(&mut self, p: Pose2, h: &ScanHeader, r: &[f32]) {
             match self {
-                TestMap::LogOdds(m) => m.integrate_scan(p, h, r),
-                TestMap::Gp(m) => m.integrate_scan(p, h, r),
+                TestMap::LogOdds(m) => m.integrate_scan(p, &view(h, r)),
+                TestMap::Gp(m) => m.integrate_scan(p, &view(h, r)),
             }
         }
     }
@@ -1274,7 +1247,9 @@ pub(crate) mod tests {
             }
             let (header, ranges) = world.scan(truth[k], 720, &mut rng);
             let t0 = std::time::Instant::now();
-            if pf.correct(&|gx, gy| map.cell(gx, gy), &header, &ranges) == Correction::Skipped {
+            if pf.correct(&|gx, gy| map.cell(gx, gy), &view(&header, &ranges))
+                == Correction::Skipped
+            {
                 r.skipped += 1;
             }
             us += t0.elapsed().as_secs_f64() * 1e6;
@@ -1303,7 +1278,7 @@ pub(crate) mod tests {
         let mut map = LogOddsMap::new(40.0);
         for p in drive(START, &TOUR).iter().step_by(5) {
             let (header, ranges) = world.scan(*p, 720, rng);
-            map.integrate_scan(START.inverse().compose(p), &header, &ranges);
+            map.integrate_scan(START.inverse().compose(p), &view(&header, &ranges));
         }
         map
     }
@@ -1388,7 +1363,7 @@ pub(crate) mod tests {
                 pf.predict(odom[k - 1], odom[k]);
             }
             let (header, ranges) = world.scan(truth[k], 720, &mut rng);
-            pf.correct(&map, &header, &ranges);
+            pf.correct(&map, &view(&header, &ranges));
             let want = START.inverse().compose(&truth[k]);
             se += pf.estimate().distance_to(&want).powi(2);
             se_odom += odom[k].distance_to(&want).powi(2);
@@ -1452,7 +1427,7 @@ pub(crate) mod tests {
             truth = next;
             let (header, ranges) = world.scan(truth, 720, &mut rng);
             assert!(matches!(
-                pf.correct(&map, &header, &ranges),
+                pf.correct(&map, &view(&header, &ranges)),
                 Correction::Updated { .. }
             ));
         }
@@ -1502,31 +1477,46 @@ pub(crate) mod tests {
         };
         let mut pf = ParticleFilter::new(caller, p0);
         // No motion since the start.
-        assert_eq!(pf.correct(&map, &header, &ranges), Correction::Skipped);
+        assert_eq!(
+            pf.correct(&map, &view(&header, &ranges)),
+            Correction::Skipped
+        );
         pf.predict(p0, p0);
-        assert_eq!(pf.correct(&map, &header, &ranges), Correction::Skipped);
+        assert_eq!(
+            pf.correct(&map, &view(&header, &ranges)),
+            Correction::Skipped
+        );
         // Tiny motions below both thresholds.
         let p1 = Pose2::new(1.004, 0.5, 0.003);
         pf.predict(p0, p1);
-        assert_eq!(pf.correct(&map, &header, &ranges), Correction::Skipped);
+        assert_eq!(
+            pf.correct(&map, &view(&header, &ranges)),
+            Correction::Skipped
+        );
         // Enough motion, but an empty map: skipped, and nothing moves.
         let p2 = Pose2::new(1.02, 0.5, 0.003);
         pf.predict(p1, p2);
         let empty = |_: i64, _: i64| 0i8;
         let before = pf.particles().to_vec();
-        assert_eq!(pf.correct(&empty, &header, &ranges), Correction::Skipped);
+        assert_eq!(
+            pf.correct(&empty, &view(&header, &ranges)),
+            Correction::Skipped
+        );
         assert_eq!(pf.particles(), &before[..]);
         // With the map it corrects, then skips the same scan again.
         assert!(matches!(
-            pf.correct(&map, &header, &ranges),
+            pf.correct(&map, &view(&header, &ranges)),
             Correction::Updated { .. }
         ));
-        assert_eq!(pf.correct(&map, &header, &ranges), Correction::Skipped);
+        assert_eq!(
+            pf.correct(&map, &view(&header, &ranges)),
+            Correction::Skipped
+        );
         // A pure rotation above the threshold counts as motion.
         let p3 = Pose2::new(1.02, 0.5, 0.02);
         pf.predict(p2, p3);
         assert!(matches!(
-            pf.correct(&map, &header, &ranges),
+            pf.correct(&map, &view(&header, &ranges)),
             Correction::Updated { .. }
         ));
     }
@@ -1552,7 +1542,7 @@ pub(crate) mod tests {
                 }
             })
             .collect();
-        let pts = scan_points(&header, &dirty, 1000, 0.0).unwrap();
+        let pts = scan_points(&view(&header, &dirty), 1000, 0.0);
         assert!(pts.iter().all(|p| p.0.is_finite() && p.1.is_finite()));
         let valid = clean.iter().step_by(2).filter(|r| r.is_finite()).count();
         assert_eq!(pts.len(), valid);
@@ -1565,7 +1555,7 @@ pub(crate) mod tests {
         let p1 = Pose2::new(start.x_m + 0.02, start.y_m, start.yaw_rad);
         pf.predict(start, p1);
         assert!(matches!(
-            pf.correct(&map, &header, &dirty),
+            pf.correct(&map, &view(&header, &dirty)),
             Correction::Updated { .. }
         ));
         let e = pf.estimate();
@@ -1580,13 +1570,16 @@ pub(crate) mod tests {
         let all_bad = vec![f32::NAN; 720];
         let p2 = Pose2::new(p1.x_m + 0.02, p1.y_m, p1.yaw_rad);
         pf.predict(p1, p2);
-        assert_eq!(pf.correct(&map, &header, &all_bad), Correction::Skipped);
+        assert_eq!(
+            pf.correct(&map, &view(&header, &all_bad)),
+            Correction::Skipped
+        );
         // Bad headers and non-finite odometry are ignored too.
         let bad_header = ScanHeader {
             range_max_m: f32::NAN,
             ..header
         };
-        assert_eq!(pf.correct(&map, &bad_header, &clean), Correction::Skipped);
+        assert!(Scan::new(&bad_header, &clean).is_err());
         let before = pf.particles().to_vec();
         pf.predict(p2, Pose2::new(f64::NAN, 0.0, 0.0));
         assert_eq!(pf.particles(), &before[..]);
@@ -1604,14 +1597,17 @@ pub(crate) mod tests {
         // A new filter builds its own map: the first scan is integrated, not matched.
         let mut pf = ParticleFilter::new(PfConfig::default(), p0);
         pf.predict(p0, p1);
-        assert_eq!(pf.correct(&map, &header, &ranges), Correction::Skipped);
+        assert_eq!(
+            pf.correct(&map, &view(&header, &ranges)),
+            Correction::Skipped
+        );
         let (gx, gy) = cell_of(p1.x_m, p1.y_m).unwrap();
         assert!(pf.scan_map_cell(gx, gy) < 0, "the robot's cell is free");
         // The next scan matches against it.
         let p2 = p1.compose(&Pose2::new(0.02, 0.0, 0.0));
         pf.predict(p1, p2);
         assert!(matches!(
-            pf.correct(&map, &header, &ranges),
+            pf.correct(&map, &view(&header, &ranges)),
             Correction::Updated { .. }
         ));
         // After a reset (checkpoint restore) the own map continues the caller's, at low
@@ -1620,7 +1616,7 @@ pub(crate) mod tests {
         let p3 = p2.compose(&Pose2::new(0.02, 0.0, 0.0));
         pf.predict(p2, p3);
         assert!(matches!(
-            pf.correct(&map, &header, &ranges),
+            pf.correct(&map, &view(&header, &ranges)),
             Correction::Updated { .. }
         ));
         let far_wall = START.inverse().transform_point(6.0, 0.06);
@@ -1742,7 +1738,7 @@ pub(crate) mod tests {
             ] {
                 let (header, ranges) = world.scan(truth_w, 720, &mut rng);
                 let truth = START.inverse().compose(&truth_w);
-                let pts = scan_points(&header, &ranges, 120, cfg.endpoint_offset_m).unwrap();
+                let pts = scan_points(&view(&header, &ranges), 120, cfg.endpoint_offset_m);
                 let (gx, gy) = cell_of(truth.x_m, truth.y_m).unwrap();
                 let field = LikelihoodField::build(&map, CellRect::point(gx, gy).expand(110), 0.5);
                 let model = BeamModel::new(&cfg, &field);

@@ -42,7 +42,7 @@
 //! as [`super::LogOddsMap`]; tiles use [`TileEncoding::GpMeanVarU8`].
 
 use ipc_types::frames::Pose2;
-use ipc_types::msg::ScanHeader;
+use ipc_types::scan::{BeamKind, Scan};
 use ipc_types::tiles::{
     gp_dequantize_mean, gp_dequantize_var_ratio, gp_quantize_mean, gp_quantize_var_ratio, gp_view,
     Tile, TileEncoding, CELL_M, GP_CELL_FACTOR, GP_CELL_M, GP_THETA, GP_TILE_AREA, GP_TILE_CELLS,
@@ -547,15 +547,8 @@ impl GpMap {
 
     /// Integrates one lidar scan taken at `pose_odom` (same input rules and counters as
     /// [`super::LogOddsMap::integrate_scan`]; beams are clipped at `max_range_m`).
-    pub fn integrate_scan(&mut self, pose_odom: Pose2, header: &ScanHeader, ranges: &[f32]) {
-        let amin = header.angle_min_rad as f64;
-        let inc = header.angle_increment_rad as f64;
-        let rmax = header.range_max_m as f64;
-        if !pose_odom.is_finite() || !amin.is_finite() || !inc.is_finite() || !rmax.is_finite() {
-            self.stats.ignored_invalid += 1;
-            return;
-        }
-        if rmax <= 0.0 {
+    pub fn integrate_scan(&mut self, pose_odom: Pose2, scan: &Scan) {
+        if !pose_odom.is_finite() {
             self.stats.ignored_invalid += 1;
             return;
         }
@@ -567,26 +560,19 @@ impl GpMap {
             self.stats.ignored_outside += 1;
             return;
         }
-        let rmax = rmax.min(self.cfg.max_range_m).min(self.extent_m * 1.5);
+        let rmax = scan
+            .range_max_m()
+            .min(self.cfg.max_range_m)
+            .min(self.extent_m * 1.5);
         let mut sc = std::mem::take(&mut self.scratch);
-        self.collect_points(&mut sc, pose_odom, amin, inc, rmax, header, ranges);
+        self.collect_points(&mut sc, pose_odom, rmax, scan);
         self.process_blocks(&mut sc, pose_odom, rmax);
         self.scratch = sc;
         self.stats.integrated += 1;
     }
 
     /// Steps 1–2 of the module docs: thinned hits and free samples in the scratch bins.
-    #[allow(clippy::too_many_arguments)]
-    fn collect_points(
-        &self,
-        sc: &mut Scratch,
-        pose: Pose2,
-        amin: f64,
-        inc: f64,
-        rmax: f64,
-        header: &ScanHeader,
-        ranges: &[f32],
-    ) {
+    fn collect_points(&self, sc: &mut Scratch, pose: Pose2, rmax: f64, scan: &Scan) {
         let cfg = &self.cfg;
         // Bin windows centred on the robot, covering rmax + one bin.
         let hb = GP_CELL_M;
@@ -609,15 +595,12 @@ impl GpMap {
         let bounds = self.bounds();
         let inside =
             |x: f64, y: f64| super::cell_of(x, y).is_some_and(|(gx, gy)| bounds.contains(gx, gy));
-        let n = (header.beams as usize).min(ranges.len());
         // Hits.
-        for (i, &r) in ranges.iter().enumerate().take(n) {
-            let r = r as f64;
-            if !(r >= 0.0 && r <= rmax) {
+        for b in scan.beams() {
+            let BeamKind::Hit(r) = b.classify(rmax) else {
                 continue;
-            }
-            let a = pose.yaw_rad + amin + inc * i as f64;
-            let (s, c) = a.sin_cos();
+            };
+            let (s, c) = b.heading_rad(pose.yaw_rad).sin_cos();
             // Inside the wall, like the log-odds map ([`super::logodds::HIT_NUDGE_M`]).
             let rh = r + super::logodds::HIT_NUDGE_M;
             let (x, y) = (pose.x_m + c * rh, pose.y_m + s * rh);
@@ -643,20 +626,16 @@ impl GpMap {
         }
         // Free samples.
         let step = cfg.free_step_m;
-        for (i, &r) in ranges.iter().enumerate().take(n) {
-            if i % cfg.free_beam_stride != 0 {
+        for b in scan.beams() {
+            if b.index % cfg.free_beam_stride != 0 {
                 continue;
             }
-            let r = r as f64;
-            let len = if r.is_nan() || r > rmax {
-                rmax
-            } else if r >= 0.0 {
-                r - cfg.free_margin_m
-            } else {
-                continue;
+            let len = match b.classify(rmax) {
+                BeamKind::NoReturn => rmax,
+                BeamKind::Hit(r) => r - cfg.free_margin_m,
+                BeamKind::Invalid => continue,
             };
-            let a = pose.yaw_rad + amin + inc * i as f64;
-            let (s, c) = a.sin_cos();
+            let (s, c) = b.heading_rad(pose.yaw_rad).sin_cos();
             let mut t = 0.5 * step;
             while t <= len {
                 let (x, y) = (pose.x_m + c * t, pose.y_m + s * t);
@@ -928,6 +907,7 @@ fn select(pts: &[TrainPoint], nh: usize, max: usize, out: &mut Vec<TrainPoint>) 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ipc_types::msg::ScanHeader;
 
     /// Tiny deterministic generator for test data.
     struct Lcg(u64);
@@ -1007,6 +987,11 @@ mod tests {
         assert_eq!(kernel(&cfg, cfg.cutoff_m), 0.0);
     }
 
+    /// Integrates a scan whose header the test knows to be valid.
+    fn integrate(m: &mut GpMap, pose: Pose2, h: &ScanHeader, ranges: &[f32]) {
+        m.integrate_scan(pose, &Scan::new(h, ranges).expect("valid test header"));
+    }
+
     fn header(beams: u32) -> ScanHeader {
         ScanHeader {
             beams,
@@ -1042,7 +1027,7 @@ mod tests {
     fn scan_maps_free_space_and_walls() {
         let mut m = GpMap::new(16.0, GpConfig::default());
         let h = header(1500);
-        m.integrate_scan(Pose2::IDENTITY, &h, &box_scan(&h));
+        integrate(&mut m, Pose2::IDENTITY, &h, &box_scan(&h));
         // Free inside, occupied on the wall at x = 2, unknown behind the robot / far away.
         let free = m.gp_at(1.0, 0.3);
         assert!(free.0 < -0.3 && free.1 < 0.5, "free {free:?}");
@@ -1056,7 +1041,7 @@ mod tests {
         assert!(m.observed_cells() > 1500);
         // Repeated scans converge and stay bounded.
         for _ in 0..100 {
-            m.integrate_scan(Pose2::IDENTITY, &h, &box_scan(&h));
+            integrate(&mut m, Pose2::IDENTITY, &h, &box_scan(&h));
         }
         let (mu, v) = m.gp_at(1.0, 0.3);
         assert!(
@@ -1070,7 +1055,7 @@ mod tests {
     fn tiles_round_trip_and_dirty() {
         let mut m = GpMap::new(16.0, GpConfig::default());
         let h = header(1500);
-        m.integrate_scan(Pose2::new(0.3, -0.2, 0.4), &h, &box_scan(&h));
+        integrate(&mut m, Pose2::new(0.3, -0.2, 0.4), &h, &box_scan(&h));
         let dirty = m.take_dirty_tiles();
         assert!(!dirty.is_empty());
         assert!(m.take_dirty_tiles().is_empty());
@@ -1117,19 +1102,22 @@ mod tests {
                 _ => 4.9,
             })
             .collect();
-        m.integrate_scan(Pose2::new(3.9, -3.9, 1.0), &h, &ranges);
-        m.integrate_scan(Pose2::new(f64::NAN, 0.0, 0.0), &h, &ranges);
-        m.integrate_scan(Pose2::new(1e300, 0.0, 0.0), &h, &ranges);
-        m.integrate_scan(Pose2::new(100.0, 0.0, 0.0), &h, &ranges);
+        integrate(&mut m, Pose2::new(3.9, -3.9, 1.0), &h, &ranges);
+        integrate(&mut m, Pose2::new(f64::NAN, 0.0, 0.0), &h, &ranges);
+        integrate(&mut m, Pose2::new(1e300, 0.0, 0.0), &h, &ranges);
+        integrate(&mut m, Pose2::new(100.0, 0.0, 0.0), &h, &ranges);
         let mut bad = h;
         bad.range_max_m = f32::INFINITY;
-        m.integrate_scan(Pose2::IDENTITY, &bad, &ranges);
+        assert!(
+            Scan::new(&bad, &ranges).is_err(),
+            "refused before it reaches the map"
+        );
         bad.range_max_m = f32::MAX;
-        m.integrate_scan(Pose2::IDENTITY, &bad, &ranges);
+        integrate(&mut m, Pose2::IDENTITY, &bad, &ranges);
         bad.beams = u32::MAX;
-        m.integrate_scan(Pose2::IDENTITY, &bad, &ranges[..10]);
+        integrate(&mut m, Pose2::IDENTITY, &bad, &ranges[..10]);
         let s = m.stats();
-        assert_eq!(s.ignored_invalid, 3);
+        assert_eq!(s.ignored_invalid, 2);
         assert_eq!(s.ignored_outside, 1);
         assert_eq!(s.integrated, 3);
         let hostile = GpConfig {
@@ -1148,7 +1136,8 @@ mod tests {
         let run = || {
             let mut m = GpMap::new(16.0, GpConfig::default());
             for k in 0..5 {
-                m.integrate_scan(
+                integrate(
+                    &mut m,
                     Pose2::new(0.1 * k as f64, 0.0, 0.2 * k as f64),
                     &h,
                     &box_scan(&h),

@@ -11,7 +11,7 @@
 //! passing through) within a few scans.
 
 use ipc_types::frames::Pose2;
-use ipc_types::msg::ScanHeader;
+use ipc_types::scan::{BeamKind, Scan};
 use ipc_types::tiles::{split_cell, Tile, TileEncoding, CELL_M, TILE_AREA, TILE_CELLS};
 
 use super::CellRect;
@@ -37,7 +37,7 @@ pub const DEFAULT_EXTENT_M: f64 = 64.0;
 pub struct ScanStats {
     /// Scans integrated.
     pub integrated: u64,
-    /// Scans ignored because pose or header values were non-finite or nonsensical.
+    /// Scans ignored because the pose was non-finite or nonsensical.
     pub ignored_invalid: u64,
     /// Scans ignored because the robot stood outside the grid.
     pub ignored_outside: u64,
@@ -226,24 +226,16 @@ impl LogOddsMap {
     /// frees the cells from the robot cell up to (excluding) the hit cell and marks the hit
     /// cell occupied; a "no return" (> `range_max`, ∞ or NaN) frees cells up to `range_max`.
     /// Hits are applied before misses, so a beam grazing a wall cell another beam hit in the
-    /// same scan does not erase it. Only `min(header.beams, ranges.len())` beams are used;
-    /// negative ranges are skipped; beams leaving the grid are clipped. Non-finite pose or
-    /// header values, or a robot outside the grid, make the scan ignored (counted in
-    /// [`Self::stats`]).
-    pub fn integrate_scan(&mut self, pose_odom: Pose2, header: &ScanHeader, ranges: &[f32]) {
-        let amin = header.angle_min_rad as f64;
-        let inc = header.angle_increment_rad as f64;
-        let rmax = header.range_max_m as f64;
-        if !pose_odom.is_finite() || !amin.is_finite() || !inc.is_finite() || !rmax.is_finite() {
-            self.stats.ignored_invalid += 1;
-            return;
-        }
-        if rmax <= 0.0 {
+    /// same scan does not erase it. Negative ranges are skipped; beams leaving the grid are
+    /// clipped. A non-finite pose or a robot outside the grid makes the scan ignored
+    /// (counted in [`Self::stats`]); the header was validated by [`Scan::new`].
+    pub fn integrate_scan(&mut self, pose_odom: Pose2, scan: &Scan) {
+        if !pose_odom.is_finite() {
             self.stats.ignored_invalid += 1;
             return;
         }
         // No beam can usefully be longer than the grid's diagonal.
-        let rmax = rmax.min(self.extent_m * 1.5);
+        let rmax = scan.range_max_m().min(self.extent_m * 1.5);
         let Some((rgx, rgy)) = super::cell_of(pose_odom.x_m, pose_odom.y_m) else {
             self.stats.ignored_invalid += 1;
             return;
@@ -253,20 +245,17 @@ impl LogOddsMap {
             return;
         }
         self.next_stamp();
-        let n = (header.beams as usize).min(ranges.len());
         // Local continuous cell coordinates of the sensor.
         let ox = pose_odom.x_m / CELL_M - self.min_g as f64;
         let oy = pose_odom.y_m / CELL_M - self.min_g as f64;
         let side = self.side as i64;
 
         // Pass 1: hits.
-        for (i, &r) in ranges.iter().enumerate().take(n) {
-            let r = r as f64;
-            if !(r >= 0.0 && r <= rmax) {
+        for b in scan.beams() {
+            let BeamKind::Hit(r) = b.classify(rmax) else {
                 continue;
-            }
-            let a = pose_odom.yaw_rad + amin + inc * i as f64;
-            let (s, c) = a.sin_cos();
+            };
+            let (s, c) = b.heading_rad(pose_odom.yaw_rad).sin_cos();
             let rh = r + HIT_NUDGE_M;
             let ex = (ox + c * rh / CELL_M).floor();
             let ey = (oy + s * rh / CELL_M).floor();
@@ -276,17 +265,13 @@ impl LogOddsMap {
             }
         }
         // Pass 2: misses along every beam.
-        for (i, &r) in ranges.iter().enumerate().take(n) {
-            let r = r as f64;
-            let (len, hit) = if r.is_nan() || r > rmax {
-                (rmax, false)
-            } else if r >= 0.0 {
-                (r + HIT_NUDGE_M, true)
-            } else {
-                continue;
+        for b in scan.beams() {
+            let (len, hit) = match b.classify(rmax) {
+                BeamKind::NoReturn => (rmax, false),
+                BeamKind::Hit(r) => (r + HIT_NUDGE_M, true),
+                BeamKind::Invalid => continue,
             };
-            let a = pose_odom.yaw_rad + amin + inc * i as f64;
-            let (s, c) = a.sin_cos();
+            let (s, c) = b.heading_rad(pose_odom.yaw_rad).sin_cos();
             let x1 = ox + c * len / CELL_M;
             let y1 = oy + s * len / CELL_M;
             self.trace_free(ox, oy, x1, y1, !hit);
@@ -488,7 +473,13 @@ impl LogOddsMap {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ipc_types::msg::ScanHeader;
     use ipc_types::tiles::LOGODDS_OCCUPIED_Q;
+
+    /// Integrates a scan whose header the test knows to be valid.
+    fn integrate(m: &mut LogOddsMap, pose: Pose2, h: &ScanHeader, ranges: &[f32]) {
+        m.integrate_scan(pose, &Scan::new(h, ranges).expect("valid test header"));
+    }
 
     fn header(beams: u32) -> ScanHeader {
         ScanHeader {
@@ -515,7 +506,7 @@ mod tests {
             ..Default::default()
         };
         // The return ends on the wall's surface x = 1.0 (the boundary of cell 20).
-        m.integrate_scan(Pose2::new(0.02, 0.025, 0.0), &h, &[0.98]);
+        integrate(&mut m, Pose2::new(0.02, 0.025, 0.0), &h, &[0.98]);
         // Cells 0..19 free, cell 20 (x = 1.0..1.05) occupied.
         for gx in 0..20 {
             assert_eq!(m.cell(gx, 0), FREE_STEP, "gx {gx}");
@@ -529,7 +520,12 @@ mod tests {
         // The same wall cell seen from its other side (surface x = 1.05, beam towards −x)
         // is the same cell, not the free one in front of it.
         let mut m = LogOddsMap::new(16.0);
-        m.integrate_scan(Pose2::new(2.02, 0.025, std::f64::consts::PI), &h, &[0.97]);
+        integrate(
+            &mut m,
+            Pose2::new(2.02, 0.025, std::f64::consts::PI),
+            &h,
+            &[0.97],
+        );
         assert_eq!(m.cell(20, 0), OCC_STEP);
         assert_eq!(m.cell(21, 0), FREE_STEP);
     }
@@ -540,7 +536,7 @@ mod tests {
         let h = header(1500);
         let ranges = vec![f32::INFINITY; 1500];
         for _ in 0..100 {
-            m.integrate_scan(Pose2::new(0.0, 0.0, 0.0), &h, &ranges);
+            integrate(&mut m, Pose2::new(0.0, 0.0, 0.0), &h, &ranges);
         }
         assert_eq!(m.cell(0, 0), -CLAMP_Q);
         assert_eq!(m.cell(90, 0), -CLAMP_Q);
@@ -553,7 +549,7 @@ mod tests {
     fn per_scan_dedupe() {
         let mut m = LogOddsMap::new(16.0);
         let h = header(1500);
-        m.integrate_scan(Pose2::IDENTITY, &h, &vec![3.0; 1500]);
+        integrate(&mut m, Pose2::IDENTITY, &h, &vec![3.0; 1500]);
         assert_eq!(m.cell(0, 0), FREE_STEP);
         assert_eq!(m.cell(2, 1), FREE_STEP);
     }
@@ -572,19 +568,22 @@ mod tests {
                 _ => 4.9,
             })
             .collect();
-        m.integrate_scan(Pose2::new(3.9, -3.9, 1.0), &h, &ranges);
-        m.integrate_scan(Pose2::new(f64::NAN, 0.0, 0.0), &h, &ranges);
-        m.integrate_scan(Pose2::new(1e300, 0.0, 0.0), &h, &ranges);
-        m.integrate_scan(Pose2::new(100.0, 0.0, 0.0), &h, &ranges);
+        integrate(&mut m, Pose2::new(3.9, -3.9, 1.0), &h, &ranges);
+        integrate(&mut m, Pose2::new(f64::NAN, 0.0, 0.0), &h, &ranges);
+        integrate(&mut m, Pose2::new(1e300, 0.0, 0.0), &h, &ranges);
+        integrate(&mut m, Pose2::new(100.0, 0.0, 0.0), &h, &ranges);
         let mut bad = h;
         bad.range_max_m = f32::INFINITY;
-        m.integrate_scan(Pose2::IDENTITY, &bad, &ranges);
+        assert!(
+            Scan::new(&bad, &ranges).is_err(),
+            "refused before it reaches the map"
+        );
         bad.range_max_m = f32::MAX;
-        m.integrate_scan(Pose2::IDENTITY, &bad, &ranges);
+        integrate(&mut m, Pose2::IDENTITY, &bad, &ranges);
         bad.beams = u32::MAX;
-        m.integrate_scan(Pose2::IDENTITY, &bad, &ranges[..10]);
+        integrate(&mut m, Pose2::IDENTITY, &bad, &ranges[..10]);
         let s = m.stats();
-        assert_eq!(s.ignored_invalid, 3);
+        assert_eq!(s.ignored_invalid, 2);
         assert_eq!(s.ignored_outside, 1);
         assert_eq!(s.integrated, 3);
     }
@@ -593,7 +592,7 @@ mod tests {
     fn tiles_round_trip_and_dirty() {
         let mut m = LogOddsMap::new(16.0);
         let h = header(181);
-        m.integrate_scan(Pose2::new(-0.3, 0.2, 0.4), &h, &vec![2.0; 181]);
+        integrate(&mut m, Pose2::new(-0.3, 0.2, 0.4), &h, &vec![2.0; 181]);
         let dirty = m.take_dirty_tiles();
         assert!(!dirty.is_empty());
         assert!(dirty.windows(2).all(|w| w[0] < w[1]));

@@ -3,7 +3,7 @@
 
 use ipc_types::config::Mapping;
 use ipc_types::frames::Pose2;
-use ipc_types::msg::ScanHeader;
+use ipc_types::scan::Scan;
 use ipc_types::tiles::Tile;
 
 use super::gp::GpMap;
@@ -75,8 +75,8 @@ impl OwnMap {
     }
 
     /// Integrates one lidar scan.
-    pub fn integrate_scan(&mut self, pose_odom: Pose2, header: &ScanHeader, ranges: &[f32]) {
-        both!(self, m => m.integrate_scan(pose_odom, header, ranges))
+    pub fn integrate_scan(&mut self, pose_odom: Pose2, scan: &Scan) {
+        both!(self, m => m.integrate_scan(pose_odom, scan))
     }
 
     /// Tiles changed since the last call (sorted), for sharing.

@@ -15,7 +15,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use ipc_types::frames::Pose2;
-use ipc_types::msg::ScanHeader;
+use ipc_types::scan::Scan;
 use ipc_types::tiles::{
     gp_view, Tile, TileStore, CELL_M, GP_CELL_FACTOR, GP_CELL_M, GP_TILE_CELLS, TILE_CELLS,
 };
@@ -147,8 +147,8 @@ impl TeamMap {
 
     /// Integrates a scan into the own map (see [`LogOddsMap::integrate_scan`],
     /// [`super::GpMap::integrate_scan`]).
-    pub fn integrate_scan(&mut self, pose_odom: Pose2, header: &ScanHeader, ranges: &[f32]) {
-        self.own.integrate_scan(pose_odom, header, ranges);
+    pub fn integrate_scan(&mut self, pose_odom: Pose2, scan: &Scan) {
+        self.own.integrate_scan(pose_odom, scan);
     }
 
     /// Stores a neighbour's tile if valid, newer than the stored one and inside the area a
@@ -698,7 +698,13 @@ fn placed_tile_rect(self_from_j: &Pose2, tx: i32, ty: i32) -> Option<CellRect> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ipc_types::msg::ScanHeader;
     use ipc_types::tiles::{TileEncoding, TILE_AREA};
+
+    /// A 361-beam scan of `ranges` with [`scan_header`]'s geometry.
+    fn scan(ranges: &[f32]) -> Scan<'_> {
+        Scan::new(&scan_header(), ranges).expect("valid test header")
+    }
 
     fn scan_header() -> ScanHeader {
         ScanHeader {
@@ -723,7 +729,7 @@ mod tests {
     #[test]
     fn own_only_fusion_matches_own() {
         let mut t = TeamMap::new(LogOddsMap::new(20.0));
-        t.integrate_scan(Pose2::new(0.3, 0.1, 0.2), &scan_header(), &[2.0; 361]);
+        t.integrate_scan(Pose2::new(0.3, 0.1, 0.2), &scan(&[2.0; 361]));
         t.refresh();
         assert_eq!(t.explored_cells(), t.own().observed_cells());
         for gy in -50..50 {
@@ -801,8 +807,7 @@ mod tests {
             a.insert_neighbour_tile(2, &uniform_tile(tx, 0, -15 + i as i8 * 10, 1));
             a.integrate_scan(
                 Pose2::new(0.1 * i as f64, 0.0, 0.3 * i as f64),
-                &scan_header(),
-                &[2.5; 361],
+                &scan(&[2.5; 361]),
             );
             a.refresh();
         }
@@ -939,7 +944,7 @@ mod tests {
     #[test]
     fn gp_own_only_and_incremental_equals_full() {
         let mut a = gp_team();
-        a.integrate_scan(Pose2::new(0.3, 0.1, 0.2), &scan_header(), &[2.0; 361]);
+        a.integrate_scan(Pose2::new(0.3, 0.1, 0.2), &scan(&[2.0; 361]));
         a.refresh();
         assert_eq!(a.explored_cells(), a.own().observed_cells());
         for gy in -50..50 {
@@ -952,8 +957,7 @@ mod tests {
             a.insert_neighbour_tile(2, &gp_tile(tx, 0, -0.5 + 0.3 * i as f32, 0.2, 1));
             a.integrate_scan(
                 Pose2::new(0.1 * i as f64, 0.0, 0.3 * i as f64),
-                &scan_header(),
-                &[2.5; 361],
+                &scan(&[2.5; 361]),
             );
             a.refresh();
         }

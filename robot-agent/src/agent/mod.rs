@@ -1,0 +1,383 @@
+//! The agent core: one robot's whole tick as a pure step, no IPC (STYLE §11; the model is
+//! `world-server`'s `Sim`). [`Agent`] owns the brain, the localization, the share inbox and
+//! outbox; the iceoryx2 loop in [`crate::node`] only moves messages in and out.
+//!
+//! Tick `k` ([`Agent::step`]):
+//! 1. the radio of tick `k` is recorded (RSSI for ranging, links for delivery);
+//! 2. the neighbours' envelopes stamped before `k` are consumed in (tick, sender) order —
+//!    only those the radio says were delivered ([`exchange`]);
+//! 3. the own pose is estimated (odometry, or the particle filter against the own map),
+//!    the scan is integrated at it, and the brain decides;
+//! 4. every share period a checkpoint is taken and then an envelope built;
+//! 5. the neighbours' frames are re-solved where due, and the status is assembled.
+//!
+//! Envelopes are handed over as they arrive ([`Agent::receive`]); they wait until their
+//! tick is due. Everything an agent does depends only on these inputs, so a lockstep run
+//! replays exactly, and unit tests can drive an agent from a `world-server` `Sim`.
+
+mod exchange;
+mod report;
+
+use std::collections::BTreeMap;
+
+use ipc_types::config::{
+    Localization, Mapping, OdomNoiseConfig, RadioConfig, RobotConfig, Strategy,
+};
+use ipc_types::msg::{AgentState, CmdMsg, RadioMsg, ScanHeader, StatusMsg, CMD_CONTROL};
+use ipc_types::scan::Scan;
+use ipc_types::Pose2;
+use tracing::warn;
+
+use crate::brain::{Brain, BrainConfig};
+use crate::checkpoint::Checkpoint;
+use crate::localization::manager::{Localizer, LocalizerConfig};
+use crate::share::{Inbox, Outbox};
+use crate::timing::{rescale_ticks, DEFAULT_CONTROL_PERIOD_S};
+
+pub use exchange::Counters;
+pub use report::HullPicture;
+
+/// Everything an agent is, resolved by `main`.
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    pub robot_id: usize,
+    pub robots: usize,
+    pub strategy: Strategy,
+    pub localization: Localization,
+    pub mapping: Mapping,
+    /// Known start poses in `world` (only in `known-start` mode).
+    pub known_starts: Option<Vec<Pose2>>,
+    /// Incarnation number (1 for the first start); the share epoch.
+    pub incarnation: u32,
+    pub robot: RobotConfig,
+    /// Radio calibration (path-loss model for RSSI ranging).
+    pub radio: RadioConfig,
+    /// Odometry noise calibration (the particle filter's motion model).
+    pub odom_noise: OdomNoiseConfig,
+    /// Share every this many ticks.
+    pub share_period_ticks: u64,
+    /// Simulated seconds per control tick (the world's `clock.control_period_s`).
+    pub control_period_s: f64,
+    /// Side of the square the own map can cover, centred on the start (m).
+    pub extent_m: f64,
+    /// Simulated times (s) at which a `seal` agent draws its Algorithm 2 state.
+    pub hull_picture_times_s: Vec<f64>,
+    /// Take a checkpoint at every share (the caller writes it; off when nobody would).
+    pub checkpoints: bool,
+}
+
+impl AgentConfig {
+    /// Defaults for robot `robot_id` of a team of `robots` (SEAL's modes, 5 Hz).
+    pub fn new(robot_id: usize, robots: usize) -> Self {
+        AgentConfig {
+            robot_id,
+            robots,
+            strategy: Strategy::Seal,
+            localization: Localization::Seal,
+            mapping: Mapping::Gp,
+            known_starts: None,
+            incarnation: 1,
+            robot: RobotConfig::default(),
+            radio: RadioConfig::default(),
+            odom_noise: OdomNoiseConfig::default(),
+            share_period_ticks: 5,
+            control_period_s: DEFAULT_CONTROL_PERIOD_S,
+            extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
+            hull_picture_times_s: vec![30.0, 90.0, 180.0],
+            checkpoints: true,
+        }
+    }
+}
+
+/// The sensor messages of one tick. The caller assembles them: all three belong to `tick`.
+#[derive(Debug, Clone, Copy)]
+pub struct TickInput<'a> {
+    pub tick: u64,
+    /// Odometry pose of this tick (odom frame).
+    pub odom: Pose2,
+    /// The scan header and its ranges (the scan counts when its header carries `tick`).
+    pub scan_header: ScanHeader,
+    pub ranges: &'a [f32],
+    /// The radio view of this tick.
+    pub radio: Option<RadioMsg>,
+}
+
+/// What one tick produced, in the order the caller must act on it: write the checkpoint,
+/// then publish the envelope, the status and the command.
+#[derive(Debug, Clone)]
+pub struct TickOutput {
+    /// The command for this tick (to the world).
+    pub cmd: CmdMsg,
+    /// Status of this tick (to the orchestrator).
+    pub status: StatusMsg,
+    /// A share envelope to broadcast, if one is due.
+    pub envelope: Option<Vec<u8>>,
+    /// A checkpoint to write *before* the envelope goes out, so nothing shared is lost.
+    pub checkpoint: Option<Checkpoint>,
+    /// An Algorithm 2 picture due at this tick (`seal`), with its file stem.
+    pub picture: Option<(String, HullPicture)>,
+}
+
+/// Why a checkpoint was not restored.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RestoreError {
+    #[error("checkpoint belongs to robot {found}, not {me}")]
+    OtherRobot { found: u32, me: u32 },
+}
+
+/// One robot's brain, localization and share state. See the module docs.
+pub struct Agent {
+    cfg: AgentConfig,
+    brain: Brain,
+    loc: Localizer,
+    outbox: Outbox,
+    inbox: Inbox,
+    pending: Vec<exchange::Pending>,
+    counters: Counters,
+    rejects: exchange::RejectLog,
+    last_tick: Option<u64>,
+    state: AgentState,
+    decision_goal: Option<(f64, f64)>,
+    done: bool,
+    frontiers: u32,
+    /// Ticks at which a hull picture is due.
+    picture_ticks: Vec<u64>,
+    /// A neighbour not heard from for this many ticks is left out of planning.
+    neighbour_stale_ticks: u64,
+    /// Scans whose header could not be used.
+    scans_rejected: u64,
+}
+
+impl Agent {
+    /// A fresh agent (empty map; known frames only in `known-start` mode).
+    pub fn new(cfg: AgentConfig) -> Agent {
+        let me = cfg.robot_id;
+        let dt = cfg.control_period_s;
+        let mut brain = Brain::new(
+            BrainConfig {
+                robot: cfg.robot,
+                extent_m: cfg.extent_m,
+                // Agents replan and share on different ticks, so the lockstep clock does not
+                // wait for every agent's heavy tick at once.
+                replan_phase: me as u32,
+                mapping: cfg.mapping,
+                strategy: cfg.strategy,
+                rrt_seed: me as u64,
+                ..BrainConfig::default()
+            }
+            .with_control_period(dt),
+        );
+        let known = known_frames(&cfg);
+        let loc = Localizer::new(
+            LocalizerConfig {
+                radio: cfg.radio,
+                odom_noise: cfg.odom_noise,
+                mapping: cfg.mapping,
+                ..LocalizerConfig::new(cfg.localization, me as u32)
+            }
+            .with_control_period(dt),
+            known.clone(),
+        );
+        for (&j, t) in &known {
+            brain.map_mut().set_neighbour_transform(j, *t);
+        }
+        let picture_ticks = cfg
+            .hull_picture_times_s
+            .iter()
+            .filter(|t| t.is_finite() && **t >= 0.0)
+            .map(|t| (t / dt).round() as u64)
+            .collect();
+        Agent {
+            outbox: Outbox::new(me as u32, cfg.incarnation),
+            inbox: Inbox::new(me as u32, cfg.robots as u32),
+            brain,
+            loc,
+            pending: Vec::new(),
+            counters: Counters::default(),
+            rejects: exchange::RejectLog::default(),
+            last_tick: None,
+            state: AgentState::Starting,
+            decision_goal: None,
+            done: false,
+            frontiers: 0,
+            picture_ticks,
+            neighbour_stale_ticks: rescale_ticks(50, dt),
+            scans_rejected: 0,
+            cfg,
+        }
+    }
+
+    /// Continues from a checkpoint of this robot: the own map, the share bookkeeping and
+    /// the localization state.
+    pub fn restore(&mut self, ck: &Checkpoint) -> Result<(), RestoreError> {
+        let me = self.cfg.robot_id as u32;
+        if ck.robot_id != me {
+            return Err(RestoreError::OtherRobot {
+                found: ck.robot_id,
+                me,
+            });
+        }
+        for t in &ck.own_tiles {
+            self.brain.map_mut().own_mut().restore_tile(t);
+        }
+        self.outbox.restore(ck.seq, &ck.tile_seq, &ck.unsent);
+        if let Some(l) = &ck.localization {
+            self.loc.restore(l);
+        }
+        // Restored tiles were shared before; nothing new to send for them.
+        self.brain.map_mut().own_mut().take_dirty_tiles();
+        Ok(())
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AgentConfig {
+        &self.cfg
+    }
+
+    /// The brain (map, goal, statistics).
+    pub fn brain(&self) -> &Brain {
+        &self.brain
+    }
+
+    /// The localization.
+    pub fn localizer(&self) -> &Localizer {
+        &self.loc
+    }
+
+    /// Traffic counters.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// The last tick stepped.
+    pub fn last_tick(&self) -> Option<u64> {
+        self.last_tick
+    }
+
+    /// Whether `tick` is new (ticks are stepped once, in increasing order).
+    pub fn is_new_tick(&self, tick: u64) -> bool {
+        self.last_tick.is_none_or(|t| tick > t)
+    }
+
+    /// One control tick. Ticks that are not new are ignored (`None`).
+    pub fn step(&mut self, input: &TickInput<'_>) -> Option<TickOutput> {
+        let tick = input.tick;
+        if !self.is_new_tick(tick) {
+            return None;
+        }
+        self.last_tick = Some(tick);
+        let radio_now = input.radio.filter(|r| r.tick == tick);
+        if let Some(r) = &radio_now {
+            self.loc.record_radio(tick, r);
+        }
+        self.consume_due(tick, radio_now.as_ref());
+
+        let scan_ok = input.scan_header.tick == tick && !input.ranges.is_empty();
+        let scan = if scan_ok {
+            self.validate_scan(input)
+        } else {
+            None
+        };
+        let pose = self
+            .loc
+            .update_own(tick, input.odom, self.brain.map().own(), scan.as_ref());
+        if let Some(s) = &scan {
+            self.brain.on_scan(pose, s);
+        }
+        let neighbours = self.neighbour_views(tick);
+        let (v, w) = if scan_ok {
+            let d = self.brain.decide(tick, pose, scan.as_ref(), &neighbours);
+            self.decision_goal = d.goal;
+            self.done = d.done;
+            self.frontiers = d.frontiers as u32;
+            self.state = if d.done {
+                AgentState::Done
+            } else {
+                AgentState::Exploring
+            };
+            (d.v_mps, d.omega_rps)
+        } else {
+            (0.0, 0.0)
+        };
+
+        let (checkpoint, envelope) = self.share(tick, pose);
+        let picture = self.picture_due(tick);
+        self.loc.update_frames(tick, self.brain.map_mut());
+        self.brain.map_mut().refresh();
+        let status = self.status(tick, pose, radio_now.as_ref());
+        let cmd = CmdMsg {
+            robot_id: self.cfg.robot_id as u32,
+            kind: CMD_CONTROL,
+            tick,
+            v_mps: v,
+            omega_rps: w,
+            pid: 0,
+            _pad: 0,
+        };
+        Some(TickOutput {
+            cmd,
+            status,
+            envelope,
+            checkpoint,
+            picture,
+        })
+    }
+
+    /// The scan of this tick, if its header is usable (a bad one is counted and logged
+    /// once).
+    fn validate_scan<'a>(&mut self, input: &TickInput<'a>) -> Option<Scan<'a>> {
+        match Scan::new(&input.scan_header, input.ranges) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                if self.scans_rejected == 0 {
+                    warn!(tick = input.tick, "scan ignored: {e}");
+                }
+                self.scans_rejected += 1;
+                None
+            }
+        }
+    }
+
+    /// A hull picture, when one is due at this tick.
+    fn picture_due(&self, tick: u64) -> Option<(String, HullPicture)> {
+        if !self.picture_ticks.contains(&tick) {
+            return None;
+        }
+        let t = tick as f64 * self.cfg.control_period_s;
+        let me = self.cfg.robot_id;
+        self.hull_picture()
+            .map(|p| (format!("hull-{me}-{t:.0}s"), p))
+    }
+}
+
+/// `odom_me_from_odom_j` for every teammate, where the mode is told the start poses.
+fn known_frames(cfg: &AgentConfig) -> BTreeMap<u32, Pose2> {
+    let me = cfg.robot_id;
+    let mut known = BTreeMap::new();
+    let Some(starts) = &cfg.known_starts else {
+        return known;
+    };
+    let Some(my_start) = starts.get(me).copied() else {
+        return known;
+    };
+    for (j, s) in starts.iter().enumerate() {
+        if j != me {
+            known.insert(j as u32, my_start.inverse().compose(s));
+        }
+    }
+    known
+}
+
+impl std::fmt::Debug for Agent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Agent")
+            .field("robot_id", &self.cfg.robot_id)
+            .field("last_tick", &self.last_tick)
+            .field("state", &self.state)
+            .field("counters", &self.counters)
+            .finish_non_exhaustive()
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,143 @@
+//! What an agent reports about itself: the status of a tick, its checkpoint, its final
+//! fused map (the one `map_ssim` scores) and its Algorithm 2 picture.
+
+use ipc_types::msg::{RadioMsg, StatusMsg};
+use ipc_types::tiles::{split_cell, Tile, TileEncoding, TILE_AREA, TILE_CELLS};
+use ipc_types::Pose2;
+use tracing::info;
+
+use super::Agent;
+use crate::checkpoint::Checkpoint;
+
+/// An RGB picture (row-major, 3 bytes a pixel, top row first).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HullPicture {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<u8>,
+}
+
+impl Agent {
+    /// The status of `tick` (the caller fills in its pid).
+    pub(super) fn status(&self, tick: u64, pose: Pose2, radio: Option<&RadioMsg>) -> StatusMsg {
+        let c = &self.counters;
+        let estimates = self.loc.neighbour_estimates(&self.loc.latest_peer_poses());
+        let mut status = StatusMsg {
+            robot_id: self.cfg.robot_id as u32,
+            state: self.state as u32,
+            tick,
+            epoch: self.cfg.incarnation,
+            x_m: pose.x_m,
+            y_m: pose.y_m,
+            yaw_rad: pose.yaw_rad,
+            pose_sigma_m: self.loc.pose_sigma_m(),
+            pose_entropy: self.loc.pose_entropy(),
+            explored_cells: self.brain.map().explored_cells() as u64,
+            bytes_sent: c.bytes_sent,
+            bytes_received: c.bytes_received,
+            envelopes_sent: c.envelopes_sent,
+            envelopes_received: c.envelopes_received,
+            envelopes_rejected: c.envelopes_rejected,
+            max_envelope_bytes: c.max_envelope_bytes,
+            neighbours_mask: neighbours_in_range(radio),
+            frontiers: self.frontiers,
+            ..StatusMsg::default()
+        };
+        for (slot, e) in status.neighbour.iter_mut().zip(&estimates) {
+            *slot = *e;
+        }
+        status.neighbours = estimates.len().min(status.neighbour.len()) as u32;
+        status
+    }
+
+    /// The state a restarted incarnation continues from (own map, share bookkeeping,
+    /// localization) as of `tick`.
+    pub fn checkpoint(&self, tick: u64) -> Checkpoint {
+        Checkpoint {
+            robot_id: self.cfg.robot_id as u32,
+            epoch: self.outbox.epoch,
+            seq: self.outbox.seq,
+            tick,
+            own_tiles: self.brain.map().own().all_tiles(0),
+            tile_seq: self.outbox.tile_seq(),
+            unsent: self.outbox.unsent(),
+            localization: self.loc.checkpoint(),
+        }
+    }
+
+    /// The last Algorithm 2 prediction drawn over the fused map with the current goal.
+    pub fn hull_picture(&self) -> Option<HullPicture> {
+        let pred = self.brain.last_hull()?;
+        let map = self.brain.map();
+        let view = |x: i64, y: i64| map.fused_cell(x, y);
+        let (width, height, rgb) =
+            crate::exploration::hull::debug_rgb(pred, &view, self.brain.goal());
+        Some(HullPicture { width, height, rgb })
+    }
+
+    /// The fused occupancy view (what planning uses) as log-odds tiles in this agent's
+    /// frame: the final map `map_ssim` scores.
+    pub fn fused_tiles(&mut self) -> Vec<Tile> {
+        self.brain.map_mut().refresh();
+        let map = self.brain.map();
+        let Some(b) = map.fused_bbox() else {
+            return Vec::new();
+        };
+        let (tx0, _) = split_cell(b.min_gx);
+        let (tx1, _) = split_cell(b.max_gx);
+        let (ty0, _) = split_cell(b.min_gy);
+        let (ty1, _) = split_cell(b.max_gy);
+        let mut out = Vec::new();
+        for ty in ty0..=ty1 {
+            for tx in tx0..=tx1 {
+                let mut data = vec![0u8; TILE_AREA];
+                let mut any = false;
+                for cy in 0..TILE_CELLS {
+                    for cx in 0..TILE_CELLS {
+                        let gx = tx as i64 * TILE_CELLS as i64 + cx as i64;
+                        let gy = ty as i64 * TILE_CELLS as i64 + cy as i64;
+                        let q = map.fused_cell(gx, gy);
+                        any |= q != 0;
+                        data[cy * TILE_CELLS + cx] = q as u8;
+                    }
+                }
+                if any {
+                    out.push(Tile {
+                        tx,
+                        ty,
+                        version: 0,
+                        encoding: TileEncoding::LogOddsI8 as u8,
+                        data,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Logs what the localization did over the incarnation.
+    pub fn log_summary(&self) {
+        let st = self.loc.stats();
+        info!(
+            mode = %self.loc.mode(),
+            corrections = st.corrections,
+            range_edges = st.edges,
+            solves = st.solves,
+            matches_tried = st.matches_tried,
+            matches_accepted = st.matches_accepted,
+            matches_rejected_by_rssi = st.matches_rejected_by_rssi,
+            scans_rejected = self.scans_rejected,
+            "localization summary"
+        );
+    }
+}
+
+/// Bit `j` set for every teammate `j < 64` whose radio signal is in range.
+fn neighbours_in_range(radio: Option<&RadioMsg>) -> u64 {
+    radio.map_or(0, |r| {
+        r.links()
+            .iter()
+            .filter(|l| l.in_range == 1 && (l.peer as usize) < 64)
+            .fold(0u64, |m, l| m | (1u64 << l.peer))
+    })
+}

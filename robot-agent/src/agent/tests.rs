@@ -1,0 +1,209 @@
+//! Whole agents driven by a `world-server` `Sim` in one process: the same step the node
+//! runs, with the envelopes handed from agent to agent as the bus would.
+
+use super::*;
+use ipc_types::config::SimConfig;
+use world_server::sim::Sim;
+use world_server::world::World;
+
+/// Two rooms (8 m × 5 m) joined by a 1 m door, a box in the left room (0.05 m cells).
+fn two_rooms() -> World {
+    let (w, h) = (160usize, 100usize);
+    let mut occ = vec![false; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let border = x < 2 || y < 2 || x >= w - 2 || y >= h - 2;
+            let wall = (80..82).contains(&x) && !(40..60).contains(&y);
+            let boxed = (30..40).contains(&x) && (20..30).contains(&y);
+            occ[y * w + x] = border || wall || boxed;
+        }
+    }
+    World::from_grid("two-rooms", w, h, 0.05, 0.0, 0.0, occ)
+}
+
+struct Team {
+    sim: Sim,
+    agents: Vec<Agent>,
+    starts: Vec<Pose2>,
+    ranges: Vec<f32>,
+}
+
+impl Team {
+    fn new(world: World, starts: Vec<Pose2>, strategy: Strategy, mapping: Mapping) -> Team {
+        let cfg = SimConfig::default();
+        let n = starts.len();
+        let mut sim = Sim::new(world, starts.clone(), cfg, 7).expect("valid sim");
+        let agents = (0..n)
+            .map(|i| {
+                sim.set_agent_live(i, true);
+                Agent::new(AgentConfig {
+                    strategy,
+                    mapping,
+                    checkpoints: false,
+                    extent_m: 24.0,
+                    ..AgentConfig::new(i, n)
+                })
+            })
+            .collect();
+        Team {
+            sim,
+            agents,
+            starts,
+            ranges: vec![0.0; cfg.lidar.beams],
+        }
+    }
+
+    /// One lockstep tick: every agent steps on its sensors, envelopes go to every other
+    /// agent (the radio of the next tick decides what is delivered), the world steps.
+    /// Returns whether every agent reported done.
+    fn tick(&mut self) -> bool {
+        let n = self.agents.len();
+        let mut cmds = Vec::with_capacity(n);
+        let mut envelopes = Vec::new();
+        let mut all_done = true;
+        for i in 0..n {
+            let o = self.sim.odom(i);
+            let header = self.sim.scan(i, &mut self.ranges);
+            let input = TickInput {
+                tick: o.tick,
+                odom: Pose2::new(o.x_m, o.y_m, o.yaw_rad),
+                scan_header: header,
+                ranges: &self.ranges,
+                radio: Some(self.sim.radio(i)),
+            };
+            let out = self.agents[i].step(&input).expect("a new tick");
+            all_done &= out.status.state == AgentState::Done as u32;
+            cmds.push(Some((out.cmd.v_mps, out.cmd.omega_rps)));
+            if let Some(bytes) = out.envelope {
+                envelopes.push((i, bytes));
+            }
+        }
+        for (from, bytes) in &envelopes {
+            for (j, a) in self.agents.iter_mut().enumerate() {
+                if j != *from {
+                    a.receive(*from as u32, bytes);
+                }
+            }
+        }
+        self.sim.step_control(&cmds);
+        all_done
+    }
+
+    /// Share of the world's free cells that some agent's fused map knows, placed by the
+    /// true start poses.
+    fn coverage(&mut self) -> f64 {
+        let world = self.sim.world().clone();
+        let (mut free, mut seen) = (0usize, 0usize);
+        for a in &mut self.agents {
+            a.brain.map_mut().refresh();
+        }
+        for cy in 0..world.height as i64 {
+            for cx in 0..world.width as i64 {
+                if world.is_occupied(cx, cy) {
+                    continue;
+                }
+                free += 1;
+                let (x, y) = world.cell_center(cx, cy);
+                let known = self.agents.iter().zip(&self.starts).any(|(a, s)| {
+                    let (ox, oy) = s.inverse().transform_point(x, y);
+                    crate::mapping::cell_of(ox, oy)
+                        .is_some_and(|(gx, gy)| a.brain().map().fused_cell(gx, gy) != 0)
+                });
+                seen += known as usize;
+            }
+        }
+        seen as f64 / free as f64
+    }
+}
+
+/// Runs a team until every agent is done or `max_ticks`; (done tick, coverage, collisions).
+fn explore(strategy: Strategy, mapping: Mapping, max_ticks: u64) -> (Option<u64>, f64, u32) {
+    let starts = vec![Pose2::new(1.0, 1.0, 0.0), Pose2::new(1.0, 4.0, 0.0)];
+    let mut team = Team::new(two_rooms(), starts, strategy, mapping);
+    let mut done = None;
+    for k in 0..max_ticks {
+        if team.tick() {
+            done = Some(k);
+            break;
+        }
+    }
+    let collisions = team.sim.truth().robots().iter().map(|r| r.collisions).sum();
+    (done, team.coverage(), collisions)
+}
+
+#[test]
+fn two_seal_agents_explore_two_rooms_from_a_sim() {
+    let (done, coverage, collisions) = explore(Strategy::Seal, Mapping::Gp, 3000);
+    eprintln!("seal: done at {done:?}, coverage {coverage:.3}, collisions {collisions}");
+    assert!(done.is_some(), "never finished");
+    assert!(coverage >= 0.9, "coverage {coverage}");
+    assert_eq!(collisions, 0);
+}
+
+#[test]
+fn agents_share_maps_and_localize_each_other() {
+    let starts = vec![Pose2::new(1.0, 1.0, 0.0), Pose2::new(1.0, 4.0, 0.0)];
+    let mut team = Team::new(two_rooms(), starts, Strategy::NearestFrontier, Mapping::Gp);
+    for _ in 0..400 {
+        team.tick();
+    }
+    for a in &team.agents {
+        let c = a.counters();
+        assert!(c.envelopes_sent > 0 && c.envelopes_received > 0, "{c:?}");
+        assert_eq!(c.envelopes_rejected, 0, "{c:?}");
+    }
+    // Each has placed the other (RSSI frames, confirmed by map matching) and fuses its map.
+    let placed = team
+        .agents
+        .iter()
+        .filter(|a| !a.brain().map().neighbour_ids().is_empty())
+        .count();
+    assert!(placed >= 1, "no agent placed its neighbour");
+}
+
+#[test]
+fn the_same_inputs_give_the_same_run() {
+    let a = explore(Strategy::Seal, Mapping::Gp, 300);
+    let b = explore(Strategy::Seal, Mapping::Gp, 300);
+    assert_eq!(a.1.to_bits(), b.1.to_bits());
+}
+
+#[test]
+fn old_ticks_and_bad_envelopes_are_ignored_and_counted() {
+    let mut team = Team::new(
+        two_rooms(),
+        vec![Pose2::new(1.0, 1.0, 0.0), Pose2::new(1.0, 4.0, 0.0)],
+        Strategy::NearestFrontier,
+        Mapping::LogOdds,
+    );
+    team.tick();
+    let a = &mut team.agents[0];
+    let stale = TickInput {
+        tick: 0,
+        odom: Pose2::IDENTITY,
+        scan_header: ScanHeader::default(),
+        ranges: &[],
+        radio: None,
+    };
+    assert!(a.step(&stale).is_none(), "tick 0 again");
+    a.receive(1, b"not an envelope");
+    a.receive(1, &[]);
+    assert_eq!(a.counters().envelopes_rejected, 2);
+    // A scan whose header is garbage: the tick still runs, the robot does not drive.
+    let mut bad = ScanHeader {
+        tick: 1,
+        ..ScanHeader::default()
+    };
+    bad.range_max_m = f32::NAN;
+    let out = a
+        .step(&TickInput {
+            tick: 1,
+            odom: Pose2::IDENTITY,
+            scan_header: bad,
+            ranges: &[1.0; 10],
+            radio: None,
+        })
+        .expect("a new tick");
+    assert_eq!(out.cmd.v_mps, 0.0);
+    assert_eq!(a.scans_rejected, 1);
+}
