@@ -26,7 +26,10 @@
 //! the robot has turned through a full circle, so a first scan that sees only the half-plane
 //! ahead (or a scan that is all garbage) cannot end the exploration.
 
+mod events;
 mod replan;
+
+pub use events::{BrainEvent, DropReason, ReplanReason};
 
 use ipc_types::config::{Mapping, RobotConfig, Strategy};
 use ipc_types::frames::{normalize_angle, Pose2};
@@ -102,6 +105,14 @@ pub struct BrainConfig {
     /// Costmap parameters (its `robot_radius_m` and `unknown_cost` are overridden by
     /// `robot.radius_m` and `unknown_cost`).
     pub costmap: CostmapConfig,
+    /// When no frontier is eligible on the costmap, the replan tries once more with the
+    /// lethal zone shrunk to the body radius plus this margin (m), so a narrow doorway the
+    /// usual clearance closes is still explored before "done". Default 0 (the bare radius;
+    /// the safety and barrier filters still act on the real scan).
+    pub tight_lethal_margin_m: f64,
+    /// While done, re-check for frontiers only every replan period (a done robot otherwise
+    /// replans every tick). Default true.
+    pub done_recheck_periodic: bool,
     /// Path follower parameters.
     pub follower: FollowerConfig,
     /// Safety filter parameters.
@@ -141,6 +152,8 @@ impl Default for BrainConfig {
             look_tolerance_rad: 0.5,
             recovery_radius_cells: 8,
             costmap: CostmapConfig::default(),
+            tight_lethal_margin_m: 0.0,
+            done_recheck_periodic: true,
             follower: FollowerConfig::default(),
             safety: SafetyConfig::default(),
             hull: crate::exploration::hull::HullConfig::default(),
@@ -224,6 +237,12 @@ pub struct Brain {
     spun_rad: f64,
     last_yaw: Option<f64>,
     stats: BrainStats,
+    /// The decision log since the last [`Brain::take_events`].
+    events: Vec<BrainEvent>,
+    /// Exploration was declared done (and not resumed since).
+    done: bool,
+    /// Frontiers left when the last replan found none eligible: (cells, position, reason).
+    leftovers: Vec<(usize, (f64, f64), DropReason)>,
 }
 
 impl Brain {
@@ -266,7 +285,15 @@ impl Brain {
             spun_rad: 0.0,
             last_yaw: None,
             stats: BrainStats::default(),
+            events: Vec::new(),
+            done: false,
+            leftovers: Vec::new(),
         }
+    }
+
+    /// The decision-log entries since the last call.
+    pub fn take_events(&mut self) -> Vec<BrainEvent> {
+        std::mem::take(&mut self.events)
     }
 
     /// The last Algorithm 2 prediction (`--strategy seal`), for debug pictures.
@@ -332,10 +359,11 @@ impl Brain {
         }
         self.last_yaw = Some(pose_odom.yaw_rad);
         self.check_progress(tick, pose_odom);
-        if self.goal.is_none() || self.replan_due(tick) || self.replan_now || self.plan_failed {
-            self.replan(tick, pose_odom, neighbours);
+        if let Some(reason) = self.replan_reason(tick) {
+            self.replan(tick, pose_odom, neighbours, reason);
         }
         let Some((v, w)) = self.steer(tick, pose_odom, neighbours) else {
+            self.declare_done(tick);
             return self.stopped(true);
         };
         let (v, w) = if self.strategy.barrier_filter() {
@@ -385,10 +413,65 @@ impl Brain {
         }
         if tick.saturating_sub(g.last_progress_tick) > self.cfg.no_progress_ticks as u64 {
             let p = g.point;
-            self.blacklist.add(p, tick);
-            self.stats.blacklisted += 1;
-            self.goal = None;
+            self.drop_goal(tick, p, DropReason::NoProgress);
         }
+    }
+
+    /// Blacklists a goal point, logs why and clears the goal.
+    fn drop_goal(&mut self, tick: u64, p: (f64, f64), reason: DropReason) {
+        let strikes = self.blacklist.add(p, tick);
+        if reason != DropReason::Reached {
+            self.stats.blacklisted += 1;
+        }
+        self.events.push(BrainEvent::Drop {
+            tick,
+            x_m: p.0,
+            y_m: p.1,
+            reason,
+            count: strikes as usize,
+        });
+        self.goal = None;
+    }
+
+    /// Why this tick replans, if it does: no goal, the previous replan could not plan, a
+    /// blocked path, or the periodic replan (while done, only the periodic one re-checks).
+    fn replan_reason(&self, tick: u64) -> Option<ReplanReason> {
+        if self.last_replan.is_none() {
+            return Some(ReplanReason::Start);
+        }
+        if self.done && self.cfg.done_recheck_periodic {
+            return self.replan_due(tick).then_some(ReplanReason::NoGoal);
+        }
+        if self.goal.is_none() {
+            Some(ReplanReason::NoGoal)
+        } else if self.plan_failed {
+            Some(ReplanReason::NoPlan)
+        } else if self.replan_now {
+            Some(ReplanReason::Blocked)
+        } else {
+            self.replan_due(tick).then_some(ReplanReason::Periodic)
+        }
+    }
+
+    /// Logs the transition to "done" with the frontiers left and why each did not count.
+    fn declare_done(&mut self, tick: u64) {
+        if self.done {
+            return;
+        }
+        self.done = true;
+        for &(count, (x_m, y_m), reason) in &self.leftovers {
+            self.events.push(BrainEvent::Drop {
+                tick,
+                x_m,
+                y_m,
+                reason,
+                count,
+            });
+        }
+        self.events.push(BrainEvent::Done {
+            tick,
+            frontiers_left: self.leftovers.len(),
+        });
     }
 
     /// Periodic replans fall on ticks where (tick + phase) is a multiple of the period, so
@@ -424,9 +507,8 @@ impl Brain {
                 let err = normalize_angle(g.look_yaw - pose.yaw_rad);
                 if err.abs() <= self.cfg.look_tolerance_rad {
                     self.stats.reached += 1;
-                    self.blacklist.add(g.point, tick);
-                    self.goal = None;
-                    self.replan(tick, pose, neighbours);
+                    self.drop_goal(tick, g.point, DropReason::Reached);
+                    self.replan(tick, pose, neighbours, ReplanReason::GoalReached);
                     continue;
                 }
                 cmd = Some((0.0, rotate_towards(err, 2.0, &self.cfg.robot)));

@@ -126,6 +126,10 @@ fn run(args: Args) -> Result<()> {
         incarnation: args.incarnation.max(1),
         checkpoint_dir: args.checkpoint_dir,
         debug_dir: args.debug_dir,
+        decision_log: args.log_file.as_ref().and_then(|p| {
+            p.parent()
+                .map(|d| d.join(format!("decisions-{}.jsonl", args.robot_id)))
+        }),
         robot: cfg.robot,
         lidar: cfg.lidar,
         radio: cfg.radio,

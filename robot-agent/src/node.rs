@@ -40,6 +40,8 @@ pub struct AgentArgs {
     /// Folder for debug pictures (`--strategy seal`: `hull-<id>-<t>s.png` at a few moments
     /// and `hull-<id>.png` at the end).
     pub debug_dir: Option<PathBuf>,
+    /// The decision log (JSON lines, appended to: a restarted agent continues it).
+    pub decision_log: Option<PathBuf>,
     pub robot: RobotConfig,
     pub lidar: LidarConfig,
     /// Radio calibration (path-loss model for RSSI ranging).
@@ -197,6 +199,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
         scan_header: ScanHeader::default(),
         ranges: Vec::with_capacity(args.lidar.beams),
     };
+    let mut decisions = DecisionLog::open(args.decision_log.as_deref(), me);
     let mut last_activity = Instant::now();
     loop {
         if transport::termination_requested() {
@@ -230,8 +233,56 @@ pub fn run(args: AgentArgs) -> Result<()> {
         let Some(out) = agent.step(&input) else {
             continue;
         };
+        decisions.write(&out.events, args.control_period_s);
         publish(&ports, &mut agent, out, &args, ckpt_path.as_deref(), pid)?;
         ports.wake_world(&mut wake_warned);
+    }
+}
+
+/// The decision log file: one JSON object a line, `{"robot", "sim_time_s", "event", …}`.
+struct DecisionLog {
+    robot: usize,
+    out: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl DecisionLog {
+    fn open(path: Option<&Path>, robot: usize) -> DecisionLog {
+        let out = path.and_then(|p| {
+            match std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(p)
+            {
+                Ok(f) => Some(std::io::BufWriter::new(f)),
+                Err(e) => {
+                    warn!("cannot open the decision log {}: {e}", p.display());
+                    None
+                }
+            }
+        });
+        DecisionLog { robot, out }
+    }
+
+    /// Appends and flushes (a killed agent loses no entry of a finished tick).
+    fn write(&mut self, events: &[crate::brain::BrainEvent], period_s: f64) {
+        use std::io::Write;
+        let Some(out) = self.out.as_mut().filter(|_| !events.is_empty()) else {
+            return;
+        };
+        let mut result = Ok(());
+        for e in events {
+            let mut v = serde_json::to_value(e).unwrap_or_default();
+            if let Some(obj) = v.as_object_mut() {
+                let tick = obj.get("tick").and_then(|t| t.as_u64()).unwrap_or(0);
+                obj.insert("robot".into(), self.robot.into());
+                obj.insert("sim_time_s".into(), (tick as f64 * period_s).into());
+            }
+            result = result.and_then(|_| writeln!(out, "{v}"));
+        }
+        if let Err(e) = result.and_then(|_| out.flush()) {
+            warn!("decision log write failed ({e}); no more entries");
+            self.out = None;
+        }
     }
 }
 

@@ -28,7 +28,7 @@ use ipc_types::scan::Scan;
 use ipc_types::Pose2;
 use tracing::warn;
 
-use crate::brain::{Brain, BrainConfig};
+use crate::brain::{Brain, BrainConfig, BrainEvent};
 use crate::checkpoint::Checkpoint;
 use crate::localization::manager::{Localizer, LocalizerConfig};
 use crate::share::{Inbox, Outbox};
@@ -116,6 +116,8 @@ pub struct TickOutput {
     pub checkpoint: Option<Checkpoint>,
     /// An Algorithm 2 picture due at this tick (`seal`), with its file stem.
     pub picture: Option<(String, HullPicture)>,
+    /// The brain's decision-log entries of this tick.
+    pub events: Vec<BrainEvent>,
 }
 
 /// Why a checkpoint was not restored.
@@ -320,6 +322,7 @@ impl Agent {
             envelope,
             checkpoint,
             picture,
+            events: self.brain.take_events(),
         })
     }
 

@@ -5,39 +5,65 @@
 use ipc_types::frames::Pose2;
 use ipc_types::tiles::CELL_M;
 
-use super::{Brain, GoalState, NeighbourView};
+use super::{Brain, BrainEvent, DropReason, GoalState, NeighbourView, ReplanReason};
+use crate::exploration::frontier::all_frontier_clusters;
 use crate::exploration::strategy::{Candidate, GoalChoice, LookAt, PlanContext};
 use crate::exploration::{find_frontiers, FrontierCluster};
 use crate::mapping::{cell_center, cell_of, CellRect};
-use crate::planning::{dijkstra, Costmap, DistanceField};
+use crate::planning::{dijkstra, Costmap, CostmapConfig, DistanceField};
+
+/// The planning window, its costmap and the distance field from the robot.
+type Field = (CellRect, Costmap, DistanceField);
 
 impl Brain {
     /// Refresh, costmap, Dijkstra, frontiers, goal choice, path. Leaves `self.goal = None`
-    /// when nothing is eligible.
-    pub(super) fn replan(&mut self, tick: u64, pose: Pose2, neighbours: &[NeighbourView]) {
+    /// when nothing is eligible, even on the tight costmap (then `self.leftovers` says
+    /// what frontiers remain and why they do not count).
+    pub(super) fn replan(
+        &mut self,
+        tick: u64,
+        pose: Pose2,
+        neighbours: &[NeighbourView],
+        reason: ReplanReason,
+    ) {
         self.stats.replans += 1;
         self.last_replan = Some(tick);
         self.replan_now = false;
         self.plan_failed = true;
         self.map.refresh();
-        let Some((rect, cm, df)) = self.plan_field(pose, neighbours) else {
+        let Some(field) = self.plan_field(pose, neighbours, &self.cfg.costmap) else {
             self.goal = None;
             return;
         };
         self.plan_failed = false;
-        let clusters = find_frontiers(&cm, &df, self.cfg.min_frontier_cells);
-        let candidates = self.candidates(tick, &clusters, neighbours);
+        let mut tight = false;
+        let (mut field, mut clusters, mut candidates) = self.frontiers_on(tick, field, neighbours);
+        if candidates.is_empty() {
+            let cfg = CostmapConfig {
+                lethal_margin_m: self.cfg.tight_lethal_margin_m,
+                ..self.cfg.costmap
+            };
+            if let Some(f) = self.plan_field(pose, neighbours, &cfg) {
+                let (f, c, cand) = self.frontiers_on(tick, f, neighbours);
+                if cand.is_empty() {
+                    self.leftovers = self.leftovers_on(tick, &f.1, &f.2);
+                } else {
+                    (field, clusters, candidates, tight) = (f, c, cand, true);
+                }
+            }
+        }
         self.frontiers = candidates.len();
+        let (rect, cm, df) = &field;
         let choice = if candidates.is_empty() {
             None
         } else {
             let ctx = PlanContext {
                 tick,
                 pose,
-                rect,
+                rect: *rect,
                 map: &self.map,
-                costmap: &cm,
-                dist: &df,
+                costmap: cm,
+                dist: df,
                 clusters: &clusters,
                 candidates: &candidates,
                 neighbours,
@@ -50,7 +76,74 @@ impl Brain {
             self.follower.clear();
             return;
         };
-        self.set_goal(tick, pose, &choice, &clusters, &df);
+        if self.set_goal(tick, pose, &choice, &clusters, df) {
+            self.log_goal(tick, &choice, reason, tight);
+        }
+    }
+
+    /// Frontier clusters and eligible candidates on one costmap.
+    fn frontiers_on(
+        &self,
+        tick: u64,
+        field: Field,
+        neighbours: &[NeighbourView],
+    ) -> (Field, Vec<FrontierCluster>, Vec<Candidate>) {
+        let clusters = find_frontiers(&field.1, &field.2, self.cfg.min_frontier_cells);
+        let candidates = self.candidates(tick, &clusters, neighbours);
+        (field, clusters, candidates)
+    }
+
+    /// Every frontier left on the map, with the reason it is not eligible.
+    fn leftovers_on(
+        &self,
+        tick: u64,
+        cm: &Costmap,
+        df: &DistanceField,
+    ) -> Vec<(usize, (f64, f64), DropReason)> {
+        let mut out = Vec::new();
+        for cells in all_frontier_clusters(cm) {
+            let reachable: Vec<&(i64, i64)> =
+                cells.iter().filter(|c| df.reachable(c.0, c.1)).collect();
+            let open = reachable
+                .iter()
+                .filter(|c| !self.blacklist.contains(cell_center(c.0, c.1), tick))
+                .count();
+            let reason = if reachable.is_empty() {
+                DropReason::Unreachable
+            } else if open == 0 {
+                DropReason::Blacklisted
+            } else {
+                DropReason::TooSmall
+            };
+            let n = cells.len() as f64;
+            let (sx, sy) = cells.iter().fold((0.0, 0.0), |(x, y), c| {
+                let p = cell_center(c.0, c.1);
+                (x + p.0, y + p.1)
+            });
+            out.push((cells.len(), (sx / n, sy / n), reason));
+        }
+        out
+    }
+
+    fn log_goal(&mut self, tick: u64, choice: &GoalChoice, reason: ReplanReason, tight: bool) {
+        let Some(g) = self.goal else {
+            return;
+        };
+        if self.done {
+            self.done = false;
+            self.events.push(BrainEvent::Resumed { tick });
+        }
+        self.events.push(BrainEvent::Goal {
+            tick,
+            x_m: g.point.0,
+            y_m: g.point.1,
+            source: choice.source,
+            reason,
+            kept: g.last_progress_tick != tick,
+            tight,
+            frontiers: self.frontiers,
+            terms: choice.terms,
+        });
     }
 
     /// The planning window, its costmap (neighbours' bodies are obstacles: our centre must
@@ -60,16 +153,17 @@ impl Brain {
         &self,
         pose: Pose2,
         neighbours: &[NeighbourView],
-    ) -> Option<(CellRect, Costmap, DistanceField)> {
+        costmap: &CostmapConfig,
+    ) -> Option<Field> {
         let robot_cell = cell_of(pose.x_m, pose.y_m)?;
         let mut rect = CellRect::point(robot_cell.0, robot_cell.1);
         if let Some(b) = self.map.fused_bbox() {
             rect = rect.union(&b);
         }
         let rect = rect
-            .expand(self.cfg.costmap.margin_cells.max(1))
+            .expand(costmap.margin_cells.max(1))
             .intersect(&self.map.bounds())?;
-        let body = 2.0 * self.cfg.robot.radius_m + self.cfg.costmap.lethal_margin_m;
+        let body = 2.0 * self.cfg.robot.radius_m + costmap.lethal_margin_m;
         let discs: Vec<(f64, f64, f64)> = neighbours
             .iter()
             .filter_map(|n| n.pose)
@@ -77,7 +171,7 @@ impl Brain {
             .map(|p| (p.x_m, p.y_m, body))
             .collect();
         let map = &self.map;
-        let cm = Costmap::build(rect, &self.cfg.costmap, |x, y| map.fused_cell(x, y), &discs);
+        let cm = Costmap::build(rect, costmap, |x, y| map.fused_cell(x, y), &discs);
         let df = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells)?;
         Some((rect, cm, df))
     }
@@ -112,22 +206,27 @@ impl Brain {
                 continue;
             };
             let p = cell_center(cell.0, cell.1);
-            let mut score =
-                d as f64 * CELL_M - self.cfg.gain_weight * (c.size() as f64).sqrt() * CELL_M;
+            let gain_m = self.cfg.gain_weight * (c.size() as f64).sqrt() * CELL_M;
+            let mut score = d as f64 * CELL_M - gain_m;
+            let mut penalty_m = 0.0;
             if others
                 .iter()
                 .any(|o| (o.0 - p.0).hypot(o.1 - p.1) <= self.cfg.neighbour_radius_m)
             {
                 score += self.cfg.neighbour_penalty_m;
+                penalty_m += self.cfg.neighbour_penalty_m;
             }
             if current.is_some_and(|g| (g.0 - p.0).hypot(g.1 - p.1) <= 0.5) {
                 score -= self.cfg.hysteresis_m;
+                penalty_m -= self.cfg.hysteresis_m;
             }
             out.push(Candidate {
                 cluster: ci,
                 cell,
                 dist_cells: d,
                 score,
+                gain_m,
+                penalty_m,
             });
         }
         out
@@ -135,7 +234,7 @@ impl Brain {
 
     /// Plans to the chosen cell and makes it the goal (keeping the progress clock of a goal
     /// in the same area, so a goal that keeps sliding without the robot getting closer still
-    /// times out).
+    /// times out). `false` when no path exists (the cell is blacklisted).
     fn set_goal(
         &mut self,
         tick: u64,
@@ -143,14 +242,12 @@ impl Brain {
         choice: &GoalChoice,
         clusters: &[FrontierCluster],
         df: &DistanceField,
-    ) {
+    ) -> bool {
         let (gx, gy) = choice.cell;
         let Some(path) = df.path_to(gx, gy) else {
             // Cannot happen for a reachable member, but never trust it blindly.
-            self.blacklist.add(cell_center(gx, gy), tick);
-            self.stats.blacklisted += 1;
-            self.goal = None;
-            return;
+            self.drop_goal(tick, cell_center(gx, gy), DropReason::NoPath);
+            return false;
         };
         let point = cell_center(gx, gy);
         let toward_goal = (point.1 - pose.y_m).atan2(point.0 - pose.x_m);
@@ -178,5 +275,6 @@ impl Brain {
         });
         self.follower
             .set_path(path.into_iter().map(|(x, y)| cell_center(x, y)).collect());
+        true
     }
 }

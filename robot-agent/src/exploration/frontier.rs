@@ -121,6 +121,46 @@ pub fn find_frontiers(cm: &Costmap, df: &DistanceField, min_cells: usize) -> Vec
     out
 }
 
+/// Every frontier of the costmap, reachable or not, as 8-connected clusters of cells (in
+/// scan order of their first cell): what is left on the map when no cluster is eligible,
+/// for the decision log.
+pub fn all_frontier_clusters(cm: &Costmap) -> Vec<Vec<(i64, i64)>> {
+    let n = cm.width() * cm.height();
+    let is_frontier: Vec<bool> = (0..n)
+        .map(|i| {
+            let (gx, gy) = cm.cell_of_index(i);
+            cm.class_at(i) == CellClass::Free
+                && N8
+                    .iter()
+                    .any(|(dx, dy)| cm.class(gx + dx, gy + dy) == CellClass::Unknown)
+        })
+        .collect();
+    let mut seen = vec![false; n];
+    let mut out = Vec::new();
+    for seed in 0..n {
+        if !is_frontier[seed] || seen[seed] {
+            continue;
+        }
+        seen[seed] = true;
+        let mut stack = vec![seed];
+        let mut cells = Vec::new();
+        while let Some(i) = stack.pop() {
+            let (gx, gy) = cm.cell_of_index(i);
+            cells.push((gx, gy));
+            for (dx, dy) in N8 {
+                if let Some(j) = cm.index(gx + dx, gy + dy) {
+                    if is_frontier[j] && !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        out.push(cells);
+    }
+    out
+}
+
 /// The `nearest-frontier` strategy (explore_lite style): the eligible cluster with the
 /// lowest `path − gain·√size` score (see [`super::strategy::Candidate`]).
 #[derive(Debug, Clone, Copy, Default)]

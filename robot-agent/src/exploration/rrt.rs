@@ -20,7 +20,7 @@
 
 use ipc_types::tiles::CELL_M;
 
-use super::strategy::{GoalChoice, GoalSource, GoalStrategy, LookAt, PlanContext};
+use super::strategy::{GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext};
 use crate::mapping::{cell_center, cell_of};
 use crate::planning::{CellClass, Costmap, DistanceField};
 
@@ -372,8 +372,8 @@ impl GoalStrategy for RrtMarket {
         det.grow(ctx.costmap, robot);
         let points = det.frontiers(ctx.costmap);
         let others = ctx.neighbour_points();
-        // (revenue, goal cell, frontier point)
-        type Bid = (f64, (i64, i64), (f64, f64));
+        // (revenue, goal cell, frontier point, terms)
+        type Bid = (f64, (i64, i64), (f64, f64), GoalTerms);
         let mut market: Option<Bid> = None;
         for p in points {
             if others
@@ -396,16 +396,23 @@ impl GoalStrategy for RrtMarket {
             }
             let r = revenue(&rcfg, gain, d as f64 * CELL_M, dist);
             if market.is_none_or(|m| r > m.0) {
-                market = Some((r, cell, p));
+                let terms = GoalTerms {
+                    path_m: Some(d as f64 * CELL_M),
+                    gain: Some(gain),
+                    overlap: None,
+                    utility: Some(r),
+                };
+                market = Some((r, cell, p, terms));
             }
         }
         match market {
-            Some((_, cell, p)) => {
+            Some((_, cell, p, terms)) => {
                 let c = cell_center(cell.0, cell.1);
                 Some(GoalChoice {
                     cell,
                     look: LookAt::Yaw((p.1 - c.1).atan2(p.0 - c.0)),
                     source: GoalSource::Market,
+                    terms,
                 })
             }
             None => ctx.nearest_frontier(GoalSource::Fallback),

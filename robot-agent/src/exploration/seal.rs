@@ -7,8 +7,8 @@
 
 use ipc_types::tiles::CELL_M;
 
-use super::hull::{choose_region, predict, HullConfig, HullPrediction, Utility};
-use super::strategy::{GoalChoice, GoalSource, GoalStrategy, LookAt, PlanContext};
+use super::hull::{choose_region, predict, region_utility, HullConfig, HullPrediction, Utility};
+use super::strategy::{GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext};
 use crate::mapping::{cell_center, cell_of};
 
 /// A region counts when a live frontier cell lies within this many cells of its goal: a
@@ -87,12 +87,21 @@ impl GoalStrategy for SealRegions {
             .and_then(|i| cells[i].map(|c| (i, c)));
         let goal = match chosen {
             Some((i, cell)) => {
-                let g = pred.regions[i].goal;
-                let t = pred.regions[i].centroid;
+                let reg = &pred.regions[i];
+                let (g, t) = (reg.goal, reg.centroid);
+                let path_m = travel[i];
+                let scored =
+                    path_m.and_then(|p| region_utility(reg, gains[i], p, &goals, &self.utility));
                 Some(GoalChoice {
                     cell,
                     look: LookAt::Yaw((t.1 - g.1).atan2(t.0 - g.0)),
                     source: GoalSource::Region,
+                    terms: GoalTerms {
+                        path_m,
+                        gain: Some(gains[i]),
+                        overlap: scored.map(|s| s.0),
+                        utility: scored.map(|s| s.1),
+                    },
                 })
             }
             None => ctx.nearest_frontier(GoalSource::Frontier),

@@ -10,6 +10,7 @@
 use ipc_types::config::Strategy;
 use ipc_types::frames::Pose2;
 use ipc_types::tiles::CELL_M;
+use serde::Serialize;
 
 use super::blacklist::Blacklist;
 use super::frontier::FrontierCluster;
@@ -39,10 +40,43 @@ pub struct Candidate {
     pub dist_cells: f32,
     /// `path − gain·√size` (+ neighbour penalty, − hysteresis), in metres.
     pub score: f64,
+    /// Its size term `gain_weight·√size·CELL_M` (m).
+    pub gain_m: f64,
+    /// Neighbour penalty minus hysteresis bonus (m).
+    pub penalty_m: f64,
+}
+
+impl Candidate {
+    /// The nearest-frontier terms of this candidate.
+    pub fn terms(&self) -> GoalTerms {
+        GoalTerms {
+            path_m: Some(self.dist_cells as f64 * CELL_M),
+            gain: Some(self.gain_m),
+            overlap: Some(self.penalty_m),
+            utility: Some(-self.score),
+        }
+    }
+}
+
+/// The terms a goal was chosen by (each strategy's own units; `None` where a strategy has
+/// no such term). `utility` is "higher is better" for every strategy (nearest-frontier:
+/// minus its score).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct GoalTerms {
+    /// Path length from the robot (m).
+    pub path_m: Option<f64>,
+    /// Information gain (nearest-frontier: m of size bonus; seal: GP variance × m²; rrt:
+    /// unknown m² around the point).
+    pub gain: Option<f64>,
+    /// Coordination term (nearest-frontier: neighbour penalty − hysteresis, m; seal: overlap
+    /// with the neighbours' goals).
+    pub overlap: Option<f64>,
+    pub utility: Option<f64>,
 }
 
 /// Where a goal came from (for the decision log and the report).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum GoalSource {
     /// The nearest-frontier rule (the strategy's own rule, or seal where the hull predicts
     /// nothing).
@@ -84,6 +118,7 @@ pub struct GoalChoice {
     pub cell: (i64, i64),
     pub look: LookAt,
     pub source: GoalSource,
+    pub terms: GoalTerms,
 }
 
 /// Everything a strategy may read at a replan (all in the own odom frame).
@@ -117,6 +152,7 @@ impl PlanContext<'_> {
             cell: c.cell,
             look: LookAt::ClusterNormal(c.cluster),
             source,
+            terms: c.terms(),
         })
     }
 
@@ -212,6 +248,8 @@ mod tests {
             cell,
             dist_cells: 0.0,
             score,
+            gain_m: 0.0,
+            penalty_m: 0.0,
         }
     }
 

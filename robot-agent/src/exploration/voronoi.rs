@@ -62,6 +62,7 @@ impl GoalStrategy for VoronoiCells {
                 cell: c.cell,
                 look: LookAt::ClusterNormal(c.cluster),
                 source: GoalSource::Frontier,
+                terms: c.terms(),
             }),
             None => ctx.nearest_frontier(GoalSource::Fallback),
         }

@@ -58,7 +58,7 @@ pub use debug::debug_rgb;
 pub use geometry::{convex_hull, linearize};
 pub use hough::{progressive_probabilistic_hough, Segment};
 pub use prediction::{OBSERVED_FREE, OBSERVED_OCC, OUTSIDE, PREDICTED_FREE, PREDICTED_OCC};
-pub use regions::{choose_region, Region, Utility};
+pub use regions::{choose_region, region_utility, Region, Utility};
 
 use geometry::{contour, project_corners};
 use prediction::{

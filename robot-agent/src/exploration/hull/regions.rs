@@ -73,33 +73,45 @@ pub fn choose_region(
     neighbour_goals: &[(f64, f64)],
     u: &Utility,
 ) -> Option<usize> {
-    let r = u.overlap_radius_m;
     let mut best: Option<(usize, f64)> = None;
     for (i, reg) in regions.iter().enumerate() {
         let (Some(&gain), Some(&Some(travel))) = (gains.get(i), travel_m.get(i)) else {
             continue;
         };
-        if !gain.is_finite() || !travel.is_finite() {
+        let Some((_, util)) = region_utility(reg, gain, travel, neighbour_goals, u) else {
             continue;
-        }
-        let mut overlap = 0.0;
-        if r.is_finite() && r > 0.0 {
-            for &g in neighbour_goals {
-                let d = dist(reg.centroid, g).min(dist(reg.goal, g));
-                if d.is_finite() {
-                    overlap += (1.0 - d / r).max(0.0);
-                }
-            }
-        }
-        let util = u.gain_weight * gain - u.cost_weight * travel - u.overlap_weight * overlap;
-        if !util.is_finite() {
-            continue;
-        }
+        };
         if best.is_none_or(|(_, b)| util > b) {
             best = Some((i, util));
         }
     }
     best.map(|(i, _)| i)
+}
+
+/// `(overlap, utility)` of one region (see [`choose_region`]); `None` when gain, travel or
+/// the utility is not finite.
+pub fn region_utility(
+    reg: &Region,
+    gain: f64,
+    travel: f64,
+    neighbour_goals: &[(f64, f64)],
+    u: &Utility,
+) -> Option<(f64, f64)> {
+    if !gain.is_finite() || !travel.is_finite() {
+        return None;
+    }
+    let r = u.overlap_radius_m;
+    let mut overlap = 0.0;
+    if r.is_finite() && r > 0.0 {
+        for &g in neighbour_goals {
+            let d = dist(reg.centroid, g).min(dist(reg.goal, g));
+            if d.is_finite() {
+                overlap += (1.0 - d / r).max(0.0);
+            }
+        }
+    }
+    let util = u.gain_weight * gain - u.cost_weight * travel - u.overlap_weight * overlap;
+    util.is_finite().then_some((overlap, util))
 }
 
 /// Step 7: block-wise connected components of the (reachable) predicted-free cells.

@@ -1,0 +1,84 @@
+//! What the brain decided and why, for the agent's decision log (`logs/decisions-<i>.jsonl`,
+//! one JSON object a line): every goal it picks with its source and utility terms and the
+//! reason of the replan, every goal or frontier it drops with the reason and position, and
+//! the moment it declares exploration done with what frontiers were left and why they did
+//! not count. Positions are in the agent's own `odom` frame.
+
+use serde::Serialize;
+
+use crate::exploration::strategy::GoalTerms;
+use crate::exploration::GoalSource;
+
+/// Why a replan ran.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReplanReason {
+    /// The first replan.
+    Start,
+    /// No goal (the last one was reached, dropped or never found).
+    NoGoal,
+    /// The periodic replan.
+    Periodic,
+    /// The goal was reached and faced.
+    GoalReached,
+    /// The safety filter blocked forward motion for several ticks.
+    Blocked,
+    /// The previous replan could not plan at all (off the grid, boxed in).
+    NoPlan,
+}
+
+/// Why a goal or frontier was dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DropReason {
+    /// No progress towards the goal for `no_progress_ticks`: blacklisted.
+    NoProgress,
+    /// Reached and looked at: its neighbourhood is blacklisted so it cannot trap the robot.
+    Reached,
+    /// The planner found no path to the chosen cell: blacklisted.
+    NoPath,
+    /// A frontier cluster smaller than `min_frontier_cells`.
+    TooSmall,
+    /// A frontier no path reaches, even with the body's bare radius as clearance.
+    Unreachable,
+    /// Every reachable cell of the frontier is blacklisted.
+    Blacklisted,
+}
+
+/// One entry of the decision log.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "kebab-case")]
+pub enum BrainEvent {
+    /// A goal was picked.
+    Goal {
+        tick: u64,
+        x_m: f64,
+        y_m: f64,
+        source: GoalSource,
+        reason: ReplanReason,
+        /// The same goal area as before (the progress clock keeps running).
+        kept: bool,
+        /// Found only on the costmap inflated by the bare body radius (a narrow passage).
+        tight: bool,
+        /// Eligible frontier clusters at this replan.
+        frontiers: usize,
+        terms: GoalTerms,
+    },
+    /// A goal or a frontier was dropped.
+    Drop {
+        tick: u64,
+        x_m: f64,
+        y_m: f64,
+        reason: DropReason,
+        /// Frontier cells (frontier drops) or blacklist strikes (goal drops).
+        count: usize,
+    },
+    /// Exploration declared done: no eligible reachable frontier is left.
+    Done {
+        tick: u64,
+        /// Frontier clusters left on the map, each dropped for a reason logged with it.
+        frontiers_left: usize,
+    },
+    /// Frontiers appeared again after "done" (a neighbour's map, a changed map).
+    Resumed { tick: u64 },
+}
