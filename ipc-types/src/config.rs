@@ -200,6 +200,14 @@ pub enum Strategy {
     /// SEAL: Algorithm 2 linearized-convex-hull region goals, chosen by gain − travel −
     /// overlap with neighbours' goals, with a barrier-certificate velocity filter.
     Seal,
+    /// Multi-robot multi-target potential field (Yu et al., SMMR-Explore; Explore-Bench's
+    /// MMPF): wave-front attraction of every frontier weighted by its size, repulsion of
+    /// teammates, gradient descent to a frontier.
+    Mmpf,
+    /// Coordinated cost-utility frontiers (Burgard et al. 2005): utility − β·travel, the
+    /// utility of frontiers near a teammate's announced goal discounted by the chance that
+    /// teammate sees them.
+    Utility,
 }
 
 /// How an agent knows where it and its neighbours are (`--localization`).
@@ -264,7 +272,7 @@ macro_rules! kebab_names {
     };
 }
 
-kebab_names!(Strategy { NearestFrontier => "nearest-frontier", Rrt => "rrt", Voronoi => "voronoi", Seal => "seal" });
+kebab_names!(Strategy { NearestFrontier => "nearest-frontier", Rrt => "rrt", Voronoi => "voronoi", Seal => "seal", Mmpf => "mmpf", Utility => "utility" });
 kebab_names!(Localization { KnownStart => "known-start", Odometry => "odometry", Dgorl => "dgorl", Seal => "seal" });
 kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 

@@ -207,3 +207,20 @@ fn old_ticks_and_bad_envelopes_are_ignored_and_counted() {
     assert_eq!(out.cmd.v_mps, 0.0);
     assert_eq!(a.scans_rejected, 1);
 }
+
+#[test]
+fn every_baseline_strategy_explores_two_rooms() {
+    for s in [
+        Strategy::NearestFrontier,
+        Strategy::Rrt,
+        Strategy::Voronoi,
+        Strategy::Mmpf,
+        Strategy::Utility,
+    ] {
+        let (done, coverage, collisions) = explore(s, Mapping::LogOdds, 3000);
+        eprintln!("{s}: done at {done:?}, coverage {coverage:.3}, collisions {collisions}");
+        assert!(done.is_some(), "{s} never finished");
+        assert!(coverage >= 0.9, "{s}: coverage {coverage}");
+        assert_eq!(collisions, 0, "{s}");
+    }
+}

@@ -1,14 +1,17 @@
 //! Exploration goals: frontier clusters, and one goal strategy per `--strategy` behind
 //! [`strategy::GoalStrategy`] — nearest-frontier (explore_lite style, `frontier`), RRT
-//! frontier detection with market assignment (`rrt`), Voronoi-cell frontiers (`voronoi`)
-//! and SEAL's hull goals (Algorithm 2: `hull` predicts, `seal` chooses).
+//! frontier detection with market assignment (`rrt`), Voronoi-cell frontiers (`voronoi`),
+//! the multi-robot potential field (`mmpf`), coordinated cost-utility frontiers
+//! (`utility`) and SEAL's hull goals (Algorithm 2: `hull` predicts, `seal` chooses).
 
 pub mod blacklist;
 pub mod frontier;
 pub mod hull;
+pub mod mmpf;
 pub mod rrt;
 pub mod seal;
 pub mod strategy;
+pub mod utility;
 pub mod voronoi;
 
 pub use blacklist::Blacklist;

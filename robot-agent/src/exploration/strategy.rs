@@ -235,6 +235,8 @@ pub fn make_strategy(kind: Strategy, p: &StrategyParams) -> Box<dyn GoalStrategy
         Strategy::Voronoi => Box::new(super::voronoi::VoronoiCells),
         Strategy::Rrt => Box::new(super::rrt::RrtMarket::new(p.rrt, p.rrt_seed)),
         Strategy::Seal => Box::new(super::seal::SealRegions::new(p.hull, p.utility)),
+        Strategy::Mmpf => Box::new(super::mmpf::Mmpf::default()),
+        Strategy::Utility => Box::new(super::utility::CostUtility::default()),
     }
 }
 
