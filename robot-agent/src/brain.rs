@@ -119,8 +119,8 @@ pub struct BrainConfig {
     pub safety: SafetyConfig,
     /// Algorithm 2 parameters (`--strategy seal`).
     pub hull: crate::exploration::hull::HullConfig,
-    /// Region utility weights (`--strategy seal`).
-    pub utility: crate::exploration::hull::Utility,
+    /// Goal gain and team auction (`--strategy seal`).
+    pub seal: crate::exploration::seal::SealConfig,
     /// Barrier-certificate filter (`--strategy seal`).
     pub cbf: crate::control::cbf::CbfConfig,
 }
@@ -157,7 +157,7 @@ impl Default for BrainConfig {
             follower: FollowerConfig::default(),
             safety: SafetyConfig::default(),
             hull: crate::exploration::hull::HullConfig::default(),
-            utility: crate::exploration::hull::Utility::default(),
+            seal: crate::exploration::seal::SealConfig::default(),
             cbf: crate::control::cbf::CbfConfig::default(),
         }
     }
@@ -266,7 +266,7 @@ impl Brain {
                 rrt_seed: cfg.rrt_seed,
                 rrt: cfg.rrt,
                 hull: cfg.hull,
-                utility: cfg.utility,
+                seal: cfg.seal,
             },
         );
         Brain {

@@ -73,7 +73,27 @@ impl AgentArgs {
             control_period_s: self.control_period_s,
             extent_m: self.extent_m,
             checkpoints: self.checkpoint_dir.is_some(),
+            tuning: tuning_from_env(),
             ..AgentConfig::new(self.robot_id, self.robots)
+        }
+    }
+}
+
+/// Brain parameter overrides for experiments: `SEAL_TUNE="seal.gain_weight=0.5,…"` (names
+/// in [`crate::agent::apply_tuning`]). Unset for the defaults; a malformed value is logged
+/// and ignored.
+fn tuning_from_env() -> Vec<(String, f64)> {
+    let Ok(text) = std::env::var("SEAL_TUNE") else {
+        return Vec::new();
+    };
+    match crate::agent::parse_tuning(&text) {
+        Ok(t) => {
+            info!(?t, "SEAL_TUNE overrides");
+            t
+        }
+        Err(e) => {
+            warn!("SEAL_TUNE ignored: {e}");
+            Vec::new()
         }
     }
 }

@@ -64,6 +64,9 @@ pub struct AgentConfig {
     pub hull_picture_times_s: Vec<f64>,
     /// Take a checkpoint at every share (the caller writes it; off when nobody would).
     pub checkpoints: bool,
+    /// Experiment overrides of brain parameters, `name=value` pairs (see
+    /// [`apply_tuning`]); empty for the defaults.
+    pub tuning: Vec<(String, f64)>,
 }
 
 impl AgentConfig {
@@ -85,6 +88,7 @@ impl AgentConfig {
             extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
             hull_picture_times_s: vec![30.0, 90.0, 180.0],
             checkpoints: true,
+            tuning: Vec::new(),
         }
     }
 }
@@ -155,20 +159,24 @@ impl Agent {
     pub fn new(cfg: AgentConfig) -> Agent {
         let me = cfg.robot_id;
         let dt = cfg.control_period_s;
-        let mut brain = Brain::new(
-            BrainConfig {
-                robot: cfg.robot,
-                extent_m: cfg.extent_m,
-                // Agents replan and share on different ticks, so the lockstep clock does not
-                // wait for every agent's heavy tick at once.
-                replan_phase: me as u32,
-                mapping: cfg.mapping,
-                strategy: cfg.strategy,
-                rrt_seed: me as u64,
-                ..BrainConfig::default()
+        let mut brain_cfg = BrainConfig {
+            robot: cfg.robot,
+            extent_m: cfg.extent_m,
+            // Agents replan and share on different ticks, so the lockstep clock does not
+            // wait for every agent's heavy tick at once.
+            replan_phase: me as u32,
+            mapping: cfg.mapping,
+            strategy: cfg.strategy,
+            rrt_seed: me as u64,
+            ..BrainConfig::default()
+        }
+        .with_control_period(dt);
+        for (name, value) in &cfg.tuning {
+            if !apply_tuning(&mut brain_cfg, name, *value) {
+                warn!("unknown tuning parameter {name:?} ignored");
             }
-            .with_control_period(dt),
-        );
+        }
+        let mut brain = Brain::new(brain_cfg);
         let known = known_frames(&cfg);
         let loc = Localizer::new(
             LocalizerConfig {
@@ -351,6 +359,44 @@ impl Agent {
         self.hull_picture()
             .map(|p| (format!("hull-{me}-{t:.0}s"), p))
     }
+}
+
+/// Sets one brain parameter by name (experiments, `SEAL_TUNE`); `false` for an unknown name.
+pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
+    let s = &mut cfg.seal;
+    match name {
+        "seal.visit_cap_m2" => s.visit_cap_m2 = v,
+        "seal.min_gain_m2" => s.min_gain_m2 = v,
+        "seal.local_m" => s.local_m = v,
+        "seal.gain_weight" => s.auction.gain_weight = v,
+        "seal.commit_bonus_m" => s.auction.commit_bonus_m = v,
+        "seal.hysteresis_m" => s.auction.hysteresis_m = v,
+        "seal.sensor_range_m" => s.auction.sensor_range_m = v,
+        "seal.max_searches" => s.auction.max_searches = v.max(0.0) as usize,
+        "min_frontier_cells" => cfg.min_frontier_cells = v.max(1.0) as usize,
+        "tight_lethal_margin_m" => cfg.tight_lethal_margin_m = v,
+        "replan_period_ticks" => cfg.replan_period_ticks = v.max(1.0) as u32,
+        _ => return false,
+    }
+    true
+}
+
+/// Parses `name=value,name=value` (the `SEAL_TUNE` environment variable).
+pub fn parse_tuning(text: &str) -> Result<Vec<(String, f64)>, String> {
+    text.split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let (k, v) = p
+                .split_once('=')
+                .ok_or_else(|| format!("{p:?} is not name=value"))?;
+            let v: f64 = v
+                .trim()
+                .parse()
+                .map_err(|_| format!("{p:?}: {v:?} is not a number"))?;
+            Ok((k.trim().to_string(), v))
+        })
+        .collect()
 }
 
 /// `odom_me_from_odom_j` for every teammate, where the mode is told the start poses.

@@ -224,3 +224,55 @@ fn every_baseline_strategy_explores_two_rooms() {
         assert_eq!(collisions, 0, "{s}");
     }
 }
+
+#[test]
+#[ignore]
+fn debug_seal_two_rooms() {
+    let starts = vec![Pose2::new(1.0, 1.0, 0.0), Pose2::new(1.0, 4.0, 0.0)];
+    let mut team = Team::new(two_rooms(), starts, Strategy::Seal, Mapping::Gp);
+    for k in 0..60 {
+        let n = team.agents.len();
+        let mut cmds = Vec::new();
+        let mut envs = Vec::new();
+        for i in 0..n {
+            let o = team.sim.odom(i);
+            let header = team.sim.scan(i, &mut team.ranges);
+            let input = TickInput {
+                tick: o.tick,
+                odom: Pose2::new(o.x_m, o.y_m, o.yaw_rad),
+                scan_header: header,
+                ranges: &team.ranges,
+                radio: Some(team.sim.radio(i)),
+            };
+            let out = team.agents[i].step(&input).expect("new");
+            for e in &out.events {
+                eprintln!(
+                    "tick {k} robot {i}: {}",
+                    serde_json::to_string(e).unwrap_or_default()
+                );
+            }
+            cmds.push(Some((out.cmd.v_mps, out.cmd.omega_rps)));
+            if let Some(b) = out.envelope {
+                envs.push((i, b));
+            }
+        }
+        for (f, b) in &envs {
+            for (j, a) in team.agents.iter_mut().enumerate() {
+                if j != *f {
+                    a.receive(*f as u32, b);
+                }
+            }
+        }
+        team.sim.step_control(&cmds);
+    }
+    if let Some(p) = team.agents[0].hull_picture() {
+        let f = std::fs::File::create("/tmp/hull-debug.png").unwrap();
+        let mut enc = png::Encoder::new(f, p.width as u32, p.height as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.write_header()
+            .unwrap()
+            .write_image_data(&p.rgb)
+            .unwrap();
+    }
+}

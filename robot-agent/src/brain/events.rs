@@ -6,6 +6,7 @@
 
 use serde::Serialize;
 
+pub use crate::exploration::strategy::DropReason;
 use crate::exploration::strategy::GoalTerms;
 use crate::exploration::GoalSource;
 
@@ -25,24 +26,6 @@ pub enum ReplanReason {
     Blocked,
     /// The previous replan could not plan at all (off the grid, boxed in).
     NoPlan,
-}
-
-/// Why a goal or frontier was dropped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DropReason {
-    /// No progress towards the goal for `no_progress_ticks`: blacklisted.
-    NoProgress,
-    /// Reached and looked at: its neighbourhood is blacklisted so it cannot trap the robot.
-    Reached,
-    /// The planner found no path to the chosen cell: blacklisted.
-    NoPath,
-    /// A frontier cluster smaller than `min_frontier_cells`.
-    TooSmall,
-    /// A frontier no path reaches, even with the body's bare radius as clearance.
-    Unreachable,
-    /// Every reachable cell of the frontier is blacklisted.
-    Blacklisted,
 }
 
 /// One entry of the decision log.

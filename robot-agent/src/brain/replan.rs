@@ -36,49 +36,78 @@ impl Brain {
             return;
         };
         self.plan_failed = false;
-        let mut tight = false;
-        let (mut field, mut clusters, mut candidates) = self.frontiers_on(tick, field, neighbours);
-        if candidates.is_empty() {
-            let cfg = CostmapConfig {
-                lethal_margin_m: self.cfg.tight_lethal_margin_m,
-                ..self.cfg.costmap
+        let tight_cfg = CostmapConfig {
+            lethal_margin_m: self.cfg.tight_lethal_margin_m,
+            ..self.cfg.costmap
+        };
+        // First the usual clearance, then the bare body radius for narrow passages.
+        let mut field = Some(field);
+        for tight in [false, true] {
+            // The tight attempt also plans through teammates' bodies: a teammate standing in
+            // a doorway must not make the room behind it look unreachable (it moves on; the
+            // barrier and safety filters keep the robots apart).
+            let Some(f) = field.take().or_else(|| {
+                tight
+                    .then(|| self.plan_field(pose, &[], &tight_cfg))
+                    .flatten()
+            }) else {
+                break;
             };
-            if let Some(f) = self.plan_field(pose, neighbours, &cfg) {
-                let (f, c, cand) = self.frontiers_on(tick, f, neighbours);
-                if cand.is_empty() {
-                    self.leftovers = self.leftovers_on(tick, &f.1, &f.2);
-                } else {
-                    (field, clusters, candidates, tight) = (f, c, cand, true);
+            if let Some((choice, clusters, df)) = self.attempt(tick, pose, neighbours, f) {
+                if self.set_goal(tick, pose, &choice, &clusters, &df) {
+                    self.log_goal(tick, &choice, reason, tight);
                 }
+                return;
             }
         }
+        self.goal = None;
+        self.follower.clear();
+    }
+
+    /// Frontiers, candidates and the strategy's choice on one costmap; `None` (with
+    /// `self.leftovers` saying why) when nothing is worth going to.
+    fn attempt(
+        &mut self,
+        tick: u64,
+        pose: Pose2,
+        neighbours: &[NeighbourView],
+        field: Field,
+    ) -> Option<(GoalChoice, Vec<FrontierCluster>, DistanceField)> {
+        let (field, clusters, candidates) = self.frontiers_on(tick, field, neighbours);
+        let (rect, cm, df) = field;
         self.frontiers = candidates.len();
-        let (rect, cm, df) = &field;
-        let choice = if candidates.is_empty() {
-            None
-        } else {
-            let ctx = PlanContext {
-                tick,
-                pose,
-                rect: *rect,
-                map: &self.map,
-                costmap: cm,
-                dist: df,
-                clusters: &clusters,
-                candidates: &candidates,
-                neighbours,
-                blacklist: &self.blacklist,
-            };
-            self.strategy.choose(&ctx)
-        };
-        let Some(choice) = choice else {
-            self.goal = None;
-            self.follower.clear();
-            return;
-        };
-        if self.set_goal(tick, pose, &choice, &clusters, df) {
-            self.log_goal(tick, &choice, reason, tight);
+        if candidates.is_empty() {
+            self.leftovers = self.leftovers_on(tick, &cm, &df);
+            return None;
         }
+        let ctx = PlanContext {
+            tick,
+            pose,
+            rect,
+            map: &self.map,
+            costmap: &cm,
+            dist: &df,
+            clusters: &clusters,
+            candidates: &candidates,
+            neighbours,
+            blacklist: &self.blacklist,
+            current_goal: self.goal.map(|g| g.point),
+        };
+        let answer = self.strategy.choose(&ctx);
+        let Some(choice) = answer.goal else {
+            self.leftovers = answer
+                .dropped
+                .iter()
+                .filter_map(|&(i, why)| {
+                    let c = candidates.get(i)?;
+                    let n = clusters.get(c.cluster)?.size();
+                    Some((n, clusters[c.cluster].centroid_m, why))
+                })
+                .collect();
+            self.frontiers = 0;
+            return None;
+        };
+        Some((choice, clusters, df))
     }
 
     /// Frontier clusters and eligible candidates on one costmap.

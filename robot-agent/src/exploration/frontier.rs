@@ -11,7 +11,7 @@
 //! puts the unknown side into the 180° field of view — reaching the centroid of a long,
 //! curved cluster may not even be possible.
 
-use super::strategy::{GoalChoice, GoalSource, GoalStrategy, PlanContext};
+use super::strategy::{GoalSource, GoalStrategy, PlanContext, StrategyAnswer};
 use super::N8;
 use crate::mapping::cell_center;
 use crate::planning::{CellClass, Costmap, DistanceField};
@@ -167,8 +167,8 @@ pub fn all_frontier_clusters(cm: &Costmap) -> Vec<Vec<(i64, i64)>> {
 pub struct NearestFrontier;
 
 impl GoalStrategy for NearestFrontier {
-    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
-        ctx.nearest_frontier(GoalSource::Frontier)
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
+        ctx.nearest_frontier(GoalSource::Frontier).into()
     }
 
     fn clone_box(&self) -> Box<dyn GoalStrategy> {

@@ -23,7 +23,9 @@
 
 use std::collections::VecDeque;
 
-use super::strategy::{GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext};
+use super::strategy::{
+    GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext, StrategyAnswer,
+};
 use crate::mapping::{cell_center, CellRect};
 use crate::planning::Costmap;
 
@@ -202,7 +204,17 @@ impl Mmpf {
 }
 
 impl GoalStrategy for Mmpf {
-    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
+        self.choose_goal(ctx).into()
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalStrategy> {
+        Box::new(*self)
+    }
+}
+
+impl Mmpf {
+    fn choose_goal(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
         let targets = self.targets(ctx);
         let (end, reached, near) = self.descend(ctx, &targets);
         let terms = |t: &Target| GoalTerms {
@@ -247,9 +259,5 @@ impl GoalStrategy for Mmpf {
             source: GoalSource::Fallback,
             terms: terms(best),
         })
-    }
-
-    fn clone_box(&self) -> Box<dyn GoalStrategy> {
-        Box::new(*self)
     }
 }

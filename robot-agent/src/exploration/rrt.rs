@@ -20,7 +20,9 @@
 
 use ipc_types::tiles::CELL_M;
 
-use super::strategy::{GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext};
+use super::strategy::{
+    GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext, StrategyAnswer,
+};
 use crate::mapping::{cell_center, cell_of};
 use crate::planning::{CellClass, Costmap, DistanceField};
 
@@ -362,7 +364,17 @@ impl RrtMarket {
 }
 
 impl GoalStrategy for RrtMarket {
-    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
+        self.choose_goal(ctx).into()
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalStrategy> {
+        Box::new(self.clone())
+    }
+}
+
+impl RrtMarket {
+    fn choose_goal(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
         let rcfg = self.cfg;
         let robot = (ctx.pose.x_m, ctx.pose.y_m);
         let seed = self.seed;
@@ -417,10 +429,6 @@ impl GoalStrategy for RrtMarket {
             }
             None => ctx.nearest_frontier(GoalSource::Fallback),
         }
-    }
-
-    fn clone_box(&self) -> Box<dyn GoalStrategy> {
-        Box::new(self.clone())
     }
 }
 

@@ -102,6 +102,44 @@ impl GoalSource {
     }
 }
 
+/// Why a goal or frontier was dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DropReason {
+    /// No progress towards the goal for `no_progress_ticks`: blacklisted.
+    NoProgress,
+    /// Reached and looked at: its neighbourhood is blacklisted so it cannot trap the robot.
+    Reached,
+    /// The planner found no path to the chosen cell: blacklisted.
+    NoPath,
+    /// A frontier cluster smaller than `min_frontier_cells`.
+    TooSmall,
+    /// A frontier no path reaches, even with the body's bare radius as clearance.
+    Unreachable,
+    /// Every reachable cell of the frontier is blacklisted.
+    Blacklisted,
+    /// The strategy predicts nothing worth seeing behind it (`seal`: the unknown side is
+    /// predicted occupied — unseen wall depth, shelf interiors).
+    PredictedOccupied,
+}
+
+/// A strategy's answer at one replan: the goal, and the candidates it refused and why.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StrategyAnswer {
+    pub goal: Option<GoalChoice>,
+    /// (candidate index, reason) of candidates the strategy will not go to.
+    pub dropped: Vec<(usize, DropReason)>,
+}
+
+impl From<Option<GoalChoice>> for StrategyAnswer {
+    fn from(goal: Option<GoalChoice>) -> Self {
+        StrategyAnswer {
+            goal,
+            dropped: Vec::new(),
+        }
+    }
+}
+
 /// Which way to face once at the goal.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LookAt {
@@ -138,6 +176,8 @@ pub struct PlanContext<'a> {
     pub candidates: &'a [Candidate],
     pub neighbours: &'a [NeighbourView],
     pub blacklist: &'a Blacklist,
+    /// The goal being pursued before this replan.
+    pub current_goal: Option<(f64, f64)>,
 }
 
 impl PlanContext<'_> {
@@ -193,10 +233,11 @@ pub fn best_of<'c>(candidates: impl Iterator<Item = &'c Candidate>) -> Option<&'
 }
 
 /// A goal-choice rule. Called at every replan that found at least one eligible frontier
-/// cluster; `None` means "no goal" (the brain then reports no goal this replan).
+/// cluster; no goal means "nothing worth going to" (the brain then tries the tight costmap,
+/// and declares done when that gives nothing either).
 pub trait GoalStrategy: std::fmt::Debug + Send {
-    /// The goal for this replan.
-    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice>;
+    /// The goal for this replan, and the candidates refused.
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer;
 
     /// Whether commands pass the barrier-certificate filter (SEAL's navigation, §6.7).
     fn barrier_filter(&self) -> bool {
@@ -225,7 +266,7 @@ pub struct StrategyParams {
     pub rrt_seed: u64,
     pub rrt: super::rrt::RrtConfig,
     pub hull: super::hull::HullConfig,
-    pub utility: super::hull::Utility,
+    pub seal: super::seal::SealConfig,
 }
 
 /// The strategy named on the command line.
@@ -234,7 +275,7 @@ pub fn make_strategy(kind: Strategy, p: &StrategyParams) -> Box<dyn GoalStrategy
         Strategy::NearestFrontier => Box::new(super::frontier::NearestFrontier),
         Strategy::Voronoi => Box::new(super::voronoi::VoronoiCells),
         Strategy::Rrt => Box::new(super::rrt::RrtMarket::new(p.rrt, p.rrt_seed)),
-        Strategy::Seal => Box::new(super::seal::SealRegions::new(p.hull, p.utility)),
+        Strategy::Seal => Box::new(super::seal::SealRegions::new(p.hull, p.seal)),
         Strategy::Mmpf => Box::new(super::mmpf::Mmpf::default()),
         Strategy::Utility => Box::new(super::utility::CostUtility::default()),
     }

@@ -10,7 +10,9 @@
 //! sensor range (the paper's cost, normalised so that β trades one sensor range of travel
 //! against one whole unit of utility).
 
-use super::strategy::{GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext};
+use super::strategy::{
+    GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext, StrategyAnswer,
+};
 use crate::mapping::cell_center;
 
 /// Parameters.
@@ -38,7 +40,17 @@ pub struct CostUtility {
 }
 
 impl GoalStrategy for CostUtility {
-    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
+        self.choose_goal(ctx).into()
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalStrategy> {
+        Box::new(*self)
+    }
+}
+
+impl CostUtility {
+    fn choose_goal(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
         let range = if self.cfg.range_m.is_finite() && self.cfg.range_m > 0.0 {
             self.cfg.range_m
         } else {
@@ -76,9 +88,5 @@ impl GoalStrategy for CostUtility {
             }
         }
         best.map(|b| b.1)
-    }
-
-    fn clone_box(&self) -> Box<dyn GoalStrategy> {
-        Box::new(*self)
     }
 }

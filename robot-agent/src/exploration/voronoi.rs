@@ -5,7 +5,9 @@
 //! reproduced; inside its cell a robot goes for the nearest frontier like the
 //! nearest-frontier baseline.
 
-use super::strategy::{best_of, GoalChoice, GoalSource, GoalStrategy, LookAt, PlanContext};
+use super::strategy::{
+    best_of, GoalChoice, GoalSource, GoalStrategy, LookAt, PlanContext, StrategyAnswer,
+};
 use crate::mapping::cell_center;
 
 /// Communication range of the partition (Hu et al.).
@@ -38,7 +40,17 @@ pub fn in_own_cell(
 pub struct VoronoiCells;
 
 impl GoalStrategy for VoronoiCells {
-    fn choose(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
+        self.choose_goal(ctx).into()
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalStrategy> {
+        Box::new(*self)
+    }
+}
+
+impl VoronoiCells {
+    fn choose_goal(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
         let teammates: Vec<(u32, (f64, f64))> = ctx
             .neighbours
             .iter()
@@ -66,10 +78,6 @@ impl GoalStrategy for VoronoiCells {
             }),
             None => ctx.nearest_frontier(GoalSource::Fallback),
         }
-    }
-
-    fn clone_box(&self) -> Box<dyn GoalStrategy> {
-        Box::new(*self)
     }
 }
 

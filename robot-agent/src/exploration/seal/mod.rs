@@ -1,0 +1,143 @@
+//! The `seal` strategy (Algorithm 2, DESIGN §6.6): goals from the linearized-convex-hull
+//! prediction of the explorable space, allocated over the team.
+//!
+//! 1. [`predict`] runs Algorithm 2 on the planning window: observed hull, Hough wall lines,
+//!    projected corners, the linearized predicted hull, predicted-free and inferred-occupied
+//!    cells.
+//! 2. Every eligible frontier is scored by the predicted-free space it opens onto — the GP
+//!    variance left there, not a fixed block ([`gain`]); a frontier whose unknown side
+//!    leaves the predicted hull is worth a whole visit.
+//! 3. A greedy auction over the team ([`assign`]) — this robot and every teammate whose
+//!    position it knows, teammates bidding for their announced goals — gives this robot its
+//!    frontier, so robots keep out of each other's predicted regions.
+//!
+//! A goal is a *region* goal when the frontier leads into predicted-free space inside the
+//! hull, a *frontier* goal when it leaves the prediction (or the auction found nothing and
+//! the nearest frontier is taken). Commands pass the barrier-certificate filter (§6.7).
+
+pub mod assign;
+pub mod gain;
+
+use super::hull::{predict, HullConfig, HullPrediction};
+use super::strategy::{
+    DropReason, GoalChoice, GoalSource, GoalStrategy, GoalTerms, LookAt, PlanContext,
+    StrategyAnswer,
+};
+use crate::mapping::cell_center;
+
+pub use assign::AuctionConfig;
+
+/// Parameters of the `seal` strategy besides Algorithm 2's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SealConfig {
+    /// The most predicted gain one frontier is credited with (m²): what one visit can
+    /// reveal. Default 20 (a 5 m lidar half-disc, less occlusion).
+    pub visit_cap_m2: f64,
+    /// A frontier inside the predicted hull with less predicted gain than this (m²) leads
+    /// nowhere (its unknown side is unseen wall depth or a shelf's inside) … Default 0.1
+    /// (40 cells).
+    pub min_gain_m2: f64,
+    /// … and is visited only when its path is shorter than this (m), a look on the way;
+    /// farther ones are dropped as predicted occupied until the robot comes near. Default
+    /// 2.
+    pub local_m: f64,
+    pub auction: AuctionConfig,
+}
+
+impl Default for SealConfig {
+    fn default() -> Self {
+        Self {
+            visit_cap_m2: 20.0,
+            min_gain_m2: 0.1,
+            local_m: 2.0,
+            auction: AuctionConfig::default(),
+        }
+    }
+}
+
+/// SEAL's goal choice.
+#[derive(Debug, Clone)]
+pub struct SealRegions {
+    hull: HullConfig,
+    cfg: SealConfig,
+    /// The last prediction, for debug pictures.
+    last: Option<HullPrediction>,
+}
+
+impl SealRegions {
+    pub fn new(hull: HullConfig, cfg: SealConfig) -> Self {
+        SealRegions {
+            hull,
+            cfg,
+            last: None,
+        }
+    }
+}
+
+impl GoalStrategy for SealRegions {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
+        let map = ctx.map;
+        let view = |x: i64, y: i64| map.fused_cell(x, y);
+        let pred = predict(&view, ctx.rect, (ctx.pose.x_m, ctx.pose.y_m), &self.hull);
+        let gains = gain::frontier_gains(ctx, &pred, self.cfg.visit_cap_m2);
+        self.last = Some(pred);
+        let far = |i: usize| {
+            ctx.path_m(ctx.candidates[i].cell)
+                .is_none_or(|p| p > self.cfg.local_m)
+        };
+        let worthless =
+            |i: usize| !gains[i].open && gains[i].gain_m2 < self.cfg.min_gain_m2 && far(i);
+        let dropped: Vec<(usize, DropReason)> = (0..gains.len())
+            .filter(|&i| worthless(i))
+            .map(|i| (i, DropReason::PredictedOccupied))
+            .collect();
+        let bidders = assign::bidders(ctx, ctx.current_goal, &self.cfg.auction);
+        let goals: Vec<(f64, f64)> = ctx
+            .candidates
+            .iter()
+            .map(|c| cell_center(c.cell.0, c.cell.1))
+            .collect();
+        // A worthless frontier cannot be won (its gain is NaN, so its bid is refused).
+        let g: Vec<f64> = (0..gains.len())
+            .map(|i| {
+                if worthless(i) {
+                    f64::NAN
+                } else {
+                    gains[i].gain_m2
+                }
+            })
+            .collect();
+        let goal = assign::auction(&bidders, &g, &goals, &self.cfg.auction).map(|(i, bid)| {
+            let c = &ctx.candidates[i];
+            let region = !gains[i].open && gains[i].predicted_cells > 0;
+            GoalChoice {
+                cell: c.cell,
+                look: LookAt::ClusterNormal(c.cluster),
+                source: if region {
+                    GoalSource::Region
+                } else {
+                    GoalSource::Frontier
+                },
+                terms: GoalTerms {
+                    path_m: ctx.path_m(c.cell),
+                    gain: Some(gains[i].gain_m2),
+                    overlap: None,
+                    utility: Some(bid),
+                },
+            }
+        });
+        StrategyAnswer { goal, dropped }
+    }
+
+    fn barrier_filter(&self) -> bool {
+        true
+    }
+
+    fn hull(&self) -> Option<&HullPrediction> {
+        self.last.as_ref()
+    }
+
+    fn clone_box(&self) -> Box<dyn GoalStrategy> {
+        Box::new(self.clone())
+    }
+}
