@@ -246,6 +246,19 @@ const WINDOWED_MAX_CAP: u32 = 32;
 ///   can never beat the cap), with exact integer intersection tests.
 fn edt(flags: &[u8], width: usize, height: usize, cap: u32, cap2: u16) -> Vec<u16> {
     let far = (cap + 1).min(u16::MAX as u32 - 1) as u16;
+    let g = column_pass(flags, width, height, far);
+    let mut out = vec![cap2; width * height];
+    if cap <= WINDOWED_MAX_CAP {
+        row_pass_windowed(&g, &mut out, (width, height), cap, cap2, far);
+    } else {
+        row_pass_envelope(&g, &mut out, (width, height), cap2);
+    }
+    out
+}
+
+/// Column pass of [`edt`]: the vertical distance (cells) to the nearest occupied cell of the
+/// same column, capped at `far`.
+fn column_pass(flags: &[u8], width: usize, height: usize, far: u16) -> Vec<u16> {
     let mut g = vec![far; width * height];
     for y in 0..height {
         let (done, rest) = g.split_at_mut(y * width);
@@ -274,36 +287,50 @@ fn edt(flags: &[u8], width: usize, height: usize, cap: u32, cap2: u16) -> Vec<u1
             *o = (*o).min(b + 1);
         }
     }
-    let mut out = vec![cap2; width * height];
-    if cap <= WINDOWED_MAX_CAP {
-        let c = cap as usize;
-        let mut g2 = vec![0u16; width];
-        for y in 0..height {
-            let row = &g[y * width..(y + 1) * width];
-            if row.iter().all(|&d| d >= far) {
-                continue;
+    g
+}
+
+/// Row pass of [`edt`] for small caps: the minimum over the shifts `|x − q| ≤ cap` into `out`
+/// (pre-filled with `cap2`; rows without any `g < far` stay so).
+fn row_pass_windowed(
+    g: &[u16],
+    out: &mut [u16],
+    (width, height): (usize, usize),
+    cap: u32,
+    cap2: u16,
+    far: u16,
+) {
+    let c = cap as usize;
+    let mut g2 = vec![0u16; width];
+    for y in 0..height {
+        let row = &g[y * width..(y + 1) * width];
+        if row.iter().all(|&d| d >= far) {
+            continue;
+        }
+        for (s, &d) in g2.iter_mut().zip(row) {
+            *s = ((d as u32) * (d as u32)).min(cap2 as u32) as u16;
+        }
+        let orow = &mut out[y * width..(y + 1) * width];
+        orow.copy_from_slice(&g2);
+        for dx in 1..=c.min(width.saturating_sub(1)) {
+            let add = (dx * dx) as u16;
+            // out[x] = min(out[x], g2[x + dx] + dx²) and min(…, g2[x − dx] + dx²).
+            for (o, &s) in orow[..width - dx].iter_mut().zip(&g2[dx..]) {
+                *o = (*o).min(s.saturating_add(add));
             }
-            for (s, &d) in g2.iter_mut().zip(row) {
-                *s = ((d as u32) * (d as u32)).min(cap2 as u32) as u16;
-            }
-            let orow = &mut out[y * width..(y + 1) * width];
-            orow.copy_from_slice(&g2);
-            for dx in 1..=c.min(width.saturating_sub(1)) {
-                let add = (dx * dx) as u16;
-                // out[x] = min(out[x], g2[x + dx] + dx²) and min(…, g2[x − dx] + dx²).
-                for (o, &s) in orow[..width - dx].iter_mut().zip(&g2[dx..]) {
-                    *o = (*o).min(s.saturating_add(add));
-                }
-                for (o, &s) in orow[dx..].iter_mut().zip(&g2[..width - dx]) {
-                    *o = (*o).min(s.saturating_add(add));
-                }
-            }
-            for o in orow.iter_mut() {
-                *o = (*o).min(cap2);
+            for (o, &s) in orow[dx..].iter_mut().zip(&g2[..width - dx]) {
+                *o = (*o).min(s.saturating_add(add));
             }
         }
-        return out;
+        for o in orow.iter_mut() {
+            *o = (*o).min(cap2);
+        }
     }
+}
+
+/// Row pass of [`edt`] for large caps: the lower envelope of the parabolas of the cells with
+/// `g² < cap2`, into `out` (pre-filled with `cap2`).
+fn row_pass_envelope(g: &[u16], out: &mut [u16], (width, height): (usize, usize), cap2: u16) {
     let cap2i = cap2 as i64;
     // Envelope: parabola vertices v[k] (column, f) and the left ends z[k] of their intervals
     // as fractions (num, den), den > 0; z[0] = −∞.
@@ -359,7 +386,6 @@ fn edt(flags: &[u8], width: usize, height: usize, cap: u32, cap2: u16) -> Vec<u1
             *o = (dx * dx + fp).min(cap2i) as u16;
         }
     }
-    out
 }
 
 #[cfg(test)]

@@ -386,44 +386,121 @@ fn refine(
     (best, best_s, evals)
 }
 
-/// Matches a neighbour's points (its frame) against the own likelihood field within a
-/// window (see the module docs). `None` for empty input, a degenerate window, or when no
-/// candidate overlaps the own known cells with at least `min_overlap` points.
-pub fn match_map(
-    own: &LikelihoodField,
-    points: &[(f64, f64)],
-    window: &SearchWindow,
-    cfg: &MatchConfig,
-) -> Option<MatchResult> {
-    let points: Vec<(f64, f64)> = thin(
+/// The neighbour's finite points, thinned to at most `max_points` (at least one).
+fn usable_points(points: &[(f64, f64)], max_points: usize) -> Vec<(f64, f64)> {
+    thin(
         points
             .iter()
             .copied()
             .filter(|p| p.0.is_finite() && p.1.is_finite())
             .collect(),
-        cfg.max_points.max(1),
-    );
-    let c = window.center;
-    if points.is_empty()
-        || own.width() == 0
-        || own.height() == 0
-        || !c.is_finite()
-        || !window.half_xy_m.is_finite()
-        || window.half_xy_m < 0.0
-        || window.half_yaw_rad.is_nan()
-        || window.half_yaw_rad < 0.0
-    {
-        return None;
+        max_points.max(1),
+    )
+}
+
+/// Whether the window is searchable: a finite centre, a finite non-negative translation
+/// half-width and a non-negative yaw half-width.
+fn window_is_valid(window: &SearchWindow) -> bool {
+    window.center.is_finite()
+        && window.half_xy_m.is_finite()
+        && window.half_xy_m >= 0.0
+        && !window.half_yaw_rad.is_nan()
+        && window.half_yaw_rad >= 0.0
+}
+
+/// Whether the window covers every yaw.
+fn is_global_yaw(window: &SearchWindow) -> bool {
+    window.half_yaw_rad >= std::f64::consts::PI - 1e-9
+}
+
+/// The coarse grid of a window: translations `origin + (a, b)·step_m` for `a, b < l`, and
+/// the yaw list.
+struct CoarseGrid {
+    /// Translation step in cells and metres.
+    step_cells: i64,
+    step_m: f64,
+    /// Steps from the window centre to its edge: `l = 2m + 1` translations per axis.
+    m: i64,
+    l: u32,
+    /// Pooling levels: `2^height ≥ l`.
+    height: usize,
+    yaw_step: f64,
+    yaws: Vec<f64>,
+    /// Translation of index (0, 0) (= center.xy − m steps).
+    origin_x: f64,
+    origin_y: f64,
+}
+
+impl CoarseGrid {
+    fn new(window: &SearchWindow, cfg: &MatchConfig) -> Self {
+        let c = window.center;
+        let step_cells = ((cfg.coarse_xy_step_m / CELL_M).round() as i64).max(1);
+        let step_m = step_cells as f64 * CELL_M;
+        // A window of more than 50 m per side is a configuration error; bound the work.
+        let m = ((window.half_xy_m.min(50.0) / step_m).ceil() as i64).max(0);
+        let l = (2 * m + 1) as u32;
+        let height = (32 - (l - 1).leading_zeros()) as usize; // 2^height ≥ l
+        let yaw_step = cfg.coarse_yaw_step_rad.max(1e-3);
+        CoarseGrid {
+            step_cells,
+            step_m,
+            m,
+            l,
+            height,
+            yaw_step,
+            yaws: yaw_list(window, yaw_step),
+            origin_x: c.x_m - m as f64 * step_m,
+            origin_y: c.y_m - m as f64 * step_m,
+        }
     }
-    let sigma = cfg.sigma_m.max(0.01);
-    let step_cells = ((cfg.coarse_xy_step_m / CELL_M).round() as i64).max(1);
-    let step_m = step_cells as f64 * CELL_M;
-    // A window of more than 50 m per side is a configuration error; bound the work.
-    let m = ((window.half_xy_m.min(50.0) / step_m).ceil() as i64).max(0);
-    let l = (2 * m + 1) as u32;
-    let height = (32 - (l - 1).leading_zeros()) as usize; // 2^height ≥ l
-    let yaw_step = cfg.coarse_yaw_step_rad.max(1e-3);
-    let yaws: Vec<f64> = if window.half_yaw_rad >= std::f64::consts::PI - 1e-9 {
+
+    /// The transform of a leaf: yaw index and translation index `(a, b)`.
+    fn pose(&self, yaw: u32, a: u32, b: u32) -> Pose2 {
+        Pose2::new(
+            self.origin_x + a as f64 * self.step_m,
+            self.origin_y + b as f64 * self.step_m,
+            self.yaws[yaw as usize],
+        )
+    }
+
+    /// Candidates closer than this are one hypothesis (the refinement of the better one
+    /// covers the other).
+    fn distinct(&self, p: &Pose2, q: &Pose2) -> bool {
+        p.distance_to(q) > 4.0 * self.step_m
+            || normalize_angle(p.yaw_rad - q.yaw_rad).abs() > 3.0 * self.yaw_step
+    }
+
+    /// Points per yaw, as cells relative to the field's corner `r`, for translation index
+    /// (0, 0).
+    fn rotated_cells(&self, points: &[(f64, f64)], r: CellRect) -> Vec<Vec<(i32, i32)>> {
+        let (origin_x, origin_y) = (self.origin_x, self.origin_y);
+        self.yaws
+            .iter()
+            .map(|&yaw| {
+                let (s, co) = yaw.sin_cos();
+                points
+                    .iter()
+                    .map(|&(px, py)| {
+                        let x = origin_x + co * px - s * py;
+                        let y = origin_y + s * px + co * py;
+                        (
+                            (floor_fast(x / CELL_M) as i64 - r.min_gx).clamp(-(1 << 30), 1 << 30)
+                                as i32,
+                            (floor_fast(y / CELL_M) as i64 - r.min_gy).clamp(-(1 << 30), 1 << 30)
+                                as i32,
+                        )
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
+/// The coarse yaws of a window: every yaw in steps of at most `yaw_step` for a global window,
+/// else `center ± k` steps of at most `yaw_step`.
+fn yaw_list(window: &SearchWindow, yaw_step: f64) -> Vec<f64> {
+    let c = window.center;
+    if is_global_yaw(window) {
         let n = (std::f64::consts::TAU / yaw_step).ceil().max(1.0) as usize;
         (0..n)
             .map(|i| normalize_angle(c.yaw_rad + i as f64 * std::f64::consts::TAU / n as f64))
@@ -438,34 +515,20 @@ pub fn match_map(
         (-k..=k)
             .map(|i| normalize_angle(c.yaw_rad + i as f64 * st))
             .collect()
-    };
-    let tables = Tables::new(own, sigma, step_cells, height, 2 * m * step_cells);
-    let r = own.rect();
-    // Points per yaw, as cells relative to the field's corner, for translation index (0, 0)
-    // (= center.xy − m steps).
-    let origin_x = c.x_m - m as f64 * step_m;
-    let origin_y = c.y_m - m as f64 * step_m;
-    let rotated: Vec<Vec<(i32, i32)>> = yaws
-        .iter()
-        .map(|&yaw| {
-            let (s, co) = yaw.sin_cos();
-            points
-                .iter()
-                .map(|&(px, py)| {
-                    let x = origin_x + co * px - s * py;
-                    let y = origin_y + s * px + co * py;
-                    (
-                        (floor_fast(x / CELL_M) as i64 - r.min_gx).clamp(-(1 << 30), 1 << 30)
-                            as i32,
-                        (floor_fast(y / CELL_M) as i64 - r.min_gy).clamp(-(1 << 30), 1 << 30)
-                            as i32,
-                    )
-                })
-                .collect()
-        })
-        .collect();
+    }
+}
 
-    // Branch and bound, best first.
+/// Branch and bound over the coarse grid, best first across all yaws: the first `keep`
+/// mutually distinct leaves (pose, score sum), and the node evaluations spent. Stops early
+/// (with the leaves found so far) after `max_evaluations` evaluations.
+fn branch_and_bound(
+    tables: &Tables,
+    rotated: &[Vec<(i32, i32)>],
+    grid: &CoarseGrid,
+    keep: usize,
+    max_evaluations: usize,
+) -> (Vec<(Pose2, f32)>, usize) {
+    let (height, l, step_cells) = (grid.height, grid.l, grid.step_cells);
     let mut heap = BinaryHeap::new();
     let mut evaluated = 0usize;
     for (yi, cells) in rotated.iter().enumerate() {
@@ -479,25 +542,11 @@ pub fn match_map(
             b: 0,
         });
     }
-    let keep = cfg.keep_best.max(1);
     let mut leaves: Vec<(Pose2, f32)> = Vec::new();
-    let leaf_pose = |n: &Node| {
-        Pose2::new(
-            origin_x + n.a as f64 * step_m,
-            origin_y + n.b as f64 * step_m,
-            yaws[n.yaw as usize],
-        )
-    };
-    // Candidates closer than this are one hypothesis (the refinement of the better one
-    // covers the other).
-    let distinct = |p: &Pose2, q: &Pose2| {
-        p.distance_to(q) > 4.0 * step_m
-            || normalize_angle(p.yaw_rad - q.yaw_rad).abs() > 3.0 * yaw_step
-    };
     while let Some(n) = heap.pop() {
         if n.h == 0 {
-            let p = leaf_pose(&n);
-            if leaves.iter().all(|(q, _)| distinct(&p, q)) {
+            let p = grid.pose(n.yaw, n.a, n.b);
+            if leaves.iter().all(|(q, _)| grid.distinct(&p, q)) {
                 leaves.push((p, n.bound));
                 if leaves.len() >= keep {
                     break;
@@ -505,7 +554,7 @@ pub fn match_map(
             }
             continue;
         }
-        if evaluated >= cfg.max_evaluations {
+        if evaluated >= max_evaluations {
             break;
         }
         let h = n.h - 1;
@@ -532,18 +581,63 @@ pub fn match_map(
             });
         }
     }
+    (leaves, evaluated)
+}
 
-    // Refinement and final statistics.
-    let npts = points.len() as f64;
-    let centroid = (
-        points.iter().map(|p| p.0).sum::<f64>() / npts,
-        points.iter().map(|p| p.1).sum::<f64>() / npts,
-    );
-    let mut best: Option<MatchResult> = None;
-    let global_yaw = window.half_yaw_rad >= std::f64::consts::PI - 1e-9;
-    for (p, _) in leaves {
-        // Stay in the coarse cell of the candidate (its centroid image within 1.5 steps, yaw
-        // within a step) and in the window (by half a step).
+/// One [`match_map`] call: its inputs, the coarse grid and the score tables.
+struct Search<'a> {
+    own: &'a LikelihoodField,
+    points: &'a [(f64, f64)],
+    window: &'a SearchWindow,
+    cfg: &'a MatchConfig,
+    sigma: f64,
+    grid: &'a CoarseGrid,
+    tables: &'a Tables,
+}
+
+impl Search<'_> {
+    /// Refines every coarse leaf and returns the best-scoring refined candidate with enough
+    /// overlap; adds the refinement's evaluations to `evaluated`.
+    fn best_refined(
+        &self,
+        leaves: Vec<(Pose2, f32)>,
+        evaluated: &mut usize,
+    ) -> Option<MatchResult> {
+        let (own, points, cfg) = (self.own, self.points, self.cfg);
+        let npts = points.len() as f64;
+        let centroid = (
+            points.iter().map(|p| p.0).sum::<f64>() / npts,
+            points.iter().map(|p| p.1).sum::<f64>() / npts,
+        );
+        let mut best: Option<MatchResult> = None;
+        for (p, _) in leaves {
+            let (t, s, ev) = self.refine_leaf(p, centroid);
+            *evaluated += ev;
+            let (overlap, inliers) = overlap_stats(own, points, &t, 2.0 * self.sigma);
+            if overlap < cfg.min_overlap.max(1) {
+                continue;
+            }
+            let score = (s / npts).clamp(0.0, 1.0);
+            if best.as_ref().is_none_or(|b| score > b.score) {
+                best = Some(MatchResult {
+                    transform: t,
+                    score,
+                    overlap,
+                    inlier_fraction: inliers as f64 / overlap as f64,
+                    evaluated: 0,
+                });
+            }
+        }
+        best
+    }
+
+    /// Hill climbing from a coarse leaf `p`, staying in its coarse cell (its centroid image
+    /// within 1.5 steps, yaw within a step) and in the window (by half a step).
+    fn refine_leaf(&self, p: Pose2, centroid: (f64, f64)) -> (Pose2, f64, usize) {
+        let (window, cfg) = (self.window, self.cfg);
+        let (step_m, yaw_step) = (self.grid.step_m, self.grid.yaw_step);
+        let c = window.center;
+        let global_yaw = is_global_yaw(window);
         let q0 = p.transform_point(centroid.0, centroid.1);
         let allowed = |t: &Pose2| {
             let q = t.transform_point(centroid.0, centroid.1);
@@ -555,10 +649,10 @@ pub fn match_map(
                     || normalize_angle(t.yaw_rad - c.yaw_rad).abs()
                         <= window.half_yaw_rad + 0.5 * yaw_step)
         };
-        let (t, s, ev) = refine(
-            &tables,
-            own,
-            &points,
+        refine(
+            self.tables,
+            self.own,
+            self.points,
             centroid,
             p,
             (step_m * 0.5, yaw_step * 0.5),
@@ -567,23 +661,50 @@ pub fn match_map(
                 cfg.fine_yaw_step_rad.max(1e-4),
             ),
             allowed,
-        );
-        evaluated += ev;
-        let (overlap, inliers) = overlap_stats(own, &points, &t, 2.0 * sigma);
-        if overlap < cfg.min_overlap.max(1) {
-            continue;
-        }
-        let score = (s / npts).clamp(0.0, 1.0);
-        if best.as_ref().is_none_or(|b| score > b.score) {
-            best = Some(MatchResult {
-                transform: t,
-                score,
-                overlap,
-                inlier_fraction: inliers as f64 / overlap as f64,
-                evaluated: 0,
-            });
-        }
+        )
     }
+}
+
+/// Matches a neighbour's points (its frame) against the own likelihood field within a
+/// window (see the module docs). `None` for empty input, a degenerate window, or when no
+/// candidate overlaps the own known cells with at least `min_overlap` points.
+pub fn match_map(
+    own: &LikelihoodField,
+    points: &[(f64, f64)],
+    window: &SearchWindow,
+    cfg: &MatchConfig,
+) -> Option<MatchResult> {
+    let points = usable_points(points, cfg.max_points);
+    if points.is_empty() || own.width() == 0 || own.height() == 0 || !window_is_valid(window) {
+        return None;
+    }
+    let sigma = cfg.sigma_m.max(0.01);
+    let grid = CoarseGrid::new(window, cfg);
+    let tables = Tables::new(
+        own,
+        sigma,
+        grid.step_cells,
+        grid.height,
+        2 * grid.m * grid.step_cells,
+    );
+    let rotated = grid.rotated_cells(&points, own.rect());
+    let (leaves, mut evaluated) = branch_and_bound(
+        &tables,
+        &rotated,
+        &grid,
+        cfg.keep_best.max(1),
+        cfg.max_evaluations,
+    );
+    let search = Search {
+        own,
+        points: &points,
+        window,
+        cfg,
+        sigma,
+        grid: &grid,
+        tables: &tables,
+    };
+    let best = search.best_refined(leaves, &mut evaluated);
     best.map(|b| MatchResult { evaluated, ..b })
 }
 
