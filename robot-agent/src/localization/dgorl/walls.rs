@@ -1,0 +1,68 @@
+//! The walls closure of one solve (map coupling of the RSSI model), memoised per edge and
+//! placed-neighbour cell.
+
+use std::cell::RefCell;
+use std::collections::HashMap;
+
+use nalgebra::Vector3;
+
+use super::edges::Obs;
+use super::lm::place;
+
+/// A walls closure: wall count between our position and the neighbour's placed position.
+pub(super) type WallsFn<'a> = dyn Fn((f64, f64), (f64, f64)) -> f64 + 'a;
+
+/// The walls closure of one solve, memoised per edge and placed-neighbour cell (the closure is
+/// asked at the cell centre, so the answer is a function of the key alone: deterministic).
+pub(super) struct WallOracle<'a, 'f> {
+    f: &'a WallsFn<'f>,
+    /// Cell size of the memo; 0 asks the closure at the exact point every time.
+    quantum: f64,
+    memo: RefCell<HashMap<(usize, i64, i64), f64>>,
+}
+
+impl<'a, 'f> WallOracle<'a, 'f> {
+    pub(super) fn new(f: &'a WallsFn<'f>, quantum: f64) -> Self {
+        Self {
+            f,
+            quantum: if quantum.is_finite() && quantum > 0.0 {
+                quantum
+            } else {
+                0.0
+            },
+            memo: RefCell::new(HashMap::new()),
+        }
+    }
+
+    fn ask(&self, o: &Obs, q: (f64, f64)) -> f64 {
+        let w = (self.f)((o.ox, o.oy), q);
+        if w.is_finite() && w >= 0.0 {
+            w
+        } else {
+            o.walls
+        }
+    }
+
+    /// Wall counts of every edge with the neighbour placed by `x` (the edge's own count where
+    /// the closure answers something non-finite or negative).
+    pub(super) fn walls_at(&self, obs: &[Obs], x: &Vector3<f64>) -> Vec<f64> {
+        let qm = self.quantum;
+        let mut memo = self.memo.borrow_mut();
+        obs.iter()
+            .enumerate()
+            .map(|(i, o)| {
+                let q = place(x, (o.px, o.py));
+                if qm == 0.0 {
+                    return self.ask(o, q);
+                }
+                let (gx, gy) = ((q.0 / qm).floor(), (q.1 / qm).floor());
+                if !(gx.abs() < 1e15 && gy.abs() < 1e15) {
+                    return self.ask(o, q);
+                }
+                *memo
+                    .entry((i, gx as i64, gy as i64))
+                    .or_insert_with(|| self.ask(o, ((gx + 0.5) * qm, (gy + 0.5) * qm)))
+            })
+            .collect()
+    }
+}
