@@ -1,0 +1,285 @@
+//! GP fusion (Eq. 7): the own GP tiles re-fused with the placed neighbours' GP tiles by a
+//! per-tile EM mixture weighted by information and pose confidence.
+
+use std::collections::BTreeSet;
+
+use ipc_types::frames::Pose2;
+use ipc_types::tiles::{gp_view, TileStore, GP_CELL_FACTOR, GP_CELL_M, GP_TILE_CELLS};
+
+use super::{placed_tile_rect, FusionConfig, TeamMap};
+use crate::mapping::{CellRect, LogOddsMap};
+
+impl TeamMap {
+    /// GP branch of [`Self::refresh`]: re-fuses the own tiles touched by own scans or by
+    /// newly placed neighbour tiles (all of them after a transform change).
+    pub(super) fn refresh_gp(&mut self) {
+        let mut tiles: BTreeSet<(i32, i32)> = BTreeSet::new();
+        let mut rects = Vec::new();
+        if self.full {
+            self.full = false;
+            self.pending.clear();
+            self.own.take_fuse_dirty();
+            let (Some(g), Some(own)) = (self.gp.as_mut(), self.own.as_gp()) else {
+                return;
+            };
+            for i in 0..g.mu.len() {
+                let (m, v) = own.gp_value_at_index(i);
+                g.mu[i] = m;
+                g.var[i] = v;
+            }
+            self.fused.copy_from_slice(own.raw());
+            self.fused_observed = own.observed_cells();
+            self.fused_bbox = own.observed_bbox();
+            for nb in self.neighbours.values() {
+                if let Some(t) = nb.transform {
+                    for &(tx, ty) in nb.store.gp.keys() {
+                        if let Some(r) = placed_tile_rect(&t, tx, ty) {
+                            rects.push(r);
+                        }
+                    }
+                }
+            }
+        } else {
+            tiles.extend(self.own.take_fuse_dirty());
+            rects.append(&mut self.pending);
+        }
+        let bounds = self.own.bounds();
+        for r in rects {
+            let Some(r) = r.intersect(&bounds) else {
+                continue;
+            };
+            let (t0x, t0y) = LogOddsMap::tile_of(r.min_gx, r.min_gy);
+            let (t1x, t1y) = LogOddsMap::tile_of(r.max_gx, r.max_gy);
+            for ty in t0y..=t1y {
+                for tx in t0x..=t1x {
+                    tiles.insert((tx, ty));
+                }
+            }
+        }
+        let mut scratch = FuseScratch::default();
+        for (tx, ty) in tiles {
+            self.recompute_gp_tile(tx, ty, &mut scratch);
+        }
+    }
+
+    /// Fuses one own-frame tile from the own GP map and every placed neighbour (Eq. 7).
+    fn recompute_gp_tile(&mut self, tx: i32, ty: i32, sc: &mut FuseScratch) {
+        let Some(own) = self.own.as_gp() else {
+            return;
+        };
+        let placed: Vec<(&TileStore, Pose2, f32)> = self
+            .neighbours
+            .values()
+            .filter_map(|n| n.inverse.map(|inv| (&n.store, inv, n.confidence)))
+            .filter(|(s, _, _)| !s.gp.is_empty())
+            .collect();
+        let s = 1 + placed.len();
+        let t = GP_TILE_CELLS as i64;
+        let (g0x, g0y) = (tx as i64 * t, ty as i64 * t);
+        sc.cells.clear();
+        sc.vals.clear();
+        for cy in 0..t {
+            for cx in 0..t {
+                let (ggx, ggy) = (g0x + cx, g0y + cy);
+                let Some(i) = own.gp_index(ggx, ggy) else {
+                    continue;
+                };
+                sc.cells.push((i, ggx, ggy));
+                sc.vals.push(own.gp_value_at_index(i));
+                let (x, y) = (
+                    (ggx as f64 + 0.5) * GP_CELL_M,
+                    (ggy as f64 + 0.5) * GP_CELL_M,
+                );
+                for (store, inv, _) in &placed {
+                    let (xj, yj) = inv.transform_point(x, y);
+                    sc.vals.push(store.gp_at(xj, yj).unwrap_or((0.0, 1.0)));
+                }
+            }
+        }
+        let conf: Vec<f32> = std::iter::once(1.0)
+            .chain(placed.iter().map(|p| p.2))
+            .collect();
+        if s == 1 {
+            sc.out.clear();
+            sc.out.extend_from_slice(&sc.vals);
+        } else {
+            fuse_tile_em(
+                &sc.vals,
+                s,
+                &conf,
+                &self.fusion,
+                &mut sc.out,
+                &mut sc.weights,
+            );
+        }
+        let (side, min_g) = {
+            let b = own.bounds();
+            (b.width(), b.min_gx)
+        };
+        let (gside, min_gg) = own.gp_geometry();
+        let Some(g) = self.gp.as_mut() else {
+            return;
+        };
+        for (k, &(i, _, _)) in sc.cells.iter().enumerate() {
+            let (m, v) = sc.out[k];
+            g.mu[i] = m;
+            g.var[i] = v;
+            let q = gp_view(m, v, g.theta);
+            let (lx, ly) = (i % gside, i / gside);
+            let _ = min_gg;
+            for dy in 0..GP_CELL_FACTOR {
+                for dx in 0..GP_CELL_FACTOR {
+                    let (mx, my) = (lx * GP_CELL_FACTOR + dx, ly * GP_CELL_FACTOR + dy);
+                    let j = my * side + mx;
+                    let old = self.fused[j];
+                    if old != q {
+                        if old == 0 {
+                            self.fused_observed += 1;
+                        } else if q == 0 {
+                            self.fused_observed -= 1;
+                        }
+                        self.fused[j] = q;
+                    }
+                    if q != 0 {
+                        let (gx, gy) = (min_g + mx as i64, min_g + my as i64);
+                        match &mut self.fused_bbox {
+                            Some(b) => b.include(gx, gy),
+                            None => self.fused_bbox = Some(CellRect::point(gx, gy)),
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct FuseScratch {
+    cells: Vec<(usize, i64, i64)>,
+    vals: Vec<(f32, f32)>,
+    out: Vec<(f32, f32)>,
+    weights: Vec<f32>,
+}
+
+/// Information a source holds about a cell: its precision gained over the prior,
+/// `σ²_prior/σ² − 1` (0 for a cell it never observed).
+#[inline]
+fn information(v: f32) -> f32 {
+    if v > 0.0 && v < 1.0 {
+        1.0 / v - 1.0
+    } else if v <= 0.0 {
+        1e6
+    } else {
+        0.0
+    }
+}
+
+/// One cell of Eq. 7. `src[j] = (μ_j, σ²_j/σ²_prior)`, `conf[j]` the sender's pose
+/// confidence, `mix[j]` the tile's mixing proportion (M-step). E-step: the consensus
+/// `μ⁰ = Σ w⁰_j μ_j` with `w⁰_j ∝ mix_j·conf_j·I_j` (`I_j` = [`information`]), then
+/// `w_j ∝ mix_j·conf_j·I_j·N(μ⁰; μ_j, σ²_j + τ²)` — how well source j's GP explains the
+/// consensus, times its confidence; a source that never saw the cell (I = 0) gets no weight.
+/// When no source has weight, the first (own) source keeps the cell (the prior stays the
+/// prior). Returns
+/// `(μ', σ'²)` with `μ' = Σ w_j μ_j`, `σ'² = Σ w_j (σ²_j + (μ_j − μ')²)`; `w` (same length
+/// as `src`) receives the weights, which sum to one.
+pub fn fuse_cell(
+    src: &[(f32, f32)],
+    conf: &[f32],
+    mix: &[f32],
+    tau2: f32,
+    w: &mut [f32],
+) -> (f32, f32) {
+    let n = src.len();
+    let mut total = 0.0f32;
+    for j in 0..n {
+        w[j] = mix[j] * conf[j].max(0.0) * information(src[j].1);
+        total += w[j];
+    }
+    if total > 0.0 && total.is_finite() {
+        let mu0: f32 = (0..n).map(|j| w[j] * src[j].0).sum::<f32>() / total;
+        let mut t2 = 0.0f32;
+        for j in 0..n {
+            if w[j] > 0.0 {
+                let s2 = src[j].1.max(0.0) + tau2.max(1e-6);
+                let d = mu0 - src[j].0;
+                w[j] *= (-0.5 * d * d / s2).exp() / s2.sqrt();
+            }
+            t2 += w[j];
+        }
+        total = t2;
+    }
+    if !(total > 0.0 && total.is_finite()) {
+        // Nobody explains the cell: it keeps the first (own) source's value, so an unseen
+        // cell stays at the prior.
+        w[..n].fill(0.0);
+        w[0] = 1.0;
+        total = 1.0;
+    }
+    for x in w.iter_mut().take(n) {
+        *x /= total;
+    }
+    let mu: f32 = (0..n).map(|j| w[j] * src[j].0).sum();
+    let var: f32 = (0..n)
+        .map(|j| w[j] * (src[j].1 + (src[j].0 - mu).powi(2)))
+        .sum();
+    (mu, var)
+}
+
+/// Eq. 7 over one tile: `vals` holds `s` sources per cell (cell-major); `cfg.em_iters`
+/// rounds of the E-step per cell ([`fuse_cell`]) and the M-step per tile (mixing
+/// proportion of a source = its mean responsibility over the cells some source observed,
+/// floored at `min_mix` and renormalised). `out` receives `(μ', σ'²)` per cell, `weights`
+/// the final per-cell weights (cell-major).
+pub fn fuse_tile_em(
+    vals: &[(f32, f32)],
+    s: usize,
+    conf: &[f32],
+    cfg: &FusionConfig,
+    out: &mut Vec<(f32, f32)>,
+    weights: &mut Vec<f32>,
+) {
+    let cells = vals.len().checked_div(s).unwrap_or(0);
+    out.clear();
+    out.resize(cells, (0.0, 1.0));
+    weights.clear();
+    weights.resize(cells * s, 0.0);
+    if s == 0 {
+        return;
+    }
+    let mut mix = vec![1.0 / s as f32; s];
+    for it in 0..cfg.em_iters.max(1) {
+        for c in 0..cells {
+            let src = &vals[c * s..(c + 1) * s];
+            out[c] = fuse_cell(src, conf, &mix, cfg.tau2, &mut weights[c * s..(c + 1) * s]);
+        }
+        if it + 1 == cfg.em_iters.max(1) {
+            break;
+        }
+        // M-step.
+        let mut acc = vec![0.0f32; s];
+        let mut used = 0usize;
+        for c in 0..cells {
+            if vals[c * s..(c + 1) * s]
+                .iter()
+                .any(|v| information(v.1) > 0.0)
+            {
+                used += 1;
+                for j in 0..s {
+                    acc[j] += weights[c * s + j];
+                }
+            }
+        }
+        if used == 0 {
+            break;
+        }
+        let mut sum = 0.0;
+        for j in 0..s {
+            mix[j] = (acc[j] / used as f32).max(cfg.min_mix);
+            sum += mix[j];
+        }
+        for m in &mut mix {
+            *m /= sum;
+        }
+    }
+}
