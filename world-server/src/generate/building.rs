@@ -28,13 +28,18 @@ pub struct RectM {
     pub y_max_m: f64,
 }
 
+/// Metres rounded to the micrometre, so `building.json` reads 13.2, not 13.200000000000001.
+pub(crate) fn tidy(v: f64) -> f64 {
+    (v * 1e6).round() / 1e6
+}
+
 impl RectM {
     pub fn of(r: Rect, res: f64) -> RectM {
         RectM {
-            x_min_m: r.x0 as f64 * res,
-            y_min_m: r.y0 as f64 * res,
-            x_max_m: r.x1 as f64 * res,
-            y_max_m: r.y1 as f64 * res,
+            x_min_m: tidy(r.x0 as f64 * res),
+            y_min_m: tidy(r.y0 as f64 * res),
+            x_max_m: tidy(r.x1 as f64 * res),
+            y_max_m: tidy(r.y1 as f64 * res),
         }
     }
     pub fn width_m(&self) -> f64 {

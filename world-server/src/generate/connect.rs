@@ -77,6 +77,17 @@ pub struct DoorRec {
     pub width: i32,
 }
 
+impl DoorRec {
+    /// Thickness of the wall under the door (its passage length), cells.
+    pub fn wall_cells(&self) -> i32 {
+        if self.vertical_wall {
+            self.rect.w()
+        } else {
+            self.rect.h()
+        }
+    }
+}
+
 /// The door stage's product.
 #[derive(Debug, Clone, Default)]
 pub struct Connections {
@@ -184,7 +195,8 @@ pub fn connect(canvas: &mut Canvas, plan: &Plan, cx: &mut Ctx) -> Result<Connect
             narrow = Some((room, corr));
         }
     }
-    if cx.p.hard_features {
+    // The scenario stays as documented: its narrow door is its only feature.
+    if cx.p.hard_features && plan.forced_narrow.is_none() {
         let avoid: Vec<usize> = single.iter().copied().chain(plan.start_room).collect();
         if let Some((i, p, w, room, corr)) = pick_grazing(&ivs, &usable, &rects, &kinds, &avoid, cx)
         {

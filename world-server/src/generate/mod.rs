@@ -125,6 +125,7 @@ pub use geom::{Cell, Rect};
 pub use params::{GenError, GenParams, Style, SIZE_RANGE_M};
 pub use plan::RoomKind;
 
+use building::tidy;
 use geom::Canvas;
 use plan::{CellParams, Ctx, Plan};
 
@@ -292,14 +293,9 @@ fn describe(
                 id,
                 rooms: [d.a, d.b],
                 kind: d.kind,
-                center_m: [cx * res, cy * res],
-                width_m: d.width as f64 * res,
-                wall_thickness_m: if d.vertical_wall {
-                    d.rect.w()
-                } else {
-                    d.rect.h()
-                } as f64
-                    * res,
+                center_m: [tidy(cx * res), tidy(cy * res)],
+                width_m: tidy(d.width as f64 * res),
+                wall_thickness_m: tidy(d.wall_cells() as f64 * res),
                 vertical_wall: d.vertical_wall,
                 rect_m: RectM::of(d.rect, res),
                 rect: d.rect,
@@ -316,7 +312,7 @@ fn describe(
             zone: r.zone,
             rect_m: RectM::of(r.rect, res),
             rect: r.rect,
-            area_m2: r.rect.area() as f64 * res * res,
+            area_m2: tidy(r.rect.area() as f64 * res * res),
             doors: doors
                 .iter()
                 .filter(|d| d.rooms.contains(&id))
@@ -350,7 +346,7 @@ fn describe(
             door,
             corridor,
             width_m: d.width_m,
-            distance_to_corridor_end_m: dist.max(0.0) * res,
+            distance_to_corridor_end_m: tidy(dist.max(0.0) * res),
         })
     };
     let features = Features {
@@ -370,7 +366,7 @@ fn describe(
                 rect_m: RectM::of(r, res),
             })
             .collect(),
-        size_m: [canvas.w as f64 * res, canvas.h as f64 * res],
+        size_m: [tidy(canvas.w as f64 * res), tidy(canvas.h as f64 * res)],
         resolution_m: res,
         grid: [canvas.w as usize, canvas.h as usize],
         attempt,
@@ -389,7 +385,7 @@ fn describe(
         room_graph_cycles: conns.cycles,
         dead_end_rooms,
         features,
-        free_area_m2: free as f64 * res * res,
+        free_area_m2: tidy(free as f64 * res * res),
         fairness,
         width: canvas.w as usize,
         height: canvas.h as usize,

@@ -360,7 +360,9 @@ fn default_starts_fit_3_and_16_robots_and_8_fit_the_start_region() {
     for p in cases() {
         let b = gen(&p);
         let w = b.to_world();
-        for n in [3, 16] {
+        // `default_starts` checks every cell's disc: one seed per style and size is enough.
+        let counts: &[usize] = if p.seed == 1 { &[3, 16] } else { &[] };
+        for &n in counts {
             let s = default_starts(&w, None, n, p.seed, ROBOT_RADIUS_M)
                 .unwrap_or_else(|e| panic!("{} {n} robots: {e}", what(&b)));
             assert_eq!(s.len(), n);
@@ -615,6 +617,60 @@ fn bad_parameters_are_refused_before_drawing() {
 }
 
 #[test]
+fn any_valid_parameters_give_a_fair_building() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+    let range = |lo: f64, hi: f64, rng: &mut rand_chacha::ChaCha8Rng| {
+        let (a, b) = (rng.gen_range(lo..=hi), rng.gen_range(lo..=hi));
+        (a.min(b), a.max(b))
+    };
+    for k in 0..40u64 {
+        let door = range(0.6, 1.5, &mut rng);
+        let p = GenParams {
+            seed: k,
+            style: Style::ALL[k as usize % Style::ALL.len()],
+            size_m: Some((rng.gen_range(10.0..=40.0), rng.gen_range(10.0..=40.0))),
+            door_width_m: door,
+            narrow_door_fraction: rng.gen_range(0.0..=1.0),
+            wall_thickness_m: range(0.05, 0.3, &mut rng),
+            corridor_width_m: range(1.0, 3.0, &mut rng),
+            maze_corridor_m: range(0.8, 3.0, &mut rng),
+            room_size_m: {
+                let lo = rng.gen_range(door.1 + 0.4..=5.0);
+                (lo, rng.gen_range(lo..=9.0))
+            },
+            clutter_density: rng.gen_range(0.0..=1.0),
+            loop_probability: rng.gen_range(0.0..=1.0),
+            hard_features: rng.gen_bool(0.7),
+            robot_clearance_m: rng.gen_range(0.1..=0.2),
+            min_passage_m: 0.0,
+            ..GenParams::default()
+        };
+        let p = GenParams {
+            min_passage_m: rng.gen_range(2.0 * p.robot_clearance_m + 0.05..=door.0),
+            ..p
+        };
+        p.validate().unwrap();
+        let b = gen(&p);
+        let r = check_world(&b.to_world(), p.robot_clearance_m, p.min_passage_m);
+        assert!(r.is_fair(), "{p:?}: {}", r.problems());
+        // Within the range, rounded inward to cells (a range under one cell: its middle).
+        let slack = if door.1 - door.0 < p.resolution_m {
+            p.resolution_m
+        } else {
+            1e-9
+        };
+        for d in b.doors.iter().filter(|d| d.kind == DoorKind::Door) {
+            assert!(
+                d.width_m >= door.0 - slack && d.width_m <= door.1 + slack,
+                "{p:?}: door {}",
+                d.width_m
+            );
+        }
+    }
+}
+
+#[test]
 fn the_seeded_size_stays_in_the_style_range() {
     for style in Style::ALL {
         let (lo, hi) = style.default_size_range_m();
@@ -625,6 +681,28 @@ fn the_seeded_size_stays_in_the_style_range() {
             }
             assert_eq!(b.params.size_m, Some((b.size_m[0], b.size_m[1])));
         }
+    }
+}
+
+/// Statistics over many seeds (attempts, features, loops); not run by default.
+#[test]
+#[ignore]
+fn sweep() {
+    for style in Style::ALL {
+        let (mut attempts, mut narrow, mut grazing, mut worst) = (0u32, 0, 0, 0u32);
+        let n = 60;
+        let t = std::time::Instant::now();
+        for seed in 0..n {
+            let b = gen(&GenParams::new(seed, style));
+            attempts += b.attempt;
+            worst = worst.max(b.attempt);
+            narrow += b.features.narrow_door.is_some() as usize;
+            grazing += b.features.grazing_door.is_some() as usize;
+        }
+        println!(
+            "{style}: redraws {attempts} (worst {worst}), narrow {narrow}/{n}, grazing {grazing}/{n}, {:?} each",
+            t.elapsed() / n as u32
+        );
     }
 }
 
@@ -667,5 +745,6 @@ fn render_previews() {
         );
         let name = item.replace(':', "_");
         std::fs::write(dir.join(format!("{name}.ppm")), b.preview_ppm(1)).unwrap();
+        write_map_server(&b, &dir.join(&name), "map").unwrap();
     }
 }

@@ -1,4 +1,4 @@
-//! Warehouse: a strip of offices (with a corridor in front of them 60 % of the time when
+//! Warehouse: a strip of offices (with a corridor in front of them 75 % of the time when
 //! there is room) along one long side, and a hall with shelf rows (placed by the clutter
 //! stage over [`Shelving`]) around a perimeter aisle, and a loading zone at one end where
 //! the team starts.
@@ -24,7 +24,7 @@ pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
         let with_corridor = sd >= c.m(5.0)
             && lu >= c.m(20.0)
             && sd - c.corridor.0 - c.wall.1 >= rmin
-            && cx.rng.gen_bool(0.6);
+            && cx.rng.gen_bool(0.75);
         let strip_depth = if with_corridor {
             let cw = pick(
                 &mut cx.rng,
