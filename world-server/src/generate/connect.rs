@@ -181,7 +181,11 @@ pub fn connect(canvas: &mut Canvas, plan: &Plan, cx: &mut Ctx) -> Result<Connect
                 )
             })
             .ok_or("the scenario's target room does not face its corridor")?;
-        let w = pick(&mut cx.rng, c.door.0, c.narrow_max);
+        let w = pick(
+            &mut cx.rng,
+            c.door.0,
+            c.narrow_max.min(ivs[pick_iv].len() - 2 * c.jamb),
+        );
         let p = centred(&ivs[pick_iv], w, c.jamb, &mut cx.rng);
         forced.push((pick_iv, p, w));
         single.push(room);

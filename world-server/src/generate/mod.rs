@@ -122,7 +122,7 @@ pub use clutter::ClutterKind;
 pub use connect::DoorKind;
 pub use fair::{check_world, FairReport};
 pub use geom::{Cell, Rect};
-pub use params::{GenError, GenParams, Style, SIZE_RANGE_M};
+pub use params::{parse_size_m, GenError, GenParams, Style, SIZE_RANGE_M};
 pub use plan::RoomKind;
 
 use building::tidy;

@@ -210,6 +210,30 @@ impl GenParams {
     }
 }
 
+/// Parses a `--size-m` value: `"W,H"` in metres (`"W"` alone: a square), each side
+/// within [`SIZE_RANGE_M`].
+pub fn parse_size_m(spec: &str) -> Result<(f64, f64), GenError> {
+    let bad = |reason: &str| GenError::BadSize {
+        spec: spec.to_string(),
+        reason: reason.to_string(),
+    };
+    let parts: Vec<&str> = spec.split(',').map(str::trim).collect();
+    let nums: Vec<f64> = parts
+        .iter()
+        .map(|t| {
+            t.parse::<f64>()
+                .map_err(|_| bad("give W,H in metres, e.g. 40,30"))
+        })
+        .collect::<Result<_, _>>()?;
+    let (w, h) = match nums[..] {
+        [w] => (w, w),
+        [w, h] => (w, h),
+        _ => return Err(bad("give W,H in metres, e.g. 40,30")),
+    };
+    GenParams::default().with_size(w, h).validate()?;
+    Ok((w, h))
+}
+
 fn in_range(name: &'static str, value: f64, min: f64, max: f64) -> Result<(), GenError> {
     // A small tolerance so limits computed from other fields accept their own value.
     let eps = 1e-9;
@@ -265,6 +289,8 @@ pub enum GenError {
         min: f64,
         max: f64,
     },
+    #[error("bad building size {spec:?}: {reason}")]
+    BadSize { spec: String, reason: String },
     #[error("map name {name:?} is not a plain file stem (no separators, not empty)")]
     BadName { name: String },
     #[error("the start region of {style} seed {seed} holds {have} robots, {want} requested; pass explicit starts or use world::starts::default_starts")]
@@ -344,6 +370,24 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("min_passage_m"));
+    }
+
+    #[test]
+    fn sizes_parse_and_check_the_limits() {
+        assert_eq!(parse_size_m("40,30").unwrap(), (40.0, 30.0));
+        assert_eq!(parse_size_m(" 25 ").unwrap(), (25.0, 25.0));
+        assert!(matches!(
+            parse_size_m("40x30"),
+            Err(GenError::BadSize { .. })
+        ));
+        assert!(matches!(
+            parse_size_m("1,2,3"),
+            Err(GenError::BadSize { .. })
+        ));
+        assert!(matches!(
+            parse_size_m("80,30"),
+            Err(GenError::SizeOutOfRange { .. })
+        ));
     }
 
     #[test]

@@ -14,7 +14,9 @@ pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
     let (lu, lv) = (f.len_u(), f.len_v());
     let hall_len = ((lu as f64 * 0.22) as i32).max(c.m(3.0));
     let target_len = ((lu as f64 * 0.22) as i32).clamp(c.m(3.0), c.m(5.0));
-    let cw_lo = c.corridor.0.max(c.m(1.4)).min(c.corridor.1);
+    // 1.4–1.7 m within the corridor range, and always room for the door and its jambs.
+    let fit = c.narrow_max + 2 * c.jamb + 2;
+    let cw_lo = c.corridor.0.max(c.m(1.4)).min(c.corridor.1).max(fit);
     let cw = pick(&mut cx.rng, cw_lo, c.corridor.1.min(c.m(1.7)).max(cw_lo));
     let (t1, t2, t3) = (
         c.wall(&mut cx.rng),
