@@ -84,12 +84,11 @@ impl Item {
 
 #[derive(Default)]
 struct Scratch {
-    d2: Vec<f32>,
-    la: Vec<u32>,
-    lb: Vec<u32>,
+    /// Per window cell: free, robot disc, passage disc before (bits 0–2) and after (3–5).
+    bits: Vec<u8>,
+    old_runs: Runs,
+    new_runs: Runs,
     map: Vec<u32>,
-    stack: Vec<usize>,
-    newcr: Vec<bool>,
 }
 
 /// Places items while keeping the building fair.
@@ -161,41 +160,40 @@ impl<'a> Placer<'a> {
         let win = bb.expand(self.margin).intersect(&self.canvas.bounds());
         let (ww, wh) = (win.w() as usize, win.h() as usize);
         let gw = self.canvas.w as usize;
-        let g = |l: usize| (win.y0 as usize + l / ww) * gw + win.x0 as usize + l % ww;
         let s = &mut self.scratch;
-        s.d2.clear();
-        for ly in 0..wh as i32 {
-            for lx in 0..ww as i32 {
-                let (x, y) = (win.x0 + lx, win.y0 + ly);
-                let d = item
-                    .parts
-                    .iter()
-                    .map(|p| p.dist2_from_cell(x, y))
-                    .fold(f64::INFINITY, f64::min);
-                s.d2.push(d as f32);
+        // Cells the item can change: within the passage radius of its footprint.
+        let touched = bb.expand(self.rp2.sqrt().ceil() as i32 + 1);
+        // Per window cell: the three masks before (bits 0–2) and after (bits 3–5).
+        s.bits.clear();
+        for ly in 0..wh {
+            let y = win.y0 + ly as i32;
+            let row = y as usize * gw + win.x0 as usize;
+            for lx in 0..ww {
+                let x = win.x0 + lx as i32;
+                let d = if touched.contains(x, y) {
+                    item.parts
+                        .iter()
+                        .map(|p| p.dist2_from_cell(x, y))
+                        .fold(f64::INFINITY, f64::min) as f32
+                } else {
+                    f32::INFINITY
+                };
+                let gi = row + lx;
+                let (f, r, p) = (
+                    self.canvas.cells[gi] == Cell::Free,
+                    self.cr[gi],
+                    self.cp[gi],
+                );
+                let mut b = f as u8 | (r as u8) << 1 | (p as u8) << 2;
+                b |= ((f && d > 0.01) as u8) << 3;
+                b |= ((r && d >= self.rr2) as u8) << 4;
+                b |= ((p && d >= self.rp2) as u8) << 5;
+                s.bits.push(b);
             }
         }
-        let cells = &self.canvas.cells;
-        let (cr, cp) = (&self.cr, &self.cp);
-        let d2 = std::mem::take(&mut s.d2);
-        let free_old = |l: usize| cells[g(l)] == Cell::Free;
-        let free_new = |l: usize| cells[g(l)] == Cell::Free && d2[l] > 0.01;
-        let cr_old = |l: usize| cr[g(l)];
-        let cr_new = |l: usize| cr[g(l)] && d2[l] >= self.rr2;
-        let cp_old = |l: usize| cp[g(l)];
-        let cp_new = |l: usize| cp[g(l)] && d2[l] >= self.rp2;
-        let ok = !splits(s, ww, wh, &free_old, &free_new)
-            && !splits(s, ww, wh, &cr_old, &cr_new)
-            && !splits(s, ww, wh, &cp_old, &cp_new)
-            && covered(
-                s,
-                win,
-                bb.expand(self.spread + self.reach),
-                self.reach,
-                &cr_new,
-                &free_new,
-            );
-        s.d2 = d2;
+        let region = bb.expand(self.spread + self.reach);
+        let ok = (0..3).all(|m| !splits(s, ww, wh, 1 << m, 8 << m))
+            && covered(s, win, region, self.reach);
         if !ok {
             return false;
         }
@@ -203,11 +201,13 @@ impl<'a> Placer<'a> {
             self.canvas.fill(*p, Cell::Clutter);
         }
         self.reserve(bb);
-        for l in 0..ww * wh {
-            let d = self.scratch.d2[l];
-            let i = g(l);
-            self.cr[i] &= d >= self.rr2;
-            self.cp[i] &= d >= self.rp2;
+        for ly in 0..wh {
+            let row = (win.y0 as usize + ly) * gw + win.x0 as usize;
+            for lx in 0..ww {
+                let b = self.scratch.bits[ly * ww + lx];
+                self.cr[row + lx] = b & 16 != 0;
+                self.cp[row + lx] = b & 32 != 0;
+            }
         }
         self.placed.push(Placed {
             kind: item.kind,
@@ -218,98 +218,123 @@ impl<'a> Placer<'a> {
     }
 }
 
-/// True when some old component (4-connected, within the window) holds more than one
-/// new component.
-fn splits(
-    s: &mut Scratch,
-    ww: usize,
-    wh: usize,
-    old: &dyn Fn(usize) -> bool,
-    new: &dyn Fn(usize) -> bool,
-) -> bool {
-    let n_old = label_local(old, ww, wh, &mut s.la, &mut s.stack);
-    label_local(new, ww, wh, &mut s.lb, &mut s.stack);
-    s.map.clear();
-    s.map.resize(n_old, u32::MAX);
-    for i in 0..ww * wh {
-        let b = s.lb[i];
-        if b == u32::MAX {
-            continue;
-        }
-        let a = s.la[i] as usize;
-        if s.map[a] == u32::MAX {
-            s.map[a] = b;
-        } else if s.map[a] != b {
+/// True when some old component (4-connected, within the window, cells with bit `old`)
+/// holds more than one new component (cells with bit `new`; new cells are old cells).
+fn splits(s: &mut Scratch, ww: usize, wh: usize, old: u8, new: u8) -> bool {
+    // Nothing removed: nothing split.
+    if s.bits.iter().all(|&b| (b & old != 0) == (b & new != 0)) {
+        return false;
+    }
+    let Scratch {
+        bits,
+        old_runs,
+        new_runs,
+        map,
+        ..
+    } = s;
+    old_runs.label(bits, old, ww, wh);
+    new_runs.label(bits, new, ww, wh);
+    map.clear();
+    map.resize(old_runs.runs.len(), u32::MAX);
+    for k in 0..new_runs.runs.len() {
+        let (y, x0, _) = new_runs.runs[k];
+        // The old run of the same row that contains this new run.
+        let row =
+            &old_runs.runs[old_runs.row_start[y as usize]..old_runs.row_start[y as usize + 1]];
+        let j = row.partition_point(|r| r.2 <= x0);
+        let o = old_runs.root[old_runs.row_start[y as usize] + j] as usize;
+        let n = new_runs.root[k];
+        if map[o] == u32::MAX {
+            map[o] = n;
+        } else if map[o] != n {
             return true;
         }
     }
     false
 }
 
-fn label_local(
-    mask: &dyn Fn(usize) -> bool,
-    w: usize,
-    h: usize,
-    labels: &mut Vec<u32>,
-    stack: &mut Vec<usize>,
-) -> usize {
-    labels.clear();
-    labels.resize(w * h, u32::MAX);
-    let mut n = 0u32;
-    for s in 0..w * h {
-        if labels[s] != u32::MAX || !mask(s) {
-            continue;
-        }
-        labels[s] = n;
-        stack.push(s);
-        while let Some(i) = stack.pop() {
-            let (x, y) = (i % w, i / w);
-            let nb = [
-                (x > 0).then(|| i - 1),
-                (x + 1 < w).then(|| i + 1),
-                (y > 0).then(|| i - w),
-                (y + 1 < h).then(|| i + w),
-            ];
-            for j in nb.into_iter().flatten() {
-                if labels[j] == u32::MAX && mask(j) {
-                    labels[j] = n;
-                    stack.push(j);
-                }
-            }
-        }
-        n += 1;
-    }
-    n as usize
+/// Runs of a window's mask, labelled by 4-connected component (union-find over runs).
+#[derive(Default)]
+struct Runs {
+    /// `(row, x0, x1)`, row by row, left to right.
+    runs: Vec<(u32, u32, u32)>,
+    /// Index of each row's first run; one more entry at the end.
+    row_start: Vec<usize>,
+    /// Component of each run (its smallest run index).
+    root: Vec<u32>,
 }
 
-/// Every free cell of `region` (after the item) has a robot-disc cell within Chebyshev
-/// `reach`, all read inside the window `win`.
-fn covered(
-    s: &mut Scratch,
-    win: Rect,
-    region: Rect,
-    reach: i32,
-    cr_new: &dyn Fn(usize) -> bool,
-    free_new: &dyn Fn(usize) -> bool,
-) -> bool {
-    let (ww, wh) = (win.w(), win.h());
-    s.newcr.clear();
-    s.newcr.extend((0..(ww * wh) as usize).map(cr_new));
-    let region = region.intersect(&win);
-    for y in region.y0..region.y1 {
-        'cell: for x in region.x0..region.x1 {
-            let (lx, ly) = (x - win.x0, y - win.y0);
-            if !free_new((ly * ww + lx) as usize) {
-                continue;
+impl Runs {
+    fn label(&mut self, bits: &[u8], bit: u8, w: usize, h: usize) {
+        self.runs.clear();
+        self.row_start.clear();
+        self.root.clear();
+        for y in 0..h {
+            self.row_start.push(self.runs.len());
+            let row = &bits[y * w..(y + 1) * w];
+            let mut x = 0;
+            while x < w {
+                if row[x] & bit == 0 {
+                    x += 1;
+                    continue;
+                }
+                let x0 = x;
+                while x < w && row[x] & bit != 0 {
+                    x += 1;
+                }
+                self.runs.push((y as u32, x0 as u32, x as u32));
             }
-            for ny in (ly - reach).max(0)..=(ly + reach).min(wh - 1) {
-                for nx in (lx - reach).max(0)..=(lx + reach).min(ww - 1) {
-                    if s.newcr[(ny * ww + nx) as usize] {
-                        continue 'cell;
+        }
+        self.row_start.push(self.runs.len());
+        let root = &mut self.root;
+        root.extend(0..self.runs.len() as u32);
+        fn find(p: &mut [u32], mut i: u32) -> u32 {
+            while p[i as usize] != i {
+                p[i as usize] = p[p[i as usize] as usize];
+                i = p[i as usize];
+            }
+            i
+        }
+        for y in 1..h {
+            let (below, here) = (
+                self.row_start[y - 1]..self.row_start[y],
+                self.row_start[y]..self.row_start[y + 1],
+            );
+            let mut j = below.start;
+            for k in here {
+                let (_, a0, a1) = self.runs[k];
+                while j < below.end && self.runs[j].2 <= a0 {
+                    j += 1;
+                }
+                let mut m = j;
+                while m < below.end && self.runs[m].1 < a1 {
+                    let (ra, rb) = (find(root, k as u32), find(root, m as u32));
+                    if ra != rb {
+                        root[ra.max(rb) as usize] = ra.min(rb);
                     }
+                    m += 1;
                 }
             }
-            return false;
+        }
+        for k in 0..root.len() {
+            root[k] = find(root, k as u32);
+        }
+    }
+}
+
+/// Every free cell of `region` (after the item) has a robot-disc cell (after the item)
+/// within Chebyshev `reach`, all read inside the window `win`.
+fn covered(s: &mut Scratch, win: Rect, region: Rect, reach: i32) -> bool {
+    let (ww, wh) = (win.w() as usize, win.h() as usize);
+    let robot: Vec<bool> = s.bits.iter().map(|&b| b & 16 != 0).collect();
+    let near = super::fair::dilate(&robot, ww, wh, reach.max(0) as usize);
+    let region = region.intersect(&win);
+    for y in region.y0..region.y1 {
+        for x in region.x0..region.x1 {
+            let l = (y - win.y0) as usize * ww + (x - win.x0) as usize;
+            if s.bits[l] & 8 != 0 && !near[l] {
+                return false;
+            }
         }
     }
     true

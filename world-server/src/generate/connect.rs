@@ -133,7 +133,7 @@ pub fn connect(canvas: &mut Canvas, plan: &Plan, cx: &mut Ctx) -> Result<Connect
             LinkKind::Open => {}
             LinkKind::Opening(r) | LinkKind::Door(r) => {
                 canvas.fill(r, Cell::Free);
-                let vertical_wall = r.h() > r.w() || (r.h() == r.w() && rects[l.a].x1 <= r.x0);
+                let vertical_wall = passage_vertical_wall(&rects[l.a], &rects[l.b], r.h() > r.w());
                 out.doors.push(DoorRec {
                     a: l.a,
                     b: l.b,
@@ -143,18 +143,11 @@ pub fn connect(canvas: &mut Canvas, plan: &Plan, cx: &mut Ctx) -> Result<Connect
                     } else {
                         DoorKind::Opening
                     },
-                    vertical_wall: passage_vertical_wall(&rects[l.a], &rects[l.b], vertical_wall),
-                    width: 0,
+                    vertical_wall,
+                    width: if vertical_wall { r.h() } else { r.w() },
                 });
             }
         }
-    }
-    for d in &mut out.doors {
-        d.width = if d.vertical_wall {
-            d.rect.h()
-        } else {
-            d.rect.w()
-        };
     }
     let owner = owners(canvas, &rects);
     let ivs = intervals(canvas, &owner, &rects, c.wall.1);

@@ -111,8 +111,9 @@ pub struct GenParams {
     /// Room side (house, office, warehouse offices), 1.5–15 m; rows deeper than the max
     /// are split, a few rooms (open plan, meeting) grow to 1.8 × max. Default (2.5, 6.0).
     pub room_size_m: (f64, f64),
-    /// Furniture per floor area relative to the style's nominal amount, 0–1 (0: empty
-    /// rooms; 1: about one item per 3 m² of office). Default 0.5.
+    /// Furniture per floor area, 0–1: 0 empty rooms, 0.5 the nominal furnishing (an
+    /// office gets about a desk per 7 m², a cabinet per 12 m², a box per 10 m²), 1 twice
+    /// that. Items that would break the guarantees are left out. Default 0.5.
     pub clutter_density: f64,
     /// Probability that a pair of adjacent spaces not joined by the spanning tree of
     /// doors gets an extra door (a loop), 0–1; the maze removes `0.4 ×` this share of its
