@@ -170,13 +170,19 @@ impl<'a> Placer<'a> {
             let row = y as usize * gw + win.x0 as usize;
             for lx in 0..ww {
                 let x = win.x0 + lx as i32;
-                let d = if touched.contains(x, y) {
+                // Squared distances from the cell's centre and from its bottom-left corner
+                // (where the passage disc sits) to the item.
+                let (d, dc) = if touched.contains(x, y) {
                     item.parts
                         .iter()
-                        .map(|p| p.dist2_from_cell(x, y))
-                        .fold(f64::INFINITY, f64::min) as f32
+                        .fold((f32::INFINITY, f32::INFINITY), |(d, dc), p| {
+                            (
+                                d.min(p.dist2_from_cell(x, y) as f32),
+                                dc.min(p.dist2_from_point(x as f64, y as f64) as f32),
+                            )
+                        })
                 } else {
-                    f32::INFINITY
+                    (f32::INFINITY, f32::INFINITY)
                 };
                 let gi = row + lx;
                 let (f, r, p) = (
@@ -187,7 +193,7 @@ impl<'a> Placer<'a> {
                 let mut b = f as u8 | (r as u8) << 1 | (p as u8) << 2;
                 b |= ((f && d > 0.01) as u8) << 3;
                 b |= ((r && d >= self.rr2) as u8) << 4;
-                b |= ((p && d >= self.rp2) as u8) << 5;
+                b |= ((p && dc >= self.rp2) as u8) << 5;
                 s.bits.push(b);
             }
         }
@@ -695,5 +701,113 @@ fn furnish_room(placer: &mut Placer, cx: &mut Ctx, id: usize, kind: RoomKind, re
             });
         }
         RoomKind::Plaza => {}
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // tests may unwrap
+mod tests {
+    use super::*;
+
+    /// A corridor 28 cells (1.4 m) high and 100 long inside one-cell walls.
+    fn corridor() -> Canvas {
+        let mut c = Canvas::new(100, 30, Cell::Wall);
+        c.fill(Rect::new(1, 1, 99, 29), Cell::Free);
+        c
+    }
+
+    fn placer(c: &mut Canvas) -> Placer<'_> {
+        let (rr, rp, reach) = fair::radii(0.15, 0.7, 0.05);
+        let solid = c.solid_mask();
+        let cr = fair::clearance_mask(&solid, 100, 30, rr);
+        let cp = fair::passage_mask(&solid, 100, 30, rp);
+        Placer::new(c, cr, cp, rr, rp, reach)
+    }
+
+    fn fair_now(c: &Canvas) -> bool {
+        fair::report(&c.solid_mask(), None, 100, 30, 0.15, 0.7, 0.05).is_fair()
+    }
+
+    #[test]
+    fn clutter_never_narrows_a_passage_below_the_minimum() {
+        let all = Rect::new(1, 1, 99, 29);
+        let mut c = corridor();
+        let mut p = placer(&mut c);
+        // 15 cells deep leaves 13 (0.65 m): refused; 14 leaves 0.7 m: accepted.
+        assert!(!p.try_place(
+            Item::solid(ClutterKind::Box, Rect::new(40, 1, 50, 16)),
+            0,
+            all
+        ));
+        assert!(p.try_place(
+            Item::solid(ClutterKind::Box, Rect::new(40, 1, 50, 15)),
+            0,
+            all
+        ));
+        // Anything from the other side now blocks it.
+        assert!(!p.try_place(
+            Item::solid(ClutterKind::Box, Rect::new(42, 27, 46, 29)),
+            0,
+            all
+        ));
+        assert_eq!(p.placed.len(), 1);
+        assert!(fair_now(&c));
+    }
+
+    #[test]
+    fn clutter_leaves_no_pocket_the_robot_cannot_reach() {
+        let all = Rect::new(1, 1, 99, 29);
+        let mut c = corridor();
+        let mut p = placer(&mut c);
+        // A shelf 0.1 m off the wall leaves a slot out of the robot's reach: refused.
+        assert!(!p.try_place(
+            Item::solid(ClutterKind::Shelf, Rect::new(30, 3, 55, 9)),
+            0,
+            all
+        ));
+        // Flush against the wall it is fine.
+        assert!(p.try_place(
+            Item::solid(ClutterKind::Shelf, Rect::new(30, 1, 55, 7)),
+            0,
+            all
+        ));
+        // A table's legs are one cell; the robot gets under it.
+        // A table across the corridor's middle leaves 0.45 m beside its legs: refused.
+        let across = Rect::new(75, 10, 95, 24);
+        assert!(!p.try_place(Item::table(ClutterKind::Table, across, 0.05), 0, all));
+        // Nor may it leave 0.46 m between its leg and the shelf's end.
+        let by_shelf = Rect::new(57, 16, 77, 29);
+        assert!(!p.try_place(Item::table(ClutterKind::Table, by_shelf, 0.05), 0, all));
+        // Against the wall it leaves 0.75 m; its legs are one cell; the robot gets under it.
+        let top = Rect::new(72, 16, 92, 29);
+        assert!(p.try_place(Item::table(ClutterKind::Table, top, 0.05), 0, all));
+        assert_eq!(c.get(72, 16), Cell::Clutter);
+        assert_eq!(c.get(82, 22), Cell::Free);
+        assert!(fair_now(&c));
+    }
+
+    #[test]
+    fn reserved_and_occupied_cells_are_refused() {
+        let all = Rect::new(1, 1, 99, 29);
+        let mut c = corridor();
+        let mut p = placer(&mut c);
+        p.reserve(Rect::new(10, 1, 20, 29));
+        assert!(!p.try_place(
+            Item::solid(ClutterKind::Box, Rect::new(15, 1, 25, 5)),
+            0,
+            all
+        ));
+        assert!(!p.try_place(Item::solid(ClutterKind::Box, Rect::new(0, 1, 5, 5)), 0, all));
+        // Outside `within`.
+        assert!(!p.try_place(
+            Item::solid(ClutterKind::Box, Rect::new(30, 1, 35, 5)),
+            0,
+            Rect::new(40, 1, 60, 29)
+        ));
+        assert!(p.try_place(
+            Item::solid(ClutterKind::Box, Rect::new(30, 1, 35, 5)),
+            0,
+            all
+        ));
     }
 }

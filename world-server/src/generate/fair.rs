@@ -2,9 +2,12 @@
 //! connected region, whether every free cell is near one of them, and how many loops the
 //! free space has.
 //!
-//! "Fits" is [`crate::world::World::is_free_disc`] at a cell centre: the exact distance
-//! from the centre to every solid cell's square (the grid's outside is solid) is at
-//! least the radius.
+//! For the robot, "fits" is [`crate::world::World::is_free_disc`] at a cell centre: the
+//! exact distance from the centre to every solid cell's square (the grid's outside is
+//! solid) is at least the radius. The passage disc is centred on cell corners instead:
+//! a disc of radius `min_passage_m / 2` on the corner lattice passes a straight gap
+//! exactly when the gap is at least `min_passage_m` wide (centres cannot tell a gap of
+//! 2k cells from one of 2k − 1).
 
 use serde::Serialize;
 
@@ -15,8 +18,8 @@ use crate::world::World;
 pub struct FairReport {
     /// 4-connected components of the cells where a disc of `robot_clearance_m` fits.
     pub robot_components: usize,
-    /// 4-connected components of the cells where a disc of `(min_passage_m − res)/2`
-    /// fits.
+    /// 4-connected components of the cell corners where a disc of `min_passage_m / 2`
+    /// fits (corner `(x, y)` is cell `(x, y)`'s bottom-left corner).
     pub passage_components: usize,
     /// 4-connected components of the free cells.
     pub free_components: usize,
@@ -126,6 +129,59 @@ pub fn clearance_mask(solid: &[bool], w: usize, h: usize, r: f64) -> Vec<bool> {
     out
 }
 
+/// Cell corners where a disc of `r` cells fits: entry `(x, y)` is the bottom-left corner
+/// of cell `(x, y)` (corners on the grid's edge never fit: the outside is solid).
+pub fn passage_mask(solid: &[bool], w: usize, h: usize, r: f64) -> Vec<bool> {
+    // Per row, for corner x (between cells x − 1 and x), the number of free cells to the
+    // nearest solid one of that row (0 when a neighbour is solid or off the grid).
+    let mut hd = vec![0u16; w * h];
+    for y in 0..h {
+        let row = &solid[y * w..(y + 1) * w];
+        let d = &mut hd[y * w..(y + 1) * w];
+        let mut left = 0usize; // free cells ending at x − 1
+        for x in 0..w {
+            d[x] = left.min(u16::MAX as usize) as u16;
+            left = if row[x] { 0 } else { left + 1 };
+        }
+        let mut right = 0usize; // free cells starting at x
+        for x in (0..w).rev() {
+            right = if row[x] { 0 } else { right + 1 };
+            d[x] = d[x].min(right.min(u16::MAX as usize) as u16);
+        }
+    }
+    // Rows y + k and y − 1 − k are k away vertically; a solid square in them is closer
+    // than r when its horizontal distance hd satisfies hd² + k² < r².
+    let r2 = r * r;
+    let mut rows = Vec::new();
+    let mut k = 0i64;
+    while ((k * k) as f64) < r2 {
+        let mut hw = 0i64;
+        while (((hw + 1) * (hw + 1) + k * k) as f64) < r2 {
+            hw += 1;
+        }
+        rows.push((k, -1 - k, hw.min(u16::MAX as i64) as u16));
+        k += 1;
+    }
+    let mut out: Vec<bool> = vec![true; w * h];
+    for y in 0..h {
+        let o = &mut out[y * w..(y + 1) * w];
+        for &(up, down, hw) in &rows {
+            for dy in [up, down] {
+                let yy = y as i64 + dy;
+                if yy < 0 || yy >= h as i64 {
+                    o.iter_mut().for_each(|v| *v = false);
+                    continue;
+                }
+                let d = &hd[yy as usize * w..(yy as usize + 1) * w];
+                for (v, &dist) in o.iter_mut().zip(d) {
+                    *v &= dist > hw;
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Number of 4-connected components of the `true` cells (runs per row, union-find).
 pub fn count4(mask: &[bool], w: usize, h: usize) -> usize {
     let mut parent: Vec<usize> = Vec::new();
@@ -212,7 +268,8 @@ pub fn dilate(mask: &[bool], w: usize, h: usize, k: usize) -> Vec<bool> {
 /// Robot-disc radius and passage-disc radius in cells, and the coverage reach.
 pub fn radii(robot_clearance_m: f64, min_passage_m: f64, res: f64) -> (f64, f64, usize) {
     let rr = robot_clearance_m / res;
-    let rp = ((min_passage_m - res) / 2.0 / res).max(rr);
+    // Rounded to the nearest cell, so 0.7 m at 0.05 m is exactly 7 cells.
+    let rp = (min_passage_m / 2.0 / res * 1e6).round() / 1e6;
     (rr, rp, rr.ceil() as usize + 1)
 }
 
@@ -229,7 +286,7 @@ pub fn report(
 ) -> FairReport {
     let (rr, rp, k) = radii(robot_clearance_m, min_passage_m, res);
     let cr = clearance_mask(solid, w, h, rr);
-    let cp = clearance_mask(solid, w, h, rp);
+    let cp = passage_mask(solid, w, h, rp);
     report_masks(solid, &cr, &cp, wall, w, h, k)
 }
 
@@ -371,6 +428,36 @@ mod tests {
                         world.is_free_disc(x, y, r_m),
                         "r {r_m} cell ({cx}, {cy})"
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_passage_disc_passes_gaps_of_its_diameter_exactly() {
+        // A wall across a 20-cell-high room with a gap of g cells; disc of 7 cells (0.7 m).
+        for g in 10..18usize {
+            let (w, h) = (45usize, 22usize);
+            let mut occ = vec![false; w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    let edge = x == 0 || y == 0 || x == w - 1 || y == h - 1;
+                    let wall = x == 20 && !(1..1 + g).contains(&y);
+                    occ[y * w + x] = edge || wall;
+                }
+            }
+            let m = passage_mask(&occ, w, h, 7.0);
+            assert_eq!(count4(&m, w, h), if g >= 14 { 1 } else { 2 }, "gap {g}");
+            // Against the definition, corner by corner.
+            for y in 0..h {
+                for x in 0..w {
+                    let fits = (0..w * h).filter(|&i| occ[i]).all(|i| {
+                        let (cx, cy) = ((i % w) as f64, (i / w) as f64);
+                        let dx = (cx - x as f64).max(0.0).max(x as f64 - cx - 1.0);
+                        let dy = (cy - y as f64).max(0.0).max(y as f64 - cy - 1.0);
+                        dx * dx + dy * dy >= 49.0
+                    });
+                    assert_eq!(m[y * w + x], fits, "gap {g} corner ({x}, {y})");
                 }
             }
         }

@@ -66,6 +66,12 @@ impl Rect {
         let dy = (self.y0 as f64 - py).max(0.0).max(py - self.y1 as f64);
         dx * dx + dy * dy
     }
+    /// Squared distance from the point `(px, py)` (cell units) to this rectangle's area.
+    pub fn dist2_from_point(&self, px: f64, py: f64) -> f64 {
+        let dx = (self.x0 as f64 - px).max(0.0).max(px - self.x1 as f64);
+        let dy = (self.y0 as f64 - py).max(0.0).max(py - self.y1 as f64);
+        dx * dx + dy * dy
+    }
     /// Centre in cells.
     pub fn center(&self) -> (f64, f64) {
         (

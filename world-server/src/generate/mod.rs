@@ -68,9 +68,10 @@
 //! * **Connected for the robot**: the cells where a disc of `robot_clearance_m` fits (the
 //!   exact distance from the cell centre to every solid cell's square is ≥ the radius,
 //!   as [`crate::world::World::is_free_disc`]) form one 4-connected region.
-//! * **Passages stay passable**: the same holds for a disc of `(min_passage_m −
-//!   resolution_m) / 2` — a 0.7 m door or gap between clutter passes it, so clutter never
-//!   blocks a corridor or a door.
+//! * **Passages stay passable**: the same holds for a disc of diameter `min_passage_m`
+//!   centred on cell corners (which passes a straight gap exactly when it is at least
+//!   `min_passage_m` wide): every door passes it, and clutter never narrows a corridor, a
+//!   door's approach or any other way below `min_passage_m`.
 //! * **No hidden pockets**: the free cells are one 4-connected region, and every free
 //!   cell is within `ceil(robot_clearance_m / resolution_m) + 1` cells (Chebyshev) of a
 //!   cell where the robot disc fits, so the robot can touch or see all of it.
@@ -214,7 +215,7 @@ fn build(p: &GenParams, attempt: u32) -> Result<Building, String> {
     let (rr, rp, reach) = fair::radii(p.robot_clearance_m, p.min_passage_m, c.res);
     let solid = canvas.solid_mask();
     let cr = fair::clearance_mask(&solid, uw, uh, rr);
-    let cp = fair::clearance_mask(&solid, uw, uh, rp);
+    let cp = fair::passage_mask(&solid, uw, uh, rp);
     let structural = fair::report_masks(&solid, &cr, &cp, None, uw, uh, reach);
     if !structural.is_fair() {
         return Err(format!("walls and doors: {}", structural.problems()));

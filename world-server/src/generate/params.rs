@@ -126,9 +126,9 @@ pub struct GenParams {
     /// Clearance of the robot disc used by the fairness guarantee (radius 0.105 m + a
     /// margin), 0.05–0.5 m. Default 0.15.
     pub robot_clearance_m: f64,
-    /// Clutter never narrows a passage below this width (it is checked as a disc of
-    /// radius `(min_passage_m − resolution_m) / 2` that must still get everywhere it got
-    /// before), `2 × robot_clearance_m + resolution_m` … `door_width_m.0`. Default 0.7.
+    /// Clutter never narrows a passage below this width (checked with a disc of this
+    /// diameter centred on cell corners, which must still get everywhere it got before),
+    /// `2 × robot_clearance_m + resolution_m` … `door_width_m.0`. Default 0.7.
     pub min_passage_m: f64,
 }
 
