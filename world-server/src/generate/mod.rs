@@ -22,9 +22,9 @@
 //!    corridor and a room); a building ≥ 20 m with no loop gets one, between the rooms
 //!    furthest apart among a few candidates. The hard features are chosen first.
 //! 3. **Clutter** (`clutter`): furniture per room kind, shelf rows in warehouses, boxes
-//!    along the corridor to the narrow door; every item is accepted only if the local
-//!    checks below still hold. Doors keep 0.6 m clear on both sides (0.2 m past the jambs); the
-//!    start region stays clear.
+//!    along the corridor to the narrow door; every item is accepted only if the
+//!    guarantees below still hold around it. Doors keep 0.6 m clear on both sides (and
+//!    0.2 m past the jambs); the start region stays clear.
 //! 4. **Check**: the whole grid is checked (below); a draw that fails is redrawn with
 //!    the next attempt's stream of the same seed (recorded as `attempt`), up to 12 times.
 //!
@@ -81,10 +81,13 @@
 //!   jamb), within `door_width_m` (rounded inward to whole cells); the maze's full-width
 //!   openings are `maze_corridor_m` wide. Every wall is 1 … `wall_thickness_m.1 /
 //!   resolution_m` cells thick, at least `wall_thickness_m.0`.
-//! * **Start**: the start region (a clutter-free square of up to 2.4 m in the lobby,
-//!   living room, plaza or loading zone) holds 8 robots on a 0.6 m lattice
-//!   ([`Building::suggested_starts`]); [`crate::starts::default_starts`] also works.
-//! * **Loops**: a building ≥ 20 m across has at least one loop (room-graph cycle).
+//! * **Start**: the start region is a clutter-free square of up to 2.4 m in the lobby,
+//!   living room, plaza or loading zone; with the default room sizes it holds 8 robots
+//!   on a 0.6 m lattice ([`Building::suggested_starts`], which says so when it cannot);
+//!   [`crate::starts::default_starts`] works on every generated map (tested for 3 and
+//!   16 robots).
+//! * **Loops**: a building ≥ 20 m across has at least one loop (a room-graph cycle,
+//!   also counted on the grid as `fairness.loops`) and at least one dead-end room.
 //! * **Deterministic**: the same parameters give a byte-identical PGM and JSON (one
 //!   ChaCha8 stream per stage, no hash-map order).
 //!
@@ -98,6 +101,14 @@
 //! clutter, the start region, room-graph cycles, dead-end rooms, the features (e.g.
 //! `features.narrow_door.room`, "the room behind the narrow door") and the fairness
 //! figures, including `loops` (obstacles with a wall a robot can drive around).
+//!
+//! # For the command line
+//!
+//! `Style` parses from its name (`FromStr`, `Display`), [`parse_size_m`] reads
+//! `--size-m W,H`, [`parse_seeds`] reads `--generated-seeds A..B`, `GenParams` is a
+//! serde struct with defaults and `deny_unknown_fields` (a config file, or the
+//! `params` of a `building.json`, regenerates the same map) and [`Building::name`] is
+//! `"{style}-s{seed}"`. [`Building::preview_ppm`] draws a colour picture for reports.
 
 mod building;
 mod clutter;
@@ -123,7 +134,7 @@ pub use clutter::ClutterKind;
 pub use connect::DoorKind;
 pub use fair::{check_world, FairReport};
 pub use geom::{Cell, Rect};
-pub use params::{parse_size_m, GenError, GenParams, Style, SIZE_RANGE_M};
+pub use params::{parse_seeds, parse_size_m, GenError, GenParams, Style, SIZE_RANGE_M};
 pub use plan::RoomKind;
 
 use building::tidy;

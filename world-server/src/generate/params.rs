@@ -235,6 +235,39 @@ pub fn parse_size_m(spec: &str) -> Result<(f64, f64), GenError> {
     Ok((w, h))
 }
 
+/// Parses a `--generated-seeds` value: `"A..B"` (B excluded, as Rust ranges) or
+/// `"A..=B"` (B included), `A ≤ B`.
+pub fn parse_seeds(spec: &str) -> Result<std::ops::Range<u64>, GenError> {
+    let bad = |reason: &str| GenError::BadSeeds {
+        spec: spec.to_string(),
+        reason: reason.to_string(),
+    };
+    let t = spec.trim();
+    let (a, b, inclusive) = if let Some((a, b)) = t.split_once("..=") {
+        (a, b, true)
+    } else if let Some((a, b)) = t.split_once("..") {
+        (a, b, false)
+    } else {
+        return Err(bad("give A..B (B excluded) or A..=B"));
+    };
+    let num = |v: &str| {
+        v.trim()
+            .parse::<u64>()
+            .map_err(|_| bad("seeds are whole numbers ≥ 0"))
+    };
+    let (a, b) = (num(a)?, num(b)?);
+    let end = if inclusive {
+        b.checked_add(1)
+            .ok_or_else(|| bad("the last seed is too large"))?
+    } else {
+        b
+    };
+    if a > end {
+        return Err(bad("the first seed is after the last"));
+    }
+    Ok(a..end)
+}
+
 fn in_range(name: &'static str, value: f64, min: f64, max: f64) -> Result<(), GenError> {
     // A small tolerance so limits computed from other fields accept their own value.
     let eps = 1e-9;
@@ -290,6 +323,8 @@ pub enum GenError {
         min: f64,
         max: f64,
     },
+    #[error("bad seed range {spec:?}: {reason}")]
+    BadSeeds { spec: String, reason: String },
     #[error("bad building size {spec:?}: {reason}")]
     BadSize { spec: String, reason: String },
     #[error("map name {name:?} is not a plain file stem (no separators, not empty)")]
@@ -389,6 +424,19 @@ mod tests {
             parse_size_m("80,30"),
             Err(GenError::SizeOutOfRange { .. })
         ));
+    }
+
+    #[test]
+    fn seed_ranges_parse() {
+        assert_eq!(parse_seeds("3..7").unwrap(), 3..7);
+        assert_eq!(parse_seeds(" 3..=7 ").unwrap(), 3..8);
+        assert_eq!(parse_seeds("5..5").unwrap(), 5..5);
+        for bad in ["7..3", "a..b", "3", "-1..4", "1..=18446744073709551615"] {
+            assert!(
+                matches!(parse_seeds(bad), Err(GenError::BadSeeds { .. })),
+                "{bad}"
+            );
+        }
     }
 
     #[test]
