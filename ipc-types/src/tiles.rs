@@ -29,6 +29,14 @@
 //!   never 0, so it is occupied (≥ [`LOGODDS_OCCUPIED_Q`]) for `μ ≳ 0.19` and free for
 //!   `μ < 0`. Each GP cell covers 2 × 2 map cells (nearest-neighbour upsampling).
 //!
+//! * [`TileEncoding::GpMeanVarHitsU8`] (3): the GP tile of encoding 2 followed by a hit
+//!   bitset, one bit per map cell ([`HIT_BITS_LEN`] = 128 bytes, bit `i` of byte `i / 8` for
+//!   cell `i = cy·TILE_CELLS + cx`, LSB first): the cells where some lidar return ended.
+//!   The view ([`gp_hits_view`]) anchors walls to them: a GP-occupied cell no return ever
+//!   ended in is only "uncertain" (the GP's smear in front of and behind a wall), a
+//!   returned-in cell the GP does not call free is occupied — walls one or two cells thick
+//!   where the lidar ended, while the GP's variance still says what is explored.
+//!
 //! Versioning: the `encoding` byte is the format version of the cell data; a receiver that
 //! does not know an encoding rejects the tile (never guesses).
 
@@ -70,11 +78,18 @@ pub const GP_PRIOR_MEAN_Q: u8 = 127;
 /// Variance byte of the prior (σ² = σ²_prior).
 pub const GP_PRIOR_VAR_Q: u8 = 255;
 
+/// Bytes of the hit bitset of a [`TileEncoding::GpMeanVarHitsU8`] tile.
+pub const HIT_BITS_LEN: usize = TILE_AREA / 8;
+/// View value of a GP-occupied cell no lidar return ended in (uncertain: neither free nor
+/// occupied, so neither a wall for the planner nor a frontier).
+pub const GP_SMEAR_Q: i8 = LOGODDS_OCCUPIED_Q - 1;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum TileEncoding {
     LogOddsI8 = 1,
     GpMeanVarU8 = 2,
+    GpMeanVarHitsU8 = 3,
 }
 
 impl TileEncoding {
@@ -82,6 +97,7 @@ impl TileEncoding {
         match v {
             1 => Some(Self::LogOddsI8),
             2 => Some(Self::GpMeanVarU8),
+            3 => Some(Self::GpMeanVarHitsU8),
             _ => None,
         }
     }
@@ -90,8 +106,39 @@ impl TileEncoding {
         match self {
             Self::LogOddsI8 => TILE_AREA,
             Self::GpMeanVarU8 => 2 * GP_TILE_AREA,
+            Self::GpMeanVarHitsU8 => 2 * GP_TILE_AREA + HIT_BITS_LEN,
         }
     }
+
+    /// A GP encoding (the first `2·GP_TILE_AREA` bytes are mean and variance).
+    pub fn is_gp(&self) -> bool {
+        matches!(self, Self::GpMeanVarU8 | Self::GpMeanVarHitsU8)
+    }
+}
+
+/// The view of a map cell from its GP cell's `(μ, σ²/σ²_prior)` and whether a lidar return
+/// ended in it: [`gp_view`], except that a GP-occupied cell without a return is demoted to
+/// [`GP_SMEAR_Q`] and an explored cell with a return and `μ > 0` is occupied.
+pub fn gp_hits_view(mu: f32, var_ratio: f32, hit: bool, theta: f32) -> i8 {
+    hits_view_of(gp_view(mu, var_ratio, theta), hit)
+}
+
+/// [`gp_hits_view`] from the GP cell's [`gp_view`] value `v`: 0 stays unknown, free stays
+/// free; occupied without a return becomes [`GP_SMEAR_Q`]; uncertain (`0 < v < 10`) with a
+/// return becomes occupied.
+pub fn hits_view_of(v: i8, hit: bool) -> i8 {
+    match (hit, v) {
+        (_, 0) => 0,
+        (false, v) if v >= LOGODDS_OCCUPIED_Q => GP_SMEAR_Q,
+        (true, v) if v > 0 => v.max(LOGODDS_OCCUPIED_Q),
+        (_, v) => v,
+    }
+}
+
+/// Whether bit `i` of a hit bitset is set (false past its end).
+#[inline]
+pub fn hit_bit(bits: &[u8], i: usize) -> bool {
+    bits.get(i / 8).is_some_and(|b| b & (1 << (i % 8)) != 0)
 }
 
 /// One map tile inside a share envelope.
@@ -205,6 +252,19 @@ pub fn gp_view(mu: f32, var_ratio: f32, theta: f32) -> i8 {
 /// data under threshold `theta` (nearest upsampling). `data` must have the encoding's length.
 pub fn gp_tile_view(data: &[u8], theta: f32) -> Vec<i8> {
     let mut out = vec![0i8; TILE_AREA];
+    if data.len() == 2 * GP_TILE_AREA + HIT_BITS_LEN {
+        let bits = &data[2 * GP_TILE_AREA..];
+        for (i, o) in out.iter_mut().enumerate() {
+            let (cx, cy) = (i % TILE_CELLS, i / TILE_CELLS);
+            let k = (cy / GP_CELL_FACTOR) * GP_TILE_CELLS + cx / GP_CELL_FACTOR;
+            let (m, v) = (
+                gp_dequantize_mean(data[k]),
+                gp_dequantize_var_ratio(data[GP_TILE_AREA + k]),
+            );
+            *o = gp_hits_view(m, v, hit_bit(bits, i), theta);
+        }
+        return out;
+    }
     if data.len() != 2 * GP_TILE_AREA {
         return out;
     }
@@ -304,7 +364,7 @@ impl TileStore {
                 self.gp.remove(&key);
                 tile.data.iter().map(|&b| b as i8).collect()
             }
-            TileEncoding::GpMeanVarU8 => {
+            TileEncoding::GpMeanVarU8 | TileEncoding::GpMeanVarHitsU8 => {
                 self.gp.insert(key, tile.data.clone());
                 gp_tile_view(&tile.data, GP_THETA)
             }
@@ -324,6 +384,27 @@ impl TileStore {
             gp_dequantize_mean(*data.get(i)?),
             gp_dequantize_var_ratio(*data.get(GP_TILE_AREA + i)?),
         ))
+    }
+
+    /// Whether a lidar return ended in a map cell of the sender's frame (tiles with a hit
+    /// bitset only).
+    pub fn hit_cell(&self, gx: i64, gy: i64) -> bool {
+        let (tx, cx) = split_cell(gx);
+        let (ty, cy) = split_cell(gy);
+        self.gp
+            .get(&(tx, ty))
+            .filter(|d| d.len() == 2 * GP_TILE_AREA + HIT_BITS_LEN)
+            .is_some_and(|d| hit_bit(&d[2 * GP_TILE_AREA..], cy * TILE_CELLS + cx))
+    }
+
+    /// [`Self::hit_cell`] at a metric point of the sender's frame.
+    pub fn hit_at(&self, x_m: f64, y_m: f64) -> bool {
+        let (gx, gy) = ((x_m / CELL_M).floor(), (y_m / CELL_M).floor());
+        gx.is_finite()
+            && gy.is_finite()
+            && gx.abs() < 1e12
+            && gy.abs() < 1e12
+            && self.hit_cell(gx as i64, gy as i64)
     }
 
     /// Raw GP values `(mean, variance ratio)` at a metric point of the sender's frame; `None`

@@ -59,8 +59,8 @@ pub use regression::{kernel, KernelTable, LocalGp, TrainPoint};
 use ipc_types::frames::Pose2;
 use ipc_types::scan::Scan;
 use ipc_types::tiles::{
-    gp_quantize_mean, gp_quantize_var_ratio, gp_view, CELL_M, GP_CELL_FACTOR, GP_CELL_M, GP_THETA,
-    GP_TILE_CELLS, TILE_CELLS,
+    gp_quantize_mean, gp_quantize_var_ratio, gp_view, hits_view_of, CELL_M, GP_CELL_FACTOR,
+    GP_CELL_M, GP_THETA, GP_TILE_CELLS, TILE_CELLS,
 };
 
 use super::logodds::{ScanStats, DEFAULT_EXTENT_M};
@@ -185,6 +185,9 @@ pub struct GpMap {
     eta: Vec<f32>,
     /// i8 view per map cell.
     view: Vec<i8>,
+    /// One bit per map cell: a lidar return ended in it (walls are anchored to these; see
+    /// [`ipc_types::tiles::gp_hits_view`]).
+    hits: Vec<u64>,
     dirty_share: Vec<bool>,
     dirty_fuse: Vec<bool>,
     observed: usize,
@@ -227,6 +230,7 @@ impl GpMap {
             prec: vec![1.0; gside * gside],
             eta: vec![0.0; gside * gside],
             view: vec![0; side * side],
+            hits: vec![0; (side * side).div_ceil(64)],
             dirty_share: vec![false; tiles_side * tiles_side],
             dirty_fuse: vec![false; tiles_side * tiles_side],
             observed: 0,
@@ -350,6 +354,43 @@ impl GpMap {
         super::slot_tile(self.min_t, self.tiles_side, slot)
     }
 
+    /// Whether a return ended in the map cell of dense view index `j`.
+    #[inline]
+    pub(crate) fn hit(&self, j: usize) -> bool {
+        self.hits
+            .get(j / 64)
+            .is_some_and(|w| w & (1 << (j % 64)) != 0)
+    }
+
+    /// Whether a return ended in a global map cell.
+    pub fn hit_cell(&self, gx: i64, gy: i64) -> bool {
+        self.index(gx, gy).is_some_and(|j| self.hit(j))
+    }
+
+    /// Marks returns in map cells (dense view indices) and refreshes their views.
+    pub(super) fn mark_hits(&mut self, cells: &[usize]) {
+        for &j in cells {
+            let Some(w) = self.hits.get_mut(j / 64) else {
+                continue;
+            };
+            let bit = 1u64 << (j % 64);
+            if *w & bit != 0 {
+                continue;
+            }
+            *w |= bit;
+            let (mx, my) = (j % self.side, j / self.side);
+            let gi = (my / GP_CELL_FACTOR) * self.gside + mx / GP_CELL_FACTOR;
+            let (m, v) = self.gp_value_at_index(gi);
+            let q = hits_view_of(gp_view(m, v, self.cfg.theta), true);
+            let tslot = (my / TILE_CELLS) * self.tiles_side + mx / TILE_CELLS;
+            self.dirty_share[tslot] = true;
+            if self.view[j] != q {
+                self.view[j] = q;
+                self.dirty_fuse[tslot] = true;
+            }
+        }
+    }
+
     /// Sets a GP cell (dense index) and refreshes its view cells, counters and dirty flags.
     fn store_gp(&mut self, i: usize, prec: f32, eta: f32) {
         let (om, ov) = self.gp_value_at_index(i);
@@ -377,7 +418,8 @@ impl GpMap {
             for dx in 0..GP_CELL_FACTOR {
                 let mx = lx * GP_CELL_FACTOR + dx;
                 let my = ly * GP_CELL_FACTOR + dy;
-                self.view[my * self.side + mx] = q;
+                let j = my * self.side + mx;
+                self.view[j] = hits_view_of(q, self.hit(j));
                 if oq == 0 {
                     self.observed += 1;
                     let (gx, gy) = (self.min_g + mx as i64, self.min_g + my as i64);
@@ -414,6 +456,7 @@ impl GpMap {
         let mut sc = std::mem::take(&mut self.scratch);
         self.collect_points(&mut sc, pose_odom, rmax, scan);
         self.process_blocks(&mut sc, pose_odom, rmax);
+        self.mark_hits(&sc.hit_cells);
         self.scratch = sc;
         self.stats.integrated += 1;
     }

@@ -2,7 +2,7 @@
 
 use super::*;
 use ipc_types::msg::ScanHeader;
-use ipc_types::tiles::TileEncoding;
+use ipc_types::tiles::{TileEncoding, LOGODDS_OCCUPIED_Q};
 use nalgebra::DMatrix;
 
 /// Tiny deterministic generator for test data.
@@ -158,9 +158,13 @@ fn tiles_round_trip_and_dirty() {
     let tiles = m.all_tiles(3);
     let mut r = GpMap::new(16.0, GpConfig::default());
     for t in &tiles {
-        assert_eq!(t.validate(), Ok(TileEncoding::GpMeanVarU8));
+        assert_eq!(t.validate(), Ok(TileEncoding::GpMeanVarHitsU8));
         assert!(r.restore_tile(t));
     }
+    // Returns survive the round trip, so the restored view has the same walls.
+    assert_eq!(m.hits, r.hits);
+    let occupied = |g: &GpMap| g.raw().iter().filter(|&&q| q >= LOGODDS_OCCUPIED_Q).count();
+    assert_eq!(occupied(&m), occupied(&r));
     for ggy in -80..80 {
         for ggx in -80..80 {
             let (a, b) = (m.gp_cell(ggx, ggy), r.gp_cell(ggx, ggy));
@@ -182,6 +186,41 @@ fn tiles_round_trip_and_dirty() {
     bad.encoding = TileEncoding::LogOddsI8 as u8;
     assert!(!r.restore_tile(&bad));
     assert!(m.tile(1000, 0, 0).is_none());
+    // A tile without hit bits (encoding 2, an older checkpoint) still restores.
+    let mut old = tiles[0].clone();
+    old.encoding = TileEncoding::GpMeanVarU8 as u8;
+    old.data.truncate(2 * ipc_types::tiles::GP_TILE_AREA);
+    assert!(r.restore_tile(&old));
+}
+
+/// A wall seen from one side is drawn where the returns ended: at most two map cells
+/// thick, where the GP's mean alone smears it over several.
+#[test]
+fn walls_are_anchored_to_the_returns() {
+    let mut m = GpMap::new(16.0, GpConfig::default());
+    let h = header(1500);
+    for _ in 0..8 {
+        integrate(&mut m, Pose2::IDENTITY, &h, &box_scan(&h));
+    }
+    // The box's +x wall is at x = 2.0 (cells 40..): count occupied cells along a row.
+    for gy in [-10i64, 0, 10] {
+        let occ: Vec<i64> = (30..50)
+            .filter(|&gx| m.cell(gx, gy) >= LOGODDS_OCCUPIED_Q)
+            .collect();
+        assert!(
+            !occ.is_empty() && occ.len() <= 2,
+            "row {gy}: occupied {occ:?}"
+        );
+        assert!(
+            occ.iter().all(|&gx| (39..=41).contains(&gx)),
+            "row {gy}: {occ:?}"
+        );
+        // The GP's smear next to it is uncertain (not free, not a wall).
+        let (mu, _) = m.gp_at(1.9, gy as f64 * 0.05);
+        if mu > 0.19 {
+            assert_eq!(m.cell(38, gy), ipc_types::tiles::GP_SMEAR_Q);
+        }
+    }
 }
 
 #[test]

@@ -1,9 +1,9 @@
-//! Sharing and checkpoints: the dirty-tile channels and the map as [`TileEncoding::GpMeanVarU8`]
-//! tiles (encode, list, restore).
+//! Sharing and checkpoints: the dirty-tile channels and the map as
+//! [`TileEncoding::GpMeanVarHitsU8`] tiles (encode, list, restore).
 
 use ipc_types::tiles::{
-    gp_dequantize_mean, gp_dequantize_var_ratio, gp_quantize_mean, gp_quantize_var_ratio, Tile,
-    TileEncoding, GP_TILE_AREA, GP_TILE_CELLS,
+    gp_dequantize_mean, gp_dequantize_var_ratio, gp_quantize_mean, gp_quantize_var_ratio, hit_bit,
+    Tile, TileEncoding, GP_TILE_AREA, GP_TILE_CELLS, HIT_BITS_LEN, TILE_CELLS,
 };
 
 use super::GpMap;
@@ -19,12 +19,23 @@ impl GpMap {
         crate::mapping::drain_dirty(&mut self.dirty_fuse, self.min_t, self.tiles_side)
     }
 
-    /// The tile `(tx, ty)` as a [`TileEncoding::GpMeanVarU8`] tile; `None` outside the grid.
+    /// The tile `(tx, ty)` as a [`TileEncoding::GpMeanVarHitsU8`] tile; `None` outside the
+    /// grid.
     pub fn tile(&self, tx: i32, ty: i32, version: u64) -> Option<Tile> {
         self.tile_slot(tx, ty)?;
         let g0x = tx as i64 * GP_TILE_CELLS as i64;
         let g0y = ty as i64 * GP_TILE_CELLS as i64;
-        let mut data = vec![0u8; 2 * GP_TILE_AREA];
+        let mut data = vec![0u8; 2 * GP_TILE_AREA + HIT_BITS_LEN];
+        let (m0x, m0y) = (tx as i64 * TILE_CELLS as i64, ty as i64 * TILE_CELLS as i64);
+        for cy in 0..TILE_CELLS {
+            for cx in 0..TILE_CELLS {
+                let j = self.index(m0x + cx as i64, m0y + cy as i64)?;
+                if self.hit(j) {
+                    let k = cy * TILE_CELLS + cx;
+                    data[2 * GP_TILE_AREA + k / 8] |= 1 << (k % 8);
+                }
+            }
+        }
         for cy in 0..GP_TILE_CELLS {
             for cx in 0..GP_TILE_CELLS {
                 let i = self.gp_index(g0x + cx as i64, g0y + cy as i64)?;
@@ -38,7 +49,7 @@ impl GpMap {
             tx,
             ty,
             version,
-            encoding: TileEncoding::GpMeanVarU8 as u8,
+            encoding: TileEncoding::GpMeanVarHitsU8 as u8,
             data,
         })
     }
@@ -62,14 +73,30 @@ impl GpMap {
         out
     }
 
-    /// Overwrites a tile from a checkpoint (a [`TileEncoding::GpMeanVarU8`] tile; values are
+    /// Overwrites a tile from a checkpoint (a GP tile, with or without hit bits; values are
     /// restored to the quantisation bound). Returns false and changes nothing for an invalid
     /// tile, another encoding or a tile outside the grid. The tile is marked dirty.
     pub fn restore_tile(&mut self, tile: &Tile) -> bool {
-        if tile.validate() != Ok(TileEncoding::GpMeanVarU8)
-            || self.tile_slot(tile.tx, tile.ty).is_none()
-        {
+        let Ok(enc) = tile.validate() else {
             return false;
+        };
+        if !enc.is_gp() || self.tile_slot(tile.tx, tile.ty).is_none() {
+            return false;
+        }
+        if enc == TileEncoding::GpMeanVarHitsU8 {
+            let bits = &tile.data[2 * GP_TILE_AREA..];
+            let (m0x, m0y) = (
+                tile.tx as i64 * TILE_CELLS as i64,
+                tile.ty as i64 * TILE_CELLS as i64,
+            );
+            let cells: Vec<usize> = (0..TILE_CELLS * TILE_CELLS)
+                .filter(|&k| hit_bit(bits, k))
+                .filter_map(|k| {
+                    let (cx, cy) = ((k % TILE_CELLS) as i64, (k / TILE_CELLS) as i64);
+                    self.index(m0x + cx, m0y + cy)
+                })
+                .collect();
+            self.mark_hits(&cells);
         }
         let g0x = tile.tx as i64 * GP_TILE_CELLS as i64;
         let g0y = tile.ty as i64 * GP_TILE_CELLS as i64;

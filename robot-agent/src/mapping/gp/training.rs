@@ -19,6 +19,8 @@ pub(super) struct Scratch {
     pub(super) pairs: Vec<(u32, TrainPoint)>,
     pub(super) counts: Vec<u32>,
     pub(super) sorted: Vec<TrainPoint>,
+    /// Map cells (dense view index) a return ended in this scan, to mark after the update.
+    pub(super) hit_cells: Vec<usize>,
 }
 
 impl GpMap {
@@ -43,6 +45,7 @@ impl GpMap {
         }
         sc.touched_hits.clear();
         sc.touched_free.clear();
+        sc.hit_cells.clear();
         let bounds = self.bounds();
         let inside = |x: f64, y: f64| {
             crate::mapping::cell_of(x, y).is_some_and(|(gx, gy)| bounds.contains(gx, gy))
@@ -58,6 +61,11 @@ impl GpMap {
             let (x, y) = (pose.x_m + c * rh, pose.y_m + s * rh);
             if !inside(x, y) {
                 continue;
+            }
+            if let Some(j) = crate::mapping::cell_of(x, y).and_then(|(gx, gy)| self.index(gx, gy)) {
+                if !self.hit(j) {
+                    sc.hit_cells.push(j);
+                }
             }
             let bx = (x / hb).floor() as i64 - h0x;
             let by = (y / hb).floor() as i64 - h0y;

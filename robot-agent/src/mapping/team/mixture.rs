@@ -4,7 +4,9 @@
 use std::collections::BTreeSet;
 
 use ipc_types::frames::Pose2;
-use ipc_types::tiles::{gp_view, TileStore, GP_CELL_FACTOR, GP_CELL_M, GP_TILE_CELLS};
+use ipc_types::tiles::{
+    gp_view, hits_view_of, TileStore, GP_CELL_FACTOR, GP_CELL_M, GP_TILE_CELLS,
+};
 
 use super::{placed_tile_rect, FusionConfig, TeamMap};
 use crate::mapping::{CellRect, LogOddsMap};
@@ -117,35 +119,63 @@ impl TeamMap {
             (b.width(), b.min_gx)
         };
         let (gside, min_gg) = own.gp_geometry();
+        // Returns ended in a map cell, in the own map or a placed neighbour's (looked up
+        // only where the fused GP is not free: elsewhere a return does not change the view).
+        let hit_in = |mx: usize, my: usize| -> bool {
+            let (gx, gy) = (min_g + mx as i64, min_g + my as i64);
+            own.hit_cell(gx, gy)
+                || placed.iter().any(|(store, inv, _)| {
+                    let (x, y) = crate::mapping::cell_center(gx, gy);
+                    let (xj, yj) = inv.transform_point(x, y);
+                    store.hit_at(xj, yj)
+                })
+        };
+        let views: Vec<(usize, [i8; GP_CELL_FACTOR * GP_CELL_FACTOR])> = sc
+            .cells
+            .iter()
+            .enumerate()
+            .map(|(k, &(i, _, _))| {
+                let (m, v) = sc.out[k];
+                let q = gp_view(m, v, self.gp.as_ref().map_or(0.5, |g| g.theta));
+                let (lx, ly) = (i % gside, i / gside);
+                let mut cells = [q; GP_CELL_FACTOR * GP_CELL_FACTOR];
+                if q > 0 {
+                    for (d, c) in cells.iter_mut().enumerate() {
+                        let (dx, dy) = (d % GP_CELL_FACTOR, d / GP_CELL_FACTOR);
+                        let hit = hit_in(lx * GP_CELL_FACTOR + dx, ly * GP_CELL_FACTOR + dy);
+                        *c = hits_view_of(q, hit);
+                    }
+                }
+                (i, cells)
+            })
+            .collect();
+        let _ = min_gg;
         let Some(g) = self.gp.as_mut() else {
             return;
         };
-        for (k, &(i, _, _)) in sc.cells.iter().enumerate() {
+        for (k, (i, cells)) in views.into_iter().enumerate() {
             let (m, v) = sc.out[k];
             g.mu[i] = m;
             g.var[i] = v;
-            let q = gp_view(m, v, g.theta);
             let (lx, ly) = (i % gside, i / gside);
-            let _ = min_gg;
-            for dy in 0..GP_CELL_FACTOR {
-                for dx in 0..GP_CELL_FACTOR {
-                    let (mx, my) = (lx * GP_CELL_FACTOR + dx, ly * GP_CELL_FACTOR + dy);
-                    let j = my * side + mx;
-                    let old = self.fused[j];
-                    if old != q {
-                        if old == 0 {
-                            self.fused_observed += 1;
-                        } else if q == 0 {
-                            self.fused_observed -= 1;
-                        }
-                        self.fused[j] = q;
+            for (d, &q) in cells.iter().enumerate() {
+                let (dx, dy) = (d % GP_CELL_FACTOR, d / GP_CELL_FACTOR);
+                let (mx, my) = (lx * GP_CELL_FACTOR + dx, ly * GP_CELL_FACTOR + dy);
+                let j = my * side + mx;
+                let old = self.fused[j];
+                if old != q {
+                    if old == 0 {
+                        self.fused_observed += 1;
+                    } else if q == 0 {
+                        self.fused_observed -= 1;
                     }
-                    if q != 0 {
-                        let (gx, gy) = (min_g + mx as i64, min_g + my as i64);
-                        match &mut self.fused_bbox {
-                            Some(b) => b.include(gx, gy),
-                            None => self.fused_bbox = Some(CellRect::point(gx, gy)),
-                        }
+                    self.fused[j] = q;
+                }
+                if q != 0 {
+                    let (gx, gy) = (min_g + mx as i64, min_g + my as i64);
+                    match &mut self.fused_bbox {
+                        Some(b) => b.include(gx, gy),
+                        None => self.fused_bbox = Some(CellRect::point(gx, gy)),
                     }
                 }
             }
