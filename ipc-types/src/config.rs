@@ -236,6 +236,14 @@ pub enum Mapping {
     Gp,
 }
 
+/// A `--strategy`, `--localization` or `--mapping` value that names no mode.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown value {value:?}; expected one of: {}", expected.join(", "))]
+pub struct UnknownName {
+    pub value: String,
+    pub expected: &'static [&'static str],
+}
+
 macro_rules! kebab_names {
     ($t:ty { $($v:ident => $s:literal),* $(,)? }) => {
         impl $t {
@@ -245,14 +253,14 @@ macro_rules! kebab_names {
             pub fn all() -> &'static [&'static str] { &[$($s),*] }
         }
         impl std::str::FromStr for $t {
-            type Err = String;
-            fn from_str(s: &str) -> Result<Self, String> {
+            type Err = UnknownName;
+            fn from_str(s: &str) -> Result<Self, UnknownName> {
                 match s {
                     $($s => Ok(Self::$v),)*
-                    other => Err(format!(
-                        "unknown value {other:?}; expected one of: {}",
-                        Self::all().join(", ")
-                    )),
+                    other => Err(UnknownName {
+                        value: other.to_string(),
+                        expected: Self::all(),
+                    }),
                 }
             }
         }

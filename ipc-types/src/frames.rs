@@ -85,41 +85,76 @@ pub fn decompose_motion(a: Pose2, b: Pose2) -> (f64, f64, f64) {
     (rot1, trans, normalize_angle(dtheta - rot1))
 }
 
+/// Why a pose list (`"x,y,yaw;…"`) does not parse.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PosesError {
+    #[error("no poses")]
+    Empty,
+    #[error("pose {index} is empty")]
+    EmptyPose { index: usize },
+    #[error("pose {index} {text:?} has {fields} fields, expected x,y,yaw")]
+    FieldCount {
+        index: usize,
+        text: String,
+        fields: usize,
+    },
+    #[error("pose {index}: {text:?} is not a number")]
+    NotANumber { index: usize, text: String },
+    #[error("pose {index}: {text:?} is not finite")]
+    NotFinite { index: usize, text: String },
+}
+
 /// Parses poses written `"x,y,yaw;x,y,yaw;…"` (metres, radians; whitespace and one
 /// trailing `;` tolerated). The error says which pose is wrong and why.
-pub fn parse_poses(spec: &str) -> Result<Vec<Pose2>, String> {
+pub fn parse_poses(spec: &str) -> Result<Vec<Pose2>, PosesError> {
     let mut out = Vec::new();
     let parts: Vec<&str> = spec.split(';').map(str::trim).collect();
-    for (i, part) in parts.iter().enumerate() {
+    for (index, part) in parts.iter().enumerate() {
         if part.is_empty() {
-            if i + 1 == parts.len() && i > 0 {
+            if index + 1 == parts.len() && index > 0 {
                 continue;
             }
-            return Err(format!("pose {i} is empty"));
+            return Err(PosesError::EmptyPose { index });
         }
         let nums: Vec<&str> = part.split(',').map(str::trim).collect();
         if nums.len() != 3 {
-            return Err(format!(
-                "pose {i} {part:?} has {} fields, expected x,y,yaw",
-                nums.len()
-            ));
+            return Err(PosesError::FieldCount {
+                index,
+                text: part.to_string(),
+                fields: nums.len(),
+            });
         }
         let mut v = [0.0; 3];
         for (k, n) in nums.iter().enumerate() {
-            let x: f64 = n
-                .parse()
-                .map_err(|_| format!("pose {i}: {n:?} is not a number"))?;
+            let x: f64 = n.parse().map_err(|_| PosesError::NotANumber {
+                index,
+                text: n.to_string(),
+            })?;
             if !x.is_finite() {
-                return Err(format!("pose {i}: {n:?} is not finite"));
+                return Err(PosesError::NotFinite {
+                    index,
+                    text: n.to_string(),
+                });
             }
             v[k] = x;
         }
         out.push(Pose2::new(v[0], v[1], v[2]));
     }
     if out.is_empty() {
-        return Err("no poses".into());
+        return Err(PosesError::Empty);
     }
     Ok(out)
+}
+
+/// Writes poses the way [`parse_poses`] reads them (`"x,y,yaw;…"`). Every number is Rust's
+/// shortest round-trip decimal, so `parse_poses(&format_poses(p)) == p` for finite poses
+/// with normalised yaw.
+pub fn format_poses(poses: &[Pose2]) -> String {
+    poses
+        .iter()
+        .map(|p| format!("{},{},{}", p.x_m, p.y_m, p.yaw_rad))
+        .collect::<Vec<_>>()
+        .join(";")
 }
 
 /// Wraps an angle into (-π, π].
@@ -164,6 +199,17 @@ mod tests {
         for bad in ["", "1,2", "1,2,x", "1,2,inf", ";1,2,3"] {
             assert!(parse_poses(bad).is_err(), "{bad:?}");
         }
+        assert_eq!(parse_poses(""), Err(PosesError::EmptyPose { index: 0 }));
+    }
+
+    #[test]
+    fn formatted_poses_parse_back_exactly() {
+        let poses = vec![
+            Pose2::new(0.5, 1.7, 0.0),
+            Pose2::new(-1.25, 1e-9, -3.0),
+            Pose2::new(0.1 + 0.2, -0.0, std::f64::consts::PI),
+        ];
+        assert_eq!(parse_poses(&format_poses(&poses)), Ok(poses));
     }
 
     #[test]

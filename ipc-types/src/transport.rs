@@ -395,3 +395,48 @@ pub fn control_client(spec: &BusSpec, node: &IpcNode) -> Result<ControlClient, T
         .create()
         .map_err(|e| port_err(crate::names::CONTROL, e))
 }
+
+/// Outcome log of a best-effort IPC operation (a notify, a wake-up wait, a send whose loss
+/// the protocol tolerates): the first failure is logged as a warning, later ones only
+/// counted, so a broken port neither goes unnoticed nor floods the log.
+#[derive(Debug)]
+pub struct BestEffort {
+    what: &'static str,
+    failures: u64,
+}
+
+impl BestEffort {
+    /// `what` names the operation in the warning ("notify the agents", …).
+    pub const fn new(what: &'static str) -> Self {
+        BestEffort { what, failures: 0 }
+    }
+
+    /// Passes `result` through as an `Option`, recording a failure.
+    pub fn check<T, E: Debug>(&mut self, result: Result<T, E>) -> Option<T> {
+        match result {
+            Ok(v) => Some(v),
+            Err(e) => {
+                if self.failures == 0 {
+                    tracing::warn!(
+                        "cannot {}: {e:?} (further failures are only counted)",
+                        self.what
+                    );
+                }
+                self.failures += 1;
+                None
+            }
+        }
+    }
+
+    /// How many times the operation failed.
+    pub fn failures(&self) -> u64 {
+        self.failures
+    }
+
+    /// Logs the failure count, if any (at the end of a run).
+    pub fn report(&self) {
+        if self.failures > 0 {
+            tracing::warn!("{} time(s) could not {}", self.failures, self.what);
+        }
+    }
+}

@@ -1,60 +1,16 @@
 //! `robot-agent`: one robot's brain, one process per robot.
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use ipc_types::config::{Localization, Mapping, SimConfig, Strategy};
+use ipc_types::cli::RobotAgentCli;
+use ipc_types::config::{Localization, SimConfig};
 use ipc_types::transport::{self, BusSpec};
 use robot_agent::node::{self, AgentArgs};
 
-#[derive(Parser, Debug)]
-#[command(name = "robot-agent", about = "SEAL swarm robot agent (one per robot)")]
-struct Args {
-    /// This robot's id (0-based).
-    #[arg(long)]
-    robot_id: usize,
-    /// Team size.
-    #[arg(long)]
-    robots: usize,
-    #[arg(long)]
-    prefix: String,
-    #[arg(long)]
-    root: String,
-    #[arg(long, default_value = "nearest-frontier")]
-    strategy: Strategy,
-    #[arg(long, default_value = "seal")]
-    localization: Localization,
-    #[arg(long, default_value = "log-odds")]
-    mapping: Mapping,
-    /// Start poses of the whole team in the world frame, "x,y,yaw;…" (known-start mode only).
-    #[arg(long, allow_hyphen_values = true)]
-    known_starts: Option<String>,
-    /// Incarnation number (1 for the first start).
-    #[arg(long, default_value_t = 1)]
-    incarnation: u32,
-    /// Folder for this agent's checkpoint.
-    #[arg(long)]
-    checkpoint_dir: Option<PathBuf>,
-    /// Folder for debug pictures (the hull of `--strategy seal`).
-    #[arg(long)]
-    debug_dir: Option<PathBuf>,
-    /// Robot, lidar and radio calibration (YAML, SimConfig fields).
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Share every this many control ticks.
-    #[arg(long, default_value_t = 5)]
-    share_period_ticks: u64,
-    /// Side of the square the agent's map can cover, centred on its start.
-    #[arg(long, default_value_t = 64.0)]
-    extent_m: f64,
-    #[arg(long)]
-    log_file: Option<PathBuf>,
-}
-
 fn main() {
-    let args = Args::parse();
+    let args = RobotAgentCli::parse();
     if let Err(e) = ipc_types::logging::init(args.log_file.as_deref()) {
         eprintln!("robot-agent: cannot open the log file: {e}");
     }
@@ -66,7 +22,7 @@ fn main() {
     }
 }
 
-fn run(args: Args) -> Result<()> {
+fn run(args: RobotAgentCli) -> Result<()> {
     anyhow::ensure!(
         args.robot_id < args.robots,
         "robot id {} is outside the team of {}",

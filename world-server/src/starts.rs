@@ -132,11 +132,11 @@ fn column_pattern(
         }
     }
     if out.len() < n {
-        return Err(WorldError::Other(format!(
-            "the start pattern of {} fits only {} robots, {n} requested",
-            world.name,
-            out.len()
-        )));
+        return Err(WorldError::PatternTooSmall {
+            world: world.name.clone(),
+            fits: out.len(),
+            requested: n,
+        });
     }
     Ok(out)
 }
@@ -155,10 +155,9 @@ fn seeded_starts(
         .enumerate()
         .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0)))
     else {
-        return Err(WorldError::Other(format!(
-            "{} has no free cells",
-            world.name
-        )));
+        return Err(WorldError::NoFreeCells {
+            world: world.name.clone(),
+        });
     };
     let ok: Vec<bool> = labels
         .iter()
@@ -173,10 +172,10 @@ fn seeded_starts(
         .collect();
     let candidates: Vec<usize> = (0..ok.len()).filter(|&i| ok[i]).collect();
     if candidates.is_empty() {
-        return Err(WorldError::Other(format!(
-            "{} has no cell with {clearance:.2} m clearance",
-            world.name
-        )));
+        return Err(WorldError::NoClearance {
+            world: world.name.clone(),
+            clearance_m: clearance,
+        });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5354_4152_5453_0000);
     let first = candidates[rng.gen_range(0..candidates.len())];
@@ -208,11 +207,11 @@ fn seeded_starts(
         }
     }
     if out.len() < n {
-        return Err(WorldError::Other(format!(
-            "{} has room for only {} robots with {clearance:.2} m clearance",
-            world.name,
-            out.len()
-        )));
+        return Err(WorldError::NoRoom {
+            world: world.name.clone(),
+            fits: out.len(),
+            clearance_m: clearance,
+        });
     }
     Ok(out)
 }

@@ -54,9 +54,26 @@ pub enum WorldError {
         reason: String,
     },
     #[error("bad --starts {spec:?}: {reason}")]
-    StartsSyntax { spec: String, reason: String },
-    #[error("{0}")]
-    Other(String),
+    StartsSyntax {
+        spec: String,
+        reason: ipc_types::frames::PosesError,
+    },
+    #[error("the start pattern of {world} fits only {fits} robots, {requested} requested")]
+    PatternTooSmall {
+        world: String,
+        fits: usize,
+        requested: usize,
+    },
+    #[error("{world} has no free cells")]
+    NoFreeCells { world: String },
+    #[error("{world} has no cell with {clearance_m:.2} m clearance")]
+    NoClearance { world: String, clearance_m: f64 },
+    #[error("{world} has room for only {fits} robots with {clearance_m:.2} m clearance")]
+    NoRoom {
+        world: String,
+        fits: usize,
+        clearance_m: f64,
+    },
 }
 
 /// An occupancy grid of the true world.
