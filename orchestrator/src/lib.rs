@@ -1,17 +1,14 @@
-//! The orchestrator: the SEAL swarm's command line (DESIGN §1, §7–9).
+//! The orchestrator: the SEAL swarm's command line (DESIGN §1, §7–9), in two halves.
 //!
-//! `up` spawns and supervises a run, `control` talks to a running `up`, `procs` meters and
-//! signals OS processes, `runs` keeps the registry of active runs, `eval` computes the
-//! metrics of DESIGN §7 and `report` writes the run directory of DESIGN §8.
+//! * [`runtime`]: spawn, supervise, observe, meter and tear down a run; the control
+//!   clients; running the bench matrix;
+//! * [`evaluation`]: metrics, SSIM, the report schema and writers, map images, figures and
+//!   the bench's Table I.
+//!
+//! [`cli`] parses the command line and dispatches. Dependencies go one way only:
+//! `cli → runtime → evaluation` (the evaluation never reaches back into the runtime), and
+//! inside each half they form a DAG described in its module docs.
 
-pub mod bench;
-pub mod control;
-pub mod eval;
-pub mod figures;
-pub mod plots;
-pub mod procs;
-pub mod record;
-pub mod report;
-pub mod runs;
-pub mod ssim;
-pub mod up;
+pub mod cli;
+pub mod evaluation;
+pub mod runtime;

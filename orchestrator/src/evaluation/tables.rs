@@ -1,34 +1,22 @@
-//! `orchestrator bench`: the paper's Table I in one command (issue: reproduce Table I).
-//!
-//! Runs the matrix worlds × methods × trials, each a normal `up` run in its own run
-//! directory under `<out>/runs/<world>/<method>/<localization>/trial-<k>/` (trial k uses
-//! seed k), skipping runs that completed before (marked by a `.bench-complete` file written
-//! after the run's report; an interrupted bench resumes where it stopped), then aggregates every `report.json` found into `table.md`,
-//! `table.csv` and `table.json`: one table over all worlds and one per world, rows as in
-//! Table I, columns = methods, cells = mean ± std over trials (and worlds), the best cell
-//! of each row marked `*`. Methods this build does not implement are listed as missing —
-//! never run, never filled in.
+//! Table I of a bench (issue: reproduce Table I): the bench folder's layout
+//! (`<out>/runs/<world>/<method>/<localization>/trial-<k>/`), and the aggregation of every
+//! `report.json` found there into `table.md`, `table.csv` and `table.json` — one table over
+//! all worlds and one per world, rows as in Table I, columns = methods, cells = mean ± std
+//! over trials (and worlds), the best cell of each row marked `*` — plus the bench figures.
+//! Methods this build does not implement are listed as missing, never filled in. Running
+//! the matrix is [`crate::runtime::bench`].
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::Instant;
 
-use anyhow::{Context, Result};
-use ipc_types::config::{Localization, Strategy};
+use anyhow::Result;
+use ipc_types::config::Strategy;
 use serde::{Deserialize, Serialize};
+use world_server::world::World;
 
-/// What `bench` is asked to do.
-#[derive(Debug, Clone)]
-pub struct BenchArgs {
-    pub worlds: Vec<String>,
-    pub methods: Vec<String>,
-    pub localization: String,
-    pub trials: u32,
-    pub robots: usize,
-    pub out: PathBuf,
-    pub max_sim_time_s: f64,
-}
+use crate::evaluation::maps::render_ground_truth;
+use crate::evaluation::plots::write_bench_figures;
+use crate::evaluation::ssim::{reference_points, SsimReferences};
 
 /// One Table I row: how to read it from a report and which way is better.
 struct RowSpec {
@@ -148,7 +136,7 @@ pub struct Table {
     /// For a one-world table: what the Map SSIM gives this world's ground truth for an
     /// empty, a one-cell-off and a 0.1 m-grid map (the scale the row is read against).
     #[serde(default)]
-    pub ssim_references: Option<crate::ssim::SsimReferences>,
+    pub ssim_references: Option<SsimReferences>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -196,109 +184,6 @@ pub fn run_dir(out: &Path, world: &str, method: &str, localization: &str, trial:
         .join(method)
         .join(localization)
         .join(format!("trial-{trial}"))
-}
-
-/// Runs the matrix (skipping finished runs), then writes the tables.
-pub fn bench(args: &BenchArgs) -> Result<Vec<Table>> {
-    anyhow::ensure!(args.trials >= 1, "--trials must be at least 1");
-    args.localization
-        .parse::<Localization>()
-        .map_err(|e| anyhow::anyhow!("--localization: {e}"))?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let exe = std::env::current_exe().context("cannot locate the orchestrator executable")?;
-    let todo: Vec<(String, String, u32)> = args
-        .worlds
-        .iter()
-        .flat_map(|w| {
-            args.methods
-                .iter()
-                .filter(|m| implemented(m))
-                .flat_map(move |m| (1..=args.trials).map(move |k| (w.clone(), m.clone(), k)))
-        })
-        .collect();
-    for m in args.methods.iter().filter(|m| !implemented(m)) {
-        eprintln!("bench: method {m:?} is not implemented in this build; shown as missing");
-    }
-    let total = todo.len();
-    let started = Instant::now();
-    for (i, (world, method, trial)) in todo.iter().enumerate() {
-        let dir = run_dir(
-            &args.out,
-            &world_label(world),
-            method,
-            &args.localization,
-            *trial,
-        );
-        let label = format!("[{}/{total}] {world} {method} trial {trial}", i + 1);
-        if dir.join(COMPLETE_MARK).exists() {
-            eprintln!("{label}: done before, skipped");
-            continue;
-        }
-        // A half-written run directory of an interrupted bench is started again.
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir)?;
-        let t0 = Instant::now();
-        let mut cmd = Command::new(&exe);
-        cmd.arg("up")
-            .args(["--robots", &args.robots.to_string()])
-            .args(["--strategy", method])
-            .args(["--localization", &args.localization])
-            .args(["--seed", &trial.to_string()])
-            .args(["--max-sim-time", &args.max_sim_time_s.to_string()])
-            .arg("--quiet")
-            .arg("--out")
-            .arg(&dir);
-        if Path::new(world).extension().is_some_and(|e| e == "yaml") {
-            cmd.arg("--map").arg(world);
-        } else {
-            cmd.args(["--world", world]);
-        }
-        let out = cmd
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .output()
-            .with_context(|| format!("cannot run {label}"))?;
-        if ipc_types::transport::termination_requested() {
-            // The run saw the same Ctrl-C: its report is of an interrupted run.
-            let _ = std::fs::remove_dir_all(&dir);
-            anyhow::bail!("bench interrupted; run the same command again to resume");
-        }
-        if dir.join("report.json").exists() {
-            std::fs::write(dir.join(COMPLETE_MARK), b"")?;
-        }
-        let summary = match std::fs::read_to_string(dir.join("report.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        {
-            Some(r) => format!(
-                "explored {:.1} %, mapping time {}, {} m",
-                r["team"]["explored_fraction"].as_f64().unwrap_or(f64::NAN) * 100.0,
-                r["team"]["mapping_time_s"]
-                    .as_f64()
-                    .map_or("—".to_string(), |t| format!("{t:.0} s")),
-                r["team"]["total_distance_m"]
-                    .as_f64()
-                    .map_or("—".to_string(), |d| format!("{d:.0}"))
-            ),
-            None => format!(
-                "no report ({})",
-                String::from_utf8_lossy(&out.stderr)
-                    .lines()
-                    .last()
-                    .unwrap_or("")
-            ),
-        };
-        let done = i + 1;
-        let eta = started.elapsed().as_secs_f64() / done as f64 * (total - done) as f64;
-        eprintln!(
-            "{label}: {summary} ({:.0} s wall; about {:.0} s left)",
-            t0.elapsed().as_secs_f64(),
-            eta
-        );
-    }
-    summarize(&args.out, &args.methods)
 }
 
 /// Every report.json below `dir/runs`.
@@ -513,15 +398,15 @@ pub fn render_csv(tables: &[Table]) -> String {
 
 /// The world runs of one world label ran in: the map YAML their config.json names (a
 /// `--map` world), else the built-in world of that name; `None` when neither loads.
-fn world_of_runs(label: &str, runs: &[&FoundRun]) -> Option<world_server::world::World> {
+fn world_of_runs(label: &str, runs: &[&FoundRun]) -> Option<World> {
     let map = runs.iter().find_map(|r| {
         let text = std::fs::read_to_string(r.path.parent()?.join("config.json")).ok()?;
         let config: serde_json::Value = serde_json::from_str(&text).ok()?;
         config["map"].as_str().map(PathBuf::from)
     });
     match map {
-        Some(p) => world_server::world::World::load_yaml(&p).ok(),
-        None => world_server::world::World::builtin(label).ok(),
+        Some(p) => World::load_yaml(&p).ok(),
+        None => World::builtin(label).ok(),
     }
 }
 
@@ -549,9 +434,8 @@ pub fn summarize(dir: &Path, methods: &[String]) -> Result<Vec<Table>> {
     )];
     for (w, rs) in &worlds {
         let mut t = build_table(w, &methods, rs);
-        t.ssim_references = world_of_runs(w, rs).and_then(|world| {
-            crate::ssim::reference_points(&crate::report::images::render_ground_truth(&world)).ok()
-        });
+        t.ssim_references = world_of_runs(w, rs)
+            .and_then(|world| reference_points(&render_ground_truth(&world)).ok());
         tables.push(t);
     }
     for (w, rs) in &worlds {
@@ -569,7 +453,7 @@ pub fn summarize(dir: &Path, methods: &[String]) -> Result<Vec<Table>> {
             .filter(|(_, d)| !d.is_empty())
             .collect();
         let world = world_of_runs(w, rs);
-        if let Err(e) = crate::plots::write_bench_figures(dir, w, world.as_ref(), &per_method) {
+        if let Err(e) = write_bench_figures(dir, w, world.as_ref(), &per_method) {
             eprintln!("bench: cannot draw the figures of {w}: {e:#}");
         }
     }
@@ -580,6 +464,7 @@ pub fn summarize(dir: &Path, methods: &[String]) -> Result<Vec<Table>> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

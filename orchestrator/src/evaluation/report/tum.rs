@@ -1,12 +1,11 @@
 //! TUM trajectory files (`timestamp tx ty tz qx qy qz qw`), readable by `evo_ape tum`.
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Context;
 use ipc_types::Pose2;
 
-use crate::record::Stamped;
+use crate::evaluation::record::Stamped;
 
 /// One TUM line (no newline) for a planar pose: z = 0, quaternion from yaw about +z.
 pub fn tum_line(sim_time_s: f64, pose: &Pose2) -> String {
@@ -28,7 +27,8 @@ pub fn tum_text(samples: &[Stamped], world_from_frame: &Pose2) -> String {
     for s in samples {
         let p = world_from_frame.compose(&s.pose);
         if s.sim_time_s.is_finite() && p.is_finite() {
-            let _ = writeln!(out, "{}", tum_line(s.sim_time_s, &p));
+            out.push_str(&tum_line(s.sim_time_s, &p));
+            out.push('\n');
         }
     }
     out
@@ -42,6 +42,7 @@ pub fn write_tum(path: &Path, samples: &[Stamped], world_from_frame: &Pose2) -> 
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -1,8 +1,21 @@
 //! report.md and the terminal summary printed at the end of `up`.
 
-use std::fmt::Write as _;
+use crate::evaluation::schema::Report;
 
-use super::Report;
+/// `write!` into a `String` (which cannot fail).
+macro_rules! put {
+    ($dst:expr, $($arg:tt)*) => {
+        $dst.push_str(&format!($($arg)*))
+    };
+}
+
+/// `writeln!` into a `String` (which cannot fail).
+macro_rules! put_line {
+    ($dst:expr, $($arg:tt)*) => {{
+        $dst.push_str(&format!($($arg)*));
+        $dst.push('\n');
+    }};
+}
 
 /// What an unknown (`null`) value looks like in text.
 pub const NOT_COMPUTABLE: &str = "—";
@@ -60,7 +73,7 @@ pub fn render_markdown(report: &Report) -> String {
     let r = &report.run;
     let t = &report.team;
     let mut md = String::new();
-    let _ = writeln!(md, "# SEAL swarm run `{}`\n", cell(&r.run_id));
+    put_line!(md, "# SEAL swarm run `{}`\n", cell(&r.run_id));
 
     md.push_str("## Run\n\n| | |\n|---|---|\n");
     let rows: [(&str, String); 12] = [
@@ -78,7 +91,7 @@ pub fn render_markdown(report: &Report) -> String {
         ("end reason", cell(&r.end_reason)),
     ];
     for (k, v) in rows {
-        let _ = writeln!(md, "| {k} | {v} |");
+        put_line!(md, "| {k} | {v} |");
     }
 
     md.push_str("\n## Team metrics\n\n| metric | value |\n|---|---|\n");
@@ -101,7 +114,7 @@ pub fn render_markdown(report: &Report) -> String {
         ("agents", report.agents.len().to_string()),
     ];
     for (k, v) in rows {
-        let _ = writeln!(md, "| {k} | {v} |");
+        put_line!(md, "| {k} | {v} |");
     }
 
     md.push_str(
@@ -120,7 +133,7 @@ pub fn render_markdown(report: &Report) -> String {
                 .collect::<Vec<_>>()
                 .join(", ")
         };
-        let _ = writeln!(
+        put_line!(
             md,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             a.id,
@@ -143,7 +156,7 @@ pub fn render_markdown(report: &Report) -> String {
         );
     }
     let ws = &report.world_server;
-    let _ = writeln!(
+    put_line!(
         md,
         "\n## World server\n\n| pid | peak RSS (MB) | CPU % (real time) |\n|---|---|---|\n| {} | {} | {} |",
         opt_u32(ws.pid),
@@ -159,7 +172,7 @@ pub fn render_markdown(report: &Report) -> String {
     md.push_str("* [team map](maps/team.png) ([PGM](maps/team.pgm), [YAML](maps/team.yaml))\n");
     for a in &report.agents {
         if a.explored_fraction.is_some() {
-            let _ = writeln!(
+            put_line!(
                 md,
                 "* [agent {id} map](maps/agent-{id}.png) ([PGM](maps/agent-{id}.pgm), \
                  [YAML](maps/agent-{id}.yaml))",
@@ -167,7 +180,7 @@ pub fn render_markdown(report: &Report) -> String {
             );
         }
         if let Some(ssim) = a.map_ssim {
-            let _ = writeln!(
+            put_line!(
                 md,
                 "* [agent {id} final fused map](maps/fused-{id}.png) ([PGM](maps/fused-{id}.pgm), \
                  [YAML](maps/fused-{id}.yaml)): the map `map_ssim` scores, {ssim:.3}",
@@ -177,13 +190,13 @@ pub fn render_markdown(report: &Report) -> String {
     }
     md.push_str("\n## Trajectories\n\nTUM files in `world` (`evo_ape tum TRUTH ESTIMATE`):\n\n");
     for a in &report.agents {
-        let _ = write!(
+        put!(
             md,
             "* agent {id}: [truth](trajectories/agent-{id}-truth.tum)",
             id = a.id
         );
         if a.explored_fraction.is_some() {
-            let _ = write!(
+            put!(
                 md,
                 ", [estimate](trajectories/agent-{id}-estimate.tum)",
                 id = a.id
@@ -192,7 +205,7 @@ pub fn render_markdown(report: &Report) -> String {
         md.push('\n');
     }
     md.push_str("\nSee also [progress.csv](progress.csv) and [config.json](config.json).\n");
-    let _ = writeln!(
+    put_line!(
         md,
         "\n{NOT_COMPUTABLE}: not computable in this mode (`null` in report.json)."
     );
@@ -202,7 +215,7 @@ pub fn render_markdown(report: &Report) -> String {
 /// A compact terminal table for the end of `up`: one line per agent, then the team line.
 pub fn summary_table(report: &Report) -> String {
     let mut out = String::new();
-    let _ = writeln!(
+    put_line!(
         out,
         "{:>5} {:>8} {:>8} {:>8} {:>7} {:>10} {:>10} {:>9} {:>7} {:>7}",
         "agent",
@@ -217,7 +230,7 @@ pub fn summary_table(report: &Report) -> String {
         "ALE m"
     );
     for a in &report.agents {
-        let _ = writeln!(
+        put_line!(
             out,
             "{:>5} {:>8} {:>8} {:>8} {:>7} {:>10} {:>10} {:>9} {:>7} {:>7}",
             a.id,
@@ -233,7 +246,7 @@ pub fn summary_table(report: &Report) -> String {
         );
     }
     let t = &report.team;
-    let _ = writeln!(
+    put_line!(
         out,
         " team: explored {}, mapping time {} s, distance {} m, collisions {}, restarts {}",
         percent(Some(t.explored_fraction)),
@@ -243,7 +256,7 @@ pub fn summary_table(report: &Report) -> String {
         t.restarts
     );
     let r = &report.run;
-    let _ = writeln!(
+    put_line!(
         out,
         " run {}: {} (sim {} s, wall {} s, ×{} real time)",
         r.run_id,
@@ -264,10 +277,11 @@ pub fn summary_table(report: &Report) -> String {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::eval::evaluate_with_reachable;
-    use crate::eval::tests::{boxed_world, flood, sample_record};
+    use crate::evaluation::fixtures::{boxed_world, flood, sample_record};
+    use crate::evaluation::metrics::evaluate_with_reachable;
 
     #[test]
     fn markdown_shows_nulls_as_dash_with_footnote() {

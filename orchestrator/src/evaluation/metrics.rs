@@ -4,147 +4,21 @@
 //! `world` with the agent's true start pose (`world_from_odom_i = starts[i]`) and nothing
 //! else, so drift shows (DESIGN §4).
 
-use ipc_types::tiles::{TileStore, CELL_M, TILE_CELLS};
+use ipc_types::tiles::TileStore;
 use ipc_types::Pose2;
 use world_server::world::World;
 
-use crate::record::{ProgressSample, RunRecord, Stamped};
-use crate::report::{AgentReport, ProcessReport, Report, RunReport, TeamReport};
+use crate::evaluation::maps;
+use crate::evaluation::placement::{placed_maps, start_of, PlacedMap};
+use crate::evaluation::record::{ProgressSample, RelativeSample, RunRecord, Stamped};
+use crate::evaluation::schema::{AgentReport, ProcessReport, Report, RunReport, TeamReport};
+use crate::evaluation::ssim;
 
 /// Samples of two trajectories are paired when their simulated times differ by at most this.
 pub const TIME_MATCH_TOLERANCE_S: f64 = 1e-6;
 
 /// Explored-fraction threshold of `time_to_90_s` (Explore-Bench).
 pub const TIME_TO_90_THRESHOLD: f64 = 0.9;
-
-/// Largest tile-index bounding box (in tiles) a [`TileLookup`] builds a dense table for;
-/// beyond it (a wildly drifted map), lookups fall back to the store's tree.
-const MAX_DENSE_TILES: usize = 1 << 20;
-
-/// Fast cell lookup in a [`TileStore`]: a dense table of tile slices over the store's tile
-/// bounding box, so a lookup is two shifts and an index instead of a tree search.
-pub(crate) struct TileLookup<'a> {
-    store: &'a TileStore,
-    tx0: i64,
-    ty0: i64,
-    ntx: i64,
-    nty: i64,
-    /// Empty when the bounding box is too large (fallback to `store.cell`).
-    table: Vec<Option<&'a [i8]>>,
-}
-
-impl<'a> TileLookup<'a> {
-    pub(crate) fn new(store: &'a TileStore) -> Self {
-        let mut lookup = TileLookup {
-            store,
-            tx0: 0,
-            ty0: 0,
-            ntx: 0,
-            nty: 0,
-            table: Vec::new(),
-        };
-        let mut keys = store.tiles.keys();
-        let Some(&(x, y)) = keys.next() else {
-            return lookup;
-        };
-        let (mut tx_min, mut tx_max, mut ty_min, mut ty_max) = (x, x, y, y);
-        for &(tx, ty) in keys {
-            tx_min = tx_min.min(tx);
-            tx_max = tx_max.max(tx);
-            ty_min = ty_min.min(ty);
-            ty_max = ty_max.max(ty);
-        }
-        let ntx = tx_max as i64 - tx_min as i64 + 1;
-        let nty = ty_max as i64 - ty_min as i64 + 1;
-        lookup.tx0 = tx_min as i64;
-        lookup.ty0 = ty_min as i64;
-        lookup.ntx = ntx;
-        lookup.nty = nty;
-        if (ntx as u128) * (nty as u128) <= MAX_DENSE_TILES as u128 {
-            let mut table = vec![None; (ntx * nty) as usize];
-            for (&(tx, ty), (_, cells)) in &store.tiles {
-                if cells.len() == TILE_CELLS * TILE_CELLS {
-                    let i = (ty as i64 - lookup.ty0) * ntx + (tx as i64 - lookup.tx0);
-                    table[i as usize] = Some(cells.as_slice());
-                }
-            }
-            lookup.table = table;
-        }
-        lookup
-    }
-
-    /// Quantised log-odds at a global cell of the store's frame (0 = unknown).
-    #[inline]
-    pub(crate) fn cell(&self, gx: i64, gy: i64) -> i8 {
-        if self.table.is_empty() {
-            if self.ntx == 0 {
-                return 0;
-            }
-            return self.store.cell(gx, gy);
-        }
-        let t = TILE_CELLS as i64;
-        let ix = gx.div_euclid(t) - self.tx0;
-        let iy = gy.div_euclid(t) - self.ty0;
-        if ix < 0 || iy < 0 || ix >= self.ntx || iy >= self.nty {
-            return 0;
-        }
-        match self.table[(iy * self.ntx + ix) as usize] {
-            Some(cells) => {
-                cells[gy.rem_euclid(t) as usize * TILE_CELLS + gx.rem_euclid(t) as usize]
-            }
-            None => 0,
-        }
-    }
-
-    /// Quantised log-odds at a metric point of the store's frame (same cell rule as
-    /// [`TileStore::at`]).
-    #[inline]
-    pub(crate) fn at(&self, x_m: f64, y_m: f64) -> i8 {
-        if !(x_m.is_finite() && y_m.is_finite()) {
-            return 0;
-        }
-        self.cell((x_m / CELL_M).floor() as i64, (y_m / CELL_M).floor() as i64)
-    }
-}
-
-/// An agent's map placed in `world`: lookups by world point.
-pub(crate) struct PlacedMap<'a> {
-    lookup: TileLookup<'a>,
-    /// `odom_from_world` as (tx, ty, cos, sin), evaluated exactly like
-    /// [`Pose2::transform_point`].
-    tx: f64,
-    ty: f64,
-    c: f64,
-    s: f64,
-    valid: bool,
-}
-
-impl<'a> PlacedMap<'a> {
-    /// `world_from_odom` is the agent's true start pose.
-    pub(crate) fn new(map: &'a TileStore, world_from_odom: Pose2) -> Self {
-        let odom_from_world = world_from_odom.inverse();
-        let (s, c) = odom_from_world.yaw_rad.sin_cos();
-        PlacedMap {
-            lookup: TileLookup::new(map),
-            tx: odom_from_world.x_m,
-            ty: odom_from_world.y_m,
-            c,
-            s,
-            valid: world_from_odom.is_finite(),
-        }
-    }
-
-    /// Quantised log-odds at a world point (0 = unknown).
-    #[inline]
-    pub(crate) fn at_world(&self, x_m: f64, y_m: f64) -> i8 {
-        if !self.valid {
-            return 0;
-        }
-        let ox = self.tx + self.c * x_m - self.s * y_m;
-        let oy = self.ty + self.s * x_m + self.c * y_m;
-        self.lookup.at(ox, oy)
-    }
-}
 
 /// Precomputed reachable cells of a world, for evaluating explored fractions many times
 /// during a run (once per simulated second).
@@ -279,7 +153,7 @@ fn matched_pairs<'a>(truth: &'a [Stamped], estimate: &'a [Stamped]) -> Vec<(&'a 
 
 /// Mean error of an agent's relative-position estimates (DESIGN §7 `ale_m`); None without
 /// any estimate (e.g. the odometry mode, which places no neighbour).
-pub fn ale_m(samples: &[crate::record::RelativeSample]) -> Option<f64> {
+pub fn ale_m(samples: &[RelativeSample]) -> Option<f64> {
     let errs: Vec<f64> = samples
         .iter()
         .map(|s| s.error_m)
@@ -423,20 +297,6 @@ fn finite(v: Option<f64>) -> Option<f64> {
     v.filter(|v| v.is_finite())
 }
 
-/// The true start pose of agent `id` (the origin of its `odom` frame), if known and finite.
-pub fn start_of(record: &RunRecord, id: usize) -> Option<Pose2> {
-    record.starts.get(id).copied().filter(Pose2::is_finite)
-}
-
-/// Every agent's map with its `world_from_odom`, skipping agents whose start is unknown.
-pub fn placed_maps(record: &RunRecord) -> Vec<(&TileStore, Pose2)> {
-    record
-        .agents
-        .iter()
-        .filter_map(|a| start_of(record, a.id).map(|s| (&a.map, s)))
-        .collect()
-}
-
 /// Computes every report.json metric. The reachable mask comes from
 /// [`World::reachable_free`] seeded at the true start positions.
 pub fn evaluate(record: &RunRecord, world: &World) -> Report {
@@ -459,7 +319,7 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
     let info = &record.run;
     let sim_time_s = info.sim_time_s;
     let coverage = Coverage::new(world, reachable);
-    let truth_image = crate::report::images::render_ground_truth(world);
+    let truth_image = maps::render_ground_truth(world);
 
     let agents: Vec<AgentReport> = record
         .agents
@@ -485,8 +345,8 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
                 ale_coverage: coverage_of(a.relative.len() as u64, a.relative_slots),
                 map_ssim: match (&a.fused_map, start) {
                     (Some(m), Some(s)) => {
-                        let img = crate::report::images::render_agent_map(world, m, s);
-                        crate::ssim::map_ssim(&truth_image, &img).ok()
+                        let img = maps::render_agent_map(world, m, s);
+                        ssim::map_ssim(&truth_image, &img).ok()
                     }
                     _ => None,
                 },
@@ -547,79 +407,12 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+#[allow(clippy::unwrap_used)]
+mod tests {
     use super::*;
-    use crate::record::{AgentRecord, ProcStats, RunInfo};
-    use ipc_types::tiles::{Tile, TILE_AREA};
-    use std::collections::VecDeque;
-
-    /// 4-connected flood fill from the given points (stand-in for `World::reachable_free`).
-    pub(crate) fn flood(world: &World, from: &[(f64, f64)]) -> Vec<bool> {
-        let mut seen = vec![false; world.width * world.height];
-        let mut queue = VecDeque::new();
-        for &(x, y) in from {
-            let (cx, cy) = world.cell_of(x, y);
-            if !world.is_occupied(cx, cy) {
-                seen[cy as usize * world.width + cx as usize] = true;
-                queue.push_back((cx, cy));
-            }
-        }
-        while let Some((cx, cy)) = queue.pop_front() {
-            for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
-                let (nx, ny) = (cx + dx, cy + dy);
-                if !world.is_occupied(nx, ny) {
-                    let i = ny as usize * world.width + nx as usize;
-                    if !seen[i] {
-                        seen[i] = true;
-                        queue.push_back((nx, ny));
-                    }
-                }
-            }
-        }
-        seen
-    }
-
-    /// A `w × h` world of 0.05 m cells with a one-cell solid border, origin (ox, oy).
-    pub(crate) fn boxed_world(w: usize, h: usize, ox: f64, oy: f64) -> World {
-        let mut occ = vec![false; w * h];
-        for cy in 0..h {
-            for cx in 0..w {
-                if cx == 0 || cy == 0 || cx == w - 1 || cy == h - 1 {
-                    occ[cy * w + cx] = true;
-                }
-            }
-        }
-        World::from_grid("box", w, h, 0.05, ox, oy, occ)
-    }
-
-    /// A store with the given odom-frame cells set to `value`.
-    pub(crate) fn store_with(cells: &[(i64, i64)], value: i8) -> TileStore {
-        let mut tiles: std::collections::BTreeMap<(i32, i32), Vec<u8>> = Default::default();
-        for &(gx, gy) in cells {
-            let (tx, cx) = ipc_types::tiles::split_cell(gx);
-            let (ty, cy) = ipc_types::tiles::split_cell(gy);
-            tiles.entry((tx, ty)).or_insert_with(|| vec![0; TILE_AREA])[cy * TILE_CELLS + cx] =
-                value as u8;
-        }
-        let mut store = TileStore::default();
-        for ((tx, ty), data) in tiles {
-            assert!(store.insert(&Tile {
-                tx,
-                ty,
-                version: 1,
-                encoding: 1,
-                data,
-            }));
-        }
-        store
-    }
-
-    fn stamped(t: f64, x: f64, y: f64, yaw: f64) -> Stamped {
-        Stamped {
-            sim_time_s: t,
-            pose: Pose2::new(x, y, yaw),
-        }
-    }
+    use crate::evaluation::fixtures::{boxed_world, flood, sample_record, stamped, store_with};
+    use crate::evaluation::placement::TileLookup;
+    use ipc_types::tiles::CELL_M;
 
     #[test]
     fn ate_of_straight_line_with_known_offset() {
@@ -779,78 +572,6 @@ pub(crate) mod tests {
         assert_eq!(path_length_m(&[]), 0.0);
     }
 
-    pub(crate) fn sample_record(world: &World) -> RunRecord {
-        let starts = vec![Pose2::new(0.25, 0.25, 0.0), Pose2::new(0.35, 0.25, 1.0)];
-        let agent = |id: usize| AgentRecord {
-            id,
-            proc: ProcStats {
-                pids: vec![100 + id as u32, 200 + id as u32],
-                peak_rss_mb: Some(12.5),
-                cpu_s: Some(3.0),
-            },
-            restarts: 1,
-            bytes_sent: 1000,
-            bytes_received: 2000,
-            max_envelope_bytes: 300,
-            envelopes_rejected: 0,
-            truth: vec![stamped(0.0, 0.25, 0.25, 0.0), stamped(1.0, 0.28, 0.26, 0.0)],
-            estimate_odom: vec![stamped(0.0, 0.0, 0.0, 0.0), stamped(1.0, 0.03, 0.01, 0.0)],
-            relative: if id == 0 {
-                [0.2, 0.4]
-                    .iter()
-                    .map(|&e| crate::record::RelativeSample {
-                        sim_time_s: 1.0,
-                        peer: 1,
-                        error_m: e,
-                        confidence: 0.9,
-                    })
-                    .collect()
-            } else {
-                Vec::new()
-            },
-            relative_slots: 4,
-            distance_m: 0.025,
-            collisions: id as u32,
-            map: store_with(&[(0, 0), (1, 1), (-1, 0)], if id == 0 { -20 } else { 40 }),
-            fused_map: None,
-            final_state: "done".into(),
-        };
-        let _ = world;
-        RunRecord {
-            run: RunInfo {
-                run_id: "test-run".into(),
-                world: "box".into(),
-                robots: 2,
-                seed: 7,
-                strategy: "seal".into(),
-                localization: "seal".into(),
-                mapping: "gp".into(),
-                sim_time_s: 10.0,
-                wall_time_s: 2.0,
-                finished: true,
-                end_reason: "exploration complete".into(),
-            },
-            starts,
-            agents: vec![agent(0), agent(1)],
-            world_server: ProcStats {
-                pids: vec![42],
-                peak_rss_mb: Some(30.0),
-                cpu_s: None,
-            },
-            progress: vec![ProgressSample {
-                sim_time_s: 1.0,
-                wall_time_s: 0.2,
-                explored_fraction: 0.05,
-                agent_explored_fraction: vec![0.03, 0.04],
-                agent_pose_error_m: vec![Some(0.01), None],
-                lidar_coverage_fraction: 0.1,
-                agent_relative_error_m: vec![Some(0.3), None],
-            }],
-            mapping_time_s: Some(9.5),
-            config: serde_json::json!({"robots": 2}),
-        }
-    }
-
     #[test]
     fn evaluate_fills_team_and_agents() {
         let world = boxed_world(10, 10, 0.0, 0.0);
@@ -901,18 +622,5 @@ pub(crate) mod tests {
         assert_eq!(r.agents[1].ate_m, None);
         assert_eq!(r.agents[1].explored_fraction, None);
         assert!(r.team.total_distance_m.is_finite());
-    }
-
-    #[test]
-    fn coverage_handles_sparse_far_tiles() {
-        // Tiles far apart: the lookup falls back to the tree and stays correct.
-        let store = store_with(&[(0, 0), (40_000_000, 40_000_000)], 5);
-        let lookup = TileLookup::new(&store);
-        assert!(lookup.table.is_empty());
-        assert_eq!(lookup.cell(0, 0), 5);
-        assert_eq!(lookup.cell(40_000_000, 40_000_000), 5);
-        assert_eq!(lookup.cell(1, 0), 0);
-        let empty = TileStore::default();
-        assert_eq!(TileLookup::new(&empty).cell(0, 0), 0);
     }
 }

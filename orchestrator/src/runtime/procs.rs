@@ -1,5 +1,6 @@
 //! Child processes: spawning, reaping with resource usage, /proc metering, signals.
 
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -29,7 +30,7 @@ pub fn binary(name: &str) -> Result<PathBuf> {
 
 /// Spawns a child in its own process group (so a Ctrl-C on the terminal reaches only the
 /// orchestrator, which then tears the team down in order) that dies with the orchestrator.
-pub fn spawn(bin: &Path, args: &[String], stderr_file: &Path) -> Result<u32> {
+pub fn spawn(bin: &Path, args: &[OsString], stderr_file: &Path) -> Result<u32> {
     use std::os::unix::process::CommandExt;
     let stderr = std::fs::OpenOptions::new()
         .create(true)
@@ -208,6 +209,7 @@ pub fn comm(pid: u32) -> Option<String> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -7,8 +7,8 @@ use anyhow::{bail, Context, Result};
 use ipc_types::msg::{ControlRequest, ControlResponse};
 use ipc_types::transport::{self, BusSpec};
 
-use crate::runs::ActiveRun;
-use crate::up::state_name;
+use crate::runtime::runs::ActiveRun;
+use crate::runtime::serve::state_name;
 
 /// Sends one request to the run's `up` and waits (bounded) for its answer.
 pub fn request(run: &ActiveRun, req: ControlRequest) -> Result<ControlResponse> {

@@ -2,16 +2,17 @@
 //! progress over time (paper Fig. 4 left), localization error over time (Fig. 4 right),
 //! final maps side by side (Fig. 3) and true vs estimated trajectories (Fig. 5).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
+use ipc_types::raster::GreyImage;
 use ipc_types::Pose2;
 use world_server::world::World;
 
-use crate::figures::{self, AgentPaths, LinePlot, Series};
-use crate::record::RunRecord;
-use crate::report::images::render_ground_truth;
-use crate::report::GreyImage;
+use crate::evaluation::figures::{self, AgentPaths, LinePlot, Series};
+use crate::evaluation::maps::render_ground_truth;
+use crate::evaluation::record::{ProgressSample, RunRecord};
+use crate::evaluation::report::csv::{read_progress, ProgressRow};
 
 /// Continuous pixel coordinates of a world point on an image rendered on the world grid
 /// (top row = largest y).
@@ -123,7 +124,7 @@ pub fn write_run_plots(dir: &Path, record: &RunRecord, world: &World) -> Result<
 /// One series per agent of an optional per-agent progress column over simulated time.
 fn per_agent_series(
     record: &RunRecord,
-    column: impl Fn(&crate::record::ProgressSample) -> &Vec<Option<f64>>,
+    column: impl Fn(&ProgressSample) -> &Vec<Option<f64>>,
 ) -> Vec<Series> {
     record
         .agents
@@ -141,64 +142,6 @@ fn per_agent_series(
                         .map(|e| (p.sim_time_s, e))
                 })
                 .collect(),
-        })
-        .collect()
-}
-
-/// One row of a run's progress.csv as the bench figures use it: time, team explored
-/// fraction, and the mean over agents of the own-pose and neighbour-position errors (None
-/// where no agent had one).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ProgressRow {
-    pub t_s: f64,
-    pub explored: f64,
-    pub pose_error_m: Option<f64>,
-    pub relative_error_m: Option<f64>,
-}
-
-/// Reads `progress.csv` of a run: (sim time, team explored fraction, mean own-pose error
-/// over the agents that have one).
-pub fn read_progress(path: &Path) -> Vec<ProgressRow> {
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return Vec::new();
-    };
-    let mut lines = text.lines();
-    let Some(header) = lines.next() else {
-        return Vec::new();
-    };
-    let cols: Vec<&str> = header.split(',').collect();
-    let t = cols.iter().position(|c| *c == "sim_time_s");
-    let e = cols.iter().position(|c| *c == "explored_fraction");
-    let columns_ending = |suffix: &str| -> Vec<usize> {
-        cols.iter()
-            .enumerate()
-            .filter(|(_, c)| c.ends_with(suffix))
-            .map(|(i, _)| i)
-            .collect()
-    };
-    let (pose_cols, rel_cols) = (
-        columns_ending("_pose_error_m"),
-        columns_ending("_relative_error_m"),
-    );
-    let (Some(t), Some(e)) = (t, e) else {
-        return Vec::new();
-    };
-    lines
-        .filter_map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let mean_of = |idx: &[usize]| {
-                let vals: Vec<f64> = idx
-                    .iter()
-                    .filter_map(|&i| f.get(i)?.parse::<f64>().ok())
-                    .collect();
-                (!vals.is_empty()).then(|| vals.iter().sum::<f64>() / vals.len() as f64)
-            };
-            Some(ProgressRow {
-                t_s: f.get(t)?.parse().ok()?,
-                explored: f.get(e)?.parse().ok()?,
-                pose_error_m: mean_of(&pose_cols),
-                relative_error_m: mean_of(&rel_cols),
-            })
         })
         .collect()
 }
@@ -230,75 +173,103 @@ pub fn mean_series(runs: &[Vec<(f64, f64)>], step_s: f64) -> Vec<(f64, f64)> {
     out
 }
 
+/// Mean-over-trials series of one method for the bench's three line plots.
+struct MethodSeries {
+    progress: Series,
+    errors: Series,
+    relative: Series,
+}
+
+/// Reads the progress.csv of every run of `method` and averages each column over the runs
+/// that have it (a run holds its last value once it ended).
+fn method_series(method: &str, runs: &[PathBuf]) -> MethodSeries {
+    let series: Vec<Vec<ProgressRow>> = runs
+        .iter()
+        .map(|r| read_progress(&r.join("progress.csv")))
+        .collect();
+    let explored: Vec<Vec<(f64, f64)>> = series
+        .iter()
+        .map(|s| s.iter().map(|p| (p.t_s, p.explored * 100.0)).collect())
+        .collect();
+    // Per run, the points where `value` is known; runs without any are left out.
+    let known = |value: fn(&ProgressRow) -> Option<f64>| -> Vec<Vec<(f64, f64)>> {
+        series
+            .iter()
+            .map(|s| {
+                s.iter()
+                    .filter_map(|p| value(p).map(|e| (p.t_s, e)))
+                    .collect()
+            })
+            .filter(|s: &Vec<(f64, f64)>| !s.is_empty())
+            .collect()
+    };
+    let (err, rel) = (known(|p| p.pose_error_m), known(|p| p.relative_error_m));
+    MethodSeries {
+        progress: Series {
+            label: format!("{method} ({} runs)", runs.len()),
+            points: mean_series(&explored, 5.0),
+        },
+        errors: Series {
+            label: format!("{method} ({} runs)", err.len()),
+            points: mean_series(&err, 5.0),
+        },
+        relative: Series {
+            label: format!("{method} ({} runs)", rel.len()),
+            points: mean_series(&rel, 5.0),
+        },
+    }
+}
+
+/// The maps of a method's first trial for the bench's map grid (team map and, with GP
+/// mapping, the team's GP belief: Fig. 3), and a copy of its trajectory plot (Fig. 5).
+fn first_trial_maps(
+    figs: &Path,
+    world_label: &str,
+    method: &str,
+    first: &Path,
+    maps: &mut Vec<(String, GreyImage)>,
+) -> Result<()> {
+    if let Ok(img) = GreyImage::read_pgm(&first.join("maps/team.pgm")) {
+        maps.push((format!("{method} (team map, trial 1)"), img));
+    }
+    // Fig. 3's SEAL belief map (GP mapping only): white where the team's GP is sure.
+    if let Ok(img) = GreyImage::read_pgm(&first.join("maps/gp-belief-team.pgm")) {
+        maps.push((format!("{method} (GP belief, trial 1)"), img));
+    }
+    // Fig. 5: true and estimated paths of the method's first trial, as that run drew them.
+    let traj = first.join("plots/trajectories.png");
+    if traj.exists() {
+        std::fs::copy(
+            &traj,
+            figs.join(format!("trajectories-{world_label}-{method}.png")),
+        )?;
+    }
+    Ok(())
+}
+
 /// Figures of a bench for one world: progress, own-pose error and neighbour-position error
-/// per method (mean over trials), the final team maps and team GP belief maps of trial 1 per method next to the
-/// ground truth, and trial 1's trajectories per method.
+/// per method (mean over trials), the final team maps and team GP belief maps of trial 1 per
+/// method next to the ground truth, and trial 1's trajectories per method.
 pub fn write_bench_figures(
     dir: &Path,
     world_label: &str,
     world: Option<&World>,
-    methods: &[(String, Vec<std::path::PathBuf>)],
+    methods: &[(String, Vec<PathBuf>)],
 ) -> Result<()> {
     let figs = dir.join("figures");
     std::fs::create_dir_all(&figs)?;
-    let mut progress = Vec::new();
-    let mut errors = Vec::new();
-    let mut relative = Vec::new();
+    let (mut progress, mut errors, mut relative) = (Vec::new(), Vec::new(), Vec::new());
     let mut maps: Vec<(String, GreyImage)> = Vec::new();
     if let Some(w) = world {
         maps.push(("ground truth".into(), render_ground_truth(w)));
     }
     for (method, runs) in methods {
-        let series: Vec<Vec<ProgressRow>> = runs
-            .iter()
-            .map(|r| read_progress(&r.join("progress.csv")))
-            .collect();
-        let explored: Vec<Vec<(f64, f64)>> = series
-            .iter()
-            .map(|s| s.iter().map(|p| (p.t_s, p.explored * 100.0)).collect())
-            .collect();
-        // Per run, the points where `value` is known; runs without any are left out.
-        let known = |value: fn(&ProgressRow) -> Option<f64>| -> Vec<Vec<(f64, f64)>> {
-            series
-                .iter()
-                .map(|s| {
-                    s.iter()
-                        .filter_map(|p| value(p).map(|e| (p.t_s, e)))
-                        .collect()
-                })
-                .filter(|s: &Vec<(f64, f64)>| !s.is_empty())
-                .collect()
-        };
-        let (err, rel) = (known(|p| p.pose_error_m), known(|p| p.relative_error_m));
-        progress.push(Series {
-            label: format!("{method} ({} runs)", runs.len()),
-            points: mean_series(&explored, 5.0),
-        });
-        errors.push(Series {
-            label: format!("{method} ({} runs)", err.len()),
-            points: mean_series(&err, 5.0),
-        });
-        relative.push(Series {
-            label: format!("{method} ({} runs)", rel.len()),
-            points: mean_series(&rel, 5.0),
-        });
+        let m = method_series(method, runs);
+        progress.push(m.progress);
+        errors.push(m.errors);
+        relative.push(m.relative);
         if let Some(first) = runs.first() {
-            if let Ok(img) = crate::report::read_pgm(&first.join("maps/team.pgm")) {
-                maps.push((format!("{method} (team map, trial 1)"), img));
-            }
-            // Fig. 3's SEAL belief map (GP mapping only): white where the team's GP is sure.
-            if let Ok(img) = crate::report::read_pgm(&first.join("maps/gp-belief-team.pgm")) {
-                maps.push((format!("{method} (GP belief, trial 1)"), img));
-            }
-            // Fig. 5: true and estimated paths of the method's first trial, as that run
-            // drew them.
-            let traj = first.join("plots/trajectories.png");
-            if traj.exists() {
-                std::fs::copy(
-                    &traj,
-                    figs.join(format!("trajectories-{world_label}-{method}.png")),
-                )?;
-            }
+            first_trial_maps(&figs, world_label, method, first, &mut maps)?;
         }
     }
     figures::write_line_plot(
@@ -374,34 +345,38 @@ pub fn write_gp_maps(dir: &Path, record: &RunRecord, world: &World) -> Result<us
                 let (ox, oy) = odom_from_world.transform_point(x, y);
                 if let Some((mu, v)) = a.map.gp_at(ox, oy) {
                     let i = row * world.width + col;
-                    mean.pixels[i] = ((1.0 - mu.clamp(-1.0, 1.0)) * 127.5).round() as u8;
-                    var.pixels[i] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-                    belief.pixels[i] = ((1.0 - v.clamp(0.0, 1.0)) * 255.0).round() as u8;
-                    team_belief.pixels[i] = team_belief.pixels[i].max(belief.pixels[i]);
+                    let b = ((1.0 - v.clamp(0.0, 1.0)) * 255.0).round() as u8;
+                    mean.as_bytes_mut()[i] = ((1.0 - mu.clamp(-1.0, 1.0)) * 127.5).round() as u8;
+                    var.as_bytes_mut()[i] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                    belief.as_bytes_mut()[i] = b;
+                    let team = &mut team_belief.as_bytes_mut()[i];
+                    *team = (*team).max(b);
                 }
             }
         }
-        mean.write_png(&maps.join(format!("gp-mean-{}.png", a.id)))?;
-        var.write_png(&maps.join(format!("gp-variance-{}.png", a.id)))?;
-        belief.write_png(&maps.join(format!("gp-belief-{}.png", a.id)))?;
+        mean.save_png(&maps.join(format!("gp-mean-{}.png", a.id)))?;
+        var.save_png(&maps.join(format!("gp-variance-{}.png", a.id)))?;
+        belief.save_png(&maps.join(format!("gp-belief-{}.png", a.id)))?;
         written += 1;
     }
     if written > 0 {
-        team_belief.write_png(&maps.join("gp-belief-team.png"))?;
-        team_belief.write_pgm(&maps.join("gp-belief-team.pgm"))?;
+        team_belief.save_png(&maps.join("gp-belief-team.png"))?;
+        team_belief.save_pgm(&maps.join("gp-belief-team.pgm"))?;
     }
     Ok(written)
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use crate::evaluation::fixtures::{boxed_world, sample_record};
 
     #[test]
     fn gp_maps_show_a_gp_tile_where_it_is() {
         use ipc_types::tiles::{Tile, TileEncoding, GP_TILE_AREA};
-        let world = crate::eval::tests::boxed_world(40, 40, 0.0, 0.0);
-        let mut record = crate::eval::tests::sample_record(&world);
+        let world = boxed_world(40, 40, 0.0, 0.0);
+        let mut record = sample_record(&world);
         record.agents.truncate(1);
         record.starts = vec![Pose2::IDENTITY];
         // One GP tile at the odom origin (1.6 m square): occupied (mean byte 254) and
@@ -436,9 +411,9 @@ mod tests {
         assert_eq!(px(&mean, 35, 35), 128);
         assert_eq!(px(&var, 35, 35), 255);
         // The team belief (the bench's Fig. 3 panel) is white where the agent was sure.
-        let team = crate::report::read_pgm(&dir.path().join("maps/gp-belief-team.pgm")).unwrap();
-        assert!(team.get(5, world.height - 1 - 5) > 245);
-        assert_eq!(team.get(35, world.height - 1 - 35), 0);
+        let team = GreyImage::read_pgm(&dir.path().join("maps/gp-belief-team.pgm")).unwrap();
+        assert!(team.get(5, world.height - 1 - 5).unwrap() > 245);
+        assert_eq!(team.get(35, world.height - 1 - 35), Some(0));
     }
 
     #[test]
@@ -447,35 +422,5 @@ mod tests {
         let b = vec![(0.0, 0.0), (10.0, 100.0)];
         let m = mean_series(&[a, b], 10.0);
         assert_eq!(m, vec![(0.0, 0.0), (10.0, 75.0), (20.0, 100.0)]);
-    }
-
-    #[test]
-    fn progress_csv_is_read_back() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("progress.csv");
-        std::fs::write(
-            &p,
-            "sim_time_s,wall_time_s,explored_fraction,lidar_coverage_fraction,agent_0_explored_fraction,agent_0_pose_error_m,agent_1_explored_fraction,agent_1_pose_error_m\n\
-             0,0.1,0,0,0,,0,\n1,0.2,0.5,0.6,0.3,0.1,0.2,0.3\n",
-        )
-        .unwrap();
-        let r = read_progress(&p);
-        assert_eq!(r.len(), 2);
-        assert_eq!(r[0].pose_error_m, None);
-        assert!((r[1].pose_error_m.unwrap() - 0.2).abs() < 1e-12);
-        assert_eq!(r[1].explored, 0.5);
-        assert_eq!(r[1].relative_error_m, None, "no relative-error columns");
-        std::fs::write(
-            &p,
-            "sim_time_s,explored_fraction,agent_0_pose_error_m,agent_0_relative_error_m,agent_1_pose_error_m,agent_1_relative_error_m\n\
-             2,0.7,0.1,0.4,0.3,\n",
-        )
-        .unwrap();
-        let r = read_progress(&p);
-        assert_eq!(
-            r[0].relative_error_m,
-            Some(0.4),
-            "mean over the agents that had one"
-        );
     }
 }

@@ -1,6 +1,6 @@
 //! What one `up` run collected: the input of evaluation and reporting.
 //!
-//! The supervision loop fills a [`RunRecord`] as the run goes; `eval` turns it into metrics
+//! The supervisor fills a [`RunRecord`] as the run goes; `metrics` turns it into a report
 //! and `report` writes the run directory (DESIGN §7–8).
 
 use ipc_types::tiles::TileStore;

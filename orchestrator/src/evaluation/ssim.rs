@@ -18,7 +18,9 @@
 //! The unit tests compare with values scikit-image computed on fixed images
 //! (`orchestrator/tests/data/ssim_reference.json`, made by `make_ssim_reference.py` beside it).
 
-use crate::report::images::{GreyImage, FREE, OCCUPIED, UNKNOWN};
+use ipc_types::raster::GreyImage;
+
+use crate::evaluation::maps::{FREE, OCCUPIED, UNKNOWN};
 
 /// Gaussian standard deviation of the window, in pixels.
 pub const SIGMA: f64 = 1.5;
@@ -199,26 +201,36 @@ pub fn ssim(a: &[u8], b: &[u8], width: usize, height: usize) -> Result<f64, Ssim
 
 /// [`ssim`] of two [`GreyImage`]s of the same size (whole images, no cropping).
 pub fn ssim_map_images(truth: &GreyImage, map: &GreyImage) -> Result<f64, SsimError> {
-    if truth.width != map.width || truth.height != map.height {
+    same_size(truth, map)?;
+    ssim(
+        truth.as_bytes(),
+        map.as_bytes(),
+        truth.width(),
+        truth.height(),
+    )
+}
+
+fn same_size(a: &GreyImage, b: &GreyImage) -> Result<(), SsimError> {
+    if a.width() != b.width() || a.height() != b.height() {
         return Err(SsimError::SizeMismatch {
-            a_width: truth.width,
-            a_height: truth.height,
-            b_width: map.width,
-            b_height: map.height,
+            a_width: a.width(),
+            a_height: a.height(),
+            b_width: b.width(),
+            b_height: b.height(),
         });
     }
-    ssim(&truth.pixels, &map.pixels, truth.width, truth.height)
+    Ok(())
 }
 
 /// Bounding box `(x0, y0, x1, y1)`, inclusive, in pixels (column, row from the top), of the
-/// pixels of `truth` that are not `unknown`; `None` when every pixel is unknown (or the
-/// buffer is inconsistent with its size).
+/// pixels of `truth` that are not `unknown`; `None` when every pixel is unknown.
 pub fn known_bbox(truth: &GreyImage, unknown: u8) -> Option<(usize, usize, usize, usize)> {
-    if truth.pixels.len() != truth.width * truth.height {
-        return None;
-    }
     let mut bbox: Option<(usize, usize, usize, usize)> = None;
-    for (y, row) in truth.pixels.chunks_exact(truth.width.max(1)).enumerate() {
+    for (y, row) in truth
+        .as_bytes()
+        .chunks_exact(truth.width().max(1))
+        .enumerate()
+    {
         for (x, &v) in row.iter().enumerate() {
             if v != unknown {
                 bbox = Some(match bbox {
@@ -231,19 +243,20 @@ pub fn known_bbox(truth: &GreyImage, unknown: u8) -> Option<(usize, usize, usize
     bbox
 }
 
-/// Copies the inclusive box `(x0, y0, x1, y1)` out of `img`.
-fn crop(img: &GreyImage, (x0, y0, x1, y1): (usize, usize, usize, usize)) -> GreyImage {
+/// The pixels of the inclusive box `(x0, y0, x1, y1)` of `img`, row-major, and the box's
+/// width and height.
+fn crop(
+    img: &GreyImage,
+    (x0, y0, x1, y1): (usize, usize, usize, usize),
+) -> (Vec<u8>, usize, usize) {
     let width = x1 - x0 + 1;
     let height = y1 - y0 + 1;
+    let (bytes, w) = (img.as_bytes(), img.width());
     let mut pixels = Vec::with_capacity(width * height);
     for y in y0..=y1 {
-        pixels.extend_from_slice(&img.pixels[y * img.width + x0..=y * img.width + x1]);
+        pixels.extend_from_slice(&bytes[y * w + x0..=y * w + x1]);
     }
-    GreyImage {
-        width,
-        height,
-        pixels,
-    }
+    (pixels, width, height)
 }
 
 /// DESIGN §7 `map_ssim` for one map: SSIM between the ground truth and `map` (same size, both
@@ -251,25 +264,11 @@ fn crop(img: &GreyImage, (x0, y0, x1, y1): (usize, usize, usize, usize)) -> Grey
 /// [`UNKNOWN`] = 205). Errors when the sizes differ, the truth has no known pixel, or the box
 /// is smaller than the 11×11 window.
 pub fn map_ssim(truth: &GreyImage, map: &GreyImage) -> Result<f64, SsimError> {
-    if truth.width != map.width || truth.height != map.height {
-        return Err(SsimError::SizeMismatch {
-            a_width: truth.width,
-            a_height: truth.height,
-            b_width: map.width,
-            b_height: map.height,
-        });
-    }
-    for img in [truth, map] {
-        if img.pixels.len() != img.width * img.height {
-            return Err(SsimError::BadBuffer {
-                len: img.pixels.len(),
-                width: img.width,
-                height: img.height,
-            });
-        }
-    }
+    same_size(truth, map)?;
     let bbox = known_bbox(truth, UNKNOWN).ok_or(SsimError::NoKnownArea { unknown: UNKNOWN })?;
-    ssim_map_images(&crop(truth, bbox), &crop(map, bbox))
+    let (a, width, height) = crop(truth, bbox);
+    let (b, _, _) = crop(map, bbox);
+    ssim(&a, &b, width, height)
 }
 
 /// What [`map_ssim`] gives a world's ground truth for three maps made from it, so a table's
@@ -290,7 +289,8 @@ pub struct SsimReferences {
 
 /// [`SsimReferences`] of `truth`.
 pub fn reference_points(truth: &GreyImage) -> Result<SsimReferences, SsimError> {
-    let (w, h) = (truth.width, truth.height);
+    let (w, h) = (truth.width(), truth.height());
+    let px = truth.as_bytes();
     let all_unknown = map_ssim(truth, &GreyImage::filled(w, h, UNKNOWN))?;
     let mut shifted = 0.0;
     for (dx, dy) in [(1isize, 0isize), (-1, 0), (0, 1), (0, -1)] {
@@ -299,7 +299,7 @@ pub fn reference_points(truth: &GreyImage) -> Result<SsimReferences, SsimError> 
             for col in 0..w {
                 let (sc, sr) = (col as isize - dx, row as isize - dy);
                 if sc >= 0 && sr >= 0 && (sc as usize) < w && (sr as usize) < h {
-                    img.pixels[row * w + col] = truth.pixels[sr as usize * w + sc as usize];
+                    img.put(col, row, px[sr as usize * w + sc as usize]);
                 }
             }
         }
@@ -310,7 +310,7 @@ pub fn reference_points(truth: &GreyImage) -> Result<SsimReferences, SsimError> 
         for bx in (0..w).step_by(2) {
             let block: Vec<u8> = (by..(by + 2).min(h))
                 .flat_map(|r| (bx..(bx + 2).min(w)).map(move |c| (r, c)))
-                .map(|(r, c)| truth.pixels[r * w + c])
+                .map(|(r, c)| px[r * w + c])
                 .collect();
             let v = if block.contains(&OCCUPIED) {
                 OCCUPIED
@@ -321,7 +321,7 @@ pub fn reference_points(truth: &GreyImage) -> Result<SsimReferences, SsimError> 
             };
             for r in by..(by + 2).min(h) {
                 for c in bx..(bx + 2).min(w) {
-                    coarse.pixels[r * w + c] = v;
+                    coarse.put(c, r, v);
                 }
             }
         }
@@ -334,11 +334,12 @@ pub fn reference_points(truth: &GreyImage) -> Result<SsimReferences, SsimError> 
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use serde::Deserialize;
 
-    const REFERENCE: &str = include_str!("../tests/data/ssim_reference.json");
+    const REFERENCE: &str = include_str!("../../tests/data/ssim_reference.json");
     const TOL: f64 = 1e-9;
 
     #[derive(Deserialize)]
@@ -434,16 +435,8 @@ mod tests {
         let r = reference();
         assert!(!r.map_cases.is_empty());
         for c in &r.map_cases {
-            let truth = GreyImage {
-                width: c.width,
-                height: c.height,
-                pixels: c.truth.clone(),
-            };
-            let map = GreyImage {
-                width: c.width,
-                height: c.height,
-                pixels: c.map.clone(),
-            };
+            let truth = GreyImage::from_raw(c.width, c.height, c.truth.clone()).unwrap();
+            let map = GreyImage::from_raw(c.width, c.height, c.map.clone()).unwrap();
             let (x0, y0, x1, y1) = known_bbox(&truth, UNKNOWN).unwrap();
             assert_eq!([x0, y0, x1, y1], c.bbox, "{}", c.name);
             let ours = map_ssim(&truth, &map).unwrap();
@@ -516,7 +509,7 @@ mod tests {
         let mut truth = GreyImage::filled(30, 30, UNKNOWN);
         for y in 5..10 {
             for x in 5..25 {
-                truth.pixels[y * 30 + x] = 254;
+                truth.as_bytes_mut()[y * 30 + x] = 254;
             }
         }
         let map = truth.clone();
@@ -538,15 +531,11 @@ mod tests {
             map_ssim(&truth, &truth.clone()),
             Err(SsimError::NoKnownArea { unknown: 205 })
         );
-        truth.pixels[3 * 30 + 4] = 0;
-        truth.pixels[17 * 30 + 21] = 254;
-        truth.pixels[10 * 30 + 2] = 254;
+        truth.as_bytes_mut()[3 * 30 + 4] = 0;
+        truth.as_bytes_mut()[17 * 30 + 21] = 254;
+        truth.as_bytes_mut()[10 * 30 + 2] = 254;
         assert_eq!(known_bbox(&truth, UNKNOWN), Some((2, 3, 21, 17)));
-        let empty = GreyImage {
-            width: 0,
-            height: 0,
-            pixels: vec![],
-        };
+        let empty = GreyImage::from_raw(0, 0, vec![]).unwrap();
         assert_eq!(known_bbox(&empty, UNKNOWN), None);
     }
 
@@ -557,7 +546,7 @@ mod tests {
         let noise = lcg_image(w, h, 9);
         for y in 4..26 {
             for x in 6..34 {
-                truth.pixels[y * w + x] = if noise[y * w + x] > 200 { 0 } else { 254 };
+                truth.as_bytes_mut()[y * w + x] = if noise[y * w + x] > 200 { 0 } else { 254 };
             }
         }
         let mut map = truth.clone();
@@ -565,7 +554,7 @@ mod tests {
         for y in 0..h {
             for x in 0..w {
                 if !(6..34).contains(&x) || !(4..26).contains(&y) {
-                    map.pixels[y * w + x] = 0;
+                    map.as_bytes_mut()[y * w + x] = 0;
                 }
             }
         }
@@ -582,7 +571,7 @@ mod tests {
         for r in 3..=29 {
             for c in 3..=37 {
                 let wall = r == 3 || r == 29 || c == 3 || c == 37 || (c == 19 && r < 20);
-                truth.pixels[r * w + c] = if wall { OCCUPIED } else { FREE };
+                truth.as_bytes_mut()[r * w + c] = if wall { OCCUPIED } else { FREE };
             }
         }
         let refs = reference_points(&truth).unwrap();

@@ -1,159 +1,23 @@
 //! The run directory (DESIGN §8, the report contract): report.json, report.md, config.json,
 //! progress.csv, maps/, trajectories/. `logs/` belongs to the supervisor and is left alone.
-//!
-//! Fields a mode cannot compute are `None` → JSON `null`, never invented.
+//! The writers of each text format are beside this file (`markdown`, `csv`, `tum`); the map
+//! images come from [`crate::evaluation::maps`].
 
 pub mod csv;
-pub mod images;
 pub mod markdown;
 pub mod tum;
 
 use std::path::Path;
 
 use anyhow::Context;
-use serde::{Deserialize, Deserializer, Serialize};
 use world_server::world::World;
 
-use crate::eval::{placed_maps, start_of};
-use crate::record::RunRecord;
+use crate::evaluation::maps;
+use crate::evaluation::placement::{placed_maps, start_of};
+use crate::evaluation::record::RunRecord;
+use crate::evaluation::schema::Report;
 
-pub use images::{read_pgm, GreyImage};
 pub use markdown::{render_markdown, summary_table};
-
-/// Accepts `null` (what serde_json writes for a non-finite f64) as NaN, so every
-/// report.json loads back.
-fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-}
-
-/// report.json `run`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunReport {
-    pub run_id: String,
-    pub world: String,
-    pub robots: usize,
-    pub seed: u64,
-    pub strategy: String,
-    pub localization: String,
-    pub mapping: String,
-    #[serde(deserialize_with = "f64_or_nan")]
-    pub sim_time_s: f64,
-    #[serde(deserialize_with = "f64_or_nan")]
-    pub wall_time_s: f64,
-    /// Simulated seconds per wall second.
-    pub real_time_factor: Option<f64>,
-    pub finished: bool,
-    #[serde(default)]
-    pub end_reason: String,
-}
-
-/// report.json `team`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TeamReport {
-    /// Share of reachable free cells the team's final maps mark observed (DESIGN §7).
-    #[serde(deserialize_with = "f64_or_nan")]
-    pub explored_fraction: f64,
-    /// Mean over the agents whose final fused map is known (DESIGN §7); null otherwise.
-    pub map_ssim: Option<f64>,
-    pub mapping_time_s: Option<f64>,
-    pub time_to_90_s: Option<f64>,
-    #[serde(deserialize_with = "f64_or_nan")]
-    pub total_distance_m: f64,
-    /// Mean of the agents' known ATEs.
-    pub ate_m: Option<f64>,
-    /// Mean of the agents' ATEs after a best-fit rigid alignment ([`crate::eval::ate_aligned_m`]).
-    #[serde(default)]
-    pub ate_aligned_m: Option<f64>,
-    /// Mean over agents of their mean relative-position error (DESIGN §7); null when no
-    /// agent estimated a neighbour (odometry mode).
-    pub ale_m: Option<f64>,
-    /// Share of (progress sample, teammate) pairs for which the agents had an estimate of
-    /// the teammate's relative position (so a low ALE from few estimates shows as such).
-    #[serde(default)]
-    pub ale_coverage: Option<f64>,
-    pub collisions: u64,
-    pub restarts: u64,
-    /// Ground-truth lidar coverage at the last progress sample.
-    #[serde(default)]
-    pub lidar_coverage_fraction: Option<f64>,
-}
-
-/// One entry of report.json `agents`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct AgentReport {
-    pub id: usize,
-    /// The last pid (after restarts).
-    pub pid: Option<u32>,
-    /// Every pid, in order.
-    #[serde(default)]
-    pub pids: Vec<u32>,
-    pub restarts: u32,
-    pub peak_rss_mb: Option<f64>,
-    /// CPU seconds per simulated second × 100.
-    pub cpu_percent_realtime: Option<f64>,
-    pub bytes_sent: u64,
-    pub bytes_received: u64,
-    #[serde(default)]
-    pub max_envelope_bytes: u64,
-    #[serde(default)]
-    pub envelopes_rejected: u64,
-    #[serde(deserialize_with = "f64_or_nan")]
-    pub distance_m: f64,
-    #[serde(default)]
-    pub collisions: u32,
-    pub ate_m: Option<f64>,
-    /// ATE after a best-fit rigid alignment ([`crate::eval::ate_aligned_m`]).
-    #[serde(default)]
-    pub ate_aligned_m: Option<f64>,
-    /// Mean error of this agent's estimates of its neighbours' relative positions.
-    #[serde(default)]
-    pub ale_m: Option<f64>,
-    #[serde(default)]
-    pub ale_coverage: Option<f64>,
-    /// SSIM of this agent's final fused map against the ground truth (DESIGN §7).
-    #[serde(default)]
-    pub map_ssim: Option<f64>,
-    /// Explored fraction of this agent's final map alone (null if its start is unknown).
-    #[serde(default)]
-    pub explored_fraction: Option<f64>,
-    #[serde(default)]
-    pub final_state: String,
-}
-
-/// report.json `world_server`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct ProcessReport {
-    pub pid: Option<u32>,
-    #[serde(default)]
-    pub pids: Vec<u32>,
-    pub peak_rss_mb: Option<f64>,
-    pub cpu_percent_realtime: Option<f64>,
-}
-
-/// The whole report.json.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Report {
-    pub run: RunReport,
-    pub team: TeamReport,
-    pub agents: Vec<AgentReport>,
-    pub world_server: ProcessReport,
-}
-
-impl Report {
-    /// Pretty JSON text of report.json.
-    pub fn to_json_pretty(&self) -> String {
-        // Serializing plain data with string keys cannot fail.
-        serde_json::to_string_pretty(self).unwrap_or_else(|_| "{}".into())
-    }
-
-    /// Loads a report.json.
-    pub fn load(path: &Path) -> anyhow::Result<Report> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read report {}", path.display()))?;
-        serde_json::from_str(&text)
-            .with_context(|| format!("report {} is not a valid report.json", path.display()))
-    }
-}
 
 /// Writes `path` atomically (temporary file + rename), so readers never see half a file.
 fn write_atomic(path: &Path, contents: &[u8]) -> anyhow::Result<()> {
@@ -191,22 +55,33 @@ pub fn write_run_dir(
         csv::progress_csv(record).as_bytes(),
     )?;
 
-    images::render_ground_truth(world).write_map_files(&maps_dir, "ground_truth", world)?;
-    images::render_team_map(world, &placed_maps(record))
-        .write_map_files(&maps_dir, "team", world)?;
+    maps::write_map_files(
+        &maps::render_ground_truth(world),
+        &maps_dir,
+        "ground_truth",
+        world,
+    )?;
+    maps::write_map_files(
+        &maps::render_team_map(world, &placed_maps(record)),
+        &maps_dir,
+        "team",
+        world,
+    )?;
     for agent in &record.agents {
         let truth_path = traj_dir.join(format!("agent-{}-truth.tum", agent.id));
         tum::write_tum(&truth_path, &agent.truth, &ipc_types::Pose2::IDENTITY)?;
         match start_of(record, agent.id) {
             Some(start) => {
-                images::render_agent_map(world, &agent.map, start).write_map_files(
+                maps::write_map_files(
+                    &maps::render_agent_map(world, &agent.map, start),
                     &maps_dir,
                     &format!("agent-{}", agent.id),
                     world,
                 )?;
                 // The map `map_ssim` scores: the agent's own final fused map.
                 if let Some(fused) = &agent.fused_map {
-                    images::render_agent_map(world, fused, start).write_map_files(
+                    maps::write_map_files(
+                        &maps::render_agent_map(world, fused, start),
                         &maps_dir,
                         &format!("fused-{}", agent.id),
                         world,
@@ -225,10 +100,12 @@ pub fn write_run_dir(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::eval::evaluate_with_reachable;
-    use crate::eval::tests::{boxed_world, flood, sample_record};
+    use crate::evaluation::fixtures::{boxed_world, flood, sample_record};
+    use crate::evaluation::metrics::evaluate_with_reachable;
+    use ipc_types::raster::GreyImage;
 
     /// serde_json's default float parsing may be off by an ulp: compare with a tolerance.
     fn assert_close(a: &Report, b: &Report) {
@@ -379,8 +256,8 @@ mod tests {
         );
         let loaded = Report::load(&dir.join("report.json")).unwrap();
         assert_close(&loaded, &report);
-        let gt = read_pgm(&dir.join("maps/ground_truth.pgm")).unwrap();
-        assert_eq!((gt.width, gt.height), (20, 20));
+        let gt = GreyImage::read_pgm(&dir.join("maps/ground_truth.pgm")).unwrap();
+        assert_eq!((gt.width(), gt.height()), (20, 20));
         let config: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("config.json")).unwrap())
                 .unwrap();
@@ -410,10 +287,12 @@ mod tests {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod builtin_tests {
     use super::*;
-    use crate::eval::evaluate;
-    use crate::eval::tests::{flood, sample_record, store_with};
+    use crate::evaluation::fixtures::{flood, sample_record, store_with};
+    use crate::evaluation::metrics::evaluate;
+    use ipc_types::raster::GreyImage;
     use ipc_types::Pose2;
 
     #[test]
@@ -437,13 +316,13 @@ mod builtin_tests {
         assert_eq!(report.agents[1].explored_fraction, Some(0.0));
         let tmp = tempfile::tempdir().unwrap();
         write_run_dir(tmp.path(), &record, &world, &report).unwrap();
-        let gt = read_pgm(&tmp.path().join("maps/ground_truth.pgm")).unwrap();
-        assert_eq!((gt.width, gt.height), (world.width, world.height));
-        let team = read_pgm(&tmp.path().join("maps/team.pgm")).unwrap();
-        let free = team.pixels.iter().filter(|&&p| p == images::FREE).count();
+        let gt = GreyImage::read_pgm(&tmp.path().join("maps/ground_truth.pgm")).unwrap();
+        assert_eq!((gt.width(), gt.height()), (world.width, world.height));
+        let team = GreyImage::read_pgm(&tmp.path().join("maps/team.pgm")).unwrap();
+        let free = team.pixels().filter(|&p| p == maps::FREE).count();
         assert!(free > 1000, "{free}");
         if let Ok(out) = std::env::var("SEAL_REPORT_TEST_OUT") {
-            let _ = write_run_dir(Path::new(&out), &record, &world, &report);
+            write_run_dir(Path::new(&out), &record, &world, &report).unwrap();
         }
     }
 }

@@ -1,0 +1,192 @@
+//! The `orchestrator` command line and what each subcommand does: `up` and the control
+//! clients are [`crate::runtime`], `report` is [`crate::evaluation`], `bench` both.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use ipc_types::msg::{
+    ControlRequest, ControlResponse, CTL_DOWN, CTL_KILL, CTL_RESTART, CTL_STATUS,
+};
+
+use crate::evaluation::{report, schema, tables};
+use crate::runtime::bench::{self, BenchArgs};
+use crate::runtime::up::{self, UpArgs};
+use crate::runtime::{control, runs};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "orchestrator",
+    about = "Run, supervise and evaluate a SEAL robot swarm"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Cmd {
+    /// Spawn a world-server and N robot agents, run until exploration is complete, report.
+    Up(UpArgs),
+    /// Per agent of a running `up`: pid, state, CPU %, RSS, bytes/s, neighbours.
+    Status {
+        /// Run id or run folder (needed only when several runs are active).
+        #[arg(long)]
+        run: Option<String>,
+    },
+    /// Send a signal to one agent of a running `up` (it is restarted per --restart).
+    Kill {
+        #[arg(long)]
+        robot: u32,
+        #[arg(long, default_value = "KILL")]
+        signal: String,
+        #[arg(long)]
+        run: Option<String>,
+    },
+    /// Gracefully restart one agent of a running `up`.
+    Restart {
+        #[arg(long)]
+        robot: u32,
+        #[arg(long)]
+        run: Option<String>,
+    },
+    /// Tear a running `up` down (it still writes its report).
+    Down {
+        #[arg(long)]
+        run: Option<String>,
+    },
+    /// Run the matrix worlds × methods × trials and write Table I (table.md/.csv/.json).
+    Bench {
+        /// Comma-separated built-in worlds or map YAML files.
+        #[arg(long, default_value = "bookstore,small-house", value_delimiter = ',')]
+        worlds: Vec<String>,
+        /// Comma-separated methods (strategies); ones this build lacks are shown as missing.
+        #[arg(
+            long,
+            default_value = "seal,rrt,voronoi,nearest-frontier",
+            value_delimiter = ','
+        )]
+        methods: Vec<String>,
+        #[arg(long, default_value = "seal")]
+        localization: String,
+        #[arg(long, default_value_t = 5)]
+        trials: u32,
+        #[arg(long, default_value_t = 3)]
+        robots: usize,
+        #[arg(long, default_value_t = 1800.0)]
+        max_sim_time: f64,
+        #[arg(long, default_value = "bench")]
+        out: PathBuf,
+        /// Only rebuild the tables from the runs already in this folder.
+        #[arg(long)]
+        summarize: Option<PathBuf>,
+    },
+    /// Re-render report.md of a run directory from its report.json.
+    Report { run_dir: PathBuf },
+}
+
+impl Cli {
+    /// `up` logs to its run directory once it exists; the other commands to stderr only.
+    pub fn logs_to_stderr_only(&self) -> bool {
+        !matches!(self.cmd, Cmd::Up(_))
+    }
+}
+
+/// Runs one subcommand; returns the process exit code.
+pub fn run(cli: Cli) -> Result<i32> {
+    match cli.cmd {
+        Cmd::Up(args) => run_up(args),
+        Cmd::Status { run } => {
+            let (r, resp) = ask(run.as_deref(), CTL_STATUS, 0, 0)?;
+            control::print_status(&r, &resp);
+            Ok(0)
+        }
+        Cmd::Kill { robot, signal, run } => {
+            let sig = control::parse_signal(&signal)?;
+            acted(run.as_deref(), CTL_KILL, robot, sig)
+        }
+        Cmd::Restart { robot, run } => acted(run.as_deref(), CTL_RESTART, robot, 0),
+        Cmd::Bench {
+            worlds,
+            methods,
+            localization,
+            trials,
+            robots,
+            max_sim_time,
+            out,
+            summarize,
+        } => {
+            let tables = match summarize {
+                Some(dir) => tables::summarize(&dir, &methods)?,
+                None => bench::bench(&BenchArgs {
+                    worlds,
+                    methods,
+                    localization,
+                    trials,
+                    robots,
+                    out,
+                    max_sim_time_s: max_sim_time,
+                })?,
+            };
+            println!("{}", tables::render_markdown(&tables));
+            Ok(0)
+        }
+        Cmd::Report { run_dir } => rerender_report(&run_dir),
+        Cmd::Down { run } => acted(run.as_deref(), CTL_DOWN, 0, 0),
+    }
+}
+
+/// `up`: 0 when exploration completed, 1 when the run ended otherwise.
+fn run_up(args: UpArgs) -> Result<i32> {
+    let outcome = up::up(args)?;
+    if outcome.finished {
+        println!("finished: {}", outcome.message);
+        Ok(0)
+    } else {
+        eprintln!(
+            "orchestrator: run did not finish: {} (report in {})",
+            outcome.message,
+            outcome.run_dir.display()
+        );
+        Ok(1)
+    }
+}
+
+/// `report`: report.md again from report.json.
+fn rerender_report(run_dir: &std::path::Path) -> Result<i32> {
+    let rep = schema::Report::load(&run_dir.join("report.json"))?;
+    let md_path = run_dir.join("report.md");
+    std::fs::write(&md_path, report::render_markdown(&rep))
+        .with_context(|| format!("cannot write {}", md_path.display()))?;
+    println!("{}", report::summary_table(&rep));
+    println!("re-rendered {}", md_path.display());
+    Ok(0)
+}
+
+/// Sends one control request to the selected running `up`.
+fn ask(
+    run: Option<&str>,
+    kind: u32,
+    robot: u32,
+    signal: i32,
+) -> Result<(runs::ActiveRun, ControlResponse)> {
+    let r = runs::resolve(run)?;
+    let resp = control::request(
+        &r,
+        ControlRequest {
+            kind,
+            robot,
+            signal,
+            _pad: 0,
+        },
+    )?;
+    Ok((r, resp))
+}
+
+/// A request that acts on the run (`kill`, `restart`, `down`): fails when the run refused it.
+fn acted(run: Option<&str>, kind: u32, robot: u32, signal: i32) -> Result<i32> {
+    let (_, resp) = ask(run, kind, robot, signal)?;
+    control::check(&resp)?;
+    println!("{}", resp.message());
+    Ok(0)
+}

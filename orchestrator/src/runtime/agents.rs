@@ -1,0 +1,240 @@
+//! What the supervisor knows of each agent: its process(es), restart state, the statuses and
+//! share envelopes it sent (applied in tick order, DESIGN §3), metering, and the
+//! [`AgentRecord`] the evaluation gets at the end.
+
+use std::collections::VecDeque;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use ipc_types::envelope;
+use ipc_types::msg::{AgentState, StatusMsg};
+use ipc_types::tiles::{composite_version, TileStore};
+use ipc_types::Pose2;
+use tracing::warn;
+
+use crate::evaluation::record::{AgentRecord, ProcStats, Stamped};
+use crate::runtime::procs::{self, Exit};
+
+/// One robot's agent across its incarnations.
+pub struct AgentSlot {
+    pub id: usize,
+    pub pid: Option<u32>,
+    pub incarnation: u32,
+    pub restarts: u32,
+    pub restart_at: Option<Instant>,
+    /// Restart regardless of policy when it exits (from `orchestrator restart`).
+    pub force_restart: bool,
+    /// Totals of finished incarnations.
+    pub done_cpu_s: f64,
+    pub peak_rss_mb: f64,
+    pub pids: Vec<u32>,
+    pub live_sample: procs::ProcSample,
+    /// Byte counters of finished incarnations, and the last status of the current one.
+    base_sent: u64,
+    base_received: u64,
+    base_rejected: u64,
+    max_envelope: u64,
+    cur_epoch: u32,
+    pub last_status: Option<StatusMsg>,
+    pub pending_status: VecDeque<StatusMsg>,
+    pub pending_shares: Vec<(u64, Vec<u8>)>,
+    // Rates for `status`.
+    rate_mark: Option<(Instant, u64, u64)>,
+    pub bytes_in_per_s: f64,
+    pub bytes_out_per_s: f64,
+    pub cpu_percent: f64,
+    pub record: AgentRecord,
+}
+
+impl AgentSlot {
+    /// The first incarnation of agent `id`, started as `pid`.
+    pub fn new(id: usize, pid: u32) -> AgentSlot {
+        AgentSlot {
+            id,
+            pid: Some(pid),
+            incarnation: 1,
+            restarts: 0,
+            restart_at: None,
+            force_restart: false,
+            done_cpu_s: 0.0,
+            peak_rss_mb: 0.0,
+            pids: vec![pid],
+            live_sample: procs::ProcSample::default(),
+            base_sent: 0,
+            base_received: 0,
+            base_rejected: 0,
+            max_envelope: 0,
+            cur_epoch: 1,
+            last_status: None,
+            pending_status: VecDeque::new(),
+            pending_shares: Vec::new(),
+            rate_mark: None,
+            bytes_in_per_s: 0.0,
+            bytes_out_per_s: 0.0,
+            cpu_percent: 0.0,
+            record: AgentRecord {
+                id,
+                ..AgentRecord::default()
+            },
+        }
+    }
+
+    pub fn bytes_sent(&self) -> u64 {
+        self.base_sent + self.last_status.map_or(0, |s| s.bytes_sent)
+    }
+
+    pub fn bytes_received(&self) -> u64 {
+        self.base_received + self.last_status.map_or(0, |s| s.bytes_received)
+    }
+
+    /// "starting", "exploring", "done", "stopping", "restarting" or "dead".
+    pub fn state(&self) -> &'static str {
+        if self.pid.is_none() {
+            return if self.restart_at.is_some() {
+                "restarting"
+            } else {
+                "dead"
+            };
+        }
+        match self.last_status.and_then(|s| AgentState::from_u32(s.state)) {
+            Some(s) => s.as_str(),
+            None => "starting",
+        }
+    }
+
+    /// The current incarnation is alive and reports itself done.
+    pub fn is_done(&self) -> bool {
+        self.pid.is_some()
+            && self.restart_at.is_none()
+            && self
+                .last_status
+                .is_some_and(|s| s.epoch == self.incarnation && s.state == AgentState::Done as u32)
+    }
+
+    /// The current incarnation has reported tick `tick` (or a later one).
+    pub fn reported(&self, tick: u64) -> bool {
+        let current = |s: &StatusMsg| s.epoch == self.incarnation && s.tick >= tick;
+        self.pending_status.iter().any(current) || self.last_status.as_ref().is_some_and(current)
+    }
+
+    /// Books a reaped process's resource usage; the slot has no live process afterwards.
+    pub fn ended(&mut self, e: &Exit) {
+        self.done_cpu_s += e.cpu_s;
+        self.peak_rss_mb = self.peak_rss_mb.max(e.peak_rss_mb);
+        self.pid = None;
+    }
+
+    /// Applies the statuses and share envelopes stamped before tick `k`: the estimate
+    /// trajectory, byte counters (summed over incarnations) and the map mirror.
+    pub fn consume_due(&mut self, k: u64, dt: f64) {
+        while self.pending_status.front().is_some_and(|s| s.tick < k) {
+            let Some(s) = self.pending_status.pop_front() else {
+                break;
+            };
+            if s.epoch != self.cur_epoch {
+                // A new incarnation: its counters start again at zero.
+                if let Some(prev) = self.last_status {
+                    self.base_sent += prev.bytes_sent;
+                    self.base_received += prev.bytes_received;
+                    self.base_rejected += prev.envelopes_rejected;
+                }
+                self.cur_epoch = s.epoch;
+            }
+            self.max_envelope = self.max_envelope.max(s.max_envelope_bytes);
+            let pose = Pose2::new(s.x_m, s.y_m, s.yaw_rad);
+            if pose.is_finite() {
+                self.record.estimate_odom.push(Stamped {
+                    sim_time_s: s.tick as f64 * dt,
+                    pose,
+                });
+            }
+            self.last_status = Some(s);
+        }
+        if self.pending_shares.iter().any(|(t, _)| *t < k) {
+            self.pending_shares.sort_by_key(|(t, _)| *t);
+            let split = self.pending_shares.partition_point(|(t, _)| *t < k);
+            let due: Vec<(u64, Vec<u8>)> = self.pending_shares.drain(..split).collect();
+            for (_, bytes) in due {
+                if let Ok((h, body)) = envelope::decode(&bytes) {
+                    for mut t in body.tiles {
+                        t.version = composite_version(h.epoch, t.version);
+                        self.record.map.insert(&t);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Samples the live process (CPU %, RSS) and the byte rates for `status`; `dt_wall` is
+    /// the wall time since the previous sample.
+    pub fn meter(&mut self, dt_wall: Duration) {
+        if let Some(pid) = self.pid {
+            if let Some(s) = procs::sample(pid) {
+                let prev_cpu = self.live_sample.cpu_s;
+                self.live_sample = s;
+                self.peak_rss_mb = self.peak_rss_mb.max(s.peak_rss_mb);
+                self.cpu_percent = ((s.cpu_s - prev_cpu).max(0.0) / dt_wall.as_secs_f64()) * 100.0;
+            }
+        }
+        let now = Instant::now();
+        let (sent, recv) = (self.bytes_sent(), self.bytes_received());
+        if let Some((t0, s0, r0)) = self.rate_mark {
+            let el = now.duration_since(t0).as_secs_f64().max(1e-3);
+            self.bytes_out_per_s = (sent.saturating_sub(s0)) as f64 / el;
+            self.bytes_in_per_s = (recv.saturating_sub(r0)) as f64 / el;
+        }
+        self.rate_mark = Some((now, sent, recv));
+    }
+
+    /// The agent's record at the end of the run, with its final fused map read from the
+    /// checkpoint folder.
+    pub fn into_record(self, checkpoint_dir: &Path) -> AgentRecord {
+        let sent = self.bytes_sent();
+        let received = self.bytes_received();
+        // The state the agent itself last reported (teardown stopped every process).
+        let state = self
+            .last_status
+            .and_then(|s| AgentState::from_u32(s.state))
+            .map_or("never reported", |s| s.as_str())
+            .to_string();
+        let rejected = self.base_rejected + self.last_status.map_or(0, |s| s.envelopes_rejected);
+        let fused_map = read_fused_map(checkpoint_dir, self.id);
+        let mut r = self.record;
+        r.fused_map = fused_map;
+        r.proc = ProcStats {
+            pids: self.pids,
+            peak_rss_mb: (self.peak_rss_mb > 0.0).then_some(self.peak_rss_mb),
+            cpu_s: Some(self.done_cpu_s),
+        };
+        r.restarts = self.restarts;
+        r.bytes_sent = sent;
+        r.bytes_received = received;
+        r.max_envelope_bytes = self.max_envelope;
+        r.envelopes_rejected = rejected;
+        r.final_state = state;
+        r
+    }
+}
+
+/// The final fused map an agent left at its graceful stop (see robot-agent's node).
+fn read_fused_map(dir: &Path, robot: usize) -> Option<TileStore> {
+    let path = dir.join(format!("agent-{robot}.fused"));
+    let bytes = std::fs::read(&path).ok()?;
+    match ipc_types::tilefile::decode(&bytes) {
+        Ok((id, _, tiles)) if id as usize == robot => {
+            let mut store = TileStore::default();
+            for t in &tiles {
+                store.insert(t);
+            }
+            Some(store)
+        }
+        Ok(_) => {
+            warn!("{} belongs to another robot; ignored", path.display());
+            None
+        }
+        Err(e) => {
+            warn!("{}: {e}; map_ssim of robot {robot} unknown", path.display());
+            None
+        }
+    }
+}

@@ -1,0 +1,516 @@
+//! Supervision of one run, in named phases (DESIGN §1, §3, §9):
+//!
+//! 1. [`Supervisor::start`]: open the bus, spawn the world-server and the team;
+//! 2. [`Supervisor::run_until_end`], alternating
+//!    * [`Supervisor::observe_ticks`]: per truth sample, the statuses and shares stamped
+//!      before it, the true poses, a progress sample every second, the completion check and
+//!      the acknowledgement that lets the world step on (the orchestrator is the lockstep
+//!      observer, so the record is the same for the same seed on any machine);
+//!    * [`Supervisor::housekeeping`] every 100 ms: reap and restart processes, meter them,
+//!      serve control requests, check the stop conditions, show progress;
+//! 3. [`Supervisor::teardown`]: let the agents finish the last tick, stop everyone, drain
+//!    the last statuses and shares;
+//! 4. [`assemble_record`]: the [`RunRecord`] the evaluation turns into the run directory.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use ipc_types::config::Mapping;
+use ipc_types::msg::{ControlRequest, TruthMsg};
+use ipc_types::transport;
+use tracing::{info, warn};
+
+use crate::evaluation;
+use crate::evaluation::record::{AgentRecord, ProcStats, RunInfo, RunRecord};
+use crate::runtime::agents::AgentSlot;
+use crate::runtime::bus::Bus;
+use crate::runtime::children::Children;
+use crate::runtime::display::{Display, Every, Progress};
+use crate::runtime::observe::{End, Observer, PROGRESS_EVERY_TICKS};
+use crate::runtime::procs::{self, Exit};
+use crate::runtime::serve::{self, RunView};
+use crate::runtime::up::{RestartPolicy, RunPlan, UpOutcome};
+
+/// Restarts of one agent after which it stays down.
+const MAX_RESTARTS: u32 = 20;
+/// SIGTERM → SIGKILL grace at teardown.
+const STOP_GRACE: Duration = Duration::from_secs(5);
+/// How long teardown waits for the agents' statuses of the last tick.
+const FINAL_TICK_WAIT: Duration = Duration::from_secs(10);
+/// A clock that has not advanced for this long ends the run.
+const STALLED_CLOCK: Duration = Duration::from_secs(90);
+
+/// Runs `plan` to its end and writes its run directory.
+pub fn supervise(plan: &RunPlan) -> Result<UpOutcome> {
+    let mut supervisor = Supervisor::start(plan)?;
+    supervisor.run_until_end();
+    let collected = supervisor.teardown();
+    let end = collected.end.clone();
+    let record = assemble_record(plan, collected);
+    let report = evaluation::evaluate_and_write(
+        &plan.run_dir,
+        &record,
+        &plan.world,
+        plan.args.mapping == Mapping::Gp,
+    )
+    .with_context(|| format!("cannot write the run directory {}", plan.run_dir.display()))?;
+    println!("{}", evaluation::report::summary_table(&report));
+    println!("run directory: {}", plan.run_dir.display());
+    Ok(UpOutcome {
+        finished: end.finished,
+        run_dir: plan.run_dir.clone(),
+        message: end.reason,
+    })
+}
+
+/// The world-server process.
+struct WorldProc {
+    pid: u32,
+    stats: ProcStats,
+    sample: procs::ProcSample,
+    exit: Option<Exit>,
+}
+
+/// The state of a running `up`.
+struct Supervisor<'a> {
+    plan: &'a RunPlan,
+    children: Children,
+    bus: Bus,
+    world: WorldProc,
+    agents: Vec<AgentSlot>,
+    obs: Observer,
+    wall_start: Instant,
+    house: Every,
+    meter: Every,
+    display: Display,
+    end: Option<End>,
+    /// The tick whose truth ended the run; it was not acknowledged, so the world stays there.
+    final_tick: Option<u64>,
+}
+
+/// What teardown leaves for the record.
+struct Collected {
+    agents: Vec<AgentSlot>,
+    world_stats: ProcStats,
+    obs: Observer,
+    end: End,
+    wall_time_s: f64,
+}
+
+impl<'a> Supervisor<'a> {
+    /// Opens the bus, then starts the world-server and every agent.
+    fn start(plan: &'a RunPlan) -> Result<Supervisor<'a>> {
+        let n = plan.robots();
+        let bus = Bus::open(&plan.bus, n)?;
+        let children = Children::new(plan)?;
+        let world_pid = children.spawn_world()?;
+        let world = WorldProc {
+            pid: world_pid,
+            stats: ProcStats {
+                pids: vec![world_pid],
+                ..ProcStats::default()
+            },
+            sample: procs::ProcSample::default(),
+            exit: None,
+        };
+        let agents = spawn_team(&children, n)?;
+        let obs = Observer::new(
+            &plan.world,
+            &plan.starts,
+            plan.sim_cfg.clock.control_period_s,
+        );
+        Ok(Supervisor {
+            plan,
+            children,
+            bus,
+            world,
+            agents,
+            obs,
+            house: Every::now(Duration::from_millis(100)),
+            meter: Every::now(Duration::from_millis(500)),
+            display: Display::new(plan.args.quiet),
+            wall_start: Instant::now(),
+            end: None,
+            final_tick: None,
+        })
+    }
+
+    fn dt(&self) -> f64 {
+        self.plan.sim_cfg.clock.control_period_s
+    }
+
+    /// Observes ticks and keeps house until something ends the run.
+    fn run_until_end(&mut self) {
+        while self.end.is_none() {
+            self.bus.wait_for_truth(Duration::from_millis(20));
+            self.observe_ticks();
+            if self.end.is_none() && self.house.due().is_some() {
+                self.housekeeping();
+            }
+        }
+        self.display.finish();
+    }
+
+    /// Every truth sample waiting, in order, until one ends the run.
+    fn observe_ticks(&mut self) {
+        // Shares and statuses first (they were sent before the truth that follows them).
+        self.bus.drain_agents(&mut self.agents);
+        while let Some(truth) = self.bus.next_truth() {
+            self.observe_tick(truth);
+            if self.end.is_some() {
+                break;
+            }
+        }
+    }
+
+    /// One tick `k`: apply what the agents sent before `k`, record the truth, sample
+    /// progress, check completion, and acknowledge `k` unless the run ends here.
+    fn observe_tick(&mut self, truth: TruthMsg) {
+        if self.obs.first_truth_at.is_none() {
+            self.obs.first_truth_at = Some(Instant::now());
+            info!("all agents ready; clock running");
+        }
+        self.obs.last_truth_at = Instant::now();
+        let (k, dt) = (truth.tick, self.dt());
+        // Late statuses and shares of this tick may still be in the buffers.
+        self.bus.drain_agents(&mut self.agents);
+        for a in self.agents.iter_mut() {
+            a.consume_due(k, dt);
+        }
+        self.obs.record_truth(&mut self.agents, &truth);
+        if k % PROGRESS_EVERY_TICKS == 0 {
+            self.obs
+                .sample_progress(&mut self.agents, &self.plan.starts, &truth, self.wall_start);
+        }
+        let end = self
+            .obs
+            .completion(&self.agents, &truth, self.plan.args.max_sim_time_s);
+        self.obs.last_truth = Some(truth);
+        match end {
+            // The world may step on.
+            None => self.bus.ack(k),
+            Some(e) => {
+                self.final_tick = Some(k);
+                self.end = Some(e);
+            }
+        }
+    }
+
+    /// Processes, metering, control requests, stop conditions and the display.
+    fn housekeeping(&mut self) {
+        if self.reap_world() {
+            return;
+        }
+        for i in 0..self.agents.len() {
+            self.reap_agent(i);
+            self.restart_if_due(i);
+        }
+        if self
+            .agents
+            .iter()
+            .all(|a| a.pid.is_none() && a.restart_at.is_none())
+        {
+            self.end = Some(End::failed(
+                "every agent is dead and none will be restarted",
+            ));
+            return;
+        }
+        if let Some(since) = self.meter.due() {
+            self.meter_processes(since);
+        }
+        let down = self.serve_control();
+        if let Some(end) = self.stop_condition(down) {
+            self.end = Some(end);
+            return;
+        }
+        self.show_progress();
+    }
+
+    /// A world-server that ended ends the run (with the tail of its stderr as the reason).
+    fn reap_world(&mut self) -> bool {
+        let Some(e) = procs::try_reap(self.world.pid) else {
+            return false;
+        };
+        self.world.stats.cpu_s = Some(e.cpu_s);
+        self.world.stats.peak_rss_mb = Some(e.peak_rss_mb);
+        self.world.exit = Some(e);
+        let why = tail(&self.children.world_stderr(), 5);
+        self.end = Some(End::failed(format!(
+            "world-server {}{}",
+            e.describe(),
+            if why.is_empty() {
+                String::new()
+            } else {
+                format!(": {why}")
+            }
+        )));
+        true
+    }
+
+    /// Reaps agent `i` if it ended: tells the world, cleans its iceoryx2 leftovers and
+    /// schedules its restart per policy (with back-off).
+    fn reap_agent(&mut self, i: usize) {
+        let a = &mut self.agents[i];
+        let Some(pid) = a.pid else {
+            return;
+        };
+        let Some(e) = procs::try_reap(pid) else {
+            return;
+        };
+        a.ended(&e);
+        self.bus.agent_down(a.id);
+        match transport::cleanup_dead_nodes(&self.plan.bus) {
+            Ok(c) => info!(robot = a.id, cleaned = c, "dead iceoryx2 nodes cleaned"),
+            Err(e) => warn!("dead-node cleanup failed: {e}"),
+        }
+        let policy = self.plan.args.restart;
+        let restart = a.force_restart
+            || match policy {
+                RestartPolicy::Always => true,
+                RestartPolicy::OnFailure => !e.success(),
+                RestartPolicy::Never => false,
+            };
+        warn!(robot = a.id, pid, "agent {}", e.describe());
+        if restart && a.restarts < MAX_RESTARTS {
+            let backoff = if a.force_restart {
+                Duration::from_millis(50)
+            } else {
+                Duration::from_millis((250u64 << a.restarts.min(4)).min(4000))
+            };
+            a.restart_at = Some(Instant::now() + backoff);
+        } else if !restart {
+            info!(robot = a.id, "not restarted (policy {policy:?})");
+        }
+        a.force_restart = false;
+    }
+
+    /// Starts agent `i`'s next incarnation once its back-off has passed.
+    fn restart_if_due(&mut self, i: usize) {
+        let a = &mut self.agents[i];
+        if a.pid.is_some() || a.restart_at.is_none_or(|t| Instant::now() < t) {
+            return;
+        }
+        a.restart_at = None;
+        a.incarnation += 1;
+        a.restarts += 1;
+        match self.children.spawn_agent(a.id, a.incarnation) {
+            Ok(pid) => {
+                info!(
+                    robot = a.id,
+                    pid,
+                    incarnation = a.incarnation,
+                    "agent restarted"
+                );
+                a.pid = Some(pid);
+                a.pids.push(pid);
+            }
+            Err(e) => warn!(robot = a.id, "restart failed: {e:#}"),
+        }
+    }
+
+    /// /proc readings of every live process; `since` is the time since the last ones.
+    fn meter_processes(&mut self, since: Duration) {
+        if let Some(s) = procs::sample(self.world.pid) {
+            self.world.sample = s;
+        }
+        for a in self.agents.iter_mut() {
+            a.meter(since);
+        }
+    }
+
+    /// Answers every waiting control request; true when one asked the run to come down.
+    fn serve_control(&mut self) -> bool {
+        let mut down = false;
+        while let Ok(Some(req)) = self.bus.control.receive() {
+            let r: ControlRequest = *req.payload();
+            let (mut resp, asked_down) = serve::act(&r, &mut self.agents);
+            down |= asked_down;
+            let view = RunView {
+                agents: &self.agents,
+                truth: self.obs.last_truth.as_ref(),
+                explored: self.obs.explored_now,
+                wall_start: self.wall_start,
+                world_pid: self.world.pid,
+            };
+            serve::fill_status(&mut resp, &view);
+            match req.loan_uninit() {
+                Ok(l) => {
+                    let sent = l.write_payload(resp).send();
+                    self.bus.replies.check(sent);
+                }
+                Err(e) => {
+                    self.bus.replies.check(Err::<(), _>(e));
+                }
+            }
+        }
+        down
+    }
+
+    /// `down`, a signal, a team that never started, or a clock that stopped.
+    fn stop_condition(&self, down: bool) -> Option<End> {
+        if down {
+            return Some(End::failed("stopped by `orchestrator down`"));
+        }
+        if transport::termination_requested() {
+            return Some(End::failed("interrupted (Ctrl-C / SIGTERM)"));
+        }
+        let startup_timeout = self.plan.args.startup_timeout();
+        match self.obs.first_truth_at {
+            None if self.wall_start.elapsed() > startup_timeout => Some(End::failed(format!(
+                "the team did not start within {startup_timeout:?} (see {})",
+                self.plan.logs_dir().display()
+            ))),
+            Some(_) if self.obs.last_truth_at.elapsed() > STALLED_CLOCK => Some(End::failed(
+                "the world-server stopped advancing the clock for 90 s",
+            )),
+            _ => None,
+        }
+    }
+
+    fn show_progress(&mut self) {
+        let sim_time_s = self.obs.sim_time_s();
+        let real_time_factor = self
+            .obs
+            .first_truth_at
+            .map_or(0.0, |t0| sim_time_s / t0.elapsed().as_secs_f64().max(1e-3));
+        self.display.show(&Progress {
+            explored: self.obs.explored_now,
+            sim_time_s,
+            real_time_factor,
+            live: self.agents.iter().filter(|a| a.pid.is_some()).count(),
+            done: self.agents.iter().filter(|a| a.state() == "done").count(),
+            robots: self.agents.len(),
+        });
+    }
+
+    /// The run ended at tick `k`, which the world was not let past: waits (bounded) until
+    /// every live agent has reported tick `k`, so the last statuses, shares and fused maps
+    /// are those of tick `k` however loaded the machine is.
+    fn await_final_statuses(&mut self, k: u64) {
+        let deadline = Instant::now() + FINAL_TICK_WAIT;
+        loop {
+            self.bus.drain_agents(&mut self.agents);
+            let missing: Vec<usize> = self
+                .agents
+                .iter()
+                .filter(|a| a.pid.is_some() && !a.reported(k))
+                .map(|a| a.id)
+                .collect();
+            if missing.is_empty() {
+                return;
+            }
+            if Instant::now() >= deadline {
+                warn!(tick = k, ?missing, "agents did not report the last tick");
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Stops the world and the team (SIGTERM, then SIGKILL after a grace), books their
+    /// resource usage, and applies everything they sent; the bus is closed afterwards.
+    fn teardown(mut self) -> Collected {
+        if let Some(k) = self.final_tick {
+            self.await_final_statuses(k);
+        }
+        self.bus.shutdown();
+        let mut pids: Vec<u32> = self.agents.iter().filter_map(|a| a.pid).collect();
+        if self.world.exit.is_none() {
+            pids.push(self.world.pid);
+        }
+        for e in procs::stop_all(&pids, STOP_GRACE) {
+            if e.pid == self.world.pid {
+                self.world.stats.cpu_s = Some(e.cpu_s);
+                self.world.stats.peak_rss_mb =
+                    Some(e.peak_rss_mb.max(self.world.sample.peak_rss_mb));
+            } else if let Some(a) = self.agents.iter_mut().find(|a| a.pid == Some(e.pid)) {
+                a.ended(&e);
+            }
+        }
+        // Final statuses and shares still in flight.
+        self.bus.drain_agents(&mut self.agents);
+        let dt = self.dt();
+        for a in self.agents.iter_mut() {
+            a.consume_due(u64::MAX, dt);
+        }
+        self.bus.report_failures();
+        let Supervisor {
+            bus,
+            agents,
+            world,
+            obs,
+            end,
+            wall_start,
+            ..
+        } = self;
+        drop(bus);
+        Collected {
+            agents,
+            world_stats: world.stats,
+            obs,
+            end: end.unwrap_or_else(|| End::failed("ended")),
+            wall_time_s: wall_start.elapsed().as_secs_f64(),
+        }
+    }
+}
+
+/// Starts agents `0..n`, first incarnation each.
+fn spawn_team(children: &Children, n: usize) -> Result<Vec<AgentSlot>> {
+    (0..n)
+        .map(|i| Ok(AgentSlot::new(i, children.spawn_agent(i, 1)?)))
+        .collect()
+}
+
+/// What the run collected, for the evaluation (DESIGN §7–8).
+fn assemble_record(plan: &RunPlan, c: Collected) -> RunRecord {
+    let args = &plan.args;
+    let checkpoints = plan.checkpoint_dir();
+    let agents: Vec<AgentRecord> = c
+        .agents
+        .into_iter()
+        .map(|a| a.into_record(&checkpoints))
+        .collect();
+    RunRecord {
+        run: RunInfo {
+            run_id: plan.run_id.clone(),
+            world: plan.world_label.clone(),
+            robots: plan.robots(),
+            seed: args.seed,
+            strategy: args.strategy.to_string(),
+            localization: args.localization.to_string(),
+            mapping: args.mapping.to_string(),
+            sim_time_s: c.obs.sim_time_s(),
+            wall_time_s: c.wall_time_s,
+            finished: c.end.finished,
+            end_reason: c.end.reason,
+        },
+        starts: plan.starts.clone(),
+        agents,
+        world_server: c.world_stats,
+        progress: c.obs.progress,
+        mapping_time_s: c.obs.mapping_time_s,
+        config: serde_json::json!({
+            "run_id": plan.run_id,
+            "world": plan.world_label,
+            "map": args.map.as_ref().map(|p| p.display().to_string()),
+            "robots": plan.robots(),
+            "starts": plan.starts,
+            "seed": args.seed,
+            "strategy": args.strategy.to_string(),
+            "localization": args.localization.to_string(),
+            "mapping": args.mapping.to_string(),
+            "max_sim_time_s": args.max_sim_time_s,
+            "restart": format!("{:?}", args.restart),
+            "real_time": args.real_time,
+            "sim": plan.sim_cfg,
+            "iceoryx2_prefix": plan.bus.prefix,
+        }),
+    }
+}
+
+/// The last `lines` lines of a text file ("" if unreadable).
+fn tail(path: &std::path::Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let v: Vec<&str> = text.lines().collect();
+    v[v.len().saturating_sub(lines)..].join("\n")
+}
