@@ -277,6 +277,7 @@ kebab_names!(Localization { KnownStart => "known-start", Odometry => "odometry",
 kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
 
     #[test]

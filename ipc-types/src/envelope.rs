@@ -285,6 +285,7 @@ fn validate(body: &ShareBody) -> Result<(), EnvelopeError> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::tiles::{TileEncoding, TILE_AREA};
@@ -404,7 +405,8 @@ mod tests {
     proptest! {
         #[test]
         fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
-            let _ = decode(&bytes);
+            // Random bytes never carry the magic: an error, not a panic.
+            prop_assert!(decode(&bytes).is_err());
         }
 
         #[test]
@@ -416,7 +418,8 @@ mod tests {
             bytes[32..36].copy_from_slice(&(body.len() as u32).to_le_bytes());
             bytes[36..40].copy_from_slice(&crc32fast::hash(&body).to_le_bytes());
             bytes.extend_from_slice(&body);
-            let _ = decode(&bytes);
+            // A random body is no zstd frame: an error, not a panic.
+            prop_assert!(decode(&bytes).is_err());
         }
 
         #[test]

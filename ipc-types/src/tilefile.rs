@@ -73,6 +73,7 @@ pub fn decode(bytes: &[u8]) -> Result<(u32, u64, Vec<Tile>), TileFileError> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::tiles::TILE_AREA;

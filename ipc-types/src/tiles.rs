@@ -229,6 +229,7 @@ pub fn split_cell(c: i64) -> (i32, usize) {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -373,6 +374,7 @@ impl TileStore {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod gp_tests {
     use super::*;
     use proptest::prelude::*;

@@ -141,17 +141,14 @@ fn port_err(name: &str, e: impl Debug) -> TransportError {
 
 /// Retries a service open that races with a concurrent dead-node cleanup (NOTES-iceoryx2).
 fn retry<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> {
-    let mut last = None;
-    for attempt in 0..20 {
+    const ATTEMPTS: u64 = 20;
+    for attempt in 0..ATTEMPTS - 1 {
         match f() {
             Ok(v) => return Ok(v),
-            Err(e) => {
-                last = Some(e);
-                std::thread::sleep(std::time::Duration::from_millis(10 + 10 * attempt));
-            }
+            Err(_) => std::thread::sleep(std::time::Duration::from_millis(10 + 10 * attempt)),
         }
     }
-    Err(last.expect("at least one attempt"))
+    f()
 }
 
 /// Opens (or creates) a publish-subscribe service with the run's capacities; every port of

@@ -1,5 +1,7 @@
 //! The orchestrator binary refuses bad input before it spawns anything.
 
+#![allow(clippy::unwrap_used)] // test and bench code may unwrap
+
 use std::process::Command;
 
 #[test]

@@ -80,6 +80,7 @@ impl Odometry {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::physics::integrate_arc;

@@ -130,6 +130,7 @@ pub fn step_bodies(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

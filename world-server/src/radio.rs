@@ -207,6 +207,7 @@ impl Radio {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use ipc_types::frames::Pose2;

@@ -435,6 +435,7 @@ impl Sim {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::starts::default_starts;

@@ -240,6 +240,7 @@ pub fn default_starts(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

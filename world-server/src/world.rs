@@ -194,42 +194,55 @@ pub fn parse_map_yaml(text: &str, path: &Path) -> Result<MapMeta, WorldError> {
     })
 }
 
-/// Decodes a PGM (`P5` binary or `P2` ASCII); `path` only names it in errors.
-pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<Pgm, WorldError> {
-    let header = |reason: String| WorldError::PgmHeader {
-        path: path.to_path_buf(),
-        reason,
-    };
-    let mut pos = 0usize;
-    // Skips whitespace and comments, then reads one token.
-    fn token<'a>(bytes: &'a [u8], pos: &mut usize) -> Option<&'a [u8]> {
-        loop {
-            while *pos < bytes.len() && bytes[*pos].is_ascii_whitespace() {
-                *pos += 1;
-            }
-            if *pos < bytes.len() && bytes[*pos] == b'#' {
-                while *pos < bytes.len() && bytes[*pos] != b'\n' && bytes[*pos] != b'\r' {
-                    *pos += 1;
-                }
-                continue;
-            }
-            break;
-        }
-        let start = *pos;
-        while *pos < bytes.len() && !bytes[*pos].is_ascii_whitespace() && bytes[*pos] != b'#' {
+/// Skips whitespace and `#` comments of a PGM, then reads one token.
+fn pgm_token<'a>(bytes: &'a [u8], pos: &mut usize) -> Option<&'a [u8]> {
+    loop {
+        while *pos < bytes.len() && bytes[*pos].is_ascii_whitespace() {
             *pos += 1;
         }
-        (*pos > start).then(|| &bytes[start..*pos])
-    }
-    fn number(t: Option<&[u8]>) -> Option<u64> {
-        let t = t?;
-        if t.len() > 12 || !t.iter().all(u8::is_ascii_digit) {
-            return None;
+        if *pos < bytes.len() && bytes[*pos] == b'#' {
+            while *pos < bytes.len() && bytes[*pos] != b'\n' && bytes[*pos] != b'\r' {
+                *pos += 1;
+            }
+            continue;
         }
-        std::str::from_utf8(t).ok()?.parse().ok()
+        break;
     }
-    let magic = token(bytes, &mut pos);
-    let binary = match magic {
+    let start = *pos;
+    while *pos < bytes.len() && !bytes[*pos].is_ascii_whitespace() && bytes[*pos] != b'#' {
+        *pos += 1;
+    }
+    (*pos > start).then(|| &bytes[start..*pos])
+}
+
+/// A decimal PGM number of at most 12 digits.
+fn pgm_number(t: Option<&[u8]>) -> Option<u64> {
+    let t = t?;
+    if t.len() > 12 || !t.iter().all(u8::is_ascii_digit) {
+        return None;
+    }
+    std::str::from_utf8(t).ok()?.parse().ok()
+}
+
+/// A PGM header: raster encoding and size.
+struct PgmHeader {
+    binary: bool,
+    width: usize,
+    height: usize,
+    maxval: u64,
+}
+
+fn pgm_header_error(path: &Path, reason: String) -> WorldError {
+    WorldError::PgmHeader {
+        path: path.to_path_buf(),
+        reason,
+    }
+}
+
+/// Reads magic, width, height and maxval, leaving `pos` just after maxval.
+fn parse_pgm_header(bytes: &[u8], pos: &mut usize, path: &Path) -> Result<PgmHeader, WorldError> {
+    let header = |reason: String| pgm_header_error(path, reason);
+    let binary = match pgm_token(bytes, pos) {
         Some(b"P5") => true,
         Some(b"P2") => false,
         Some(m) => {
@@ -242,7 +255,7 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<Pgm, WorldError> {
     };
     let mut dims = [0u64; 3];
     for (i, name) in ["width", "height", "maxval"].iter().enumerate() {
-        dims[i] = number(token(bytes, &mut pos))
+        dims[i] = pgm_number(pgm_token(bytes, pos))
             .ok_or_else(|| header(format!("missing or non-numeric {name}")))?;
     }
     let [w, h, maxval] = dims;
@@ -255,82 +268,111 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<Pgm, WorldError> {
     if maxval == 0 || maxval > 65535 {
         return Err(header(format!("maxval {maxval} is not in 1..=65535")));
     }
-    let (width, height) = (w as usize, h as usize);
-    let expected = width * height;
+    Ok(PgmHeader {
+        binary,
+        width: w as usize,
+        height: h as usize,
+        maxval,
+    })
+}
+
+/// The binary (P5) raster after the header: bytes, or big-endian pairs above maxval 255.
+fn read_pgm_binary(
+    bytes: &[u8],
+    pos: usize,
+    h: &PgmHeader,
+    path: &Path,
+) -> Result<Vec<u16>, WorldError> {
+    let expected = h.width * h.height;
+    let truncated = |found: usize| WorldError::PgmTruncated {
+        path: path.to_path_buf(),
+        expected,
+        found,
+    };
+    // Exactly one whitespace byte separates the header from the raster.
+    if pos >= bytes.len() || !bytes[pos].is_ascii_whitespace() {
+        return Err(truncated(0));
+    }
+    let data = &bytes[pos + 1..];
+    if h.maxval <= 255 {
+        if data.len() < expected {
+            return Err(truncated(data.len()));
+        }
+        Ok(data[..expected].iter().map(|&b| b as u16).collect())
+    } else {
+        if data.len() < 2 * expected {
+            return Err(truncated(data.len() / 2));
+        }
+        Ok(data[..2 * expected]
+            .chunks_exact(2)
+            .map(|c| u16::from_be_bytes([c[0], c[1]]))
+            .collect())
+    }
+}
+
+/// The ASCII (P2) raster after the header: one number per pixel, each at most maxval.
+fn read_pgm_ascii(
+    bytes: &[u8],
+    mut pos: usize,
+    h: &PgmHeader,
+    path: &Path,
+) -> Result<Vec<u16>, WorldError> {
+    let expected = h.width * h.height;
     let mut pixels = Vec::with_capacity(expected);
-    if binary {
-        // Exactly one whitespace byte separates the header from the raster.
-        if pos >= bytes.len() || !bytes[pos].is_ascii_whitespace() {
+    while pixels.len() < expected {
+        let Some(t) = pgm_token(bytes, &mut pos) else {
             return Err(WorldError::PgmTruncated {
                 path: path.to_path_buf(),
                 expected,
-                found: 0,
+                found: pixels.len(),
             });
+        };
+        let v = pgm_number(Some(t)).ok_or_else(|| {
+            pgm_header_error(
+                path,
+                format!(
+                    "pixel {} is not a number: {:?}",
+                    pixels.len(),
+                    String::from_utf8_lossy(t)
+                ),
+            )
+        })?;
+        if v > h.maxval {
+            return Err(pgm_header_error(
+                path,
+                format!(
+                    "pixel {} value {v} exceeds maxval {}",
+                    pixels.len(),
+                    h.maxval
+                ),
+            ));
         }
-        pos += 1;
-        let data = &bytes[pos..];
-        if maxval <= 255 {
-            if data.len() < expected {
-                return Err(WorldError::PgmTruncated {
-                    path: path.to_path_buf(),
-                    expected,
-                    found: data.len(),
-                });
-            }
-            pixels.extend(data[..expected].iter().map(|&b| b as u16));
-        } else {
-            if data.len() < 2 * expected {
-                return Err(WorldError::PgmTruncated {
-                    path: path.to_path_buf(),
-                    expected,
-                    found: data.len() / 2,
-                });
-            }
-            pixels.extend(
-                data[..2 * expected]
-                    .chunks_exact(2)
-                    .map(|c| u16::from_be_bytes([c[0], c[1]])),
-            );
-        }
-    } else {
-        while pixels.len() < expected {
-            match token(bytes, &mut pos) {
-                None => {
-                    return Err(WorldError::PgmTruncated {
-                        path: path.to_path_buf(),
-                        expected,
-                        found: pixels.len(),
-                    })
-                }
-                Some(t) => {
-                    let v = number(Some(t)).ok_or_else(|| {
-                        header(format!(
-                            "pixel {} is not a number: {:?}",
-                            pixels.len(),
-                            String::from_utf8_lossy(t)
-                        ))
-                    })?;
-                    if v > maxval {
-                        return Err(header(format!(
-                            "pixel {} value {v} exceeds maxval {maxval}",
-                            pixels.len()
-                        )));
-                    }
-                    pixels.push(v as u16);
-                }
-            }
-        }
+        pixels.push(v as u16);
     }
+    Ok(pixels)
+}
+
+/// Decodes a PGM (`P5` binary or `P2` ASCII); `path` only names it in errors.
+pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<Pgm, WorldError> {
+    let mut pos = 0usize;
+    let h = parse_pgm_header(bytes, &mut pos, path)?;
+    let pixels = if h.binary {
+        read_pgm_binary(bytes, pos, &h, path)?
+    } else {
+        read_pgm_ascii(bytes, pos, &h, path)?
+    };
+    let maxval = h.maxval;
     for (i, &p) in pixels.iter().enumerate() {
         if p as u64 > maxval {
-            return Err(header(format!(
-                "pixel {i} value {p} exceeds maxval {maxval}"
-            )));
+            return Err(pgm_header_error(
+                path,
+                format!("pixel {i} value {p} exceeds maxval {maxval}"),
+            ));
         }
     }
     Ok(Pgm {
-        width,
-        height,
+        width: h.width,
+        height: h.height,
         maxval: maxval as u32,
         pixels,
     })
@@ -620,6 +662,7 @@ impl World {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use std::io::Write;

@@ -1,5 +1,7 @@
 //! The world-server binary refuses bad input with a message naming it.
 
+#![allow(clippy::unwrap_used)] // test and bench code may unwrap
+
 use std::process::Command;
 
 #[test]

@@ -28,6 +28,7 @@ use world_server::world::World;
 
 pub mod figures;
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 pub(crate) mod fixtures;
 pub mod maps;
 pub mod metrics;

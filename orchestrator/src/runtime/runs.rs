@@ -37,8 +37,19 @@ pub fn register(run: &ActiveRun) -> Result<()> {
     Ok(())
 }
 
+/// Removes the run's registry entry.
 pub fn unregister(run_id: &str) {
-    let _ = std::fs::remove_file(entry_path(run_id));
+    remove_entry(&entry_path(run_id));
+}
+
+/// Removes a registry entry; one already gone is fine, any other failure is logged (a
+/// stale entry is removed by the next [`list`] anyway).
+fn remove_entry(path: &Path) {
+    match std::fs::remove_file(path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => tracing::warn!("cannot remove the registry entry {}: {e}", path.display()),
+    }
 }
 
 fn pid_alive(pid: u32) -> bool {
@@ -65,7 +76,7 @@ pub fn list() -> Vec<ActiveRun> {
         if pid_alive(run.pid) {
             out.push(run);
         } else {
-            let _ = std::fs::remove_file(&p);
+            remove_entry(&p);
         }
     }
     out.sort_by(|a, b| a.run_id.cmp(&b.run_id));
@@ -80,12 +91,12 @@ pub fn resolve(selector: Option<&str>) -> Result<ActiveRun> {
             .into_iter()
             .find(|r| r.run_id == sel || r.run_dir == Path::new(sel))
             .with_context(|| format!("no running `orchestrator up` with run id or folder {sel}")),
-        None => match runs.len() {
-            0 => bail!(
+        None => match runs.as_slice() {
+            [] => bail!(
                 "no `orchestrator up` is running (registry: {})",
                 registry_dir().display()
             ),
-            1 => Ok(runs.into_iter().next().expect("one run")),
+            [only] => Ok(only.clone()),
             _ => bail!(
                 "several runs are active ({}); choose one with --run ID",
                 runs.iter()

@@ -128,6 +128,7 @@ pub fn fill_status(resp: &mut ControlResponse, run: &RunView) {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

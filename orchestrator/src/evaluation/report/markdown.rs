@@ -70,11 +70,23 @@ pub fn human_bytes(b: u64) -> String {
 /// report.md: run table, team metrics, per-agent table, links to maps and trajectories.
 /// `null` values are shown as "—" (footnote: not computable in this mode).
 pub fn render_markdown(report: &Report) -> String {
-    let r = &report.run;
-    let t = &report.team;
     let mut md = String::new();
-    put_line!(md, "# SEAL swarm run `{}`\n", cell(&r.run_id));
+    put_line!(md, "# SEAL swarm run `{}`\n", cell(&report.run.run_id));
+    run_section(&mut md, report);
+    team_section(&mut md, report);
+    agents_section(&mut md, report);
+    maps_section(&mut md, report);
+    trajectories_section(&mut md, report);
+    md.push_str("\nSee also [progress.csv](progress.csv) and [config.json](config.json).\n");
+    put_line!(
+        md,
+        "\n{NOT_COMPUTABLE}: not computable in this mode (`null` in report.json)."
+    );
+    md
+}
 
+fn run_section(md: &mut String, report: &Report) {
+    let r = &report.run;
     md.push_str("## Run\n\n| | |\n|---|---|\n");
     let rows: [(&str, String); 12] = [
         ("run id", cell(&r.run_id)),
@@ -93,7 +105,10 @@ pub fn render_markdown(report: &Report) -> String {
     for (k, v) in rows {
         put_line!(md, "| {k} | {v} |");
     }
+}
 
+fn team_section(md: &mut String, report: &Report) {
+    let t = &report.team;
     md.push_str("\n## Team metrics\n\n| metric | value |\n|---|---|\n");
     let rows: [(&str, String); 13] = [
         ("explored fraction", percent(Some(t.explored_fraction))),
@@ -116,7 +131,10 @@ pub fn render_markdown(report: &Report) -> String {
     for (k, v) in rows {
         put_line!(md, "| {k} | {v} |");
     }
+}
 
+/// The per-agent table and the world-server's line.
+fn agents_section(md: &mut String, report: &Report) {
     md.push_str(
         "\n## Agents\n\n| id | pid | pids | restarts | peak RSS (MB) | CPU % (real time) | \
          sent (B) | received (B) | max envelope (B) | rejected envelopes | distance (m) | \
@@ -163,7 +181,10 @@ pub fn render_markdown(report: &Report) -> String {
         opt(ws.peak_rss_mb, 1),
         opt(ws.cpu_percent_realtime, 1)
     );
+}
 
+/// Links to every map image of the run directory.
+fn maps_section(md: &mut String, report: &Report) {
     md.push_str(
         "\n## Maps\n\nAll maps are in the `world` frame on the world's grid (map_server grey \
          levels: free 254, occupied 0, unknown 205); each also exists as `.pgm` + `.yaml`.\n\n",
@@ -188,6 +209,10 @@ pub fn render_markdown(report: &Report) -> String {
             );
         }
     }
+}
+
+/// Links to the TUM trajectory files.
+fn trajectories_section(md: &mut String, report: &Report) {
     md.push_str("\n## Trajectories\n\nTUM files in `world` (`evo_ape tum TRUTH ESTIMATE`):\n\n");
     for a in &report.agents {
         put!(
@@ -204,12 +229,6 @@ pub fn render_markdown(report: &Report) -> String {
         }
         md.push('\n');
     }
-    md.push_str("\nSee also [progress.csv](progress.csv) and [config.json](config.json).\n");
-    put_line!(
-        md,
-        "\n{NOT_COMPUTABLE}: not computable in this mode (`null` in report.json)."
-    );
-    md
 }
 
 /// A compact terminal table for the end of `up`: one line per agent, then the team line.
