@@ -1,6 +1,8 @@
 //! The two kinds of child process of a run and their command lines, built from the structs
 //! the children parse ([`ipc_types::cli`]) — never re-spelled flags.
 
+#[cfg(test)]
+use std::path::Path;
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -137,12 +139,77 @@ fn map_extent_m(world: &world_server::world::World) -> f64 {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use crate::runtime::up::{resolve_world, UpArgs};
+    use clap::Parser;
+    use ipc_types::transport::BusSpec;
+
+    fn plan(args: UpArgs) -> RunPlan {
+        let w = resolve_world(&args).unwrap();
+        RunPlan {
+            world_label: w.builtin.unwrap_or_default(),
+            world: w.world,
+            starts: w.starts,
+            sim_cfg: w.sim_cfg,
+            sim_cfg_path: "/tmp/a run/sim-config.json".into(),
+            run_dir: "/tmp/a run".into(),
+            run_id: "r".into(),
+            bus: BusSpec {
+                prefix: "seal_00000000_".into(),
+                root_path: "/tmp/seal-iox2/r/".into(),
+                robots: args.robots,
+            },
+            args,
+        }
+    }
 
     #[test]
     fn extent_is_rounded_to_a_tenth() {
         let world = world_server::world::World::builtin("bookstore").unwrap();
         let e = map_extent_m(&world);
-        assert_eq!(format!("{e}"), format!("{e:.1}").trim_end_matches(".0"));
+        assert_eq!(e, format!("{e:.1}").parse::<f64>().unwrap());
         assert!(e > 4.0 && e <= 200.0);
+    }
+
+    #[test]
+    fn children_parse_what_the_orchestrator_writes() {
+        let p = plan(UpArgs::defaults().unwrap());
+        let world = world_cli(&p);
+        let parsed = WorldServerCli::try_parse_from(
+            std::iter::once("world-server".into()).chain(world.to_args()),
+        )
+        .unwrap();
+        assert_eq!(parsed, world);
+        assert!(world.observer && world.map.is_none() && world.world == "bookstore");
+        assert_eq!(
+            ipc_types::frames::parse_poses(world.starts.as_deref().unwrap()).unwrap(),
+            p.starts
+        );
+        let agent = RobotAgentCli {
+            robot_id: 2,
+            incarnation: 3,
+            ..agent_cli(&p)
+        };
+        let parsed = RobotAgentCli::try_parse_from(
+            std::iter::once("robot-agent".into()).chain(agent.to_args()),
+        )
+        .unwrap();
+        assert_eq!(parsed, agent);
+        // SEAL's defaults: hull pictures into maps/, no start poses handed over.
+        assert_eq!(
+            agent.debug_dir.as_deref(),
+            Some(Path::new("/tmp/a run/maps"))
+        );
+        assert!(agent.known_starts.is_none());
+        let known = plan(UpArgs {
+            strategy: Strategy::NearestFrontier,
+            localization: Localization::KnownStart,
+            ..UpArgs::defaults().unwrap()
+        });
+        let agent = agent_cli(&known);
+        assert!(agent.debug_dir.is_none());
+        assert_eq!(
+            ipc_types::frames::parse_poses(agent.known_starts.as_deref().unwrap()).unwrap(),
+            known.starts
+        );
     }
 }

@@ -384,17 +384,25 @@ impl<'a> Supervisor<'a> {
     }
 
     /// The run ended at tick `k`, which the world was not let past: waits (bounded) until
-    /// every live agent has reported tick `k`, so the last statuses, shares and fused maps
-    /// are those of tick `k` however loaded the machine is.
+    /// every agent that was in lockstep (it reported tick `k − 1`, which it sends before
+    /// its command, so before the world published `k`) has reported tick `k`, so the last
+    /// statuses, shares and fused maps are those of tick `k` however loaded the machine is.
     fn await_final_statuses(&mut self, k: u64) {
+        let in_lockstep: Vec<usize> = (0..self.agents.len())
+            .filter(|&i| {
+                let a = &self.agents[i];
+                a.pid.is_some()
+                    && a.last_status
+                        .is_some_and(|s| s.epoch == a.incarnation && s.tick + 1 >= k)
+            })
+            .collect();
         let deadline = Instant::now() + FINAL_TICK_WAIT;
         loop {
             self.bus.drain_agents(&mut self.agents);
-            let missing: Vec<usize> = self
-                .agents
+            let missing: Vec<usize> = in_lockstep
                 .iter()
-                .filter(|a| a.pid.is_some() && !a.reported(k))
-                .map(|a| a.id)
+                .copied()
+                .filter(|&i| !self.agents[i].reported(k))
                 .collect();
             if missing.is_empty() {
                 return;
