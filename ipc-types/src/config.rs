@@ -6,12 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Hard bound on the team size (sizes fixed-size messages such as [`crate::msg::TruthMsg`]).
-pub const MAX_ROBOTS: usize = 64;
-/// Hard bound on lidar beams per scan (sizes the scan slice publisher).
-pub const MAX_BEAMS: usize = 4096;
-/// Hard bound on one share envelope, header included.
-pub const MAX_ENVELOPE_BYTES: usize = 256 * 1024;
+pub use crate::limits::{MAX_BEAMS, MAX_ENVELOPE_BYTES, MAX_ROBOTS};
 
 /// Differential-drive body (paper §VI: TurtleBot3 Burger-like).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

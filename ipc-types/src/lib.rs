@@ -11,6 +11,7 @@ pub mod cli;
 pub mod config;
 pub mod envelope;
 pub mod frames;
+pub mod limits;
 pub mod logging;
 pub mod msg;
 pub mod names;

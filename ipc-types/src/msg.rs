@@ -5,7 +5,7 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::config::MAX_ROBOTS;
+use crate::limits::MAX_ROBOTS;
 
 /// World → agent: the robot's odometry pose, integrated from noisy wheel odometry, in its
 /// own `odom` frame (origin = its true start pose, which the agent is not told).

@@ -14,7 +14,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::config::{MAX_BEAMS, MAX_ENVELOPE_BYTES};
+use crate::limits::{MAX_BEAMS, MAX_ENVELOPE_BYTES};
 use crate::msg::ScanHeader;
 
 pub type Ipc = ipc::Service;

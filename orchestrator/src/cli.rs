@@ -11,7 +11,8 @@ use ipc_types::msg::{
 
 use crate::evaluation::{report, schema, tables};
 use crate::runtime::bench::{self, BenchArgs};
-use crate::runtime::up::{self, UpArgs};
+use crate::runtime::plan::UpArgs;
+use crate::runtime::up;
 use crate::runtime::{control, runs};
 
 #[derive(Parser, Debug)]

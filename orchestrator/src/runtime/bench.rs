@@ -14,8 +14,7 @@ use anyhow::{Context, Result};
 use ipc_types::config::{Localization, Strategy};
 
 use crate::evaluation::tables::{self, implemented, run_dir, world_label, Table, COMPLETE_MARK};
-use crate::runtime::remove_dir_if_any;
-use crate::runtime::up::UpArgs;
+use crate::runtime::plan::{remove_dir_if_any, UpArgs};
 
 /// What `bench` is asked to do.
 #[derive(Debug, Clone)]

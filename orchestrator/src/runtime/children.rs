@@ -1,8 +1,6 @@
 //! The two kinds of child process of a run and their command lines, built from the structs
 //! the children parse ([`ipc_types::cli`]) — never re-spelled flags.
 
-#[cfg(test)]
-use std::path::Path;
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -10,8 +8,8 @@ use ipc_types::cli::{RobotAgentCli, WorldServerCli, DEFAULT_WORLD};
 use ipc_types::config::{Localization, Strategy};
 use ipc_types::frames::format_poses;
 
+use crate::runtime::plan::RunPlan;
 use crate::runtime::procs;
-use crate::runtime::up::RunPlan;
 
 /// Share period of the agents (the robot-agent's default, stated here so the orchestrator
 /// passes every flag explicitly).
@@ -139,9 +137,10 @@ fn map_extent_m(world: &world_server::world::World) -> f64 {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::runtime::up::{resolve_world, UpArgs};
+    use crate::runtime::plan::{resolve_world, UpArgs};
     use clap::Parser;
     use ipc_types::transport::BusSpec;
+    use std::path::Path;
 
     fn plan(args: UpArgs) -> RunPlan {
         let w = resolve_world(&args).unwrap();

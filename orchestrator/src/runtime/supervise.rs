@@ -12,6 +12,7 @@
 //!    the last statuses and shares;
 //! 4. [`assemble_record`]: the [`RunRecord`] the evaluation turns into the run directory.
 
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -27,9 +28,9 @@ use crate::runtime::bus::Bus;
 use crate::runtime::children::Children;
 use crate::runtime::display::{Display, Every, Progress};
 use crate::runtime::observe::{End, Observer, PROGRESS_EVERY_TICKS};
+use crate::runtime::plan::{RestartPolicy, RunPlan};
 use crate::runtime::procs::{self, Exit};
 use crate::runtime::serve::{self, RunView};
-use crate::runtime::up::{RestartPolicy, RunPlan, UpOutcome};
 
 /// Restarts of one agent after which it stays down.
 const MAX_RESTARTS: u32 = 20;
@@ -39,6 +40,13 @@ const STOP_GRACE: Duration = Duration::from_secs(5);
 const FINAL_TICK_WAIT: Duration = Duration::from_secs(10);
 /// A clock that has not advanced for this long ends the run.
 const STALLED_CLOCK: Duration = Duration::from_secs(90);
+
+/// Outcome of `up`, for the exit code.
+pub struct UpOutcome {
+    pub finished: bool,
+    pub run_dir: PathBuf,
+    pub message: String,
+}
 
 /// Runs `plan` to its end and writes its run directory.
 pub fn supervise(plan: &RunPlan) -> Result<UpOutcome> {
