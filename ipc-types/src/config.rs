@@ -6,12 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Hard bound on the team size (sizes fixed-size messages such as [`crate::msg::TruthMsg`]).
-pub const MAX_ROBOTS: usize = 64;
-/// Hard bound on lidar beams per scan (sizes the scan slice publisher).
-pub const MAX_BEAMS: usize = 4096;
-/// Hard bound on one share envelope, header included.
-pub const MAX_ENVELOPE_BYTES: usize = 256 * 1024;
+pub use crate::limits::{MAX_BEAMS, MAX_ENVELOPE_BYTES, MAX_ROBOTS};
 
 /// Differential-drive body (paper §VI: TurtleBot3 Burger-like).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -244,6 +239,14 @@ pub enum Mapping {
     Gp,
 }
 
+/// A `--strategy`, `--localization` or `--mapping` value that names no mode.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown value {value:?}; expected one of: {}", expected.join(", "))]
+pub struct UnknownName {
+    pub value: String,
+    pub expected: &'static [&'static str],
+}
+
 macro_rules! kebab_names {
     ($t:ty { $($v:ident => $s:literal),* $(,)? }) => {
         impl $t {
@@ -253,14 +256,14 @@ macro_rules! kebab_names {
             pub fn all() -> &'static [&'static str] { &[$($s),*] }
         }
         impl std::str::FromStr for $t {
-            type Err = String;
-            fn from_str(s: &str) -> Result<Self, String> {
+            type Err = UnknownName;
+            fn from_str(s: &str) -> Result<Self, UnknownName> {
                 match s {
                     $($s => Ok(Self::$v),)*
-                    other => Err(format!(
-                        "unknown value {other:?}; expected one of: {}",
-                        Self::all().join(", ")
-                    )),
+                    other => Err(UnknownName {
+                        value: other.to_string(),
+                        expected: Self::all(),
+                    }),
                 }
             }
         }
@@ -277,6 +280,7 @@ kebab_names!(Localization { KnownStart => "known-start", Odometry => "odometry",
 kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
 
     #[test]

@@ -289,6 +289,7 @@ pub fn split_cell(c: i64) -> (i32, usize) {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -454,6 +455,7 @@ impl TileStore {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod gp_tests {
     use super::*;
     use proptest::prelude::*;

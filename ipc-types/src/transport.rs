@@ -14,7 +14,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::config::{MAX_BEAMS, MAX_ENVELOPE_BYTES};
+use crate::limits::{MAX_BEAMS, MAX_ENVELOPE_BYTES};
 use crate::msg::ScanHeader;
 
 pub type Ipc = ipc::Service;
@@ -141,17 +141,14 @@ fn port_err(name: &str, e: impl Debug) -> TransportError {
 
 /// Retries a service open that races with a concurrent dead-node cleanup (NOTES-iceoryx2).
 fn retry<T, E: Debug>(mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> {
-    let mut last = None;
-    for attempt in 0..20 {
+    const ATTEMPTS: u64 = 20;
+    for attempt in 0..ATTEMPTS - 1 {
         match f() {
             Ok(v) => return Ok(v),
-            Err(e) => {
-                last = Some(e);
-                std::thread::sleep(std::time::Duration::from_millis(10 + 10 * attempt));
-            }
+            Err(_) => std::thread::sleep(std::time::Duration::from_millis(10 + 10 * attempt)),
         }
     }
-    Err(last.expect("at least one attempt"))
+    f()
 }
 
 /// Opens (or creates) a publish-subscribe service with the run's capacities; every port of
@@ -394,4 +391,49 @@ pub fn control_client(spec: &BusSpec, node: &IpcNode) -> Result<ControlClient, T
         .client_builder()
         .create()
         .map_err(|e| port_err(crate::names::CONTROL, e))
+}
+
+/// Outcome log of a best-effort IPC operation (a notify, a wake-up wait, a send whose loss
+/// the protocol tolerates): the first failure is logged as a warning, later ones only
+/// counted, so a broken port neither goes unnoticed nor floods the log.
+#[derive(Debug)]
+pub struct BestEffort {
+    what: &'static str,
+    failures: u64,
+}
+
+impl BestEffort {
+    /// `what` names the operation in the warning ("notify the agents", …).
+    pub const fn new(what: &'static str) -> Self {
+        BestEffort { what, failures: 0 }
+    }
+
+    /// Passes `result` through as an `Option`, recording a failure.
+    pub fn check<T, E: Debug>(&mut self, result: Result<T, E>) -> Option<T> {
+        match result {
+            Ok(v) => Some(v),
+            Err(e) => {
+                if self.failures == 0 {
+                    tracing::warn!(
+                        "cannot {}: {e:?} (further failures are only counted)",
+                        self.what
+                    );
+                }
+                self.failures += 1;
+                None
+            }
+        }
+    }
+
+    /// How many times the operation failed.
+    pub fn failures(&self) -> u64 {
+        self.failures
+    }
+
+    /// Logs the failure count, if any (at the end of a run).
+    pub fn report(&self) {
+        if self.failures > 0 {
+            tracing::warn!("{} time(s) could not {}", self.failures, self.what);
+        }
+    }
 }

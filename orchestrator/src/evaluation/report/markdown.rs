@@ -1,8 +1,21 @@
 //! report.md and the terminal summary printed at the end of `up`.
 
-use std::fmt::Write as _;
+use crate::evaluation::schema::Report;
 
-use super::Report;
+/// `write!` into a `String` (which cannot fail).
+macro_rules! put {
+    ($dst:expr, $($arg:tt)*) => {
+        $dst.push_str(&format!($($arg)*))
+    };
+}
+
+/// `writeln!` into a `String` (which cannot fail).
+macro_rules! put_line {
+    ($dst:expr, $($arg:tt)*) => {{
+        $dst.push_str(&format!($($arg)*));
+        $dst.push('\n');
+    }};
+}
 
 /// What an unknown (`null`) value looks like in text.
 pub const NOT_COMPUTABLE: &str = "—";
@@ -57,11 +70,23 @@ pub fn human_bytes(b: u64) -> String {
 /// report.md: run table, team metrics, per-agent table, links to maps and trajectories.
 /// `null` values are shown as "—" (footnote: not computable in this mode).
 pub fn render_markdown(report: &Report) -> String {
-    let r = &report.run;
-    let t = &report.team;
     let mut md = String::new();
-    let _ = writeln!(md, "# SEAL swarm run `{}`\n", cell(&r.run_id));
+    put_line!(md, "# SEAL swarm run `{}`\n", cell(&report.run.run_id));
+    run_section(&mut md, report);
+    team_section(&mut md, report);
+    agents_section(&mut md, report);
+    maps_section(&mut md, report);
+    trajectories_section(&mut md, report);
+    md.push_str("\nSee also [progress.csv](progress.csv) and [config.json](config.json).\n");
+    put_line!(
+        md,
+        "\n{NOT_COMPUTABLE}: not computable in this mode (`null` in report.json)."
+    );
+    md
+}
 
+fn run_section(md: &mut String, report: &Report) {
+    let r = &report.run;
     md.push_str("## Run\n\n| | |\n|---|---|\n");
     let rows: [(&str, String); 12] = [
         ("run id", cell(&r.run_id)),
@@ -78,9 +103,12 @@ pub fn render_markdown(report: &Report) -> String {
         ("end reason", cell(&r.end_reason)),
     ];
     for (k, v) in rows {
-        let _ = writeln!(md, "| {k} | {v} |");
+        put_line!(md, "| {k} | {v} |");
     }
+}
 
+fn team_section(md: &mut String, report: &Report) {
+    let t = &report.team;
     md.push_str("\n## Team metrics\n\n| metric | value |\n|---|---|\n");
     let rows: [(&str, String); 13] = [
         ("explored fraction", percent(Some(t.explored_fraction))),
@@ -101,9 +129,12 @@ pub fn render_markdown(report: &Report) -> String {
         ("agents", report.agents.len().to_string()),
     ];
     for (k, v) in rows {
-        let _ = writeln!(md, "| {k} | {v} |");
+        put_line!(md, "| {k} | {v} |");
     }
+}
 
+/// The per-agent table and the world-server's line.
+fn agents_section(md: &mut String, report: &Report) {
     md.push_str(
         "\n## Agents\n\n| id | pid | pids | restarts | peak RSS (MB) | CPU % (real time) | \
          sent (B) | received (B) | max envelope (B) | rejected envelopes | distance (m) | \
@@ -120,7 +151,7 @@ pub fn render_markdown(report: &Report) -> String {
                 .collect::<Vec<_>>()
                 .join(", ")
         };
-        let _ = writeln!(
+        put_line!(
             md,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             a.id,
@@ -143,14 +174,17 @@ pub fn render_markdown(report: &Report) -> String {
         );
     }
     let ws = &report.world_server;
-    let _ = writeln!(
+    put_line!(
         md,
         "\n## World server\n\n| pid | peak RSS (MB) | CPU % (real time) |\n|---|---|---|\n| {} | {} | {} |",
         opt_u32(ws.pid),
         opt(ws.peak_rss_mb, 1),
         opt(ws.cpu_percent_realtime, 1)
     );
+}
 
+/// Links to every map image of the run directory.
+fn maps_section(md: &mut String, report: &Report) {
     md.push_str(
         "\n## Maps\n\nAll maps are in the `world` frame on the world's grid (map_server grey \
          levels: free 254, occupied 0, unknown 205); each also exists as `.pgm` + `.yaml`.\n\n",
@@ -159,7 +193,7 @@ pub fn render_markdown(report: &Report) -> String {
     md.push_str("* [team map](maps/team.png) ([PGM](maps/team.pgm), [YAML](maps/team.yaml))\n");
     for a in &report.agents {
         if a.explored_fraction.is_some() {
-            let _ = writeln!(
+            put_line!(
                 md,
                 "* [agent {id} map](maps/agent-{id}.png) ([PGM](maps/agent-{id}.pgm), \
                  [YAML](maps/agent-{id}.yaml))",
@@ -167,7 +201,7 @@ pub fn render_markdown(report: &Report) -> String {
             );
         }
         if let Some(ssim) = a.map_ssim {
-            let _ = writeln!(
+            put_line!(
                 md,
                 "* [agent {id} final fused map](maps/fused-{id}.png) ([PGM](maps/fused-{id}.pgm), \
                  [YAML](maps/fused-{id}.yaml)): the map `map_ssim` scores, {ssim:.3}",
@@ -175,15 +209,19 @@ pub fn render_markdown(report: &Report) -> String {
             );
         }
     }
+}
+
+/// Links to the TUM trajectory files.
+fn trajectories_section(md: &mut String, report: &Report) {
     md.push_str("\n## Trajectories\n\nTUM files in `world` (`evo_ape tum TRUTH ESTIMATE`):\n\n");
     for a in &report.agents {
-        let _ = write!(
+        put!(
             md,
             "* agent {id}: [truth](trajectories/agent-{id}-truth.tum)",
             id = a.id
         );
         if a.explored_fraction.is_some() {
-            let _ = write!(
+            put!(
                 md,
                 ", [estimate](trajectories/agent-{id}-estimate.tum)",
                 id = a.id
@@ -191,18 +229,12 @@ pub fn render_markdown(report: &Report) -> String {
         }
         md.push('\n');
     }
-    md.push_str("\nSee also [progress.csv](progress.csv) and [config.json](config.json).\n");
-    let _ = writeln!(
-        md,
-        "\n{NOT_COMPUTABLE}: not computable in this mode (`null` in report.json)."
-    );
-    md
 }
 
 /// A compact terminal table for the end of `up`: one line per agent, then the team line.
 pub fn summary_table(report: &Report) -> String {
     let mut out = String::new();
-    let _ = writeln!(
+    put_line!(
         out,
         "{:>5} {:>8} {:>8} {:>8} {:>7} {:>10} {:>10} {:>9} {:>7} {:>7}",
         "agent",
@@ -217,7 +249,7 @@ pub fn summary_table(report: &Report) -> String {
         "ALE m"
     );
     for a in &report.agents {
-        let _ = writeln!(
+        put_line!(
             out,
             "{:>5} {:>8} {:>8} {:>8} {:>7} {:>10} {:>10} {:>9} {:>7} {:>7}",
             a.id,
@@ -233,7 +265,7 @@ pub fn summary_table(report: &Report) -> String {
         );
     }
     let t = &report.team;
-    let _ = writeln!(
+    put_line!(
         out,
         " team: explored {}, mapping time {} s, distance {} m, collisions {}, restarts {}",
         percent(Some(t.explored_fraction)),
@@ -243,7 +275,7 @@ pub fn summary_table(report: &Report) -> String {
         t.restarts
     );
     let r = &report.run;
-    let _ = writeln!(
+    put_line!(
         out,
         " run {}: {} (sim {} s, wall {} s, ×{} real time)",
         r.run_id,
@@ -264,10 +296,11 @@ pub fn summary_table(report: &Report) -> String {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::eval::evaluate_with_reachable;
-    use crate::eval::tests::{boxed_world, flood, sample_record};
+    use crate::evaluation::fixtures::{boxed_world, flood, sample_record};
+    use crate::evaluation::metrics::evaluate_with_reachable;
 
     #[test]
     fn markdown_shows_nulls_as_dash_with_footnote() {
