@@ -409,19 +409,8 @@ fn write_fused_map(path: &Path, agent: &mut Agent, tick: u64) {
 
 /// Writes an RGB picture as a PNG (failures are logged).
 fn write_picture(path: &Path, pic: &HullPicture) {
-    let result = std::fs::File::create(path)
-        .map_err(|e| e.to_string())
-        .and_then(|f| {
-            let mut enc = png::Encoder::new(
-                std::io::BufWriter::new(f),
-                pic.width as u32,
-                pic.height as u32,
-            );
-            enc.set_color(png::ColorType::Rgb);
-            enc.set_depth(png::BitDepth::Eight);
-            let mut wr = enc.write_header().map_err(|e| e.to_string())?;
-            wr.write_image_data(&pic.rgb).map_err(|e| e.to_string())
-        });
+    let result = ipc_types::raster::RgbImage::from_raw(pic.width, pic.height, pic.rgb.clone())
+        .and_then(|img| img.save_png(path));
     if let Err(e) = result {
         warn!("cannot write {}: {e}", path.display());
     }

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use ipc_types::raster::GreyImage;
-use ipc_types::tiles::TileStore;
+use ipc_types::tiles::{TileStore, LOGODDS_OCCUPIED_Q};
 use ipc_types::Pose2;
 use world_server::world::World;
 
@@ -97,15 +97,19 @@ pub fn render_ground_truth(world: &World) -> GreyImage {
     })
 }
 
-/// Grey level of a (summed) quantised log-odds value: 0 unknown, negative free, positive
-/// occupied (weakly positive cells are treated as occupied).
+/// Grey level of a (summed) quantised log-odds value, read as map_server reads a map:
+/// occupied from [`LOGODDS_OCCUPIED_Q`] (p = 0.65, its `occupied_thresh`) on, free when
+/// negative, unknown otherwise — so a weakly positive cell (the GP's smear next to a wall
+/// no return ended in) is neither wall nor free, as in the map the robot plans on.
 fn grey_of(observed: bool, logodds_sum: i32) -> u8 {
     if !observed {
         UNKNOWN
     } else if logodds_sum < 0 {
         FREE
-    } else {
+    } else if logodds_sum >= LOGODDS_OCCUPIED_Q as i32 {
         OCCUPIED
+    } else {
+        UNKNOWN
     }
 }
 
@@ -188,7 +192,7 @@ mod tests {
         let start = Pose2::new(0.25, 0.25, 0.0);
         // Odom (0, 0) ↦ world cell (5, 5) free; odom (0, 2) ↦ world (5, 7) occupied.
         let a = store_with(&[(0, 0)], -30);
-        let b = store_with(&[(0, 2)], 3);
+        let b = store_with(&[(0, 2)], 30);
         let img = render_agent_map(&world, &a, start);
         assert_eq!(img.get(5, 9 - 5), Some(FREE));
         assert_eq!(img.get(5, 9 - 7), Some(UNKNOWN));
@@ -196,6 +200,10 @@ mod tests {
         assert_eq!(team.get(5, 4), Some(FREE));
         assert_eq!(team.get(5, 2), Some(OCCUPIED));
         assert_eq!(team.pixels().filter(|&p| p != UNKNOWN).count(), 2);
+        // Weakly positive (below the occupied threshold) is neither wall nor free.
+        let weak = store_with(&[(0, 2)], 3);
+        let team = render_team_map(&world, &[(&a, start), (&weak, start)]);
+        assert_eq!(team.get(5, 2), Some(UNKNOWN));
         // Disagreement sums: −30 + 40 → occupied.
         let c = store_with(&[(0, 0)], 40);
         let team = render_team_map(&world, &[(&a, start), (&c, start)]);
