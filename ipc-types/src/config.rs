@@ -221,12 +221,19 @@ pub enum Localization {
     /// SEAL: particle-filter own pose against the own map belief, DGORL frames coupled with
     /// the maps (wall attenuation in the RSSI likelihood, map-overlap scoring and refinement).
     Seal,
+    /// Baseline "SLAM with known start poses" (the paper's SLAM+RRT stack): the own pose by
+    /// the same particle filter against the own map, the neighbours' frames from the start
+    /// poses the orchestrator hands over; no RSSI.
+    SlamKnownStart,
 }
 
 impl Localization {
     /// Whether the mode is handed the team's start poses.
     pub fn uses_known_starts(&self) -> bool {
-        matches!(self, Localization::KnownStart)
+        matches!(
+            self,
+            Localization::KnownStart | Localization::SlamKnownStart
+        )
     }
 }
 
@@ -276,7 +283,7 @@ macro_rules! kebab_names {
 }
 
 kebab_names!(Strategy { NearestFrontier => "nearest-frontier", Rrt => "rrt", Voronoi => "voronoi", Seal => "seal", Mmpf => "mmpf", Utility => "utility" });
-kebab_names!(Localization { KnownStart => "known-start", Odometry => "odometry", Dgorl => "dgorl", Seal => "seal" });
+kebab_names!(Localization { KnownStart => "known-start", Odometry => "odometry", Dgorl => "dgorl", Seal => "seal", SlamKnownStart => "slam-known-start" });
 kebab_names!(Mapping { LogOdds => "log-odds", Gp => "gp" });
 
 #[cfg(test)]

@@ -5,7 +5,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Parser;
 use ipc_types::cli::RobotAgentCli;
-use ipc_types::config::{Localization, SimConfig};
+use ipc_types::config::SimConfig;
 use ipc_types::transport::{self, BusSpec};
 use robot_agent::node::{self, AgentArgs};
 
@@ -42,16 +42,20 @@ fn run(args: RobotAgentCli) -> Result<()> {
         }
         None => SimConfig::default(),
     };
+    let known = args.localization.uses_known_starts();
     let known_starts = match (&args.localization, &args.known_starts) {
-        (Localization::KnownStart, Some(s)) => Some(
+        (_, Some(s)) if known => Some(
             ipc_types::frames::parse_poses(s)
                 .map_err(|e| anyhow::anyhow!("--known-starts {s:?}: {e}"))?,
         ),
-        (Localization::KnownStart, None) => {
-            anyhow::bail!("--localization known-start needs --known-starts")
+        (mode, None) if known => {
+            anyhow::bail!("--localization {mode} needs --known-starts")
         }
         (mode, Some(_)) => {
-            anyhow::bail!("--known-starts is only for --localization known-start, not {mode}")
+            anyhow::bail!(
+                "--known-starts is only for --localization known-start or slam-known-start, \
+                 not {mode}"
+            )
         }
         (_, None) => None,
     };

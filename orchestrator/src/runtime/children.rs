@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use ipc_types::cli::{RobotAgentCli, WorldServerCli, DEFAULT_WORLD};
-use ipc_types::config::{Localization, Strategy};
+use ipc_types::config::Strategy;
 use ipc_types::frames::format_poses;
 
 use crate::runtime::plan::RunPlan;
@@ -110,7 +110,9 @@ fn agent_cli(plan: &RunPlan) -> RobotAgentCli {
         strategy: args.strategy,
         localization: args.localization,
         mapping: args.mapping,
-        known_starts: (args.localization == Localization::KnownStart)
+        known_starts: args
+            .localization
+            .uses_known_starts()
             .then(|| format_poses(&plan.starts)),
         incarnation: 1,
         checkpoint_dir: Some(plan.checkpoint_dir()),

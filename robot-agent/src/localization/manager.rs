@@ -179,7 +179,7 @@ impl Localizer {
     /// `known`: neighbours' frames handed over (known-start mode only).
     pub fn new(cfg: LocalizerConfig, known: BTreeMap<u32, Pose2>) -> Self {
         let model = RadioModel::from_config(&cfg.radio);
-        let pf = (cfg.mode == Localization::Seal).then(|| {
+        let pf = matches!(cfg.mode, Localization::Seal | Localization::SlamKnownStart).then(|| {
             ParticleFilter::new(
                 PfConfig {
                     noise: cfg.odom_noise,
