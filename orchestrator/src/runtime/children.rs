@@ -203,7 +203,7 @@ mod tests {
         assert!(agent.known_starts.is_none());
         let known = plan(UpArgs {
             strategy: Strategy::NearestFrontier,
-            localization: Localization::KnownStart,
+            localization: ipc_types::config::Localization::KnownStart,
             ..UpArgs::defaults().unwrap()
         });
         let agent = agent_cli(&known);
