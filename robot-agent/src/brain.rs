@@ -95,6 +95,13 @@ pub struct BrainConfig {
     pub blacklist_ticks: u32,
     /// Frontier cells within this distance of a blacklisted goal are excluded (m). Default 0.4.
     pub blacklist_radius_m: f64,
+    /// A neighbour's body is an obstacle (costmap, barrier) while its pose is at most this
+    /// old (ticks). Default 5 (1 s): an older pose is not where the robot is, and a stale
+    /// disc in a doorway closes it for nothing.
+    pub body_max_age_ticks: u64,
+    /// Neighbours heard within this many ticks take part in goal choice (penalties,
+    /// Voronoi cells, potentials). Default 50 (10 s).
+    pub view_max_age_ticks: u64,
     /// Replan after the safety filter blocked forward motion this many ticks in a row.
     /// Default 3.
     pub blocked_replan_ticks: u32,
@@ -110,6 +117,9 @@ pub struct BrainConfig {
     /// usual clearance closes is still explored before "done". Default 0 (the bare radius;
     /// the safety and barrier filters still act on the real scan).
     pub tight_lethal_margin_m: f64,
+    /// The tight attempt plans through teammates' bodies (a teammate in a doorway must not
+    /// make the room behind it look unreachable). Default true.
+    pub tight_ignores_neighbours: bool,
     /// While done, re-check for frontiers only every replan period (a done robot otherwise
     /// replans every tick). Default true.
     pub done_recheck_periodic: bool,
@@ -148,11 +158,14 @@ impl Default for BrainConfig {
             no_progress_ticks: 50,
             blacklist_ticks: 300,
             blacklist_radius_m: 0.4,
+            body_max_age_ticks: 5,
+            view_max_age_ticks: 50,
             blocked_replan_ticks: 3,
             look_tolerance_rad: 0.5,
             recovery_radius_cells: 8,
             costmap: CostmapConfig::default(),
             tight_lethal_margin_m: 0.0,
+            tight_ignores_neighbours: true,
             done_recheck_periodic: true,
             follower: FollowerConfig::default(),
             safety: SafetyConfig::default(),
@@ -172,6 +185,8 @@ impl BrainConfig {
             replan_period_ticks: scale(self.replan_period_ticks),
             no_progress_ticks: scale(self.no_progress_ticks),
             blacklist_ticks: scale(self.blacklist_ticks),
+            body_max_age_ticks: rescale_ticks(self.body_max_age_ticks, period_s),
+            view_max_age_ticks: rescale_ticks(self.view_max_age_ticks, period_s),
             ..self
         }
     }
@@ -215,6 +230,17 @@ struct GoalState {
     best_dist: f64,
     last_progress_tick: u64,
     source: GoalSource,
+}
+
+/// The teammates as each part of the brain sees them.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Views<'a> {
+    /// Heard within `view_max_age_ticks`: goal choice.
+    pub recent: &'a [NeighbourView],
+    /// Heard within `body_max_age_ticks`: obstacles.
+    pub fresh: &'a [NeighbourView],
+    /// Everyone the agent passed in.
+    pub team: &'a [NeighbourView],
 }
 
 /// The brain. See the module docs.
@@ -343,13 +369,39 @@ impl Brain {
 
     /// The command for this tick. `scan` is the latest scan (robot frame), used by the
     /// safety and barrier filters only — integrate it with [`Self::on_scan`] first; without
-    /// a usable scan forward motion stops.
+    /// a usable scan forward motion stops. `team`: every teammate heard from lately, with
+    /// its age (recent ones take part in goal choice, fresh ones are obstacles).
     pub fn decide(
         &mut self,
         tick: u64,
         pose_odom: Pose2,
         scan: Option<&Scan>,
-        neighbours: &[NeighbourView],
+        team: &[NeighbourView],
+    ) -> Decision {
+        let recent: Vec<NeighbourView> = team
+            .iter()
+            .filter(|n| n.age_ticks <= self.cfg.view_max_age_ticks)
+            .copied()
+            .collect();
+        let fresh: Vec<NeighbourView> = team
+            .iter()
+            .filter(|n| n.age_ticks <= self.cfg.body_max_age_ticks)
+            .copied()
+            .collect();
+        let views = Views {
+            recent: &recent,
+            fresh: &fresh,
+            team,
+        };
+        self.decide_with(tick, pose_odom, scan, &views)
+    }
+
+    fn decide_with(
+        &mut self,
+        tick: u64,
+        pose_odom: Pose2,
+        scan: Option<&Scan>,
+        neighbours: &Views<'_>,
     ) -> Decision {
         if !pose_odom.is_finite() {
             return self.stopped(false);
@@ -367,7 +419,7 @@ impl Brain {
             return self.stopped(true);
         };
         let (v, w) = if self.strategy.barrier_filter() {
-            self.barrier(pose_odom, v, w, scan, neighbours)
+            self.barrier(pose_odom, v, w, scan, neighbours.fresh)
         } else {
             (v, w)
         };
@@ -491,12 +543,7 @@ impl Brain {
     /// there; without a goal, look around (`None` = done). A reached goal (close and facing
     /// the unknown) triggers an immediate replan; at most one more per tick so a degenerate
     /// map cannot loop.
-    fn steer(
-        &mut self,
-        tick: u64,
-        pose: Pose2,
-        neighbours: &[NeighbourView],
-    ) -> Option<(f64, f64)> {
+    fn steer(&mut self, tick: u64, pose: Pose2, neighbours: &Views<'_>) -> Option<(f64, f64)> {
         let mut cmd = None;
         for _ in 0..2 {
             let Some(g) = self.goal else {

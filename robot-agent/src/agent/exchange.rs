@@ -29,13 +29,18 @@ pub(super) struct Pending {
     sender: u32,
     header: EnvelopeHeader,
     body: ShareBody,
+    /// Encoded size (counted as received when the radio delivers it).
+    bytes: usize,
 }
 
 /// Traffic counters of one incarnation (reported in every status).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Counters {
     pub bytes_sent: u64,
+    /// Bytes of the envelopes the radio delivered (what this robot really received).
     pub bytes_received: u64,
+    /// Bytes of every envelope that reached this process, delivered or not.
+    pub bytes_heard: u64,
     pub envelopes_sent: u64,
     pub envelopes_received: u64,
     pub envelopes_rejected: u64,
@@ -58,11 +63,11 @@ impl RejectLog {
 }
 
 impl Agent {
-    /// An envelope from robot `service`'s share service. Decoded now, consumed when due;
-    /// a bad one is counted and logged once per kind.
+    /// An envelope from robot `service`'s share service. Decoded now, consumed when due
+    /// (and counted as received only if the radio delivered it); a bad one is counted and
+    /// logged once per kind.
     pub fn receive(&mut self, service: u32, bytes: &[u8]) {
-        self.counters.bytes_received += bytes.len() as u64;
-        self.counters.envelopes_received += 1;
+        self.counters.bytes_heard += bytes.len() as u64;
         match envelope::decode(bytes) {
             Ok((header, body)) if header.sender == service => {
                 if self.pending.len() >= MAX_PENDING {
@@ -74,6 +79,7 @@ impl Agent {
                     sender: header.sender,
                     header,
                     body,
+                    bytes: bytes.len(),
                 });
             }
             Ok((header, _)) => {
@@ -107,6 +113,8 @@ impl Agent {
                 .and_then(|r| r.links().iter().find(|l| l.peer == p.sender))
                 .is_some_and(|l| l.delivered == 1);
             if delivered {
+                self.counters.bytes_received += p.bytes as u64;
+                self.counters.envelopes_received += 1;
                 self.accept(tick, p);
             }
         }
@@ -142,7 +150,8 @@ impl Agent {
         }
     }
 
-    /// The neighbours heard from recently, placed in the own frame where a frame is known.
+    /// The teammates heard from lately, placed in the own frame where a frame is known, with
+    /// the age of what was heard (the brain decides what is recent enough for what).
     pub(super) fn neighbour_views(&self, tick: u64) -> Vec<NeighbourView> {
         self.inbox
             .peers
@@ -160,6 +169,7 @@ impl Agent {
                         (Some(t), Some((gx, gy))) => Some(t.transform_point(gx, gy)),
                         _ => None,
                     },
+                    age_ticks: tick.saturating_sub(p.last_heard_tick),
                 }
             })
             .collect()

@@ -148,7 +148,8 @@ pub struct Agent {
     frontiers: u32,
     /// Ticks at which a hull picture is due.
     picture_ticks: Vec<u64>,
-    /// A neighbour not heard from for this many ticks is left out of planning.
+    /// A teammate not heard from for this many ticks is left out of planning (30 s: the
+    /// brain uses the last 10 s for most things, the seal auction the whole window).
     neighbour_stale_ticks: u64,
     /// Scans whose header could not be used.
     scans_rejected: u64,
@@ -211,7 +212,7 @@ impl Agent {
             done: false,
             frontiers: 0,
             picture_ticks,
-            neighbour_stale_ticks: rescale_ticks(50, dt),
+            neighbour_stale_ticks: rescale_ticks(150, dt),
             scans_rejected: 0,
             cfg,
         }
@@ -368,6 +369,7 @@ pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
         "seal.visit_cap_m2" => s.visit_cap_m2 = v,
         "seal.min_gain_m2" => s.min_gain_m2 = v,
         "seal.local_m" => s.local_m = v,
+        "seal.component_open" => s.component_open = v != 0.0,
         "seal.gain_weight" => s.auction.gain_weight = v,
         "seal.commit_bonus_m" => s.auction.commit_bonus_m = v,
         "seal.hysteresis_m" => s.auction.hysteresis_m = v,
@@ -375,6 +377,7 @@ pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
         "seal.max_searches" => s.auction.max_searches = v.max(0.0) as usize,
         "min_frontier_cells" => cfg.min_frontier_cells = v.max(1.0) as usize,
         "tight_lethal_margin_m" => cfg.tight_lethal_margin_m = v,
+        "tight_ignores_neighbours" => cfg.tight_ignores_neighbours = v != 0.0,
         "replan_period_ticks" => cfg.replan_period_ticks = v.max(1.0) as u32,
         _ => return false,
     }

@@ -5,7 +5,7 @@
 use ipc_types::frames::Pose2;
 use ipc_types::tiles::CELL_M;
 
-use super::{Brain, BrainEvent, DropReason, GoalState, NeighbourView, ReplanReason};
+use super::{Brain, BrainEvent, DropReason, GoalState, NeighbourView, ReplanReason, Views};
 use crate::exploration::frontier::all_frontier_clusters;
 use crate::exploration::strategy::{Candidate, GoalChoice, LookAt, PlanContext};
 use crate::exploration::{find_frontiers, FrontierCluster};
@@ -23,7 +23,7 @@ impl Brain {
         &mut self,
         tick: u64,
         pose: Pose2,
-        neighbours: &[NeighbourView],
+        views: &Views<'_>,
         reason: ReplanReason,
     ) {
         self.stats.replans += 1;
@@ -31,7 +31,7 @@ impl Brain {
         self.replan_now = false;
         self.plan_failed = true;
         self.map.refresh();
-        let Some(field) = self.plan_field(pose, neighbours, &self.cfg.costmap) else {
+        let Some(field) = self.plan_field(pose, views.fresh, &self.cfg.costmap) else {
             self.goal = None;
             return;
         };
@@ -53,7 +53,7 @@ impl Brain {
             }) else {
                 break;
             };
-            if let Some((choice, clusters, df)) = self.attempt(tick, pose, neighbours, f) {
+            if let Some((choice, clusters, df)) = self.attempt(tick, pose, views, f) {
                 if self.set_goal(tick, pose, &choice, &clusters, &df) {
                     self.log_goal(tick, &choice, reason, tight);
                 }
@@ -70,10 +70,10 @@ impl Brain {
         &mut self,
         tick: u64,
         pose: Pose2,
-        neighbours: &[NeighbourView],
+        views: &Views<'_>,
         field: Field,
     ) -> Option<(GoalChoice, Vec<FrontierCluster>, DistanceField)> {
-        let (field, clusters, candidates) = self.frontiers_on(tick, field, neighbours);
+        let (field, clusters, candidates) = self.frontiers_on(tick, field, views.recent);
         let (rect, cm, df) = field;
         self.frontiers = candidates.len();
         if candidates.is_empty() {
@@ -89,7 +89,8 @@ impl Brain {
             dist: &df,
             clusters: &clusters,
             candidates: &candidates,
-            neighbours,
+            neighbours: views.recent,
+            team: views.team,
             blacklist: &self.blacklist,
             current_goal: self.goal.map(|g| g.point),
         };

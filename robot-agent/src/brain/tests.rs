@@ -536,6 +536,7 @@ fn neighbour_goals_spread_choice() {
         id: 7,
         pose: None,
         goal: Some((2.0, 0.0)),
+        age_ticks: 0,
     }];
     let d = brain2.decide(100, me, view(&h, &[f32::INFINITY; 2]).as_ref(), &n);
     let g = d.goal.unwrap();

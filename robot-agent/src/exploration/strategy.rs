@@ -26,6 +26,8 @@ pub struct NeighbourView {
     pub pose: Option<Pose2>,
     /// Its announced goal, if any.
     pub goal: Option<(f64, f64)>,
+    /// Ticks since it was last heard from (its pose and goal are that old).
+    pub age_ticks: u64,
 }
 
 /// One eligible frontier cluster: its goal cell (the nearest reachable, non-blacklisted
@@ -174,7 +176,11 @@ pub struct PlanContext<'a> {
     pub clusters: &'a [FrontierCluster],
     /// The eligible clusters, in cluster order.
     pub candidates: &'a [Candidate],
+    /// Neighbours heard from recently (the brain's `view_max_age_ticks`).
     pub neighbours: &'a [NeighbourView],
+    /// Every teammate heard from at all lately (`team_max_age_ticks`): older positions, but
+    /// their announced goals still say where they are heading.
+    pub team: &'a [NeighbourView],
     pub blacklist: &'a Blacklist,
     /// The goal being pursued before this replan.
     pub current_goal: Option<(f64, f64)>,

@@ -90,7 +90,7 @@ pub fn bidders(
     // (distance from me, position, announced goal)
     type Mate = (f64, (f64, f64), Option<(f64, f64)>);
     let mut mates: Vec<Mate> = ctx
-        .neighbours
+        .team
         .iter()
         .filter_map(|n| n.pose.filter(|p| p.is_finite()).map(|p| (p, n.goal)))
         .map(|(p, g)| ((p.x_m - me.0).hypot(p.y_m - me.1), (p.x_m, p.y_m), g))

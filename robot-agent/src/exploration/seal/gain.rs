@@ -115,6 +115,7 @@ pub fn frontier_gains(
     ctx: &PlanContext<'_>,
     pred: &HullPrediction,
     visit_cap_m2: f64,
+    component_open: bool,
 ) -> Vec<FrontierGain> {
     let map = ctx.map;
     let var = |gx: i64, gy: i64| -> f64 {
@@ -152,7 +153,7 @@ pub fn frontier_gains(
                     index(gx + dx, gy + dy).is_none_or(|i| pred.predicted[i] == OUTSIDE)
                 });
             }
-            open |= touched.iter().any(|&id| comps.open[id as usize]);
+            open |= component_open && touched.iter().any(|&id| comps.open[id as usize]);
             let area: f64 = touched.iter().map(|&id| comps.area_m2[id as usize]).sum();
             let cells = touched.iter().map(|&id| comps.cells[id as usize]).sum();
             FrontierGain {

@@ -41,6 +41,9 @@ pub struct SealConfig {
     /// farther ones are dropped as predicted occupied until the robot comes near. Default
     /// 2.
     pub local_m: f64,
+    /// A frontier opening onto a predicted-free component that reaches the hull's boundary
+    /// counts as open (worth a visit) too. Default true.
+    pub component_open: bool,
     pub auction: AuctionConfig,
 }
 
@@ -50,6 +53,7 @@ impl Default for SealConfig {
             visit_cap_m2: 20.0,
             min_gain_m2: 0.1,
             local_m: 2.0,
+            component_open: true,
             auction: AuctionConfig::default(),
         }
     }
@@ -79,7 +83,8 @@ impl GoalStrategy for SealRegions {
         let map = ctx.map;
         let view = |x: i64, y: i64| map.fused_cell(x, y);
         let pred = predict(&view, ctx.rect, (ctx.pose.x_m, ctx.pose.y_m), &self.hull);
-        let gains = gain::frontier_gains(ctx, &pred, self.cfg.visit_cap_m2);
+        let gains =
+            gain::frontier_gains(ctx, &pred, self.cfg.visit_cap_m2, self.cfg.component_open);
         self.last = Some(pred);
         let far = |i: usize| {
             ctx.path_m(ctx.candidates[i].cell)
