@@ -20,5 +20,6 @@ pub mod scan;
 pub mod tilefile;
 pub mod tiles;
 pub mod transport;
+pub mod viz;
 
 pub use frames::Pose2;

@@ -28,6 +28,11 @@ pub fn share(robot: usize) -> String {
 pub fn status(robot: usize) -> String {
     format!("seal/robot/{robot}/status")
 }
+/// Agent i → orchestrator: what the agent shows of its mind ([`crate::viz::VizFrame`]), for
+/// live views and recordings.
+pub fn viz(robot: usize) -> String {
+    format!("seal/robot/{robot}/viz")
+}
 /// Event: agents and orchestrator → world, "I answered a tick".
 pub const WORLD_WAKE: &str = "seal/world/wake";
 /// World → orchestrator only: ground truth.

@@ -250,6 +250,34 @@ pub fn bytes_subscriber(
         .map_err(|e| port_err(name, e))
 }
 
+/// A viz service (agent → orchestrator, [`crate::viz`]): point to point, slices up to
+/// [`crate::viz::MAX_VIZ_BYTES`].
+pub fn viz_publisher(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<BytesPub, TransportError> {
+    pubsub_factory!(spec, node, name, point_to_point(), [u8])
+        .publisher_builder()
+        .initial_max_slice_len(crate::viz::MAX_VIZ_BYTES)
+        .allocation_strategy(AllocationStrategy::Static)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+/// The orchestrator's end of a viz service.
+pub fn viz_subscriber(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<BytesSub, TransportError> {
+    pubsub_factory!(spec, node, name, point_to_point(), [u8])
+        .subscriber_builder()
+        .buffer_size(point_to_point().buffer)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
 fn event_service(
     spec: &BusSpec,
     node: &IpcNode,

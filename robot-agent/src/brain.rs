@@ -269,6 +269,8 @@ pub struct Brain {
     done: bool,
     /// Frontiers left when the last replan found none eligible: (cells, position, reason).
     leftovers: Vec<(usize, (f64, f64), DropReason)>,
+    /// Eligible frontier clusters of the last replan: (centroid, cells), for the viz.
+    last_frontiers: Vec<((f64, f64), usize)>,
 }
 
 impl Brain {
@@ -314,7 +316,13 @@ impl Brain {
             events: Vec::new(),
             done: false,
             leftovers: Vec::new(),
+            last_frontiers: Vec::new(),
         }
+    }
+
+    /// Eligible frontier clusters of the last replan: (centroid, cells).
+    pub fn frontier_clusters(&self) -> &[((f64, f64), usize)] {
+        &self.last_frontiers
     }
 
     /// The decision-log entries since the last call.

@@ -107,6 +107,7 @@ struct Ports {
     cmd: Pub<CmdMsg>,
     status: Pub<StatusMsg>,
     share: BytesPub,
+    viz: BytesPub,
     world_wake: iceoryx2::port::notifier::Notifier<transport::Ipc>,
     /// (sender, its share service).
     shares: Vec<(u32, BytesSub)>,
@@ -132,6 +133,7 @@ impl Ports {
             cmd: transport::publisher(bus, &node, &names::cmd(me), p2p())?,
             status: transport::publisher(bus, &node, &names::status(me), p2p())?,
             share: transport::bytes_publisher(bus, &node, &names::share(me))?,
+            viz: transport::viz_publisher(bus, &node, &names::viz(me))?,
             world_wake: transport::notifier(bus, &node, names::WORLD_WAKE)?,
             shares,
             _node: node,
@@ -324,6 +326,11 @@ fn publish(
         if let Err(e) = send_bytes(&ports.share, bytes) {
             warn!("share publish of {} bytes failed: {e}", bytes.len());
             agent.unpublished(bytes.len());
+        }
+    }
+    if let Some(bytes) = &out.viz {
+        if let Err(e) = send_bytes(&ports.viz, bytes) {
+            warn!("viz publish failed: {e}");
         }
     }
     if let (Some(dir), Some((stem, pic))) = (&args.debug_dir, &out.picture) {

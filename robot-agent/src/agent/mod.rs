@@ -64,6 +64,8 @@ pub struct AgentConfig {
     pub hull_picture_times_s: Vec<f64>,
     /// Take a checkpoint at every share (the caller writes it; off when nobody would).
     pub checkpoints: bool,
+    /// A viz frame every this many ticks (0: never). Default 5 (1 s at 5 Hz).
+    pub viz_period_ticks: u64,
     /// Experiment overrides of brain parameters, `name=value` pairs (see
     /// [`apply_tuning`]); empty for the defaults.
     pub tuning: Vec<(String, f64)>,
@@ -88,6 +90,7 @@ impl AgentConfig {
             extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
             hull_picture_times_s: vec![30.0, 90.0, 180.0],
             checkpoints: true,
+            viz_period_ticks: 5,
             tuning: Vec::new(),
         }
     }
@@ -122,6 +125,8 @@ pub struct TickOutput {
     pub picture: Option<(String, HullPicture)>,
     /// The brain's decision-log entries of this tick.
     pub events: Vec<BrainEvent>,
+    /// A viz frame ([`ipc_types::viz`]) every `viz_period_ticks`.
+    pub viz: Option<Vec<u8>>,
 }
 
 /// Why a checkpoint was not restored.
@@ -316,6 +321,9 @@ impl Agent {
         self.loc.update_frames(tick, self.brain.map_mut());
         self.brain.map_mut().refresh();
         let status = self.status(tick, pose, radio_now.as_ref());
+        let viz = (self.cfg.viz_period_ticks > 0 && tick.is_multiple_of(self.cfg.viz_period_ticks))
+            .then(|| self.viz_frame(tick, pose, &neighbours).encode())
+            .and_then(|r| r.map_err(|e| warn!("viz frame not built: {e}")).ok());
         let cmd = CmdMsg {
             robot_id: self.cfg.robot_id as u32,
             kind: CMD_CONTROL,
@@ -332,6 +340,7 @@ impl Agent {
             checkpoint,
             picture,
             events: self.brain.take_events(),
+            viz,
         })
     }
 

@@ -6,8 +6,11 @@ use ipc_types::tiles::{split_cell, Tile, TileEncoding, TILE_AREA, TILE_CELLS};
 use ipc_types::Pose2;
 use tracing::info;
 
+use ipc_types::viz::VizFrame;
+
 use super::Agent;
 use crate::checkpoint::Checkpoint;
+use crate::exploration::NeighbourView;
 
 /// An RGB picture (row-major, 3 bytes a pixel, top row first).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -48,6 +51,36 @@ impl Agent {
         }
         status.neighbours = estimates.len().min(status.neighbour.len()) as u32;
         status
+    }
+
+    /// What this agent shows of its mind at `tick` ([`ipc_types::viz`]).
+    pub fn viz_frame(&self, tick: u64, pose: Pose2, neighbours: &[NeighbourView]) -> VizFrame {
+        let f = |p: (f64, f64)| (p.0 as f32, p.1 as f32);
+        VizFrame {
+            robot: self.cfg.robot_id as u32,
+            tick,
+            pose,
+            goal: self.brain.goal().map(f),
+            goal_source: self
+                .brain
+                .goal_source()
+                .map_or(String::new(), |s| s.as_str().to_string()),
+            path: self.brain.path().iter().map(|&p| f(p)).collect(),
+            frontiers: self
+                .brain
+                .frontier_clusters()
+                .iter()
+                .map(|&(c, n)| (c.0 as f32, c.1 as f32, n as u32))
+                .collect(),
+            hull: self.brain.last_hull().map_or(Vec::new(), |h| {
+                h.predicted_hull.iter().map(|&p| f(p)).collect()
+            }),
+            neighbours: neighbours
+                .iter()
+                .filter_map(|n| n.pose.map(|p| (n.id, p.x_m as f32, p.y_m as f32)))
+                .collect(),
+            state: self.state.as_str().to_string(),
+        }
     }
 
     /// The state a restarted incarnation continues from (own map, share bookkeeping,

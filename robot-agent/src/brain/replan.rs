@@ -76,6 +76,10 @@ impl Brain {
         let (field, clusters, candidates) = self.frontiers_on(tick, field, views.recent);
         let (rect, cm, df) = field;
         self.frontiers = candidates.len();
+        self.last_frontiers = candidates
+            .iter()
+            .filter_map(|c| clusters.get(c.cluster).map(|k| (k.centroid_m, k.size())))
+            .collect();
         if candidates.is_empty() {
             self.leftovers = self.leftovers_on(tick, &cm, &df);
             return None;
