@@ -72,12 +72,25 @@ pub fn bidders(
         .iter()
         .map(|c| cell_center(c.cell.0, c.cell.1))
         .collect();
+    // A goal names the candidate whose frontier passes nearest to it (within the radius): a
+    // cluster's goal cell moves as the robot approaches and the map grows, its cells stay.
     let named = |p: Option<(f64, f64)>| -> Option<usize> {
         let p = p.filter(|p| p.0.is_finite() && p.1.is_finite())?;
-        let (i, d) = goals
+        let (i, d) = ctx
+            .candidates
             .iter()
             .enumerate()
-            .map(|(i, g)| (i, (g.0 - p.0).hypot(g.1 - p.1)))
+            .map(|(i, c)| {
+                let d = ctx.clusters[c.cluster]
+                    .members
+                    .iter()
+                    .map(|&(m, _)| {
+                        let q = cell_center(m.0, m.1);
+                        (q.0 - p.0).hypot(q.1 - p.1)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                (i, d)
+            })
             .min_by(|a, b| a.1.total_cmp(&b.1))?;
         (d <= cfg.commit_radius_m).then_some(i)
     };

@@ -34,12 +34,12 @@ pub struct SealConfig {
     /// reveal. Default 20 (a 5 m lidar half-disc, less occlusion).
     pub visit_cap_m2: f64,
     /// A frontier inside the predicted hull with less predicted gain than this (m²) leads
-    /// nowhere (its unknown side is unseen wall depth or a shelf's inside) … Default 0.1
-    /// (40 cells).
+    /// nowhere (its unknown side is unseen wall depth or a shelf's inside) … Default 0.25
+    /// (100 cells, half a metre square).
     pub min_gain_m2: f64,
     /// … and is visited only when its path is shorter than this (m), a look on the way;
     /// farther ones are dropped as predicted occupied until the robot comes near. Default
-    /// 2.
+    /// 1.
     pub local_m: f64,
     /// A frontier opening onto a predicted-free component that reaches the hull's boundary
     /// counts as open (worth a visit) too. Default true.
@@ -51,8 +51,8 @@ impl Default for SealConfig {
     fn default() -> Self {
         Self {
             visit_cap_m2: 20.0,
-            min_gain_m2: 0.1,
-            local_m: 2.0,
+            min_gain_m2: 0.25,
+            local_m: 1.0,
             component_open: true,
             auction: AuctionConfig::default(),
         }
