@@ -1,5 +1,6 @@
 //! The `orchestrator` command line and what each subcommand does: `up` and the control
-//! clients are [`crate::runtime`], `report` is [`crate::evaluation`], `bench` both.
+//! clients are [`crate::runtime`], `report` is [`crate::evaluation`], `bench` both,
+//! `world generate` is [`crate::runtime::worlds`].
 
 use std::path::PathBuf;
 
@@ -10,9 +11,10 @@ use ipc_types::msg::{
 };
 
 use crate::evaluation::{report, schema, tables};
-use crate::runtime::bench::{self, BenchArgs};
+use crate::runtime::bench::BenchCli;
 use crate::runtime::plan::UpArgs;
 use crate::runtime::up;
+use crate::runtime::worlds::{self, GenerateArgs};
 use crate::runtime::{control, runs};
 
 #[derive(Parser, Debug)]
@@ -56,34 +58,24 @@ pub enum Cmd {
         #[arg(long)]
         run: Option<String>,
     },
-    /// Run the matrix worlds × methods × trials and write Table I (table.md/.csv/.json).
-    Bench {
-        /// Comma-separated built-in worlds or map YAML files.
-        #[arg(long, default_value = "bookstore,small-house", value_delimiter = ',')]
-        worlds: Vec<String>,
-        /// Comma-separated methods (strategies); ones this build lacks are shown as missing.
-        #[arg(
-            long,
-            default_value = "seal,rrt,voronoi,nearest-frontier",
-            value_delimiter = ','
-        )]
-        methods: Vec<String>,
-        #[arg(long, default_value = "seal")]
-        localization: String,
-        #[arg(long, default_value_t = 5)]
-        trials: u32,
-        #[arg(long, default_value_t = 3)]
-        robots: usize,
-        #[arg(long, default_value_t = 1800.0)]
-        max_sim_time: f64,
-        #[arg(long, default_value = "bench")]
-        out: PathBuf,
-        /// Only rebuild the tables from the runs already in this folder.
-        #[arg(long)]
-        summarize: Option<PathBuf>,
+    /// Run the matrix worlds × methods × trials and write Table I (table.md/.csv/.json,
+    /// runs.csv, figures/).
+    Bench(BenchCli),
+    /// Generated worlds.
+    World {
+        #[command(subcommand)]
+        cmd: WorldCmd,
     },
     /// Re-render report.md of a run directory from its report.json.
     Report { run_dir: PathBuf },
+}
+
+/// `orchestrator world …`.
+#[derive(Subcommand, Debug)]
+pub enum WorldCmd {
+    /// Generate a building (seeded, deterministic) as a ROS map_server map: DIR/map.yaml,
+    /// DIR/map.pgm, DIR/building.json; prints a one-line summary.
+    Generate(GenerateArgs),
 }
 
 impl Cli {
@@ -107,29 +99,14 @@ pub fn run(cli: Cli) -> Result<i32> {
             acted(run.as_deref(), CTL_KILL, robot, sig)
         }
         Cmd::Restart { robot, run } => acted(run.as_deref(), CTL_RESTART, robot, 0),
-        Cmd::Bench {
-            worlds,
-            methods,
-            localization,
-            trials,
-            robots,
-            max_sim_time,
-            out,
-            summarize,
+        Cmd::Bench(args) => {
+            println!("{}", tables::render_markdown(&args.run()?));
+            Ok(0)
+        }
+        Cmd::World {
+            cmd: WorldCmd::Generate(args),
         } => {
-            let tables = match summarize {
-                Some(dir) => tables::summarize(&dir, &methods)?,
-                None => bench::bench(&BenchArgs {
-                    worlds,
-                    methods,
-                    localization,
-                    trials,
-                    robots,
-                    out,
-                    max_sim_time_s: max_sim_time,
-                })?,
-            };
-            println!("{}", tables::render_markdown(&tables));
+            println!("{}", worlds::generate_world(&args)?);
             Ok(0)
         }
         Cmd::Report { run_dir } => rerender_report(&run_dir),

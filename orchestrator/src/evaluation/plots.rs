@@ -220,41 +220,54 @@ fn method_series(method: &str, runs: &[PathBuf]) -> MethodSeries {
     }
 }
 
-/// The maps of a method's first trial for the bench's map grid (team map and, with GP
+/// One bench column's runs in one world, for the bench figures.
+#[derive(Debug, Clone)]
+pub struct BenchSeries {
+    /// The column's heading (its stack, and the paper's name under `--protocol paper`).
+    pub label: String,
+    /// File-name key of the column ([`crate::evaluation::tables::Stack::slug`]).
+    pub slug: String,
+    /// Run folders, sorted (the first is "trial 1" of the figures).
+    pub runs: Vec<PathBuf>,
+}
+
+/// The maps of a column's first trial for the bench's map grid (team map and, with GP
 /// mapping, the team's GP belief: Fig. 3), and a copy of its trajectory plot (Fig. 5).
 fn first_trial_maps(
     figs: &Path,
     world_label: &str,
-    method: &str,
+    column: &BenchSeries,
     first: &Path,
     maps: &mut Vec<(String, GreyImage)>,
 ) -> Result<()> {
+    let label = &column.label;
     if let Ok(img) = GreyImage::read_pgm(&first.join("maps/team.pgm")) {
-        maps.push((format!("{method} (team map, trial 1)"), img));
+        maps.push((format!("{label} (team map, trial 1)"), img));
     }
     // Fig. 3's SEAL belief map (GP mapping only): white where the team's GP is sure.
     if let Ok(img) = GreyImage::read_pgm(&first.join("maps/gp-belief-team.pgm")) {
-        maps.push((format!("{method} (GP belief, trial 1)"), img));
+        maps.push((format!("{label} (GP belief, trial 1)"), img));
     }
-    // Fig. 5: true and estimated paths of the method's first trial, as that run drew them.
+    // Fig. 5: true and estimated paths of the column's first trial, as that run drew them.
     let traj = first.join("plots/trajectories.png");
     if traj.exists() {
         std::fs::copy(
             &traj,
-            figs.join(format!("trajectories-{world_label}-{method}.png")),
+            figs.join(format!("trajectories-{world_label}-{}.png", column.slug)),
         )?;
     }
     Ok(())
 }
 
 /// Figures of a bench for one world: progress, own-pose error and neighbour-position error
-/// per method (mean over trials), the final team maps and team GP belief maps of trial 1 per
-/// method next to the ground truth, and trial 1's trajectories per method.
+/// per column (mean over trials), the final team maps and team GP belief maps of trial 1
+/// per column next to the ground truth, and trial 1's trajectories per column
+/// (`trajectories-<world>-<strategy>_<localization>_<mapping>.png`).
 pub fn write_bench_figures(
     dir: &Path,
     world_label: &str,
     world: Option<&World>,
-    methods: &[(String, Vec<PathBuf>)],
+    columns: &[BenchSeries],
 ) -> Result<()> {
     let figs = dir.join("figures");
     std::fs::create_dir_all(&figs)?;
@@ -263,13 +276,13 @@ pub fn write_bench_figures(
     if let Some(w) = world {
         maps.push(("ground truth".into(), render_ground_truth(w)));
     }
-    for (method, runs) in methods {
-        let m = method_series(method, runs);
+    for column in columns {
+        let m = method_series(&column.label, &column.runs);
         progress.push(m.progress);
         errors.push(m.errors);
         relative.push(m.relative);
-        if let Some(first) = runs.first() {
-            first_trial_maps(&figs, world_label, method, first, &mut maps)?;
+        if let Some(first) = column.runs.first() {
+            first_trial_maps(&figs, world_label, column, first, &mut maps)?;
         }
     }
     figures::write_line_plot(

@@ -11,7 +11,8 @@
 //! * [`procs`]: spawning, `wait4` reaping with rusage, /proc metering, the stop ladder;
 //! * [`runs`]: the registry of active runs and iceoryx2 cleanup;
 //! * [`control`]: the `status`, `kill`, `restart`, `down` clients;
-//! * [`bench`]: running the bench matrix (each run an `orchestrator up` child).
+//! * [`bench`]: running the bench matrix (each run an `orchestrator up` child);
+//! * [`worlds`]: generated worlds (`world generate`, the bench's `--generated`).
 
 pub mod agents;
 pub mod bench;
@@ -26,3 +27,4 @@ pub mod runs;
 pub mod serve;
 pub mod supervise;
 pub mod up;
+pub mod worlds;
