@@ -77,11 +77,13 @@ pub struct BenchCli {
     /// Trials per world and method; trial k runs with seed 100 + k (evaluation seeds).
     #[arg(long, default_value_t = 5)]
     pub trials: u32,
+    /// Robots per run.
     #[arg(long, default_value_t = 3)]
     pub robots: usize,
     /// Simulated-time bound of every run (s).
     #[arg(long, default_value_t = 1800.0)]
     pub max_sim_time: f64,
+    /// Output folder: runs/, worlds/, figures/, table.{md,csv,json}, runs.csv.
     #[arg(long, default_value = "bench")]
     pub out: PathBuf,
     /// Only rebuild the tables from the runs already in this folder.
@@ -313,24 +315,30 @@ fn trial_args(
     Ok(up)
 }
 
-/// Whether `dir` holds a completed run of exactly this trial: its mark, and a report of the
-/// same seed, stack and team size (a folder from a bench with other seeds is run again).
+/// Whether `dir` holds a completed run of exactly this trial: its mark, a report of the
+/// same seed, stack and team size, and a config of the same map and time bound (a folder
+/// from a bench with other seeds or another --max-sim-time is run again).
 fn completed_before(dir: &Path, up: &UpArgs) -> bool {
     if !dir.join(COMPLETE_MARK).exists() {
         return false;
     }
-    let Some(r) = std::fs::read_to_string(dir.join("report.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-    else {
+    let read = |name: &str| {
+        std::fs::read_to_string(dir.join(name))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    };
+    let (Some(r), Some(config)) = (read("report.json"), read("config.json")) else {
         return false;
     };
     let run = &r["run"];
+    let map = up.map.as_ref().map(|p| p.display().to_string());
     run["seed"].as_u64() == Some(up.seed)
         && run["robots"].as_u64() == Some(up.robots as u64)
         && run["strategy"].as_str() == Some(up.strategy.as_str())
         && run["localization"].as_str() == Some(up.localization.as_str())
         && run["mapping"].as_str() == Some(up.mapping.as_str())
+        && config["max_sim_time_s"].as_f64() == Some(up.max_sim_time_s)
+        && config["map"].as_str() == map.as_deref()
 }
 
 /// Runs one `orchestrator up` child into `dir` (emptied first: a half-written directory of

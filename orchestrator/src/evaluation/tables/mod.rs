@@ -447,6 +447,8 @@ mod tests {
         assert_eq!((time.cells[0].mean, time.cells[0].runs), (Some(100.0), 1));
         assert_eq!((time.cells[1].mean, time.cells[1].runs), (Some(300.0), 1));
         assert!(time.cells[0].best, "shorter mapping time wins");
+        let coll = t.rows.iter().find(|r| r.name == "Collisions").unwrap();
+        assert!(coll.cells.iter().all(|c| !c.best), "a tie has no best");
         let md = render_markdown(&s);
         assert!(
             md.contains("| rrt / seal / gp | rrt / slam-known-start / log-odds |"),

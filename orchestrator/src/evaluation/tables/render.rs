@@ -99,11 +99,16 @@ fn render_table(t: &Table) -> String {
     s
 }
 
+/// "1 world", "3 worlds".
+fn worlds(n: usize) -> String {
+    format!("{n} world{}", if n == 1 { "" } else { "s" })
+}
+
 fn fmt_over(o: &OverWorlds) -> String {
     match (o.mean, o.std) {
         (Some(m), Some(s)) => {
             let d = digits(m);
-            format!("{m:.d$} ± {s:.d$} ({} worlds)", o.worlds)
+            format!("{m:.d$} ± {s:.d$} ({})", worlds(o.worlds))
         }
         _ => "—".into(),
     }
@@ -117,7 +122,7 @@ fn fmt_geo(p: Option<&Paired>) -> String {
     match p {
         None => "1 (reference)".into(),
         Some(p) => match p.geometric_mean_ratio {
-            Some(g) => format!("{g:.2} ({} worlds)", p.worlds),
+            Some(g) => format!("{g:.2} ({})", worlds(p.worlds)),
             None => "—".into(),
         },
     }
@@ -126,6 +131,7 @@ fn fmt_geo(p: Option<&Paired>) -> String {
 fn fmt_wins(p: Option<&Paired>) -> String {
     match p {
         None => "reference".into(),
+        Some(p) if p.worlds == 0 => "—".into(),
         Some(p) => format!(
             "{} / {}{}",
             p.wins,
@@ -331,14 +337,16 @@ pub fn render_runs_csv(columns: &[Column], runs: &[&FoundRun]) -> String {
             .find(|c| &c.stack == st)
             .map_or(st.to_string(), Column::label)
     };
+    // World, then the columns' order, then seed.
+    let key = |r: &FoundRun| {
+        (
+            r.world.clone(),
+            columns.iter().position(|c| c.stack == r.stack),
+            r.report["run"]["seed"].as_u64(),
+        )
+    };
     let mut sorted: Vec<&&FoundRun> = runs.iter().collect();
-    sorted.sort_by(|a, b| {
-        (&a.world, &a.stack, a.report["run"]["seed"].as_u64()).cmp(&(
-            &b.world,
-            &b.stack,
-            b.report["run"]["seed"].as_u64(),
-        ))
-    });
+    sorted.sort_by_key(|r| key(r));
     for r in sorted {
         let run = &r.report["run"];
         let text = |v: &serde_json::Value| match v {

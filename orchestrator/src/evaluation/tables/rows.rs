@@ -387,7 +387,6 @@ pub fn row(metric: &Metric, columns: &[Column], runs: &[&FoundRun]) -> TableRow 
         .enumerate()
         .filter_map(|(i, c)| c.mean.map(|m| (i, m)))
         .collect();
-    // The first of equal values wins.
     let better = |m: f64, than: f64| match metric.better {
         Better::Higher => m > than,
         Better::Lower => m < than,
@@ -400,9 +399,12 @@ pub fn row(metric: &Metric, columns: &[Column], runs: &[&FoundRun]) -> TableRow 
             Some((_, bm)) if !better(m, bm) => acc,
             _ => Some((i, m)),
         });
-    if contenders.len() > 1 && metric.better != Better::Unranked {
-        if let Some((i, _)) = best {
-            cells[i].best = true;
+    // A best mark says something only with more than one contender and no tie for best.
+    if contenders.len() > 1 {
+        if let Some((i, m)) = best {
+            if contenders.iter().all(|&(j, v)| j == i || better(m, v)) {
+                cells[i].best = true;
+            }
         }
     }
     TableRow {
