@@ -69,7 +69,7 @@ pub fn paired(reference: &[Option<f64>], other: &[Option<f64>]) -> (Vec<Option<f
     let tol = 1e-9;
     // A zero ratio has no logarithm: the geometric mean is then 0.
     let geometric_mean_ratio = (!known.is_empty()).then(|| {
-        if known.iter().any(|&q| q == 0.0) {
+        if known.contains(&0.0) {
             0.0
         } else {
             (known.iter().map(|q| q.ln()).sum::<f64>() / known.len() as f64).exp()
