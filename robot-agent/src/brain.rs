@@ -325,6 +325,18 @@ impl Brain {
         &self.last_frontiers
     }
 
+    /// The goal blacklist (for checkpoints).
+    pub fn blacklist(&self) -> &Blacklist {
+        &self.blacklist
+    }
+
+    /// Continues after a restart: the checkpointed blacklist comes back, and the initial
+    /// full turn is not required again (the restored map already holds what it would show).
+    pub fn resume(&mut self, blacklist: &[((f64, f64), u64, u32)]) {
+        self.blacklist.restore(blacklist);
+        self.spun_rad = std::f64::consts::TAU;
+    }
+
     /// The decision-log entries since the last call.
     pub fn take_events(&mut self) -> Vec<BrainEvent> {
         std::mem::take(&mut self.events)

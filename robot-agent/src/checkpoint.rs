@@ -12,7 +12,7 @@ use ipc_types::tiles::Tile;
 use serde::{Deserialize, Serialize};
 
 const MAGIC: &[u8; 8] = b"SEALCKPT";
-const VERSION: u32 = 2;
+const VERSION: u32 = 3;
 const MAX_CHECKPOINT_BYTES: usize = 64 * 1024 * 1024;
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
@@ -30,6 +30,9 @@ pub struct Checkpoint {
     pub unsent: Vec<(i32, i32)>,
     /// Localization state at `tick` (modes that estimate poses).
     pub localization: Option<LocalizationCheckpoint>,
+    /// The brain's goal blacklist: (point in the own odom frame, until tick, strikes), so a
+    /// restarted agent does not walk back to the frontiers it already gave up.
+    pub blacklist: Vec<((f64, f64), u64, u32)>,
 }
 
 /// What a restarted agent needs to continue its pose estimate: the estimate and the raw
@@ -146,6 +149,7 @@ mod tests {
                 odom: ipc_types::Pose2::new(1.1, 1.9, 0.45),
                 frames: vec![(1, ipc_types::Pose2::new(0.0, 0.8, 0.0), 0.9, true)],
             }),
+            blacklist: vec![((1.5, -0.5), 900, 1)],
         }
     }
 

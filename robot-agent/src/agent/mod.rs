@@ -240,6 +240,7 @@ impl Agent {
         if let Some(l) = &ck.localization {
             self.loc.restore(l);
         }
+        self.brain.resume(&ck.blacklist);
         // Restored tiles were shared before; nothing new to send for them.
         self.brain.map_mut().own_mut().take_dirty_tiles();
         Ok(())

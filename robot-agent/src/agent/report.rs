@@ -95,6 +95,7 @@ impl Agent {
             tile_seq: self.outbox.tile_seq(),
             unsent: self.outbox.unsent(),
             localization: self.loc.checkpoint(),
+            blacklist: self.brain.blacklist().entries(),
         }
     }
 

@@ -224,3 +224,45 @@ fn every_baseline_strategy_explores_two_rooms() {
         assert_eq!(collisions, 0, "{s}");
     }
 }
+
+#[test]
+fn a_restarted_agent_resumes_from_its_checkpoint_and_is_done_at_once() {
+    let starts = vec![Pose2::new(1.0, 1.0, 0.0), Pose2::new(1.0, 4.0, 0.0)];
+    let mut team = Team::new(two_rooms(), starts, Strategy::NearestFrontier, Mapping::Gp);
+    let mut done_at = None;
+    for k in 0..3000 {
+        if team.tick() {
+            done_at = Some(k);
+            break;
+        }
+    }
+    assert!(done_at.is_some(), "the team never finished");
+    let tick = team.agents[0].last_tick().unwrap_or(0);
+    let ck = team.agents[0].checkpoint(tick);
+    assert!(!ck.blacklist.is_empty(), "reached goals are blacklisted");
+    // A new incarnation of robot 0 takes over from the checkpoint.
+    let mut fresh = Agent::new(AgentConfig {
+        strategy: Strategy::NearestFrontier,
+        mapping: Mapping::Gp,
+        incarnation: 2,
+        checkpoints: false,
+        extent_m: 24.0,
+        ..AgentConfig::new(0, 2)
+    });
+    assert!(fresh.restore(&ck).is_ok());
+    team.agents[0] = fresh;
+    // Without the restore it would first turn a full circle (8 s = 40 ticks); restored, it
+    // is done (or exploring what little its lost neighbour map hid) within a few seconds.
+    let mut done_again = None;
+    for k in 0..400 {
+        if team.tick() {
+            done_again = Some(k);
+            break;
+        }
+    }
+    let k = done_again.expect("the restarted team never finished");
+    assert!(k < 40, "restarted agent took {k} ticks");
+    // A checkpoint of another robot is refused.
+    let other = team.agents[1].checkpoint(0);
+    assert!(team.agents[0].restore(&other).is_err());
+}

@@ -66,6 +66,28 @@ impl Blacklist {
             .any(|b| b.until_tick > now && (b.point.0 - p.0).hypot(b.point.1 - p.1) <= r)
     }
 
+    /// Every entry as (point, until tick, strikes), for checkpoints.
+    pub fn entries(&self) -> Vec<((f64, f64), u64, u32)> {
+        self.entries
+            .iter()
+            .map(|e| (e.point, e.until_tick, e.strikes))
+            .collect()
+    }
+
+    /// Restores checkpointed entries (non-finite points are dropped).
+    pub fn restore(&mut self, entries: &[((f64, f64), u64, u32)]) {
+        self.entries.extend(
+            entries
+                .iter()
+                .filter(|(p, _, _)| p.0.is_finite() && p.1.is_finite())
+                .map(|&(point, until_tick, strikes)| Entry {
+                    point,
+                    until_tick,
+                    strikes: strikes.clamp(1, PERMANENT_STRIKES),
+                }),
+        );
+    }
+
     /// Entries ever added (active or not).
     pub fn len(&self) -> usize {
         self.entries.len()
