@@ -97,20 +97,81 @@ pub fn render_ground_truth(world: &World) -> GreyImage {
     })
 }
 
-/// Grey level of a (summed) quantised log-odds value, read as map_server reads a map:
-/// occupied from [`LOGODDS_OCCUPIED_Q`] (p = 0.65, its `occupied_thresh`) on, free when
-/// negative, unknown otherwise — so a weakly positive cell (the GP's smear next to a wall
-/// no return ended in) is neither wall nor free, as in the map the robot plans on.
-fn grey_of(observed: bool, logodds_sum: i32) -> u8 {
-    if !observed {
-        UNKNOWN
-    } else if logodds_sum < 0 {
-        FREE
-    } else if logodds_sum >= LOGODDS_OCCUPIED_Q as i32 {
-        OCCUPIED
-    } else {
-        UNKNOWN
+/// What a placed map says about one world cell (DESIGN §7, the reading of `map_ssim`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellClass {
+    /// Never observed (value 0).
+    Unknown,
+    /// Negative log-odds.
+    Free,
+    /// Observed but weakly positive (below [`LOGODDS_OCCUPIED_Q`]): neither wall nor free
+    /// (rendered unknown, like map_server does); explored all the same.
+    Uncertain,
+    /// At least [`LOGODDS_OCCUPIED_Q`].
+    Occupied,
+}
+
+impl CellClass {
+    /// Observed at all (free, uncertain or occupied): the `explored_fraction` rule.
+    pub fn explored(self) -> bool {
+        self != CellClass::Unknown
     }
+}
+
+/// Class of a (summed) quantised log-odds value, read as map_server reads a map:
+/// occupied from [`LOGODDS_OCCUPIED_Q`] (p = 0.65, its `occupied_thresh`) on, free when
+/// negative, uncertain otherwise — so a weakly positive cell (the GP's smear next to a wall
+/// no return ended in) is neither wall nor free, as in the map the robot plans on.
+fn class_of(observed: bool, logodds_sum: i32) -> CellClass {
+    if !observed {
+        CellClass::Unknown
+    } else if logodds_sum < 0 {
+        CellClass::Free
+    } else if logodds_sum >= LOGODDS_OCCUPIED_Q as i32 {
+        CellClass::Occupied
+    } else {
+        CellClass::Uncertain
+    }
+}
+
+/// map_server grey level of a class (uncertain cells look unknown).
+pub fn grey_of_class(class: CellClass) -> u8 {
+    match class {
+        CellClass::Free => FREE,
+        CellClass::Occupied => OCCUPIED,
+        CellClass::Unknown | CellClass::Uncertain => UNKNOWN,
+    }
+}
+
+/// Grey level of a (summed) quantised log-odds value ([`class_of`], then
+/// [`grey_of_class`]).
+fn grey_of(observed: bool, logodds_sum: i32) -> u8 {
+    grey_of_class(class_of(observed, logodds_sum))
+}
+
+/// One agent's map placed in `world` by its true start pose, classified per world cell
+/// (sampled at each cell centre exactly as [`render_agent_map`] samples it), indexed like
+/// `world.occupied` (`cy · width + cx`, y up).
+pub fn classify_agent_map(
+    world: &World,
+    map: &TileStore,
+    world_from_odom: Pose2,
+) -> Vec<CellClass> {
+    let placed = PlacedMap::new(map, world_from_odom);
+    let mut out = Vec::with_capacity(world.width * world.height);
+    for cy in 0..world.height as i64 {
+        for cx in 0..world.width as i64 {
+            let (x, y) = world.cell_center(cx, cy);
+            let v = placed.at_world(x, y);
+            out.push(class_of(v != 0, v as i32));
+        }
+    }
+    out
+}
+
+/// Image row of world cell row `cy` (north up).
+pub fn row_of(world: &World, cy: usize) -> usize {
+    world.height - 1 - cy
 }
 
 /// One agent's map rendered in `world`, placed by its true start pose (`world_from_odom`),
@@ -209,5 +270,32 @@ mod tests {
         let team = render_team_map(&world, &[(&a, start), (&c, start)]);
         assert_eq!(team.get(5, 4), Some(OCCUPIED));
         assert!(render_team_map(&world, &[]).pixels().all(|p| p == UNKNOWN));
+    }
+
+    #[test]
+    fn classes_agree_with_the_rendered_agent_map() {
+        let world = boxed_world(12, 9, -0.3, 0.1);
+        let start = Pose2::new(-0.07, 0.31, 0.4);
+        let cells: Vec<(i64, i64)> = (-6..6).flat_map(|x| (-4..5).map(move |y| (x, y))).collect();
+        let mut store = store_with(&cells, -20);
+        for (i, &(gx, gy)) in cells.iter().enumerate() {
+            let v = [-20i8, 3, 10, 40, 0][i % 5];
+            let (tx, cx) = ipc_types::tiles::split_cell(gx);
+            let (ty, cy) = ipc_types::tiles::split_cell(gy);
+            if let Some((_, data)) = store.tiles.get_mut(&(tx, ty)) {
+                data[cy * ipc_types::tiles::TILE_CELLS + cx] = v;
+            }
+        }
+        let classes = classify_agent_map(&world, &store, start);
+        let img = render_agent_map(&world, &store, start);
+        let mut seen = std::collections::BTreeSet::new();
+        for cy in 0..world.height {
+            for cx in 0..world.width {
+                let c = classes[cy * world.width + cx];
+                seen.insert(format!("{c:?}"));
+                assert_eq!(img.get(cx, row_of(&world, cy)), Some(grey_of_class(c)));
+            }
+        }
+        assert_eq!(seen.len(), 4, "{seen:?}");
     }
 }

@@ -8,11 +8,14 @@ use ipc_types::tiles::TileStore;
 use ipc_types::Pose2;
 use world_server::world::World;
 
+use crate::evaluation::mapmetrics::{self, MapComparison, TruthGrid};
 use crate::evaluation::maps;
 use crate::evaluation::placement::{placed_maps, start_of, PlacedMap};
 use crate::evaluation::record::{ProgressSample, RelativeSample, RunRecord, Stamped};
-use crate::evaluation::schema::{AgentReport, ProcessReport, Report, RunReport, TeamReport};
-use crate::evaluation::ssim;
+use crate::evaluation::schema::{
+    AgentReport, DoorwayReport, MapAccuracy, ProcessReport, Report, RunReport, TeamReport,
+};
+use crate::evaluation::{seen, unexplored};
 
 /// Samples of two trajectories are paired when their simulated times differ by at most this.
 pub const TIME_MATCH_TOLERANCE_S: f64 = 1e-6;
@@ -297,34 +300,68 @@ fn finite(v: Option<f64>) -> Option<f64> {
     v.filter(|v| v.is_finite())
 }
 
-/// Computes every report.json metric. The reachable mask comes from
-/// [`World::reachable_free`] seeded at the true start positions.
-pub fn evaluate(record: &RunRecord, world: &World) -> Report {
+/// The reachable free cells of DESIGN §7: [`World::reachable_free`] seeded at the true
+/// start positions (nothing without a finite start).
+pub fn reachable_of(record: &RunRecord, world: &World) -> Vec<bool> {
     let from: Vec<(f64, f64)> = record
         .starts
         .iter()
         .filter(|p| p.is_finite())
         .map(|p| (p.x_m, p.y_m))
         .collect();
-    let reachable = if from.is_empty() {
+    if from.is_empty() {
         vec![false; world.width * world.height]
     } else {
         world.reachable_free(&from)
-    };
-    evaluate_with_reachable(record, world, &reachable)
+    }
+}
+
+/// The ground truth the map metrics compare with: walls, the walls the lidars saw
+/// (replayed from the record, [`seen::seen_wall_cells`]) and doorways.
+pub fn truth_of(record: &RunRecord, world: &World) -> TruthGrid {
+    TruthGrid::new(world, &seen::seen_wall_cells(world, record))
+}
+
+/// Computes every report.json metric but the decision-log counts
+/// ([`crate::evaluation::decisions`]). The reachable mask comes from [`reachable_of`].
+pub fn evaluate(record: &RunRecord, world: &World) -> Report {
+    evaluate_with_reachable(record, world, &reachable_of(record, world))
 }
 
 /// [`evaluate`] with a precomputed reachable mask (indexed like `world.occupied`).
 pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[bool]) -> Report {
+    evaluate_with_truth(record, world, reachable, &truth_of(record, world))
+}
+
+/// [`evaluate`] with a precomputed reachable mask and ground truth.
+pub fn evaluate_with_truth(
+    record: &RunRecord,
+    world: &World,
+    reachable: &[bool],
+    truth: &TruthGrid,
+) -> Report {
     let info = &record.run;
     let sim_time_s = info.sim_time_s;
     let coverage = Coverage::new(world, reachable);
-    let truth_image = maps::render_ground_truth(world);
+
+    // Each agent's final fused map against the truth (the map `map_ssim` scores).
+    let comparisons: Vec<Option<MapComparison>> = record
+        .agents
+        .iter()
+        .map(|a| match (&a.fused_map, start_of(record, a.id)) {
+            (Some(m), Some(s)) => Some(mapmetrics::compare(
+                truth,
+                &maps::classify_agent_map(world, m, s),
+            )),
+            _ => None,
+        })
+        .collect();
 
     let agents: Vec<AgentReport> = record
         .agents
         .iter()
-        .map(|a| {
+        .zip(&comparisons)
+        .map(|(a, cmp)| {
             let start = start_of(record, a.id);
             AgentReport {
                 id: a.id,
@@ -343,18 +380,36 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
                 ate_aligned_m: start.and_then(|s| ate_aligned_m(&a.truth, &a.estimate_odom, s)),
                 ale_m: ale_m(&a.relative),
                 ale_coverage: coverage_of(a.relative.len() as u64, a.relative_slots),
-                map_ssim: match (&a.fused_map, start) {
-                    (Some(m), Some(s)) => {
-                        let img = maps::render_agent_map(world, m, s);
-                        ssim::map_ssim(&truth_image, &img).ok()
-                    }
-                    _ => None,
-                },
+                map_ssim: cmp.as_ref().and_then(|c| c.map_ssim),
                 explored_fraction: start.map(|s| coverage.agent_fraction(&a.map, s)),
                 final_state: a.final_state.clone(),
+                map_accuracy: cmp.as_ref().map(|c| c.accuracy.clone()).unwrap_or_default(),
+                decisions: Default::default(),
             }
         })
         .collect();
+
+    let doorways: Vec<DoorwayReport> = truth
+        .doorways
+        .iter()
+        .enumerate()
+        .map(|(k, d)| DoorwayReport {
+            center_m: [d.center_m.0, d.center_m.1],
+            width_m: d.width_m,
+            depth_m: d.depth_m,
+            passage_axis: d.axis.as_str().to_string(),
+            closed_by: record
+                .agents
+                .iter()
+                .zip(&comparisons)
+                .filter(|(_, c)| c.as_ref().is_some_and(|c| c.closed_doorways.contains(&k)))
+                .map(|(a, _)| a.id)
+                .collect(),
+        })
+        .collect();
+    let scored: Vec<&MapAccuracy> = comparisons.iter().flatten().map(|c| &c.accuracy).collect();
+    let closed_by_any = doorways.iter().filter(|d| !d.closed_by.is_empty()).count();
+    let left = unexplored::unexplored(world, reachable, &placed_maps(record));
 
     let team = TeamReport {
         explored_fraction: coverage.team_fraction(&placed_maps(record)),
@@ -378,6 +433,14 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
             .last()
             .map(|p| p.lidar_coverage_fraction)
             .filter(|v| v.is_finite()),
+        map_accuracy: mapmetrics::team_accuracy(&scored, closed_by_any),
+        doorways_total: doorways.len(),
+        doorways,
+        unexplored_reachable_fraction: left.fraction,
+        unexplored_regions: left.regions,
+        unexplored_region_count: left.region_count,
+        decisions: Default::default(),
+        region_goal_share: None,
     };
 
     Report {

@@ -2,6 +2,7 @@
 //! fills it, [`crate::evaluation::report`] writes it, `orchestrator report` and the bench read
 //! it back. Fields a mode cannot compute are `None` → JSON `null`, never invented.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context;
@@ -63,6 +64,147 @@ pub struct TeamReport {
     /// Ground-truth lidar coverage at the last progress sample.
     #[serde(default)]
     pub lidar_coverage_fraction: Option<f64>,
+    /// Map accuracy (DESIGN §7): each field the mean over the agents whose final fused map
+    /// is known, but `doorways_closed`, the number of true doorways that at least one of
+    /// those maps closes.
+    #[serde(flatten)]
+    pub map_accuracy: MapAccuracy,
+    /// True doorways of the world found on the ground-truth grid
+    /// ([`crate::evaluation::doorways`]).
+    #[serde(default)]
+    pub doorways_total: usize,
+    /// Every true doorway, with the agents whose final fused map closes it.
+    #[serde(default)]
+    pub doorways: Vec<DoorwayReport>,
+    /// Share of the reachable free cells (the denominator of `explored_fraction`) that no
+    /// agent's map explored when the team stopped (= 1 − `explored_fraction`); null when
+    /// nothing is reachable.
+    #[serde(default)]
+    pub unexplored_reachable_fraction: Option<f64>,
+    /// The largest 4-connected unexplored reachable regions of at least
+    /// [`crate::evaluation::unexplored::MIN_REGION_M2`], largest first, at most
+    /// [`crate::evaluation::unexplored::MAX_REGIONS`].
+    #[serde(default)]
+    pub unexplored_regions: Vec<UnexploredRegion>,
+    /// How many unexplored regions reach the minimum area (before the list is cut).
+    #[serde(default)]
+    pub unexplored_region_count: usize,
+    /// The agents' decision logs summed (null fields when no agent left a log).
+    #[serde(flatten)]
+    pub decisions: DecisionCounts,
+    /// Goals from predicted regions over all new goals (`goal_sources.region` / their sum);
+    /// 0 for strategies without regions, null without any new goal.
+    #[serde(default)]
+    pub region_goal_share: Option<f64>,
+}
+
+/// Map accuracy of a final fused map against the ground truth (DESIGN §7), on the map
+/// placed in `world` exactly as `map_ssim` places it; see
+/// [`crate::evaluation::mapmetrics`] for the definitions. Null when the map is unknown
+/// or the quantity is undefined (e.g. precision of a map without any occupied cell).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MapAccuracy {
+    /// Symmetric Chamfer distance: the mean of `wall_error_map_to_truth_m` and
+    /// `wall_error_truth_to_map_m`.
+    #[serde(default)]
+    pub wall_error_m: Option<f64>,
+    /// 95th percentile (nearest rank) of the pooled distances of both directions.
+    #[serde(default)]
+    pub wall_error_p95_m: Option<f64>,
+    /// Mean distance from an occupied map cell to the nearest true wall cell.
+    #[serde(default)]
+    pub wall_error_map_to_truth_m: Option<f64>,
+    /// Mean distance from a true wall cell some lidar saw to the nearest occupied map cell.
+    #[serde(default)]
+    pub wall_error_truth_to_map_m: Option<f64>,
+    /// Share of occupied map cells within 0.10 m of a true wall cell.
+    #[serde(default)]
+    pub wall_precision: Option<f64>,
+    /// Share of seen true wall cells within 0.10 m of an occupied map cell.
+    #[serde(default)]
+    pub wall_recall: Option<f64>,
+    /// Harmonic mean of precision and recall.
+    #[serde(default)]
+    pub wall_f1: Option<f64>,
+    /// IoU of map-free and truly free cells among the cells the map explored.
+    #[serde(default)]
+    pub free_iou: Option<f64>,
+    /// Share of the map's free cells that are truly solid.
+    #[serde(default)]
+    pub false_free_fraction: Option<f64>,
+    /// True doorways the map marks occupied inside the gap.
+    #[serde(default)]
+    pub doorways_closed: Option<usize>,
+    /// `map_ssim`'s SSIM map averaged over the pixels the map explored.
+    #[serde(default)]
+    pub map_ssim_explored: Option<f64>,
+}
+
+/// A true doorway (report.json `team.doorways[]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DoorwayReport {
+    /// Centre of the gap in `world`, metres.
+    pub center_m: [f64; 2],
+    /// Free width between the jambs, metres.
+    pub width_m: f64,
+    /// Length of the passage through the wall, metres.
+    pub depth_m: f64,
+    /// Direction a robot passes through it: "x" (a wall along y) or "y".
+    pub passage_axis: String,
+    /// Agents whose final fused map closes it.
+    #[serde(default)]
+    pub closed_by: Vec<usize>,
+}
+
+/// A connected unexplored reachable region (report.json `team.unexplored_regions[]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UnexploredRegion {
+    /// Centroid of its cells in `world`, metres.
+    pub centroid_m: [f64; 2],
+    /// Bounding box of its cells in `world`: [x_min, y_min, x_max, y_max], metres (cell
+    /// edges).
+    pub bbox_m: [f64; 4],
+    pub area_m2: f64,
+}
+
+/// New goals (decision-log `goal` events with `"kept": false`) by source.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GoalSources {
+    pub frontier: u64,
+    pub region: u64,
+    pub market: u64,
+    pub fallback: u64,
+}
+
+impl GoalSources {
+    /// All new goals.
+    pub fn total(&self) -> u64 {
+        self.frontier + self.region + self.market + self.fallback
+    }
+}
+
+/// What an agent's decision log (`logs/decisions-<i>.jsonl`) counts; every field null when
+/// there is no log ([`crate::evaluation::decisions`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DecisionCounts {
+    /// New goals by source.
+    #[serde(default)]
+    pub goal_sources: Option<GoalSources>,
+    /// Every goal event, kept goals included.
+    #[serde(default)]
+    pub goals_total: Option<u64>,
+    /// Drop events by reason ("no-progress", "reached", "no-path", …).
+    #[serde(default)]
+    pub drops: Option<BTreeMap<String, u64>>,
+    /// "done" events: exploration declared complete.
+    #[serde(default)]
+    pub done_declarations: Option<u64>,
+    /// "resumed" events: frontiers came back after "done".
+    #[serde(default)]
+    pub resumptions: Option<u64>,
+    /// Lines of the log that were skipped (not a JSON object of a known event).
+    #[serde(default)]
+    pub decision_log_malformed_lines: Option<u64>,
 }
 
 /// One entry of report.json `agents`.
@@ -105,6 +247,12 @@ pub struct AgentReport {
     pub explored_fraction: Option<f64>,
     #[serde(default)]
     pub final_state: String,
+    /// Accuracy of this agent's final fused map (DESIGN §7).
+    #[serde(flatten)]
+    pub map_accuracy: MapAccuracy,
+    /// This agent's decision log.
+    #[serde(flatten)]
+    pub decisions: DecisionCounts,
 }
 
 /// report.json `world_server`.

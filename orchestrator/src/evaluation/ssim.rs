@@ -147,6 +147,21 @@ fn gaussian_filter(img: &[f64], width: usize, height: usize, kernel: &[f64; WIN_
 /// scikit-image computes it (see the module doc). Identical images give exactly 1.0 up to
 /// rounding; the result lies in [−1, 1].
 pub fn ssim(a: &[u8], b: &[u8], width: usize, height: usize) -> Result<f64, SsimError> {
+    let map = ssim_index_map(a, b, width, height)?;
+    // Summed in row-major order of the cropped map, as before the map was kept.
+    let sum: f64 = map.iter().sum();
+    Ok(sum / map.len() as f64)
+}
+
+/// The SSIM map of [`ssim`] cropped by [`RADIUS`] pixels on every side: row-major,
+/// `(width − 2·RADIUS) × (height − 2·RADIUS)` values; entry `(x, y)` belongs to pixel
+/// `(x + RADIUS, y + RADIUS)` of the images.
+pub fn ssim_index_map(
+    a: &[u8],
+    b: &[u8],
+    width: usize,
+    height: usize,
+) -> Result<Vec<f64>, SsimError> {
     for buf in [a, b] {
         if Some(buf.len()) != width.checked_mul(height) {
             return Err(SsimError::BadBuffer {
@@ -178,8 +193,7 @@ pub fn ssim(a: &[u8], b: &[u8], width: usize, height: usize) -> Result<f64, Ssim
 
     let c1 = (K1 * DATA_RANGE).powi(2);
     let c2 = (K2 * DATA_RANGE).powi(2);
-    let mut sum = 0.0f64;
-    let mut count = 0usize;
+    let mut out = Vec::with_capacity((width - 2 * RADIUS) * (height - 2 * RADIUS));
     for y in RADIUS..height - RADIUS {
         for x in RADIUS..width - RADIUS {
             let i = y * width + x;
@@ -192,11 +206,10 @@ pub fn ssim(a: &[u8], b: &[u8], width: usize, height: usize) -> Result<f64, Ssim
             let a2 = 2.0 * vxy + c2;
             let b1 = mx * mx + my * my + c1;
             let b2 = vx + vy + c2;
-            sum += (a1 * a2) / (b1 * b2);
-            count += 1;
+            out.push((a1 * a2) / (b1 * b2));
         }
     }
-    Ok(sum / count as f64)
+    Ok(out)
 }
 
 /// [`ssim`] of two [`GreyImage`]s of the same size (whole images, no cropping).
@@ -269,6 +282,39 @@ pub fn map_ssim(truth: &GreyImage, map: &GreyImage) -> Result<f64, SsimError> {
     let (a, width, height) = crop(truth, bbox);
     let (b, _, _) = crop(map, bbox);
     ssim(&a, &b, width, height)
+}
+
+/// [`map_ssim`] and the same SSIM map averaged over the explored pixels only
+/// (`map_ssim_explored`, DESIGN §7): the mean of the cropped SSIM map of [`map_ssim`] (same
+/// box, window, constants and 5-pixel crop) over the pixels whose `explored` flag is set
+/// (row-major over the whole image, like its pixels) — windows centred on explored cells.
+/// The second value is `None` when no explored pixel is left after the crop.
+pub fn map_ssim_with_explored(
+    truth: &GreyImage,
+    map: &GreyImage,
+    explored: &[bool],
+) -> Result<(f64, Option<f64>), SsimError> {
+    same_size(truth, map)?;
+    let bbox = known_bbox(truth, UNKNOWN).ok_or(SsimError::NoKnownArea { unknown: UNKNOWN })?;
+    let (a, width, height) = crop(truth, bbox);
+    let (b, _, _) = crop(map, bbox);
+    let index_map = ssim_index_map(&a, &b, width, height)?;
+    let all = index_map.iter().sum::<f64>() / index_map.len() as f64;
+    let inner_w = width - 2 * RADIUS;
+    let (x0, y0) = (bbox.0 + RADIUS, bbox.1 + RADIUS);
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (k, v) in index_map.iter().enumerate() {
+        let (col, row) = (x0 + k % inner_w, y0 + k / inner_w);
+        if explored
+            .get(row * truth.width() + col)
+            .copied()
+            .unwrap_or(false)
+        {
+            sum += v;
+            n += 1;
+        }
+    }
+    Ok((all, (n > 0).then(|| sum / n as f64)))
 }
 
 /// What [`map_ssim`] gives a world's ground truth for three maps made from it, so a table's
@@ -591,5 +637,39 @@ mod tests {
         assert!(refs.truth_at_double_cell > refs.all_unknown, "{refs:?}");
         // A truth that has nothing known cannot be referenced.
         assert!(reference_points(&GreyImage::filled(w, h, UNKNOWN)).is_err());
+    }
+
+    #[test]
+    fn explored_ssim_scores_only_the_explored_windows() {
+        // A room whose right half the map knows perfectly and whose left half it never saw.
+        let (w, h) = (41, 33);
+        let mut truth = GreyImage::filled(w, h, UNKNOWN);
+        for r in 3..=29 {
+            for c in 3..=37 {
+                let wall = r == 3 || r == 29 || c == 3 || c == 37 || (c == 19 && r < 20);
+                truth.as_bytes_mut()[r * w + c] = if wall { OCCUPIED } else { FREE };
+            }
+        }
+        let mut map = GreyImage::filled(w, h, UNKNOWN);
+        let mut explored = vec![false; w * h];
+        for r in 0..h {
+            for c in 21..w {
+                map.as_bytes_mut()[r * w + c] = truth.as_bytes()[r * w + c];
+                explored[r * w + c] = true;
+            }
+        }
+        let (all, part) = map_ssim_with_explored(&truth, &map, &explored).unwrap();
+        assert_eq!(all, map_ssim(&truth, &map).unwrap());
+        let part = part.unwrap();
+        assert!(part > all, "explored {part} vs all {all}");
+        // Every pixel explored: the plain map_ssim.
+        let (all2, every) = map_ssim_with_explored(&truth, &map, &vec![true; w * h]).unwrap();
+        assert_eq!(all2, all);
+        assert!((every.unwrap() - all).abs() < 1e-12);
+        // A perfect map scores 1 on its explored part; nothing explored gives None.
+        let (_, perfect) = map_ssim_with_explored(&truth, &truth, &explored).unwrap();
+        assert!((perfect.unwrap() - 1.0).abs() < 1e-12);
+        let (_, none) = map_ssim_with_explored(&truth, &map, &vec![false; w * h]).unwrap();
+        assert_eq!(none, None);
     }
 }

@@ -38,6 +38,11 @@ fn percent(v: Option<f64>) -> String {
     }
 }
 
+fn opt_u64(v: Option<u64>) -> String {
+    v.map(|v| v.to_string())
+        .unwrap_or_else(|| NOT_COMPUTABLE.to_string())
+}
+
 fn opt_u32(v: Option<u32>) -> String {
     v.map(|v| v.to_string())
         .unwrap_or_else(|| NOT_COMPUTABLE.to_string())
@@ -67,14 +72,49 @@ pub fn human_bytes(b: u64) -> String {
     }
 }
 
-/// report.md: run table, team metrics, per-agent table, links to maps and trajectories.
-/// `null` values are shown as "—" (footnote: not computable in this mode).
+/// Above this unexplored reachable share a finished run is reported as "declared complete
+/// with X % of the reachable area unexplored" rather than "complete" (issue 12, item 2).
+pub const EARLY_COMPLETION_FRACTION: f64 = 0.01;
+
+/// The honest outcome of a run in a few words: "complete", "declared complete with 3.2 % of
+/// the reachable area unexplored", or "not finished (…)".
+pub fn outcome(report: &Report) -> String {
+    let r = &report.run;
+    let left = report.team.unexplored_reachable_fraction;
+    if r.finished {
+        match left {
+            Some(f) if f > EARLY_COMPLETION_FRACTION => format!(
+                "declared complete with {:.1} % of the reachable area unexplored",
+                f * 100.0
+            ),
+            _ => "complete".to_string(),
+        }
+    } else if r.end_reason.is_empty() {
+        "not finished".to_string()
+    } else {
+        format!("not finished ({})", r.end_reason)
+    }
+}
+
+/// report.md: outcome, run table, team metrics, per-agent tables (processes, map accuracy,
+/// decisions), doorways, unexplored regions, links to maps and trajectories. `null` values
+/// are shown as "—" (footnote: not computable in this mode).
 pub fn render_markdown(report: &Report) -> String {
     let mut md = String::new();
     put_line!(md, "# SEAL swarm run `{}`\n", cell(&report.run.run_id));
+    put_line!(
+        md,
+        "**Outcome:** {}; {} of the reachable area unexplored.\n",
+        cell(&outcome(report)),
+        percent(report.team.unexplored_reachable_fraction)
+    );
     run_section(&mut md, report);
     team_section(&mut md, report);
     agents_section(&mut md, report);
+    accuracy_section(&mut md, report);
+    decisions_section(&mut md, report);
+    doorways_section(&mut md, report);
+    unexplored_section(&mut md, report);
     maps_section(&mut md, report);
     trajectories_section(&mut md, report);
     md.push_str("\nSee also [progress.csv](progress.csv) and [config.json](config.json).\n");
@@ -99,7 +139,14 @@ fn run_section(md: &mut String, report: &Report) {
         ("simulated time (s)", num(r.sim_time_s, 1)),
         ("wall time (s)", num(r.wall_time_s, 1)),
         ("real-time factor", opt(r.real_time_factor, 2)),
-        ("finished", if r.finished { "yes" } else { "no" }.into()),
+        (
+            "finished",
+            match (r.finished, outcome(report).as_str()) {
+                (false, _) => "no".to_string(),
+                (true, "complete") => "yes".to_string(),
+                (true, o) => format!("yes — {o}"),
+            },
+        ),
         ("end reason", cell(&r.end_reason)),
     ];
     for (k, v) in rows {
@@ -110,13 +157,49 @@ fn run_section(md: &mut String, report: &Report) {
 fn team_section(md: &mut String, report: &Report) {
     let t = &report.team;
     md.push_str("\n## Team metrics\n\n| metric | value |\n|---|---|\n");
-    let rows: [(&str, String); 13] = [
+    let m = &t.map_accuracy;
+    let d = &t.decisions;
+    let rows: [(&str, String); 29] = [
         ("explored fraction", percent(Some(t.explored_fraction))),
+        (
+            "unexplored reachable fraction",
+            percent(t.unexplored_reachable_fraction),
+        ),
         (
             "lidar coverage fraction",
             percent(t.lidar_coverage_fraction),
         ),
         ("map SSIM", opt(t.map_ssim, 3)),
+        ("map SSIM, explored area", opt(m.map_ssim_explored, 3)),
+        ("wall error (m, symmetric Chamfer)", opt(m.wall_error_m, 3)),
+        ("wall error p95 (m)", opt(m.wall_error_p95_m, 3)),
+        (
+            "wall error map → truth (m)",
+            opt(m.wall_error_map_to_truth_m, 3),
+        ),
+        (
+            "wall error seen truth → map (m)",
+            opt(m.wall_error_truth_to_map_m, 3),
+        ),
+        ("wall precision (0.10 m)", opt(m.wall_precision, 3)),
+        ("wall recall (0.10 m)", opt(m.wall_recall, 3)),
+        ("wall F1 (0.10 m)", opt(m.wall_f1, 3)),
+        ("free IoU (explored area)", opt(m.free_iou, 3)),
+        ("false free fraction", percent(m.false_free_fraction)),
+        (
+            "doorways closed (by any agent)",
+            match m.doorways_closed {
+                Some(n) => format!("{n} of {}", t.doorways_total),
+                None => NOT_COMPUTABLE.to_string(),
+            },
+        ),
+        ("region goal share", percent(t.region_goal_share)),
+        (
+            "new goals (all agents)",
+            opt_u64(d.goal_sources.map(|g| g.total())),
+        ),
+        ("goal events incl. kept", opt_u64(d.goals_total)),
+        ("done declarations", opt_u64(d.done_declarations)),
         ("mapping time (s)", opt(t.mapping_time_s, 1)),
         ("time to 90 % (s)", opt(t.time_to_90_s, 1)),
         ("total distance (m)", num(t.total_distance_m, 2)),
@@ -183,6 +266,158 @@ fn agents_section(md: &mut String, report: &Report) {
     );
 }
 
+/// Per agent: the accuracy of its final fused map (DESIGN §7).
+fn accuracy_section(md: &mut String, report: &Report) {
+    md.push_str(
+        "\n## Map accuracy (final fused maps)\n\nDistances between cell centres; precision \
+         and recall at 0.10 m; recall and the truth → map side over the true walls some \
+         lidar saw; free IoU over the cells the map explored.\n\n\
+         | id | wall error (m) | p95 (m) | precision | recall | F1 | free IoU | false free | \
+         doorways closed | SSIM | SSIM explored |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for a in &report.agents {
+        let m = &a.map_accuracy;
+        put_line!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            a.id,
+            opt(m.wall_error_m, 3),
+            opt(m.wall_error_p95_m, 3),
+            opt(m.wall_precision, 3),
+            opt(m.wall_recall, 3),
+            opt(m.wall_f1, 3),
+            opt(m.free_iou, 3),
+            percent(m.false_free_fraction),
+            m.doorways_closed
+                .map(|n| n.to_string())
+                .unwrap_or_else(|| NOT_COMPUTABLE.to_string()),
+            opt(a.map_ssim, 3),
+            opt(m.map_ssim_explored, 3),
+        );
+    }
+}
+
+/// Drops of a decision log as "reason n, …".
+fn drops_cell(drops: Option<&std::collections::BTreeMap<String, u64>>) -> String {
+    match drops {
+        None => NOT_COMPUTABLE.to_string(),
+        Some(d) if d.is_empty() => "none".to_string(),
+        Some(d) => cell(
+            &d.iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        ),
+    }
+}
+
+/// Per agent: what its decision log counts.
+fn decisions_section(md: &mut String, report: &Report) {
+    md.push_str(
+        "\n## Decisions (logs/decisions-<i>.jsonl)\n\nNew goals by source (a kept goal is not \
+         new), every goal event, drops by reason, \"done\" declarations.\n\n\
+         | id | frontier | region | market | fallback | goal events | drops | done | resumed | \
+         malformed lines |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut rows: Vec<(String, &crate::evaluation::schema::DecisionCounts)> = report
+        .agents
+        .iter()
+        .map(|a| (a.id.to_string(), &a.decisions))
+        .collect();
+    rows.push(("team".to_string(), &report.team.decisions));
+    for (id, d) in rows {
+        let g = d.goal_sources;
+        put_line!(
+            md,
+            "| {id} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            opt_u64(g.map(|g| g.frontier)),
+            opt_u64(g.map(|g| g.region)),
+            opt_u64(g.map(|g| g.market)),
+            opt_u64(g.map(|g| g.fallback)),
+            opt_u64(d.goals_total),
+            drops_cell(d.drops.as_ref()),
+            opt_u64(d.done_declarations),
+            opt_u64(d.resumptions),
+            opt_u64(d.decision_log_malformed_lines),
+        );
+    }
+}
+
+/// The true doorways and who closed them.
+fn doorways_section(md: &mut String, report: &Report) {
+    let t = &report.team;
+    put_line!(
+        md,
+        "\n## Doorways\n\n{} true doorway(s) (0.6–1.5 m gaps through walls ≤ 0.3 m thick, \
+         found on the ground truth); a map closes one with an occupied cell in the gap more \
+         than 0.10 m from the jambs.\n",
+        t.doorways_total
+    );
+    if t.doorways.is_empty() {
+        return;
+    }
+    md.push_str("| centre (m) | width (m) | passage | closed by |\n|---|---|---|---|\n");
+    for d in &t.doorways {
+        let closed = if d.closed_by.is_empty() {
+            "—".to_string()
+        } else {
+            d.closed_by
+                .iter()
+                .map(|i| format!("agent {i}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        put_line!(
+            md,
+            "| ({:.2}, {:.2}) | {:.2} | along {} | {} |",
+            d.center_m[0],
+            d.center_m[1],
+            d.width_m,
+            cell(&d.passage_axis),
+            closed
+        );
+    }
+}
+
+/// The largest unexplored reachable regions.
+fn unexplored_section(md: &mut String, report: &Report) {
+    let t = &report.team;
+    put_line!(
+        md,
+        "\n## Unexplored regions\n\n{} of the reachable area no agent's map explored; {} \
+         connected region(s) of at least 0.25 m².\n",
+        percent(t.unexplored_reachable_fraction),
+        t.unexplored_region_count
+    );
+    if t.unexplored_regions.is_empty() {
+        return;
+    }
+    md.push_str(
+        "| centroid (m) | bounding box x (m) | bounding box y (m) | area (m²) |\n|---|---|---|---|\n",
+    );
+    for r in &t.unexplored_regions {
+        put_line!(
+            md,
+            "| ({:.2}, {:.2}) | {:.2} … {:.2} | {:.2} … {:.2} | {:.2} |",
+            r.centroid_m[0],
+            r.centroid_m[1],
+            r.bbox_m[0],
+            r.bbox_m[2],
+            r.bbox_m[1],
+            r.bbox_m[3],
+            r.area_m2
+        );
+    }
+    if t.unexplored_region_count > t.unexplored_regions.len() {
+        put_line!(
+            md,
+            "\n({} more not listed.)",
+            t.unexplored_region_count - t.unexplored_regions.len()
+        );
+    }
+}
+
 /// Links to every map image of the run directory.
 fn maps_section(md: &mut String, report: &Report) {
     md.push_str(
@@ -205,6 +440,15 @@ fn maps_section(md: &mut String, report: &Report) {
                 md,
                 "* [agent {id} final fused map](maps/fused-{id}.png) ([PGM](maps/fused-{id}.pgm), \
                  [YAML](maps/fused-{id}.yaml)): the map `map_ssim` scores, {ssim:.3}",
+                id = a.id
+            );
+        }
+        if a.map_accuracy.doorways_closed.is_some() {
+            put_line!(
+                md,
+                "* [agent {id} wall errors](maps/wall-error-{id}.png): its occupied cells green \
+                 (≤ 0.05 m from a true wall) → yellow → red (≥ 0.2 m), missed seen walls \
+                 magenta, closed doorways ringed blue, on the truth in greys",
                 id = a.id
             );
         }
@@ -267,27 +511,34 @@ pub fn summary_table(report: &Report) -> String {
     let t = &report.team;
     put_line!(
         out,
-        " team: explored {}, mapping time {} s, distance {} m, collisions {}, restarts {}",
+        " team: explored {}, mapping time {} s, distance {} m, collisions {}, restarts {}, \
+         wall F1 {}, wall error {} m",
         percent(Some(t.explored_fraction)),
         opt(t.mapping_time_s, 1),
         num(t.total_distance_m, 2),
         t.collisions,
-        t.restarts
+        t.restarts,
+        opt(t.map_accuracy.wall_f1, 3),
+        opt(t.map_accuracy.wall_error_m, 3)
     );
     let r = &report.run;
+    let outcome = outcome(report);
+    let end = match (r.end_reason.is_empty(), outcome.starts_with("declared")) {
+        (true, true) => outcome.clone(),
+        (false, true) => format!("{} — {outcome}", r.end_reason),
+        (true, false) => if r.finished {
+            "finished"
+        } else {
+            "not finished"
+        }
+        .to_string(),
+        (false, false) => r.end_reason.clone(),
+    };
     put_line!(
         out,
         " run {}: {} (sim {} s, wall {} s, ×{} real time)",
         r.run_id,
-        if r.end_reason.is_empty() {
-            if r.finished {
-                "finished"
-            } else {
-                "not finished"
-            }
-        } else {
-            &r.end_reason
-        },
+        end,
         num(r.sim_time_s, 1),
         num(r.wall_time_s, 1),
         opt(r.real_time_factor, 1)
@@ -319,6 +570,41 @@ mod tests {
         assert_eq!(table.lines().count(), 2 + report.agents.len() + 1);
         assert!(table.contains("2.0 kB"));
         assert!(table.contains("team: explored"));
+    }
+
+    #[test]
+    fn an_early_completion_is_called_so_and_lists_its_regions() {
+        use crate::evaluation::schema::UnexploredRegion;
+        let world = boxed_world(10, 10, 0.0, 0.0);
+        let record = sample_record(&world);
+        let mut report = evaluate_with_reachable(&record, &world, &flood(&world, &[(0.25, 0.25)]));
+        assert!(report.run.finished);
+        report.team.unexplored_reachable_fraction = Some(0.005);
+        assert_eq!(outcome(&report), "complete");
+        report.team.unexplored_reachable_fraction = Some(0.032);
+        report.team.unexplored_region_count = 1;
+        report.team.unexplored_regions = vec![UnexploredRegion {
+            centroid_m: [1.25, -0.5],
+            bbox_m: [1.0, -1.0, 1.5, 0.0],
+            area_m2: 0.5,
+        }];
+        let md = render_markdown(&report);
+        assert!(
+            md.contains("declared complete with 3.2 % of the reachable area unexplored"),
+            "{md}"
+        );
+        assert!(md.contains("| finished | yes — declared complete with 3.2 %"));
+        assert!(
+            md.contains("| (1.25, -0.50) | 1.00 … 1.50 | -1.00 … 0.00 | 0.50 |"),
+            "{md}"
+        );
+        assert!(summary_table(&report).contains("declared complete with 3.2 %"));
+        report.run.finished = false;
+        assert!(outcome(&report).starts_with("not finished"));
+        // The accuracy and decision tables are there, with dashes for the unknown.
+        assert!(md.contains("## Map accuracy (final fused maps)"));
+        assert!(md.contains("## Decisions (logs/decisions-<i>.jsonl)"));
+        assert!(md.contains("| wall F1 (0.10 m) | — |"));
     }
 
     #[test]

@@ -1,11 +1,13 @@
 //! The run directory (DESIGN §8, the report contract): report.json, report.md, config.json,
 //! progress.csv, maps/, trajectories/. `logs/` belongs to the supervisor and is left alone.
 //! The writers of each text format are beside this file (`markdown`, `csv`, `tum`); the map
-//! images come from [`crate::evaluation::maps`].
+//! images come from [`crate::evaluation::maps`], the wall-error pictures from
+//! [`wall_error`].
 
 pub mod csv;
 pub mod markdown;
 pub mod tum;
+pub mod wall_error;
 
 use std::path::Path;
 
@@ -167,6 +169,29 @@ mod tests {
             "collisions",
             "restarts",
             "lidar_coverage_fraction",
+            "wall_error_m",
+            "wall_error_p95_m",
+            "wall_error_map_to_truth_m",
+            "wall_error_truth_to_map_m",
+            "wall_precision",
+            "wall_recall",
+            "wall_f1",
+            "free_iou",
+            "false_free_fraction",
+            "doorways_closed",
+            "doorways_total",
+            "doorways",
+            "map_ssim_explored",
+            "unexplored_reachable_fraction",
+            "unexplored_regions",
+            "unexplored_region_count",
+            "goal_sources",
+            "goals_total",
+            "drops",
+            "done_declarations",
+            "resumptions",
+            "decision_log_malformed_lines",
+            "region_goal_share",
         ] {
             assert!(v["team"].get(key).is_some(), "team.{key}");
         }
@@ -190,6 +215,14 @@ mod tests {
                 "collisions",
                 "ate_m",
                 "final_state",
+                "wall_error_m",
+                "wall_f1",
+                "free_iou",
+                "doorways_closed",
+                "map_ssim_explored",
+                "goal_sources",
+                "drops",
+                "done_declarations",
             ] {
                 assert!(a.get(key).is_some(), "agents[].{key}");
             }
