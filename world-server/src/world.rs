@@ -28,6 +28,11 @@ const SMALL_HOUSE_PGM: &[u8] = include_bytes!("../../worlds/small-house/map.pgm"
 
 /// Largest grid accepted from a file (cells), so a hostile header cannot exhaust memory.
 pub const MAX_CELLS: usize = 1 << 28;
+/// Largest map YAML read (bytes).
+pub const MAX_YAML_BYTES: u64 = 1 << 20;
+/// Largest PGM file read (bytes): a 16-bit P5 of [`MAX_CELLS`] pixels, with room for an
+/// ASCII P2 or comments.
+pub const MAX_PGM_BYTES: u64 = 1 << 30;
 
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
@@ -43,6 +48,8 @@ pub enum WorldError {
         expected: usize,
         found: usize,
     },
+    #[error("map file {path} is over the {limit}-byte limit; use a smaller map")]
+    TooLarge { path: PathBuf, limit: u64 },
     #[error("unknown world {name:?}; built-in worlds: {}", BUILTIN_WORLDS.join(", "))]
     UnknownWorld { name: String },
     #[error("start pose {index} ({x_m:.2}, {y_m:.2}) is not free in {world}: {reason}")]
@@ -263,7 +270,9 @@ fn parse_pgm_header(bytes: &[u8], pos: &mut usize, path: &Path) -> Result<PgmHea
         return Err(header(format!("empty image {w}×{h}")));
     }
     if w.saturating_mul(h) > MAX_CELLS as u64 {
-        return Err(header(format!("image {w}×{h} is too large")));
+        return Err(header(format!(
+            "image {w}×{h} is over the limit of {MAX_CELLS} cells"
+        )));
     }
     if maxval == 0 || maxval > 65535 {
         return Err(header(format!("maxval {maxval} is not in 1..=65535")));
@@ -318,7 +327,9 @@ fn read_pgm_ascii(
     path: &Path,
 ) -> Result<Vec<u16>, WorldError> {
     let expected = h.width * h.height;
-    let mut pixels = Vec::with_capacity(expected);
+    // Reserve only what the data can hold (a pixel takes at least two bytes), so a header
+    // claiming a huge image over a few bytes allocates nothing large.
+    let mut pixels = Vec::with_capacity(expected.min(bytes.len().saturating_sub(pos) / 2 + 1));
     while pixels.len() < expected {
         let Some(t) = pgm_token(bytes, &mut pos) else {
             return Err(WorldError::PgmTruncated {
@@ -378,6 +389,38 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<Pgm, WorldError> {
     })
 }
 
+/// Reads a regular file of at most `limit` bytes (a FIFO, a device such as `/dev/zero`,
+/// or a directory is refused before it is opened); `of` names the YAML an image belongs to.
+fn read_capped(path: &Path, limit: u64, of: Option<&Path>) -> Result<Vec<u8>, WorldError> {
+    use std::io::Read;
+    let io = |reason: String| WorldError::Io {
+        path: path.to_path_buf(),
+        reason: match of {
+            Some(y) => format!("{reason} (image of {})", y.display()),
+            None => reason,
+        },
+    };
+    let meta = std::fs::metadata(path).map_err(|e| io(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(io("not a regular file".into()));
+    }
+    let too_large = || WorldError::TooLarge {
+        path: path.to_path_buf(),
+        limit,
+    };
+    if meta.len() > limit {
+        return Err(too_large());
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
+        .map_err(|e| io(e.to_string()))?;
+    if bytes.len() as u64 > limit {
+        return Err(too_large());
+    }
+    Ok(bytes)
+}
+
 impl World {
     /// Loads a built-in world by name.
     pub fn builtin(name: &str) -> Result<World, WorldError> {
@@ -399,9 +442,11 @@ impl World {
     /// Loads a ROS map_server map (YAML + PGM P5/P2, `image`, `resolution`, `origin`,
     /// `negate`, `occupied_thresh`, `free_thresh`).
     pub fn load_yaml(path: &Path) -> Result<World, WorldError> {
-        let text = std::fs::read_to_string(path).map_err(|e| WorldError::Io {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
+        let text = String::from_utf8(read_capped(path, MAX_YAML_BYTES, None)?).map_err(|e| {
+            WorldError::Io {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            }
         })?;
         let meta = parse_map_yaml(&text, path)?;
         let image = Path::new(&meta.image);
@@ -410,10 +455,7 @@ impl World {
         } else {
             path.parent().unwrap_or(Path::new(".")).join(image)
         };
-        let bytes = std::fs::read(&image_path).map_err(|e| WorldError::Io {
-            path: image_path.clone(),
-            reason: format!("{e} (image of {})", path.display()),
-        })?;
+        let bytes = read_capped(&image_path, MAX_PGM_BYTES, Some(path))?;
         let img = parse_pgm(&bytes, &image_path)?;
         let name = path
             .file_stem()
@@ -788,6 +830,45 @@ mod tests {
             assert!(e.contains(&img.display().to_string()), "{e}");
             assert!(e.contains("truncated"), "{e}");
         }
+    }
+
+    /// Issue 14 fuzzing: a header claiming 16384×16384 over a few bytes of data reserved
+    /// 512 MiB before finding the data short (found by `seal-fuzz`'s allocation budget,
+    /// which keeps guarding it); an image or YAML path naming `/dev/zero` read until memory
+    /// ran out, and one naming a FIFO blocked the loader forever.
+    #[test]
+    fn hostile_sizes_and_special_files_are_refused() {
+        for bad in [
+            b"P5\n16384 16384\n255\n\x00\x00".to_vec(),
+            b"P2\n16384 16384\n255\n0 0 0".to_vec(),
+        ] {
+            let e = parse_pgm(&bad, Path::new("x.pgm")).unwrap_err();
+            assert!(matches!(e, WorldError::PgmTruncated { .. }), "{e}");
+        }
+        let e = parse_pgm(b"P5 16385 16384 255\n", Path::new("x.pgm")).unwrap_err();
+        assert!(e.to_string().contains(&MAX_CELLS.to_string()), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("fifo");
+        let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        for image in ["/dev/zero", "fifo", "."] {
+            let y = write(
+                dir.path(),
+                "a.yaml",
+                YAML.replace("m.pgm", image).as_bytes(),
+            );
+            let e = World::load_yaml(&y).unwrap_err().to_string();
+            assert!(e.contains("not a regular file"), "{image}: {e}");
+        }
+        for yaml in [Path::new("/dev/zero"), fifo.as_path(), dir.path()] {
+            let e = World::load_yaml(yaml).unwrap_err().to_string();
+            assert!(e.contains("not a regular file"), "{}: {e}", yaml.display());
+        }
+        let big = dir.path().join("big.yaml");
+        std::fs::write(&big, vec![b'#'; MAX_YAML_BYTES as usize + 1]).unwrap();
+        let e = World::load_yaml(&big).unwrap_err();
+        assert!(matches!(e, WorldError::TooLarge { .. }), "{e}");
     }
 
     #[test]
