@@ -5,9 +5,10 @@
 //! Unknown cells (between the free and occupied thresholds) are solid; so is everything
 //! outside the grid.
 //!
-//! Map loading follows ROS map_server: the YAML gives `image` (relative to the YAML's
-//! folder unless absolute), `resolution` (> 0), `origin: [x, y, yaw]` (yaw must be 0 — a
-//! rotated grid is rejected), `negate` (0/1 or bool, default 0), `occupied_thresh` (default
+//! Map loading follows ROS map_server: the YAML gives `image` (a regular file, relative to
+//! the YAML's folder unless absolute), `resolution` (> 0), `origin: [x, y, yaw]` (yaw must be
+//! 0 — a rotated grid is rejected; origin and resolution must leave the grid representable
+//! in f64 metres), `negate` (0/1 or bool, default 0), `occupied_thresh` (default
 //! 0.65), `free_thresh` (default 0.196) and an optional `mode` (`trinary` or `scale`, which
 //! give the same occupied/free/unknown split here; `raw` is rejected). The image is a PGM,
 //! binary `P5` (maxval ≤ 65535, two big-endian bytes per pixel above 255) or ASCII `P2`, with
@@ -421,6 +422,31 @@ fn read_capped(path: &Path, limit: u64, of: Option<&Path>) -> Result<Vec<u8>, Wo
     Ok(bytes)
 }
 
+/// The grid must be representable in metres: its far edges finite, and every cell wider
+/// than 1024 ulps at the grid's magnitude (so cells stay distinct points), which turns away
+/// absurd origins (±1e300) and resolutions (1e308) that would yield an empty or infinite
+/// world.
+fn check_extent(meta: &MapMeta, img: &Pgm, path: &Path) -> Result<(), WorldError> {
+    let r = meta.resolution_m;
+    for (axis, origin, cells) in [
+        ("x", meta.origin[0], img.width),
+        ("y", meta.origin[1], img.height),
+    ] {
+        let end = origin + cells as f64 * r;
+        let magnitude = origin.abs().max(end.abs());
+        if !end.is_finite() || r <= magnitude * f64::EPSILON * 1024.0 {
+            return Err(WorldError::Yaml {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "the grid is not representable: origin {axis} {origin} m with {cells} cells of \
+                     {r} m; use an origin nearer 0 or a sensible resolution"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl World {
     /// Loads a built-in world by name.
     pub fn builtin(name: &str) -> Result<World, WorldError> {
@@ -457,6 +483,7 @@ impl World {
         };
         let bytes = read_capped(&image_path, MAX_PGM_BYTES, Some(path))?;
         let img = parse_pgm(&bytes, &image_path)?;
+        check_extent(&meta, &img, path)?;
         let name = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -869,6 +896,37 @@ mod tests {
         std::fs::write(&big, vec![b'#'; MAX_YAML_BYTES as usize + 1]).unwrap();
         let e = World::load_yaml(&big).unwrap_err();
         assert!(matches!(e, WorldError::TooLarge { .. }), "{e}");
+    }
+
+    /// Issue 14 fuzzing (`seal-fuzz` map-yaml): absurd but finite origins and resolutions
+    /// loaded as worlds with empty or infinite bounds.
+    #[test]
+    fn absurd_extents_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), "m.pgm", &p5());
+        for (res, origin) in [
+            ("0.05", "[1e300, 0.0, 0.0]"),
+            ("0.05", "[0.0, 1e17, 0.0]"),
+            ("1e308", "[0.0, 0.0, 0.0]"),
+            ("0.5", "[-1e308, -1e308, 0.0]"),
+        ] {
+            let y = write(
+                dir.path(),
+                "a.yaml",
+                YAML.replace("0.5", res)
+                    .replace("[-1.0, -2.0, 0.0]", origin)
+                    .as_bytes(),
+            );
+            let e = World::load_yaml(&y).unwrap_err().to_string();
+            assert!(e.contains("not representable"), "{res} {origin}: {e}");
+        }
+        let y = write(
+            dir.path(),
+            "a.yaml",
+            YAML.replace("[-1.0, -2.0, 0.0]", "[1e6, -1e6, 0.0]")
+                .as_bytes(),
+        );
+        assert!(World::load_yaml(&y).is_ok(), "a far but sane origin loads");
     }
 
     #[test]
