@@ -31,6 +31,8 @@ const SMALL_HOUSE_PGM: &[u8] = include_bytes!("../../worlds/small-house/map.pgm"
 pub const MAX_CELLS: usize = 1 << 28;
 /// Largest map YAML read (bytes).
 pub const MAX_YAML_BYTES: u64 = 1 << 20;
+/// Deepest `[`/`{` nesting accepted in a map YAML.
+pub const MAX_YAML_NESTING: usize = 32;
 /// Largest PGM file read (bytes): a 16-bit P5 of [`MAX_CELLS`] pixels, with room for an
 /// ASCII P2 or comments.
 pub const MAX_PGM_BYTES: u64 = 1 << 30;
@@ -140,6 +142,21 @@ pub fn parse_map_yaml(text: &str, path: &Path) -> Result<MapMeta, WorldError> {
         path: path.to_path_buf(),
         reason,
     };
+    // The YAML scanner's time grows with flow nesting depth × length (100 000 unclosed
+    // `[` took 48 s); a map needs two levels. Counted on raw bytes, quotes included.
+    let mut depth = 0usize;
+    for b in text.bytes() {
+        match b {
+            b'[' | b'{' => depth += 1,
+            b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        if depth > MAX_YAML_NESTING {
+            return Err(err(format!(
+                "brackets nest deeper than {MAX_YAML_NESTING} levels"
+            )));
+        }
+    }
     let raw: RawMeta = serde_yaml::from_str(text).map_err(|e| err(e.to_string()))?;
     if raw.image.trim().is_empty() {
         return Err(err("`image` is empty".into()));
@@ -896,6 +913,33 @@ mod tests {
         std::fs::write(&big, vec![b'#'; MAX_YAML_BYTES as usize + 1]).unwrap();
         let e = World::load_yaml(&big).unwrap_err();
         assert!(matches!(e, WorldError::TooLarge { .. }), "{e}");
+    }
+
+    /// Issue 14 fuzzing (`seal-fuzz` map-yaml, its slowest cases): deeply nested flow
+    /// collections made the YAML scanner quadratic — 100 000 unclosed `[` (100 KB) took
+    /// 48 s to refuse.
+    #[test]
+    fn deep_flow_nesting_is_refused_before_parsing() {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), "m.pgm", &p5());
+        for deep in ["[".repeat(100_000), "{a: ".repeat(20_000), "[".repeat(33)] {
+            let y = write(
+                dir.path(),
+                "a.yaml",
+                format!("{YAML}extra: {deep}\n").as_bytes(),
+            );
+            let e = World::load_yaml(&y).unwrap_err().to_string();
+            assert!(e.contains("nest deeper than 32"), "{e}");
+        }
+        // Brackets that nest as deep as allowed reach the parser (and its own errors).
+        let ok = format!("{}{}", "[".repeat(32), "]".repeat(32));
+        let y = write(
+            dir.path(),
+            "a.yaml",
+            format!("{YAML}extra: {ok}\n").as_bytes(),
+        );
+        let e = World::load_yaml(&y).unwrap_err().to_string();
+        assert!(e.contains("unknown field `extra`"), "{e}");
     }
 
     /// Issue 14 fuzzing (`seal-fuzz` map-yaml): absurd but finite origins and resolutions
