@@ -273,10 +273,12 @@ impl Inbox {
             };
             new_epoch = true;
         }
-        if header.seq == peer.synced_upto + 1 {
-            peer.synced_upto = header.seq;
-        } else if header.seq > peer.synced_upto + 1 {
-            peer.needs_resync = true;
+        // A cover of an envelope claiming sequence u64::MAX leaves `synced_upto` there;
+        // nothing can follow it in this epoch.
+        match peer.synced_upto.checked_add(1) {
+            Some(next) if header.seq == next => peer.synced_upto = header.seq,
+            Some(next) if header.seq > next => peer.needs_resync = true,
+            _ => {}
         }
         for c in &body.covers {
             if c.for_robot == self.me && c.since_seq <= peer.synced_upto {
@@ -454,6 +456,36 @@ mod tests {
         assert!(inbox.accept(0, &h, ShareBody::default()).is_err());
         let h = EnvelopeHeader { sender: 1, ..h };
         assert!(inbox.accept(0, &h, ShareBody::default()).is_err());
+    }
+
+    /// Issue 14 fuzzing (`seal-fuzz` resync generator, overflow-checked build): a cover
+    /// in an envelope claiming sequence u64::MAX set `synced_upto` to u64::MAX, and the
+    /// next envelope of that epoch overflowed `synced_upto + 1` (a panic with overflow
+    /// checks, a wrap to 0 without).
+    #[test]
+    fn a_sequence_at_u64_max_does_not_overflow() {
+        let mut inbox = Inbox::new(1, 2);
+        let h = EnvelopeHeader {
+            sender: 0,
+            epoch: 1,
+            seq: u64::MAX,
+            tick: 0,
+        };
+        let body = ShareBody {
+            covers: vec![ResyncCover {
+                for_robot: 1,
+                since_seq: 0,
+            }],
+            ..ShareBody::default()
+        };
+        inbox.accept(0, &h, body).unwrap();
+        assert_eq!(inbox.peers[&0].synced_upto, u64::MAX);
+        for seq in [0, 1, u64::MAX] {
+            let h = EnvelopeHeader { seq, ..h };
+            inbox.accept(1, &h, ShareBody::default()).unwrap();
+            assert_eq!(inbox.peers[&0].synced_upto, u64::MAX);
+            assert!(!inbox.peers[&0].needs_resync);
+        }
     }
 
     #[test]
