@@ -118,7 +118,10 @@ impl Outbox {
         {
             return Ok(None);
         }
-        self.seq += 1;
+        // A restored checkpoint (corrupt but checksummed) may carry any sequence number.
+        self.seq = self.seq.checked_add(1).ok_or_else(|| {
+            EnvelopeError::Encode("the sequence numbers of this epoch are exhausted".into())
+        })?;
         let seq = self.seq;
         let changed: Vec<(i32, i32)> = std::mem::take(&mut self.unsent).into_iter().collect();
         for t in &changed {
@@ -486,6 +489,21 @@ mod tests {
             assert_eq!(inbox.peers[&0].synced_upto, u64::MAX);
             assert!(!inbox.peers[&0].needs_resync);
         }
+    }
+
+    /// Issue 14 fuzzing (`seal-fuzz` checkpoint generator, overflow-checked build): an
+    /// agent restored from a checkpoint whose sequence number is u64::MAX overflowed
+    /// `seq += 1` at its first share.
+    #[test]
+    fn an_exhausted_sequence_is_an_error() {
+        let map = BTreeMap::new();
+        let mut out = Outbox::new(0, 1);
+        out.restore(u64::MAX, &[], &[]);
+        let e = out
+            .build(1, Extras::default(), true, tile_of(&map))
+            .unwrap_err();
+        assert!(e.to_string().contains("exhausted"), "{e}");
+        assert_eq!(out.seq, u64::MAX);
     }
 
     #[test]
