@@ -193,8 +193,8 @@ pub struct LaneConfig {
 impl Default for LaneConfig {
     fn default() -> Self {
         LaneConfig {
-            span: 39 * 100,
-            step_every: 39,
+            span: 78 * 60,
+            step_every: 78,
         }
     }
 }
@@ -218,6 +218,7 @@ impl LaneConfig {
             tick: self.tick_of(case),
             me: 0,
             robots: ROBOTS,
+            restart_tick: 1 + self.span / self.step_every / 2,
         }
     }
 }

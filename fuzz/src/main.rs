@@ -32,10 +32,10 @@ struct Args {
     #[arg(long)]
     no_agent: bool,
     /// Cases per agent step.
-    #[arg(long, default_value_t = 39)]
+    #[arg(long, default_value_t = 78)]
     step_every: u64,
     /// Steps per agent before a fresh one.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 60)]
     agent_steps: u64,
     /// A case running longer than this (ms) is a hang: the process exits with 3.
     #[arg(long, default_value_t = 10_000)]

@@ -18,7 +18,7 @@ use crate::gen::wire::{self, EnvCase, Expect};
 use crate::gen::{body, case_rng, files, maps, Generator, Outcome};
 use crate::lane::{Lane, LaneConfig};
 use crate::oracle::{self, ErrKind};
-use crate::summary::{Failure, FailureKind, GenStats, Summary};
+use crate::summary::{Failure, FailureKind, Summary};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -435,7 +435,7 @@ fn run_job(
         }
         s.cases += 1;
         let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-        if opts.progress_every > 0 && n % opts.progress_every == 0 {
+        if opts.progress_every > 0 && n.is_multiple_of(opts.progress_every) {
             eprintln!(
                 "seal-fuzz: {n} cases, {:.1} s, {} panics and {} violations in job {job}",
                 started.elapsed().as_secs_f64(),
@@ -476,7 +476,7 @@ fn run_one(
     let dt = t0.elapsed();
     activity.end();
     let (largest, peak) = alloc::window(live0);
-    let st = s.gens.entry(g).or_insert_with(GenStats::default);
+    let st = s.gens.entry(g).or_default();
     st.cases += 1;
     st.time += dt;
     if dt > st.max_time {

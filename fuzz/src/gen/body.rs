@@ -88,7 +88,7 @@ pub fn plausible_header(rng: &mut impl Rng, ctx: &Ctx) -> EnvelopeHeader {
         },
         // The sender restarts halfway through the lane agent's life (a new epoch); a few
         // late envelopes of the old one still arrive.
-        epoch: if ctx.tick > 50 && rng.gen_bool(0.97) {
+        epoch: if ctx.tick >= ctx.restart_tick && rng.gen_bool(0.97) {
             2
         } else {
             1

@@ -12,7 +12,7 @@ use rand::Rng;
 use robot_agent::checkpoint::{self, Checkpoint, CheckpointError, LocalizationCheckpoint};
 
 use super::body::{self, f64_value, hostile_pose};
-use super::wire::mutate_bytes;
+use super::wire::{compress, mutate_bytes};
 use super::{hostile_i32, hostile_u32, hostile_u64, pick, Ctx, Outcome};
 use crate::lane;
 use crate::oracle::tile_ok;
@@ -25,6 +25,7 @@ fn some_tiles(rng: &mut impl Rng) -> Vec<Tile> {
         tick: rng.gen_range(1..10_000),
         me: 0,
         robots: lane::ROBOTS,
+        restart_tick: u64::MAX,
     };
     if rng.gen_bool(0.5) {
         body::hostile_tiles(rng, &ctx).1.tiles
@@ -104,7 +105,7 @@ fn apply(
             } else {
                 let mut r = raw.to_vec();
                 mutate_bytes(rng, &mut r);
-                zstd::bulk::compress(&r, pick(rng, &[1, 3])).expect("zstd compresses")
+                compress(&r, pick(rng, &[1, 3]))
             };
             bytes.truncate(header);
             bytes.extend_from_slice(&payload);
@@ -282,7 +283,7 @@ pub fn checkpoint_file(rng: &mut impl Rng, dir: &Path, case: u64) -> Outcome {
             if intact && checkpoint_raw(&got) != raw {
                 return Outcome::violated("ok", "round trip changed the checkpoint");
             }
-            if case / ROUNDS % RESTORE_EVERY != 0 {
+            if !(case / ROUNDS).is_multiple_of(RESTORE_EVERY) {
                 return Outcome::at("ok");
             }
             let refuse = got.robot_id >= lane::ROBOTS;

@@ -61,7 +61,7 @@ fn separator(rng: &mut impl Rng, comments: bool) -> Vec<u8> {
             let c: u8 = rng.gen_range(0x20..0x7f);
             c
         }));
-        s.push(pick(rng, &[b'\n', b'\r']));
+        s.push(pick(rng, b"\n\r"));
         if rng.gen_bool(0.3) {
             s.push(b' ');
         }
@@ -118,7 +118,7 @@ fn render(rng: &mut impl Rng, binary: bool, p: &Parts, comments: bool) -> Vec<u8
     }
     if binary {
         // Exactly one whitespace byte before the raster.
-        out.push(pick(rng, &[b'\n', b' ', b'\t', b'\r']));
+        out.push(pick(rng, b"\n \t\r"));
         if let Some(r) = p.raster.first() {
             out.extend_from_slice(r);
         }
@@ -328,7 +328,9 @@ pub fn map_pgm(rng: &mut impl Rng, dir: &MapDir, case: u64) -> (Outcome, usize) 
         }
         (Err(e), None) => Outcome::at(pgm_stage(e)),
     };
-    if outcome.violation.is_some() || case / super::Generator::ALL.len() as u64 % LOAD_EVERY != 0 {
+    if outcome.violation.is_some()
+        || !(case / super::Generator::ALL.len() as u64).is_multiple_of(LOAD_EVERY)
+    {
         return (outcome, budget);
     }
     // The same image through the whole loader.

@@ -117,6 +117,8 @@ pub struct Ctx {
     /// Receiver id and team size of the lane agent.
     pub me: u32,
     pub robots: u32,
+    /// The tick from which the teammates are in their second incarnation (epoch 2).
+    pub restart_tick: u64,
 }
 
 impl Ctx {

@@ -3,6 +3,8 @@
 //! encode — header edits, compressed-body mutations, bincode mutations recompressed into a
 //! valid zstd frame, and zstd frame tricks.
 
+use std::cell::RefCell;
+use std::collections::BTreeMap;
 use std::io::Write;
 
 use ipc_types::config::MAX_ENVELOPE_BYTES;
@@ -42,9 +44,28 @@ pub fn bincode_raw(body: &ShareBody) -> Vec<u8> {
         .expect("a ShareBody always encodes without a limit")
 }
 
+thread_local! {
+    /// One compression context per level: creating one per call costs more than
+    /// compressing a typical body. The output is the same as `zstd::bulk::compress`'s
+    /// (the valid-body generator checks it against `envelope::encode`).
+    static COMPRESSORS: RefCell<BTreeMap<i32, zstd::bulk::Compressor<'static>>> =
+        const { RefCell::new(BTreeMap::new()) };
+}
+
 /// One zstd frame of `raw`.
 pub fn compress(raw: &[u8], level: i32) -> Vec<u8> {
-    zstd::bulk::compress(raw, level).expect("zstd compresses any input at a valid level")
+    COMPRESSORS.with(|c| {
+        let mut c = c.borrow_mut();
+        let compressor = match c.entry(level) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(v) => {
+                v.insert(zstd::bulk::Compressor::new(level).expect("a valid zstd level"))
+            }
+        };
+        compressor
+            .compress(raw)
+            .expect("zstd compresses any input at a valid level")
+    })
 }
 
 fn level(rng: &mut impl Rng) -> i32 {
