@@ -5,6 +5,15 @@
 //! cargo run --release -p seal-fuzz -- --cases 1000000 --seed 1
 //! ```
 //!
+//! The release profile wraps integer overflow silently; to make overflow a panic (how
+//! two of the bugs below were found) build a checked profile into its own target folder:
+//!
+//! ```text
+//! cargo run -p seal-fuzz --profile checked --config 'profile.checked.inherits="release"' \
+//!     --config profile.checked.overflow-checks=true \
+//!     --config profile.checked.debug-assertions=true -- --cases 200000 --seed 2
+//! ```
+//!
 //! Case `i` of seed `s` runs generator `i mod 13` ([`gen::Generator`]) on a random
 //! stream seeded from `(s, i)`, so every case replays alone
 //! (`--seed s --from i --cases 1`). The generators build *well-formed* inputs — share
@@ -31,7 +40,15 @@
 //!
 //! Options: `--from N` (first case), `--generator NAME` (repeatable; only those),
 //! `--no-agent` (decode only), `--step-every N` / `--agent-steps N` (lane schedule),
-//! `--hang-ms N`, `--progress N`.
+//! `--jobs N` (whole lane spans per job; the figures do not depend on it), `--hang-ms N`,
+//! `--progress N`, `--tmp-dir DIR` (fixtures; default `/dev/shm`).
+//!
+//! Found so far (each fixed in its own commit with a regression test): the PGM parser
+//! reserving 512 MiB for a header claiming 16384×16384 over a few bytes; map paths naming
+//! `/dev/zero` (memory exhaustion) or a FIFO (a hang); absurd map origins/resolutions
+//! loading as empty or infinite worlds; map YAML flow nesting making the YAML scanner
+//! quadratic (48 s for 100 KB); `synced_upto + 1` and `seq += 1` overflowing in the share
+//! protocol at sequence u64::MAX (from an envelope, and from a restored checkpoint).
 
 pub mod alloc;
 pub mod gen;

@@ -153,6 +153,25 @@ impl fmt::Display for Summary {
                 stages.join(", ")
             )?;
         }
+        let mut totals: BTreeMap<&str, u64> = BTreeMap::new();
+        for s in self
+            .gens
+            .iter()
+            .filter(|(g, _)| g.is_envelope())
+            .map(|(_, s)| s)
+        {
+            for (k, v) in &s.stages {
+                *totals.entry(k).or_default() += v;
+            }
+        }
+        if !totals.is_empty() {
+            let n: u64 = totals.values().sum();
+            let parts: Vec<String> = totals
+                .iter()
+                .map(|(k, v)| format!("{k} {v} ({:.1} %)", 100.0 * *v as f64 / n as f64))
+                .collect();
+            writeln!(f, "envelopes ({n}) by decode stage: {}", parts.join(", "))?;
+        }
         if let Some((cfg, l)) = &self.lane {
             writeln!(
                 f,
@@ -208,7 +227,7 @@ impl fmt::Display for Summary {
         }
         writeln!(
             f,
-            "panics: {}, contract violations: {}, over-budget allocations: {}, hangs: 0",
+            "panics: {}, contract violations: {}, over-budget allocations: {}, hangs: 0 (a hang ends the run with exit code 3)",
             self.panics, self.violations, self.allocations
         )?;
         for x in &self.failures {

@@ -346,10 +346,12 @@ fn addressee(rng: &mut impl Rng, ctx: &Ctx) -> u32 {
 pub fn hostile_resync(rng: &mut impl Rng, ctx: &Ctx) -> (EnvelopeHeader, ShareBody) {
     let mut header = plausible_header(rng, ctx);
     let mut body = valid_body(rng, ctx, &header);
-    let n_req = if rng.gen_range(0..100) == 0 {
-        rng.gen_range(100..2000)
-    } else {
-        rng.gen_range(0..5)
+    // No limit bounds these lists but the decompressed size: a few bodies carry hundreds
+    // of thousands of requests (megabytes of bincode).
+    let n_req = match rng.gen_range(0..1000) {
+        0 => 500_000,
+        1..=10 => rng.gen_range(100..2000),
+        _ => rng.gen_range(0..5),
     };
     body.resync_requests = (0..n_req)
         .map(|_| ResyncRequest {
