@@ -285,6 +285,11 @@ impl Tables {
     #[inline]
     fn bilinear(&self, u: f64, v: f64) -> f64 {
         let (u, v) = (u - 0.5 + self.pad as f64, v - 0.5 + self.pad as f64);
+        // Far outside any table (absurd but finite coordinates, or NaN): 0, before the
+        // integer neighbours below could overflow.
+        if !(u.abs() < 1e15 && v.abs() < 1e15) {
+            return 0.0;
+        }
         let (u0, v0) = (floor_fast(u), floor_fast(v));
         let (fu, fv) = (u - u0, v - v0);
         let (x0, y0) = (u0 as i64, v0 as i64);
@@ -483,12 +488,14 @@ impl CoarseGrid {
                     .map(|&(px, py)| {
                         let x = origin_x + co * px - s * py;
                         let y = origin_y + s * px + co * py;
-                        (
-                            (floor_fast(x / CELL_M) as i64 - r.min_gx).clamp(-(1 << 30), 1 << 30)
-                                as i32,
-                            (floor_fast(y / CELL_M) as i64 - r.min_gy).clamp(-(1 << 30), 1 << 30)
-                                as i32,
-                        )
+                        // Saturating: a finite but absurd centre or point (1e30 m) makes
+                        // the cell index i64::MAX.
+                        let cell = |v: f64, min: i64| {
+                            (floor_fast(v / CELL_M) as i64)
+                                .saturating_sub(min)
+                                .clamp(-(1 << 30), 1 << 30) as i32
+                        };
+                        (cell(x, r.min_gx), cell(y, r.min_gy))
                     })
                     .collect()
             })
@@ -841,6 +848,30 @@ mod tests {
 
     fn close(a: &Pose2, b: &Pose2, xy: f64, yaw_deg: f64) -> bool {
         a.distance_to(b) < xy && normalize_angle(a.yaw_rad - b.yaw_rad).abs() < yaw_deg.to_radians()
+    }
+
+    /// Issue 14 fuzzing (`seal-fuzz`, overflow-checked build): a finite but absurd search
+    /// centre or neighbour point (1e30 m, from a hostile trajectory or frame estimate)
+    /// overflowed the cell index arithmetic in `rotated_cells` and `Tables::bilinear` (a
+    /// panic with overflow checks, e.g. `cargo test` without `--release`).
+    #[test]
+    fn absurd_but_finite_coordinates_do_not_overflow() {
+        let (field, pts) = setup();
+        let far = SearchWindow {
+            center: Pose2::new(1e30, -1e30, 0.3),
+            half_xy_m: 1.0,
+            half_yaw_rad: 0.1,
+        };
+        let m = match_map(&field, &pts, &far, &MatchConfig::default());
+        assert!(m.is_none_or(|m| m.overlap == 0), "{m:?}");
+        let w = SearchWindow {
+            center: T,
+            half_xy_m: 1.0,
+            half_yaw_rad: 0.1,
+        };
+        let huge: Vec<(f64, f64)> = vec![(1e30, 1e30), (-1e30, 3.0), (f64::MAX, -f64::MAX)];
+        let m = match_map(&field, &huge, &w, &MatchConfig::default());
+        assert!(m.is_none_or(|m| m.overlap == 0), "{m:?}");
     }
 
     #[test]
