@@ -7,7 +7,7 @@ use ipc_types::config::MAX_ROBOTS;
 use ipc_types::envelope::{
     EnvelopeError, ShareBody, MAX_BODY_DECOMPRESSED, MAX_TILES_PER_ENVELOPE, MAX_TRAJECTORY_POINTS,
 };
-use ipc_types::tiles::{Tile, GP_TILE_AREA, TILE_AREA};
+use ipc_types::tiles::{Tile, GP_TILE_AREA, HIT_BITS_LEN, TILE_AREA};
 use ipc_types::Pose2;
 
 /// A tile is valid when its encoding is known and its data has that encoding's length.
@@ -15,6 +15,7 @@ pub fn tile_ok(t: &Tile) -> bool {
     match t.encoding {
         1 => t.data.len() == TILE_AREA,
         2 => t.data.len() == 2 * GP_TILE_AREA,
+        3 => t.data.len() == 2 * GP_TILE_AREA + HIT_BITS_LEN,
         _ => false,
     }
 }

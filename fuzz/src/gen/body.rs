@@ -12,7 +12,7 @@ use ipc_types::envelope::{
     EnvelopeHeader, FrameEstimate, ResyncCover, ResyncRequest, ShareBody, TrajPoint,
     MAX_TILES_PER_ENVELOPE, MAX_TRAJECTORY_POINTS,
 };
-use ipc_types::tiles::{Tile, GP_TILE_AREA, TILE_AREA};
+use ipc_types::tiles::{Tile, GP_TILE_AREA, HIT_BITS_LEN, TILE_AREA};
 use ipc_types::Pose2;
 use rand::Rng;
 
@@ -29,7 +29,7 @@ fn tile_data(rng: &mut impl Rng, encoding: u8, len: usize) -> Vec<u8> {
         0 => (0..len).map(|_| rng.gen()).collect(),
         1 => vec![pick(rng, &[0u8, 1, 127, 128, 255]); len],
         _ => {
-            let (bg, fg) = if encoding == 2 {
+            let (bg, fg) = if encoding >= 2 {
                 (127u8, rng.gen_range(0..=254u8))
             } else {
                 (0u8, pick(rng, &[20u8, 236, 127, 129, 1, 255]))
@@ -38,8 +38,8 @@ fn tile_data(rng: &mut impl Rng, encoding: u8, len: usize) -> Vec<u8> {
             let start = rng.gen_range(0..=len);
             let end = rng.gen_range(start..=len);
             d[start..end].fill(fg);
-            if encoding == 2 && len == 2 * GP_TILE_AREA {
-                // Variance half: explored where the mean half was written.
+            if encoding >= 2 && len >= 2 * GP_TILE_AREA {
+                // Variance half (and hit bits): anything.
                 for v in &mut d[GP_TILE_AREA..] {
                     *v = rng.gen_range(0..=255);
                 }
@@ -49,13 +49,18 @@ fn tile_data(rng: &mut impl Rng, encoding: u8, len: usize) -> Vec<u8> {
     }
 }
 
+/// The data length of a known encoding (1 log-odds, 2 GP, 3 GP with hit bits).
+fn data_len(encoding: u8) -> usize {
+    match encoding {
+        1 => TILE_AREA,
+        2 => 2 * GP_TILE_AREA,
+        _ => 2 * GP_TILE_AREA + HIT_BITS_LEN,
+    }
+}
+
 fn valid_tile(rng: &mut impl Rng, max_version: u64) -> Tile {
-    let encoding = pick(rng, &[1u8, 2]);
-    let len = if encoding == 1 {
-        TILE_AREA
-    } else {
-        2 * GP_TILE_AREA
-    };
+    let encoding = pick(rng, &[1u8, 2, 3]);
+    let len = data_len(encoding);
     Tile {
         tx: rng.gen_range(-NEAR_TILE..=NEAR_TILE),
         ty: rng.gen_range(-NEAR_TILE..=NEAR_TILE),
@@ -230,7 +235,7 @@ pub fn hostile_tiles(rng: &mut impl Rng, ctx: &Ctx) -> (EnvelopeHeader, ShareBod
         }
         if rng.gen_bool(0.2) {
             let any = rng.gen();
-            t.encoding = pick(rng, &[0u8, 3, 255, any]);
+            t.encoding = pick(rng, &[0u8, 1, 2, 3, 4, 255, any]);
         }
         if rng.gen_bool(0.2) {
             let len = t.data.len();
@@ -238,13 +243,8 @@ pub fn hostile_tiles(rng: &mut impl Rng, ctx: &Ctx) -> (EnvelopeHeader, ShareBod
                 0 => 0,
                 1 => len - 1,
                 2 => len + 1,
-                3 => {
-                    if len == TILE_AREA {
-                        2 * GP_TILE_AREA
-                    } else {
-                        TILE_AREA
-                    }
-                }
+                // Another encoding's length.
+                3 => data_len(pick(rng, &[1u8, 2, 3])),
                 4 => rng.gen_range(0..2 * TILE_AREA),
                 _ => 1,
             };
