@@ -6,7 +6,7 @@
 //! ```
 //!
 //! The release profile wraps integer overflow silently; to make overflow a panic (how
-//! two of the bugs below were found) build a checked profile into its own target folder:
+//! three of the bugs below were found) build a checked profile into its own target folder:
 //!
 //! ```text
 //! cargo run -p seal-fuzz --profile checked --config 'profile.checked.inherits="release"' \
@@ -48,7 +48,8 @@
 //! `/dev/zero` (memory exhaustion) or a FIFO (a hang); absurd map origins/resolutions
 //! loading as empty or infinite worlds; map YAML flow nesting making the YAML scanner
 //! quadratic (48 s for 100 KB); `synced_upto + 1` and `seq += 1` overflowing in the share
-//! protocol at sequence u64::MAX (from an envelope, and from a restored checkpoint).
+//! protocol at sequence u64::MAX (from an envelope, and from a restored checkpoint); map
+//! matching's cell indices overflowing for finite but absurd (1e30 m) centres and points.
 
 pub mod alloc;
 pub mod gen;

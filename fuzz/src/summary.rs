@@ -134,7 +134,7 @@ impl fmt::Display for Summary {
         writeln!(
             f,
             "{:<14} {:>8} {:>8} {:>9} {:>11}  outcomes (stage: cases)",
-            "generator", "cases", "cpu s", "max ms", "max alloc"
+            "generator", "cases", "sum s", "max ms", "max alloc"
         )?;
         for (g, s) in &self.gens {
             let stages: Vec<String> = s.stages.iter().map(|(k, v)| format!("{k}: {v}")).collect();
@@ -175,7 +175,7 @@ impl fmt::Display for Summary {
         if let Some((cfg, l)) = &self.lane {
             writeln!(
                 f,
-                "agent lane: {} agents (one per {} cases, 4 mode variants), {} steps (one per {} cases) in {:.1} cpu s (max {:.1} ms at case {})",
+                "agent lane: {} agents (one per {} cases, 4 mode variants), {} steps (one per {} cases) in {:.1} s (max {:.1} ms at case {})",
                 l.agents,
                 cfg.span,
                 l.steps,

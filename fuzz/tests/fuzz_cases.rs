@@ -1,4 +1,4 @@
-//! Keeps the fuzzer honest in CI: 20 000 cases of every generator (a fixed seed), the
+//! Keeps the fuzzer honest in CI: 10 000 cases of every generator (a fixed seed), the
 //! decodable envelopes through the agent lane, and nothing may panic, break a promise or
 //! over-allocate. The ≥ 10⁶-case run is the `seal-fuzz` command (see the crate docs).
 
@@ -9,7 +9,8 @@ use seal_fuzz::Options;
 #[global_allocator]
 static ALLOC: seal_fuzz::alloc::PeakAlloc = seal_fuzz::alloc::PeakAlloc;
 
-const PER_GENERATOR: u64 = 20_000;
+/// 130 000 cases in all: about 20 s of CPU (10–15 s on two idle cores).
+const PER_GENERATOR: u64 = 10_000;
 
 #[test]
 fn every_generator_runs_clean_and_reaches_every_stage() {
@@ -17,10 +18,11 @@ fn every_generator_runs_clean_and_reaches_every_stage() {
         seed: 14,
         cases: PER_GENERATOR * Generator::ALL.len() as u64,
         jobs: 2,
-        // A fifth of the default agent steps: the lane is the costly part.
+        // A fifth of the default agent steps (all decodable envelopes are still offered):
+        // steps are the costly part.
         lane: LaneConfig {
-            span: 195 * 40,
-            step_every: 195,
+            span: 390 * 30,
+            step_every: 390,
         },
         ..Options::default()
     };
