@@ -186,7 +186,7 @@ impl fmt::Display for Summary {
             )?;
             writeln!(
                 f,
-                "  offered {} envelopes via Agent::receive ({} that decode, every one of them; 1 in 8 of the rest); the agents counted {} received, {} rejected; {} neighbour tiles stored, {} range edges, {} frame solves",
+                "  offered {} envelopes via Agent::receive ({} that decode, every one of them; 1 in 8 of the rest); the agents counted {} received (radio-delivered), {} rejected; {} neighbour tiles stored, {} range edges, {} frame solves",
                 l.offered,
                 l.offered_valid,
                 l.envelopes_received,
