@@ -190,6 +190,12 @@ fn hostile_checkpoint(rng: &mut impl Rng) -> Checkpoint {
             .map(|_| (coord(rng), hostile_u64(rng)))
             .collect(),
         unsent: (0..rng.gen_range(0..10)).map(|_| coord(rng)).collect(),
+        blacklist: (0..rng.gen_range(0..6))
+            .map(|_| {
+                let p = hostile_pose(rng, finite);
+                ((p.x_m, p.y_m), hostile_u64(rng), hostile_u32(rng))
+            })
+            .collect(),
         localization: rng.gen_bool(0.7).then(|| LocalizationCheckpoint {
             estimate: hostile_pose(rng, finite),
             odom: hostile_pose(rng, finite),
