@@ -24,18 +24,22 @@ thread_local! {
 /// The system allocator, with accounting.
 pub struct PeakAlloc;
 
+// The thread-locals are gone while a thread exits: `try_with` fails and that allocation
+// goes uncounted (`.ok()`), which is all an allocator can do there.
 fn note_alloc(size: usize) {
     INSTALLED.store(true, Ordering::Relaxed);
-    let _ = LARGEST.try_with(|l| l.set(l.get().max(size)));
-    let _ = LIVE.try_with(|l| {
+    LARGEST.try_with(|l| l.set(l.get().max(size))).ok();
+    LIVE.try_with(|l| {
         let live = l.get().wrapping_add(size as isize);
         l.set(live);
-        let _ = PEAK.try_with(|p| p.set(p.get().max(live)));
-    });
+        PEAK.try_with(|p| p.set(p.get().max(live))).ok();
+    })
+    .ok();
 }
 
 fn note_free(size: usize) {
-    let _ = LIVE.try_with(|l| l.set(l.get().wrapping_sub(size as isize)));
+    LIVE.try_with(|l| l.set(l.get().wrapping_sub(size as isize)))
+        .ok();
 }
 
 // SAFETY: every call forwards to `System` with the caller's layout unchanged; the

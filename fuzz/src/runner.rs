@@ -141,7 +141,9 @@ fn check(activity: &Activity, hang: Duration, seed: u64, lane: LaneConfig, dir: 
             hang.as_secs_f64()
         );
         // `exit` runs no destructors: remove the fixtures here.
-        let _ = std::fs::remove_dir_all(dir);
+        if let Err(e) = std::fs::remove_dir_all(dir) {
+            eprintln!("seal-fuzz: could not remove {}: {e}", dir.display());
+        }
         std::process::exit(3);
     }
 }
@@ -163,7 +165,9 @@ fn install_hook() {
             .location()
             .map(|l| format!("{}:{}", l.file(), l.line()))
             .unwrap_or_default();
-        let _ = LAST_PANIC.try_with(|p| *p.borrow_mut() = Some(format!("{msg} at {loc}")));
+        LAST_PANIC
+            .try_with(|p| *p.borrow_mut() = Some(format!("{msg} at {loc}")))
+            .ok();
     }));
 }
 
@@ -368,7 +372,9 @@ fn run_in(opts: &Options, dir: &Path) -> anyhow::Result<Summary> {
     for a in &activities {
         a.done.store(true, Ordering::Relaxed);
     }
-    let _ = dog.join();
+    if dog.join().is_err() {
+        eprintln!("seal-fuzz: the hang watchdog panicked");
+    }
     panic::set_hook(previous_hook);
     let mut s = Summary {
         seed: opts.seed,

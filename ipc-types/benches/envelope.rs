@@ -1,7 +1,7 @@
 //! Share-envelope encode + decode of the full bookstore map (every tile of the world as
 //! log-odds tiles), and the encoded size.
 
-#![allow(clippy::unwrap_used)] // test and bench code may unwrap
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test and bench code may unwrap
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use ipc_types::envelope::{self, EnvelopeHeader, ShareBody};

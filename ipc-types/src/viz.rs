@@ -175,7 +175,8 @@ mod tests {
             let junk: Vec<u8> = (0..len).map(|i| (i * 37 + 11) as u8).collect();
             let mut with_header = b"SVIZ\x01\x00".to_vec();
             with_header.extend_from_slice(&junk);
-            let _ = VizFrame::decode(&with_header);
+            // Whatever it returns, it must return.
+            drop(VizFrame::decode(&with_header));
         }
     }
 }

@@ -1,6 +1,8 @@
 //! Brain micro-benchmarks: one 1500-beam scan integration, one replan on a bookstore-sized
 //! (384 × 384 cells) map, and one SEAL Algorithm 2 prediction (hull, Hough lines, corners,
 //! regions) on the same map. Needs `[[bench]] name = "brain", harness = false`.
+// Benchmarks unwrap their fixtures: a broken fixture should stop the bench loudly.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ipc_types::config::{Mapping, Strategy};

@@ -1,6 +1,8 @@
 //! DGORL benches: solves over 300 RSSI range edges of two curved trajectories (60 s at 5 Hz,
 //! ranges 0.2–13 m, σ = 3.6 dB), cold (multi-start only), warm (the previous hypotheses
 //! present) and with a walls closure (one wall line crossed on part of the path).
+// Benchmarks unwrap their fixtures: a broken fixture should stop the bench loudly.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};

@@ -2,6 +2,8 @@
 //! synthetic room with furniture, the robot turning on the spot and moving), the Eq. 7 fusion
 //! of one tile from 3 sources, and the encoded size of a typical GP tile (printed, raw and
 //! zstd-compressed). Needs `[[bench]] name = "gp", harness = false`.
+// Benchmarks unwrap their fixtures: a broken fixture should stop the bench loudly.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ipc_types::frames::Pose2;

@@ -13,6 +13,8 @@
 //!   map; `mapmatch_global`: 300 points, ±4 m and every yaw.
 //!
 //! Needs `[[bench]] name = "localization", harness = false`.
+// Benchmarks unwrap their fixtures: a broken fixture should stop the bench loudly.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use ipc_types::frames::Pose2;

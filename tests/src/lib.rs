@@ -214,8 +214,9 @@ impl Drop for Run {
                 }
                 std::thread::sleep(Duration::from_millis(50));
             }
-            let _ = c.kill();
-            let _ = c.wait();
+            // Already exited children refuse the kill; the wait reaps either way.
+            c.kill().ok();
+            c.wait().ok();
         }
         if let Some(p) = prefix {
             for pid in processes_mentioning(&p) {
@@ -223,7 +224,9 @@ impl Drop for Run {
                 unsafe { libc::kill(pid as i32, libc::SIGKILL) };
             }
             for f in shm_with_prefix(&p) {
-                let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
+                if let Err(e) = std::fs::remove_file(Path::new("/dev/shm").join(&f)) {
+                    eprintln!("could not remove /dev/shm/{f}: {e}");
+                }
             }
         }
     }

@@ -1,4 +1,6 @@
 //! Criterion benches of the building generator: every style at 20 m and 60 m.
+// Benchmarks unwrap their fixtures: a broken fixture should stop the bench loudly.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use world_server::generate::{generate, GenParams, Style};

@@ -1,6 +1,6 @@
 //! Criterion benches of the pure simulation on the bookstore.
 
-#![allow(clippy::unwrap_used)] // test and bench code may unwrap
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test and bench code may unwrap
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use ipc_types::config::{LidarConfig, SimConfig};

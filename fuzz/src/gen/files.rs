@@ -232,7 +232,7 @@ fn coord(rng: &mut impl Rng) -> (i32, i32) {
 pub fn checkpoint_file(rng: &mut impl Rng, dir: &Path, case: u64) -> Outcome {
     let path = checkpoint::path_for(dir, 0);
     if path.is_dir() {
-        let _ = std::fs::remove_dir_all(&path);
+        std::fs::remove_dir_all(&path).ok(); // a damage that fails leaves the file as it was
     }
     let ck = hostile_checkpoint(rng);
     if let Err(e) = checkpoint::write(&path, &ck) {
@@ -243,16 +243,16 @@ pub fn checkpoint_file(rng: &mut impl Rng, dir: &Path, case: u64) -> Outcome {
     let mut absent = false;
     match rng.gen_range(0..20) {
         0 => {
-            let _ = std::fs::remove_file(&path);
+            std::fs::remove_file(&path).ok(); // a damage that fails leaves the file as it was
             absent = true;
         }
         1 => {
-            let _ = std::fs::remove_file(&path);
-            let _ = std::fs::create_dir(&path);
+            std::fs::remove_file(&path).ok(); // a damage that fails leaves the file as it was
+            std::fs::create_dir(&path).ok(); // a damage that fails leaves the file as it was
             intact = false;
         }
         2 => {
-            let _ = std::fs::write(&path, b"");
+            std::fs::write(&path, b"").ok(); // a damage that fails leaves the file as it was
             intact = false;
         }
         _ => {

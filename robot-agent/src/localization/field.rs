@@ -351,12 +351,11 @@ fn row_pass_envelope(g: &[u16], out: &mut [u16], (width, height): (usize, usize)
                 z.push((i64::MIN, 1));
                 continue;
             }
-            loop {
-                let (p, fp) = *v.last().expect("non-empty");
+            // Both stacks are non-empty here and pop together, the first entry never.
+            while let (Some(&(p, fp)), Some(&(zn, zd))) = (v.last(), z.last()) {
                 // Intersection of the parabolas of p and q: s = num / den.
                 let num = (fq + q * q) - (fp + p * p);
                 let den = 2 * (q - p);
-                let (zn, zd) = *z.last().expect("same length as v");
                 // s <= z_k  ⇔  num·zd <= zn·den (both denominators positive; z[0] = −∞ is
                 // never evaluated, and |num|, den ≤ 2·(cap2 + width²) keep the products far
                 // inside i64 for any window up to ~10⁵ cells wide).

@@ -410,7 +410,9 @@ impl Localizer {
             let Some(own) = self.history.get(&tick).copied() else {
                 continue;
             };
-            let p = self.peers.get_mut(&peer).expect("peer exists");
+            let Some(p) = self.peers.get_mut(&peer) else {
+                break;
+            };
             if p.dgorl.add_edge(RangeEdge {
                 tick,
                 own,
@@ -533,7 +535,9 @@ impl Localizer {
                 continue;
             }
             self.solve_peer(id, team, &mut own_field);
-            let p = self.peers.get_mut(&id).expect("peer exists");
+            let Some(p) = self.peers.get_mut(&id) else {
+                continue;
+            };
             // The fusion weight of the neighbour's map: how sure we are of its frame times
             // how sure it is of its own pose. Re-placing a map costs a full refresh, so a
             // weight change alone is applied only when it is a large one.
@@ -565,7 +569,9 @@ impl Localizer {
         let mut extra = self.relayed_transforms(id);
         let own = team.own();
         let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
-        let p = self.peers.get_mut(&id).expect("peer exists");
+        let Some(p) = self.peers.get_mut(&id) else {
+            return;
+        };
         if let Some(f) = p.frame {
             extra.push(f.transform);
         }
@@ -587,7 +593,9 @@ impl Localizer {
             }
             // Seal uses a frame before the maps confirm it only when DGORL alone is sure.
         }
-        let p = self.peers.get_mut(&id).expect("peer exists");
+        let Some(p) = self.peers.get_mut(&id) else {
+            return;
+        };
         p.frame = frame;
     }
 
@@ -644,7 +652,9 @@ impl Localizer {
                 best = Some((*h, m));
             }
         }
-        let p = self.peers.get_mut(&id).expect("peer exists");
+        let Some(p) = self.peers.get_mut(&id) else {
+            return frame;
+        };
         if !hyps.is_empty() {
             p.dgorl.apply_log_likelihoods(&log_lik);
         }

@@ -221,7 +221,8 @@ impl ParticleFilter {
             self.seeded = true;
         }
         self.update_reference(map, mean, cell, rmax);
-        if self.reference.as_ref().expect("just built").occupied < self.cfg.min_occupied_cells {
+        let occupied = self.reference.as_ref().map_or(0, |r| r.occupied);
+        if occupied < self.cfg.min_occupied_cells {
             // Too little map: the first scans build it (own scan map) at the estimate.
             if self.scan_map.is_some() {
                 self.integrate(self.estimate(), scan);
@@ -288,7 +289,10 @@ impl ParticleFilter {
     /// Multiplies the weights by the tempered scan likelihood of the key frame's table and
     /// normalises them; returns the effective sample size.
     fn weigh(&mut self, points: &[(f64, f64)]) -> f64 {
-        let reference = self.reference.as_ref().expect("just built");
+        let Some(reference) = self.reference.as_ref() else {
+            // No key frame (update_reference always builds one): the weights stay.
+            return self.particles.len() as f64;
+        };
         let model = &reference.model;
         let inv_t = 1.0 / self.cfg.temperature.max(1e-6);
         let mut logw: Vec<f64> = self

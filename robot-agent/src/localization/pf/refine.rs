@@ -27,8 +27,10 @@ impl ParticleFilter {
                 Some(p) if self.cfg.refine_from_track && inside(&p) => p,
                 _ => mean,
             };
-            let model = &self.reference.as_ref().expect("just built").model;
-            let refined = refine(model, start, points, self.cfg.refine_levels);
+            let Some(reference) = self.reference.as_ref() else {
+                return; // no key frame: nothing to refine against
+            };
+            let refined = refine(&reference.model, start, points, self.cfg.refine_levels);
             if inside(&refined) {
                 self.refined = Some(refined);
             }
