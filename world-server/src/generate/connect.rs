@@ -121,20 +121,94 @@ impl Uf {
     }
 }
 
+/// A door decided on a wall: `(interval, position along it, width)`, cells.
+type Pick = (usize, i32, i32);
+
+/// The rooms and the walls between them, as the door stage sees them.
+struct Walls {
+    rects: Vec<Rect>,
+    kinds: Vec<RoomKind>,
+    ivs: Vec<Interval>,
+    /// The intervals long enough for the narrowest door and its jambs.
+    usable: Vec<usize>,
+}
+
+impl Walls {
+    fn n(&self) -> usize {
+        self.rects.len()
+    }
+    /// Either end of interval `i` is one of `rooms`.
+    fn touches(&self, i: usize, rooms: &[usize]) -> bool {
+        rooms.contains(&self.ivs[i].a) || rooms.contains(&self.ivs[i].b)
+    }
+}
+
+/// The hard-but-fair features decided before the tree: their doors and rooms.
+#[derive(Default)]
+struct Features {
+    /// The features' doors, placed before any other.
+    forced: Vec<Pick>,
+    /// Rooms that keep exactly their feature door.
+    single: Vec<usize>,
+    /// `(room, corridor)`.
+    narrow: Option<(usize, usize)>,
+    /// `(room, corridor)`.
+    grazing: Option<(usize, usize)>,
+}
+
 /// Carves the pre-decided links, decides the doors and carves them into `canvas`.
+///
+/// Stages (the random draws happen in this order): the links, the hard features, the
+/// spanning tree (dropping features that would cut a room off), the loops, the far loop,
+/// then the carving of the decided doors.
 pub fn connect(canvas: &mut Canvas, plan: &Plan, cx: &mut Ctx) -> Result<Connections, String> {
     let c = cx.c;
     let rects: Vec<Rect> = plan.rooms.iter().map(|r| r.rect).collect();
     let kinds: Vec<RoomKind> = plan.rooms.iter().map(|r| r.kind).collect();
-    let n = rects.len();
-    let mut out = Connections::default();
+    let mut out = Connections {
+        doors: carve_links(canvas, plan, &rects),
+        ..Connections::default()
+    };
+    let owner = owners(canvas, &rects);
+    let ivs = intervals(canvas, &owner, &rects, c.wall.1);
+    let min_len = c.door.0 + 2 * c.jamb;
+    let usable: Vec<usize> = (0..ivs.len())
+        .filter(|&i| ivs[i].len() >= min_len)
+        .collect();
+    let w = Walls {
+        rects,
+        kinds,
+        ivs,
+        usable,
+    };
+    let mut feats = hard_features(&w, plan, cx)?;
+    let mut chosen = spanning_tree(&w, plan, &mut feats, cx)?;
+    let rest = add_loops(&w, plan, &feats.single, &mut chosen, cx);
+    let long_m = canvas.w.max(canvas.h) as f64 * c.res;
+    far_loop(&w, plan, long_m, rest, &mut chosen, cx);
+    carve_doors(canvas, &w, &chosen, &mut out.doors);
+    let door_of = |room: usize, doors: &[DoorRec]| {
+        doors
+            .iter()
+            .position(|d| d.a == room || d.b == room)
+            .unwrap_or(usize::MAX)
+    };
+    out.narrow = feats.narrow.map(|(r, c)| (r, door_of(r, &out.doors), c));
+    out.grazing = feats.grazing.map(|(r, c)| (r, door_of(r, &out.doors), c));
+    out.cycles = (plan.links.len() + chosen.len() + 1).saturating_sub(w.n());
+    Ok(out)
+}
+
+/// Carves the plan's pre-decided openings and doorways; returns them as doors.
+fn carve_links(canvas: &mut Canvas, plan: &Plan, rects: &[Rect]) -> Vec<DoorRec> {
+    let mut doors = Vec::new();
     for l in &plan.links {
         match l.kind {
             LinkKind::Open => {}
             LinkKind::Opening(r) | LinkKind::Door(r) => {
                 canvas.fill(r, Cell::Free);
                 let vertical_wall = passage_vertical_wall(&rects[l.a], &rects[l.b], r.h() > r.w());
-                out.doors.push(DoorRec {
+                doors.push(DoorRec {
                     a: l.a,
                     b: l.b,
                     rect: r,
@@ -149,20 +223,18 @@ pub fn connect(canvas: &mut Canvas, plan: &Plan, cx: &mut Ctx) -> Result<Connect
             }
         }
     }
-    let owner = owners(canvas, &rects);
-    let ivs = intervals(canvas, &owner, &rects, c.wall.1);
-    let min_len = c.door.0 + 2 * c.jamb;
-    let usable: Vec<usize> = (0..ivs.len())
-        .filter(|&i| ivs[i].len() >= min_len)
-        .collect();
+    doors
+}
 
-    // Hard features: choose the rooms and their doors first.
-    let mut forced: Vec<(usize, i32, i32)> = Vec::new(); // (interval, position, width)
-    let mut single: Vec<usize> = Vec::new();
-    let mut narrow: Option<(usize, usize)> = None; // (room, corridor)
-    let mut grazing: Option<(usize, usize)> = None;
+/// Hard features: the scenario's forced narrow door, or (with `hard_features`) a narrow
+/// door at a corridor end and a door grazing a long corridor, each its room's only door.
+fn hard_features(w: &Walls, plan: &Plan, cx: &mut Ctx) -> Result<Features, String> {
+    let c = cx.c;
+    let (ivs, rects) = (&w.ivs, &w.rects);
+    let mut f = Features::default();
     if let Some((corr, room)) = plan.forced_narrow {
-        let pick_iv = usable
+        let pick_iv = w
+            .usable
             .iter()
             .copied()
             .filter(|&i| pair(&ivs[i]) == sorted(corr, room))
@@ -174,163 +246,199 @@ pub fn connect(canvas: &mut Canvas, plan: &Plan, cx: &mut Ctx) -> Result<Connect
                 )
             })
             .ok_or("the scenario's target room does not face its corridor")?;
-        let w = pick(
+        let dw = pick(
             &mut cx.rng,
             c.door.0,
             c.narrow_max.min(ivs[pick_iv].len() - 2 * c.jamb),
         );
-        let p = centred(&ivs[pick_iv], w, c.jamb, &mut cx.rng);
-        forced.push((pick_iv, p, w));
-        single.push(room);
-        narrow = Some((room, corr));
+        let p = centred(&ivs[pick_iv], dw, c.jamb, &mut cx.rng);
+        f.forced.push((pick_iv, p, dw));
+        f.single.push(room);
+        f.narrow = Some((room, corr));
     } else if cx.p.hard_features {
         let avoid: Vec<usize> = plan.start_room.into_iter().collect();
-        if let Some((i, p, w, room, corr)) = pick_narrow(&ivs, &usable, &rects, &kinds, &avoid, cx)
+        if let Some((i, p, dw, room, corr)) =
+            pick_narrow(ivs, &w.usable, rects, &w.kinds, &avoid, cx)
         {
-            forced.push((i, p, w));
-            single.push(room);
-            narrow = Some((room, corr));
+            f.forced.push((i, p, dw));
+            f.single.push(room);
+            f.narrow = Some((room, corr));
         }
     }
     // The scenario stays as documented: its narrow door is its only feature.
     if cx.p.hard_features && plan.forced_narrow.is_none() {
-        let avoid: Vec<usize> = single.iter().copied().chain(plan.start_room).collect();
-        if let Some((i, p, w, room, corr)) = pick_grazing(&ivs, &usable, &rects, &kinds, &avoid, cx)
+        let avoid: Vec<usize> = f.single.iter().copied().chain(plan.start_room).collect();
+        if let Some((i, p, dw, room, corr)) =
+            pick_grazing(ivs, &w.usable, rects, &w.kinds, &avoid, cx)
         {
-            forced.push((i, p, w));
-            single.push(room);
-            grazing = Some((room, corr));
+            f.forced.push((i, p, dw));
+            f.single.push(room);
+            f.grazing = Some((room, corr));
         }
     }
+    Ok(f)
+}
 
-    // Spanning tree over weighted candidates; drop features that would cut a room off.
-    let mut cands: Vec<(f64, usize)> = usable
+/// Spanning tree over the kind-weighted, randomly jittered candidate walls, after the
+/// links and the features' doors; drops features (grazing first) while a room is cut off.
+fn spanning_tree(
+    w: &Walls,
+    plan: &Plan,
+    feats: &mut Features,
+    cx: &mut Ctx,
+) -> Result<Vec<Pick>, String> {
+    let c = cx.c;
+    let (ivs, n) = (&w.ivs, w.n());
+    let mut cands: Vec<(f64, usize)> = w
+        .usable
         .iter()
         .filter_map(|&i| {
             let iv = &ivs[i];
-            tree_weight(kinds[iv.a], kinds[iv.b]).map(|w| (w + cx.rng.gen_range(0.0..1.0), i))
+            tree_weight(w.kinds[iv.a], w.kinds[iv.b]).map(|t| (t + cx.rng.gen_range(0.0..1.0), i))
         })
         .collect();
     cands.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-    let mut chosen: Vec<(usize, i32, i32)>;
     loop {
         let mut uf = Uf((0..n).collect());
         for l in &plan.links {
             uf.union(l.a, l.b);
         }
-        chosen = forced.clone();
-        for &(i, _, _) in &forced {
+        let mut chosen = feats.forced.clone();
+        for &(i, _, _) in &feats.forced {
             uf.union(ivs[i].a, ivs[i].b);
         }
         for &(_, i) in &cands {
             let iv = &ivs[i];
-            if single.contains(&iv.a) || single.contains(&iv.b) {
+            if w.touches(i, &feats.single) {
                 continue;
             }
             if uf.union(iv.a, iv.b) {
-                let w = door_width(&c, iv.len(), cx);
-                let p = door_pos(iv, w, c.jamb, cx);
-                chosen.push((i, p, w));
+                let dw = door_width(&c, iv.len(), cx);
+                let p = door_pos(iv, dw, c.jamb, cx);
+                chosen.push((i, p, dw));
             }
         }
         let root = uf.find(0);
         if (1..n).all(|r| uf.find(r) == root) {
-            break;
+            return Ok(chosen);
         }
-        // Drop the last feature (grazing first, then narrow unless the scenario forces it).
-        if grazing.is_some() {
-            grazing = None;
-        } else if narrow.is_some() && plan.forced_narrow.is_none() {
-            narrow = None;
-        } else {
-            return Err(format!(
-                "the rooms cannot all be joined by doors ({n} rooms)"
-            ));
-        }
-        let keep: Vec<usize> = [narrow.map(|x| x.0), grazing.map(|x| x.0)]
-            .into_iter()
-            .flatten()
-            .collect();
-        forced.retain(|&(i, _, _)| keep.contains(&ivs[i].a) || keep.contains(&ivs[i].b));
-        single = keep;
+        drop_feature(w, plan, feats)?;
     }
+}
 
-    // Loops: extra doors between pairs not yet joined by a door.
+/// Drops the last feature (grazing first, then narrow unless the scenario forces it), or
+/// fails when none is left to drop.
+fn drop_feature(w: &Walls, plan: &Plan, feats: &mut Features) -> Result<(), String> {
+    if feats.grazing.is_some() {
+        feats.grazing = None;
+    } else if feats.narrow.is_some() && plan.forced_narrow.is_none() {
+        feats.narrow = None;
+    } else {
+        return Err(format!(
+            "the rooms cannot all be joined by doors ({} rooms)",
+            w.n()
+        ));
+    }
+    let keep: Vec<usize> = [feats.narrow.map(|x| x.0), feats.grazing.map(|x| x.0)]
+        .into_iter()
+        .flatten()
+        .collect();
+    feats.forced.retain(|&(i, _, _)| w.touches(i, &keep));
+    feats.single = keep;
+    Ok(())
+}
+
+/// Loops: an extra door on each usable wall between rooms not yet joined, with
+/// probability `loop_probability × loop_factor`; returns the walls that drew none.
+fn add_loops(
+    w: &Walls,
+    plan: &Plan,
+    single: &[usize],
+    chosen: &mut Vec<Pick>,
+    cx: &mut Ctx,
+) -> Vec<usize> {
+    let c = cx.c;
+    let ivs = &w.ivs;
     let mut joined: BTreeSet<(usize, usize)> =
         chosen.iter().map(|&(i, _, _)| pair(&ivs[i])).collect();
     for l in &plan.links {
         joined.insert(sorted(l.a, l.b));
     }
     let mut rest: Vec<usize> = Vec::new();
-    for &i in &usable {
+    for &i in &w.usable {
         let iv = &ivs[i];
-        if single.contains(&iv.a) || single.contains(&iv.b) || joined.contains(&pair(iv)) {
+        if w.touches(i, single) || joined.contains(&pair(iv)) {
             continue;
         }
-        let f = loop_factor(kinds[iv.a], kinds[iv.b]);
+        let f = loop_factor(w.kinds[iv.a], w.kinds[iv.b]);
         if f <= 0.0 {
             continue;
         }
         if cx.rng.gen_bool((cx.p.loop_probability * f).clamp(0.0, 1.0)) {
-            let w = door_width(&c, iv.len(), cx);
-            let p = door_pos(iv, w, c.jamb, cx);
-            chosen.push((i, p, w));
+            let dw = door_width(&c, iv.len(), cx);
+            let p = door_pos(iv, dw, c.jamb, cx);
+            chosen.push((i, p, dw));
             joined.insert(pair(iv));
         } else {
             rest.push(i);
         }
     }
-    let edges_now = plan.links.len() + chosen.len();
-    let long_m = canvas.w.max(canvas.h) as f64 * c.res;
-    if edges_now < n && long_m >= 19.5 {
-        // No loop yet: of a few candidates, the door joining rooms furthest apart.
-        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
-        for (a, b) in plan
-            .links
-            .iter()
-            .map(|l| (l.a, l.b))
-            .chain(chosen.iter().map(|&(i, _, _)| (ivs[i].a, ivs[i].b)))
-        {
-            adj[a].push(b);
-            adj[b].push(a);
-        }
-        rest.retain(|&i| loop_factor(kinds[ivs[i].a], kinds[ivs[i].b]) > 0.0);
-        rest.shuffle(&mut cx.rng);
-        let best = rest
-            .iter()
-            .take(48)
-            .map(|&i| (hops(&adj, ivs[i].a, ivs[i].b), i))
-            .max_by(|x, y| x.0.cmp(&y.0).then(y.1.cmp(&x.1)));
-        if let Some((_, i)) = best {
-            let w = door_width(&c, ivs[i].len(), cx);
-            let p = door_pos(&ivs[i], w, c.jamb, cx);
-            chosen.push((i, p, w));
-        }
-    }
+    rest
+}
 
-    for &(i, p, w) in &chosen {
-        let iv = &ivs[i];
-        let rect = iv.door_rect(&rects, p, w);
+/// No loop yet in a building whose long side is ≥ 19.5 m: of up to 48 shuffled remaining
+/// walls, the door joining the rooms furthest apart.
+fn far_loop(
+    w: &Walls,
+    plan: &Plan,
+    long_m: f64,
+    mut rest: Vec<usize>,
+    chosen: &mut Vec<Pick>,
+    cx: &mut Ctx,
+) {
+    let (c, ivs, n) = (cx.c, &w.ivs, w.n());
+    if plan.links.len() + chosen.len() >= n || long_m < 19.5 {
+        return;
+    }
+    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (a, b) in plan
+        .links
+        .iter()
+        .map(|l| (l.a, l.b))
+        .chain(chosen.iter().map(|&(i, _, _)| (ivs[i].a, ivs[i].b)))
+    {
+        adj[a].push(b);
+        adj[b].push(a);
+    }
+    rest.retain(|&i| loop_factor(w.kinds[ivs[i].a], w.kinds[ivs[i].b]) > 0.0);
+    rest.shuffle(&mut cx.rng);
+    let best = rest
+        .iter()
+        .take(48)
+        .map(|&i| (hops(&adj, ivs[i].a, ivs[i].b), i))
+        .max_by(|x, y| x.0.cmp(&y.0).then(y.1.cmp(&x.1)));
+    if let Some((_, i)) = best {
+        let dw = door_width(&c, ivs[i].len(), cx);
+        let p = door_pos(&ivs[i], dw, c.jamb, cx);
+        chosen.push((i, p, dw));
+    }
+}
+
+/// Carves the decided doors into `canvas` and appends them to `doors`.
+fn carve_doors(canvas: &mut Canvas, w: &Walls, chosen: &[Pick], doors: &mut Vec<DoorRec>) {
+    for &(i, p, dw) in chosen {
+        let iv = &w.ivs[i];
+        let rect = iv.door_rect(&w.rects, p, dw);
         canvas.fill(rect, Cell::Free);
-        out.doors.push(DoorRec {
+        doors.push(DoorRec {
             a: iv.a,
             b: iv.b,
             rect,
             kind: DoorKind::Door,
             vertical_wall: iv.vertical(),
-            width: w,
+            width: dw,
         });
     }
-    let door_of = |room: usize, doors: &[DoorRec]| {
-        doors
-            .iter()
-            .position(|d| d.a == room || d.b == room)
-            .unwrap_or(usize::MAX)
-    };
-    out.narrow = narrow.map(|(r, c)| (r, door_of(r, &out.doors), c));
-    out.grazing = grazing.map(|(r, c)| (r, door_of(r, &out.doors), c));
-    out.cycles = (plan.links.len() + chosen.len() + 1).saturating_sub(n);
-    Ok(out)
 }
 
 /// For a link's carved rectangle: is the wall under it vertical (rooms side by side in x)?

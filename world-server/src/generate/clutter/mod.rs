@@ -248,140 +248,206 @@ fn shelf_rows(placer: &mut Placer, cx: &mut Ctx, sh: &Shelving) {
     }
 }
 
-fn furnish_room(placer: &mut Placer, cx: &mut Ctx, id: usize, kind: RoomKind, rect: Rect) {
-    let res = cx.c.res;
-    let area_m2 = rect.area() as f64 * res * res;
-    let inset = cx.c.m(0.5);
-    use ClutterKind as K;
-    let desk = |cx: &mut Ctx| {
+/// One room being furnished: where it is, and the item makers its kinds share.
+struct Room {
+    id: usize,
+    rect: Rect,
+    res: f64,
+    area_m2: f64,
+    /// How far a free-standing table keeps from the walls, cells.
+    inset: i32,
+}
+
+impl Room {
+    /// Tries `count(expected)` items from `make` (the count drawn first).
+    fn place(
+        &self,
+        p: &mut Placer,
+        cx: &mut Ctx,
+        expected: f64,
+        make: &mut dyn FnMut(&mut Ctx) -> Option<Item>,
+    ) {
+        let n = count(cx, expected);
+        place_n(p, cx, self.id, self.rect, n, make);
+    }
+    /// A desk against a wall.
+    fn desk(&self, cx: &mut Ctx) -> Option<Item> {
         let (a, d) = (len(cx, 1.2, 1.6), len(cx, 0.6, 0.8));
-        against_wall(rect, a, d, &ALL_SIDES, cx).map(|r| Item::table(K::Desk, r, res))
-    };
-    let table = |lo: f64, hi: f64, cx: &mut Ctx| {
+        against_wall(self.rect, a, d, &ALL_SIDES, cx)
+            .map(|r| Item::table(ClutterKind::Desk, r, self.res))
+    }
+    /// A free-standing table `lo`–`hi` m long, 0.6–0.9 m wide.
+    fn table(&self, lo: f64, hi: f64, cx: &mut Ctx) -> Option<Item> {
         let (a, b) = (len(cx, lo, hi), len(cx, 0.6, 0.9));
-        anywhere(rect, a, b, inset, cx).map(|r| Item::table(K::Table, r, res))
-    };
-    let flush = |k: ClutterKind, along: (f64, f64), depth: (f64, f64), cx: &mut Ctx| {
+        anywhere(self.rect, a, b, self.inset, cx)
+            .map(|r| Item::table(ClutterKind::Table, r, self.res))
+    }
+    /// A solid item of `k` against a wall, `along` × `depth` m.
+    fn flush(
+        &self,
+        k: ClutterKind,
+        along: (f64, f64),
+        depth: (f64, f64),
+        cx: &mut Ctx,
+    ) -> Option<Item> {
         let (a, d) = (len(cx, along.0, along.1), len(cx, depth.0, depth.1));
-        against_wall(rect, a, d, &ALL_SIDES, cx).map(|r| Item::solid(k, r))
-    };
-    let boxes = |cx: &mut Ctx| {
+        against_wall(self.rect, a, d, &ALL_SIDES, cx).map(|r| Item::solid(k, r))
+    }
+    /// A box against a wall or anywhere.
+    fn boxes(&self, cx: &mut Ctx) -> Option<Item> {
         let (a, b) = (len(cx, 0.3, 0.6), len(cx, 0.3, 0.6));
         if cx.rng.gen_bool(0.5) {
-            against_wall(rect, a, b, &ALL_SIDES, cx)
+            against_wall(self.rect, a, b, &ALL_SIDES, cx)
         } else {
-            anywhere(rect, a, b, 0, cx)
+            anywhere(self.rect, a, b, 0, cx)
         }
-        .map(|r| Item::solid(K::Box, r))
+        .map(|r| Item::solid(ClutterKind::Box, r))
+    }
+    /// The meeting table: centred (±0.3 m), 45–65 % of the long side (≤ 4.5 m).
+    fn meeting_table(&self, cx: &mut Ctx) -> Option<Item> {
+        let rect = self.rect;
+        let long = (rect.long() as f64 * cx.rng.gen_range(0.45..0.65)).min(4.5 / self.res) as i32;
+        let wide = len(cx, 1.0, 1.4);
+        let (w, h) = if rect.w() >= rect.h() {
+            (long, wide)
+        } else {
+            (wide, long)
+        };
+        let (cxm, cym) = rect.center();
+        let j = cx.c.m(0.3);
+        let x = cxm as i32 - w / 2 + pick(&mut cx.rng, -j, j);
+        let y = cym as i32 - h / 2 + pick(&mut cx.rng, -j, j);
+        Some(Item::table(
+            ClutterKind::Table,
+            Rect::new(x, y, x + w, y + h),
+            self.res,
+        ))
+    }
+}
+
+/// Furnishes one room by its kind (every kind is listed here, so a new kind must be
+/// given its furniture).
+fn furnish_room(placer: &mut Placer, cx: &mut Ctx, id: usize, kind: RoomKind, rect: Rect) {
+    let res = cx.c.res;
+    let room = Room {
+        id,
+        rect,
+        res,
+        area_m2: rect.area() as f64 * res * res,
+        inset: cx.c.m(0.5),
     };
-    let p = placer;
+    match kind {
+        RoomKind::Office | RoomKind::Meeting | RoomKind::Lobby => {
+            furnish_work(placer, cx, &room, kind)
+        }
+        RoomKind::Living | RoomKind::Bedroom | RoomKind::Kitchen | RoomKind::Bath => {
+            furnish_home(placer, cx, &room, kind)
+        }
+        RoomKind::Storage
+        | RoomKind::Corridor
+        | RoomKind::Hall
+        | RoomKind::Warehouse
+        | RoomKind::MazeCell
+        | RoomKind::Plaza => furnish_other(placer, cx, &room, kind),
+    }
+}
+
+/// Offices (desks, cabinets, boxes), meeting rooms (one big table, cabinets) and lobbies
+/// (sofas, small tables, boxes).
+fn furnish_work(p: &mut Placer, cx: &mut Ctx, room: &Room, kind: RoomKind) {
+    use ClutterKind as K;
+    let a = room.area_m2;
     match kind {
         RoomKind::Office => {
-            let n = count(cx, area_m2 / 7.0);
-            place_n(p, cx, id, rect, n, &mut |cx| desk(cx));
-            let n = count(cx, area_m2 / 12.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Cabinet, (0.8, 2.0), (0.4, 0.5), cx)
+            room.place(p, cx, a / 7.0, &mut |cx| room.desk(cx));
+            room.place(p, cx, a / 12.0, &mut |cx| {
+                room.flush(K::Cabinet, (0.8, 2.0), (0.4, 0.5), cx)
             });
-            let n = count(cx, area_m2 / 10.0);
-            place_n(p, cx, id, rect, n, &mut |cx| boxes(cx));
+            room.place(p, cx, a / 10.0, &mut |cx| room.boxes(cx));
         }
         RoomKind::Meeting => {
             let n = count(cx, 0.5);
-            place_n(p, cx, id, rect, n.max(1), &mut |cx| {
-                let long =
-                    (rect.long() as f64 * cx.rng.gen_range(0.45..0.65)).min(4.5 / res) as i32;
-                let wide = len(cx, 1.0, 1.4);
-                let (w, h) = if rect.w() >= rect.h() {
-                    (long, wide)
-                } else {
-                    (wide, long)
-                };
-                let (cxm, cym) = rect.center();
-                let j = cx.c.m(0.3);
-                let x = cxm as i32 - w / 2 + pick(&mut cx.rng, -j, j);
-                let y = cym as i32 - h / 2 + pick(&mut cx.rng, -j, j);
-                Some(Item::table(K::Table, Rect::new(x, y, x + w, y + h), res))
+            place_n(p, cx, room.id, room.rect, n.max(1), &mut |cx| {
+                room.meeting_table(cx)
             });
-            let n = count(cx, area_m2 / 20.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Cabinet, (0.8, 2.0), (0.4, 0.5), cx)
+            room.place(p, cx, a / 20.0, &mut |cx| {
+                room.flush(K::Cabinet, (0.8, 2.0), (0.4, 0.5), cx)
             });
         }
         RoomKind::Lobby => {
-            let n = count(cx, (area_m2 / 20.0).min(1.0));
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Sofa, (1.6, 2.2), (0.8, 0.9), cx)
+            room.place(p, cx, (a / 20.0).min(1.0), &mut |cx| {
+                room.flush(K::Sofa, (1.6, 2.2), (0.8, 0.9), cx)
             });
-            let n = count(cx, area_m2 / 25.0);
-            place_n(p, cx, id, rect, n, &mut |cx| table(0.6, 0.9, cx));
-            let n = count(cx, area_m2 / 15.0);
-            place_n(p, cx, id, rect, n, &mut |cx| boxes(cx));
+            room.place(p, cx, a / 25.0, &mut |cx| room.table(0.6, 0.9, cx));
+            room.place(p, cx, a / 15.0, &mut |cx| room.boxes(cx));
         }
+        _ => {}
+    }
+}
+
+/// Living rooms, bedrooms, kitchens and bathrooms.
+fn furnish_home(p: &mut Placer, cx: &mut Ctx, room: &Room, kind: RoomKind) {
+    use ClutterKind as K;
+    let a = room.area_m2;
+    match kind {
         RoomKind::Living => {
-            let n = count(cx, 0.75);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Sofa, (1.6, 2.2), (0.8, 0.9), cx)
+            room.place(p, cx, 0.75, &mut |cx| {
+                room.flush(K::Sofa, (1.6, 2.2), (0.8, 0.9), cx)
             });
-            let n = count(cx, 0.5);
-            place_n(p, cx, id, rect, n, &mut |cx| table(0.9, 1.2, cx));
-            let n = count(cx, area_m2 / 10.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Shelf, (1.0, 2.0), (0.35, 0.45), cx)
+            room.place(p, cx, 0.5, &mut |cx| room.table(0.9, 1.2, cx));
+            room.place(p, cx, a / 10.0, &mut |cx| {
+                room.flush(K::Shelf, (1.0, 2.0), (0.35, 0.45), cx)
             });
         }
         RoomKind::Bedroom => {
-            let n = count(cx, 0.5);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Bed, (1.4, 1.8), (1.9, 2.1), cx)
+            room.place(p, cx, 0.5, &mut |cx| {
+                room.flush(K::Bed, (1.4, 1.8), (1.9, 2.1), cx)
             });
-            let n = count(cx, 0.5);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Cabinet, (1.0, 2.0), (0.55, 0.65), cx)
+            room.place(p, cx, 0.5, &mut |cx| {
+                room.flush(K::Cabinet, (1.0, 2.0), (0.55, 0.65), cx)
             });
-            let n = count(cx, area_m2 / 24.0);
-            place_n(p, cx, id, rect, n, &mut |cx| desk(cx));
-            let n = count(cx, area_m2 / 12.0);
-            place_n(p, cx, id, rect, n, &mut |cx| boxes(cx));
+            room.place(p, cx, a / 24.0, &mut |cx| room.desk(cx));
+            room.place(p, cx, a / 12.0, &mut |cx| room.boxes(cx));
         }
         RoomKind::Kitchen => {
-            let n = count(cx, 1.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Counter, (1.5, 3.5), (0.6, 0.6), cx)
+            room.place(p, cx, 1.0, &mut |cx| {
+                room.flush(K::Counter, (1.5, 3.5), (0.6, 0.6), cx)
             });
-            let n = count(cx, 0.5);
-            place_n(p, cx, id, rect, n, &mut |cx| table(0.8, 1.2, cx));
+            room.place(p, cx, 0.5, &mut |cx| room.table(0.8, 1.2, cx));
         }
         RoomKind::Bath => {
-            let n = count(cx, 0.5);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Cabinet, (0.4, 0.6), (0.4, 0.5), cx)
+            room.place(p, cx, 0.5, &mut |cx| {
+                room.flush(K::Cabinet, (0.4, 0.6), (0.4, 0.5), cx)
             });
         }
+        _ => {}
+    }
+}
+
+/// Storage, corridors and halls, warehouses and maze cells (plazas stay empty).
+fn furnish_other(p: &mut Placer, cx: &mut Ctx, room: &Room, kind: RoomKind) {
+    use ClutterKind as K;
+    let (a, rect) = (room.area_m2, room.rect);
+    match kind {
         RoomKind::Storage => {
-            let n = count(cx, area_m2 / 3.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Shelf, (1.0, 3.0), (0.3, 0.45), cx)
+            room.place(p, cx, a / 3.0, &mut |cx| {
+                room.flush(K::Shelf, (1.0, 3.0), (0.3, 0.45), cx)
             });
-            let n = count(cx, area_m2 / 3.0);
-            place_n(p, cx, id, rect, n, &mut |cx| boxes(cx));
+            room.place(p, cx, a / 3.0, &mut |cx| room.boxes(cx));
         }
         RoomKind::Corridor | RoomKind::Hall => {
-            let n = count(cx, area_m2 / 25.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                let (a, d) = (len(cx, 0.4, 1.0), len(cx, 0.3, 0.45));
+            room.place(p, cx, a / 25.0, &mut |cx| {
+                let (l, d) = (len(cx, 0.4, 1.0), len(cx, 0.3, 0.45));
                 let horizontal = rect.w() >= rect.h();
                 let sides: &[u8] = if horizontal { &[0, 1] } else { &[2, 3] };
-                against_wall(rect, a, d, sides, cx).map(|r| Item::solid(K::Cabinet, r))
+                against_wall(rect, l, d, sides, cx).map(|r| Item::solid(K::Cabinet, r))
             });
         }
         RoomKind::Warehouse => {
-            let n = count(cx, area_m2 / 50.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                flush(K::Shelf, (2.0, 6.0), (0.4, 0.6), cx)
+            room.place(p, cx, a / 50.0, &mut |cx| {
+                room.flush(K::Shelf, (2.0, 6.0), (0.4, 0.6), cx)
             });
-            let n = count(cx, area_m2 / 40.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
+            room.place(p, cx, a / 40.0, &mut |cx| {
                 let s = len(cx, 1.0, 1.2);
                 if cx.rng.gen_bool(0.5) {
                     against_wall(rect, s, s, &ALL_SIDES, cx)
@@ -390,16 +456,14 @@ fn furnish_room(placer: &mut Placer, cx: &mut Ctx, id: usize, kind: RoomKind, re
                 }
                 .map(|r| Item::solid(K::Pallet, r))
             });
-            let n = count(cx, area_m2 / 60.0);
-            place_n(p, cx, id, rect, n, &mut |cx| boxes(cx));
+            room.place(p, cx, a / 60.0, &mut |cx| room.boxes(cx));
         }
         RoomKind::MazeCell => {
-            let n = count(cx, area_m2 / 25.0);
-            place_n(p, cx, id, rect, n, &mut |cx| {
-                let (a, b) = (len(cx, 0.3, 0.5), len(cx, 0.3, 0.5));
-                against_wall(rect, a, b, &ALL_SIDES, cx).map(|r| Item::solid(K::Box, r))
+            room.place(p, cx, a / 25.0, &mut |cx| {
+                let (l, b) = (len(cx, 0.3, 0.5), len(cx, 0.3, 0.5));
+                against_wall(rect, l, b, &ALL_SIDES, cx).map(|r| Item::solid(K::Box, r))
             });
         }
-        RoomKind::Plaza => {}
+        _ => {}
     }
 }

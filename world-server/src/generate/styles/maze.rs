@@ -20,60 +20,114 @@ struct Edge {
     along_x: bool,
 }
 
+/// The maze's lanes: columns and rows `(offset, width)` inside `area`.
+struct Lanes {
+    area: Rect,
+    cols: Vec<(i32, i32)>,
+    rows: Vec<(i32, i32)>,
+}
+
+impl Lanes {
+    fn nx(&self) -> usize {
+        self.cols.len()
+    }
+    fn ny(&self) -> usize {
+        self.rows.len()
+    }
+    /// The corridor cell at column `i`, row `j`.
+    fn cell(&self, i: usize, j: usize) -> Rect {
+        let (a, c, r) = (self.area, self.cols[i], self.rows[j]);
+        Rect::new(a.x0 + c.0, a.y0 + r.0, a.x0 + c.0 + c.1, a.y0 + r.0 + r.1)
+    }
+}
+
+/// Lays out a maze in `area`: lanes, the plaza, the cells, a depth-first spanning tree of
+/// passages, then loops.
 pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
     let c = cx.c;
     let cols = lanes(area.w(), &c, &mut cx.rng);
     let rows = lanes(area.h(), &c, &mut cx.rng);
-    let (nx, ny) = (cols.len(), rows.len());
-    let cell = |i: usize, j: usize| {
-        Rect::new(
-            area.x0 + cols[i].0,
-            area.y0 + rows[j].0,
-            area.x0 + cols[i].0 + cols[i].1,
-            area.y0 + rows[j].0 + rows[j].1,
-        )
+    let g = Lanes { area, cols, rows };
+    let (mut owner, plaza) = place_plaza(&g, zone, cx, plan);
+    for j in 0..g.ny() {
+        for i in 0..g.nx() {
+            if owner[j * g.nx() + i] == usize::MAX {
+                owner[j * g.nx() + i] = plan.room(g.cell(i, j), RoomKind::MazeCell, zone);
+            }
+        }
+    }
+    let edges = cell_edges(&g, &owner);
+    let ids: Vec<usize> = {
+        let mut v: Vec<usize> = owner.clone();
+        v.sort_unstable();
+        v.dedup();
+        v
     };
-    // Plaza: k × k cells spanning at least 2.8 m each way.
+    let base = ids[0];
+    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
+    for (e, ed) in edges.iter().enumerate() {
+        adj[ed.a - base].push(e);
+        adj[ed.b - base].push(e);
+    }
+    let mut tree = dfs_tree(&edges, &adj, plaza.unwrap_or(base) - base, base, cx);
+    let extra = loop_edges(&edges, &adj, &tree, base, area.long() as f64 * c.res, cx);
+    for &e in &extra {
+        tree[e] = true;
+    }
+    for e in (0..edges.len()).filter(|&e| tree[e]) {
+        let ed = &edges[e];
+        let kind = passage(ed, &c, &mut cx.rng);
+        plan.link(ed.a, ed.b, kind);
+    }
+    if plan.start_room.is_none() {
+        plan.start_room = plaza.or(Some(base));
+    }
+}
+
+/// The plaza: k × k cells from a random corner cell, k the least spanning 2.8 m each way
+/// (or the whole short side). Returns each cell's room (`usize::MAX`: not yet a room)
+/// and the plaza's id.
+fn place_plaza(
+    g: &Lanes,
+    zone: usize,
+    cx: &mut Ctx,
+    plan: &mut Plan,
+) -> (Vec<usize>, Option<usize>) {
+    let c = cx.c;
+    let (nx, ny) = (g.nx(), g.ny());
     let mut owner = vec![usize::MAX; nx * ny];
-    let mut plaza = None;
-    if nx >= 2 && ny >= 2 {
-        let mut k = 2usize;
-        let (i0, j0) = (cx.rng.gen_range(0..nx), cx.rng.gen_range(0..ny));
-        loop {
-            let (i0, j0) = (i0.min(nx - k), j0.min(ny - k));
-            let r = Rect::new(
-                cell(i0, j0).x0,
-                cell(i0, j0).y0,
-                cell(i0 + k - 1, j0 + k - 1).x1,
-                cell(i0 + k - 1, j0 + k - 1).y1,
-            );
-            if (r.w() >= c.m(2.8) && r.h() >= c.m(2.8)) || k >= nx.min(ny) {
-                let id = plan.room(r, RoomKind::Plaza, zone);
-                for j in j0..j0 + k {
-                    for i in i0..i0 + k {
-                        owner[j * nx + i] = id;
-                    }
+    if nx < 2 || ny < 2 {
+        return (owner, None);
+    }
+    let mut k = 2usize;
+    let (i0, j0) = (cx.rng.gen_range(0..nx), cx.rng.gen_range(0..ny));
+    loop {
+        let (i0, j0) = (i0.min(nx - k), j0.min(ny - k));
+        let (lo, hi) = (g.cell(i0, j0), g.cell(i0 + k - 1, j0 + k - 1));
+        let r = Rect::new(lo.x0, lo.y0, hi.x1, hi.y1);
+        if (r.w() >= c.m(2.8) && r.h() >= c.m(2.8)) || k >= nx.min(ny) {
+            let id = plan.room(r, RoomKind::Plaza, zone);
+            for j in j0..j0 + k {
+                for i in i0..i0 + k {
+                    owner[j * nx + i] = id;
                 }
-                plaza = Some(id);
-                break;
             }
-            k += 1;
+            return (owner, Some(id));
         }
+        k += 1;
     }
-    for j in 0..ny {
-        for i in 0..nx {
-            if owner[j * nx + i] == usize::MAX {
-                owner[j * nx + i] = plan.room(cell(i, j), RoomKind::MazeCell, zone);
-            }
-        }
-    }
+}
+
+/// The walls between neighbouring cells of different rooms, row by row.
+fn cell_edges(g: &Lanes, owner: &[usize]) -> Vec<Edge> {
+    let (nx, ny) = (g.nx(), g.ny());
     let mut edges = Vec::new();
     for j in 0..ny {
         for i in 0..nx {
             let a = owner[j * nx + i];
-            let r = cell(i, j);
+            let r = g.cell(i, j);
             if i + 1 < nx && owner[j * nx + i + 1] != a {
-                let n = cell(i + 1, j);
+                let n = g.cell(i + 1, j);
                 edges.push(Edge {
                     a,
                     b: owner[j * nx + i + 1],
@@ -82,7 +136,7 @@ pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
                 });
             }
             if j + 1 < ny && owner[(j + 1) * nx + i] != a {
-                let n = cell(i, j + 1);
+                let n = g.cell(i, j + 1);
                 edges.push(Edge {
                     a,
                     b: owner[(j + 1) * nx + i],
@@ -92,23 +146,19 @@ pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
             }
         }
     }
-    let ids: Vec<usize> = {
-        let mut v: Vec<usize> = owner.clone();
-        v.sort_unstable();
-        v.dedup();
-        v
-    };
-    let base = ids[0];
-    let nrooms = ids.len();
-    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); nrooms];
-    for (e, ed) in edges.iter().enumerate() {
-        adj[ed.a - base].push(e);
-        adj[ed.b - base].push(e);
-    }
-    // Randomized depth-first search from the plaza.
+    edges
+}
+
+/// A randomized depth-first search from room `start` (ids less `base`): the tree edges.
+fn dfs_tree(
+    edges: &[Edge],
+    adj: &[Vec<usize>],
+    start: usize,
+    base: usize,
+    cx: &mut Ctx,
+) -> Vec<bool> {
     let mut tree = vec![false; edges.len()];
-    let mut seen = vec![false; nrooms];
-    let start = plaza.unwrap_or(base) - base;
+    let mut seen = vec![false; adj.len()];
     seen[start] = true;
     let mut stack = vec![start];
     while let Some(&cur) = stack.last() {
@@ -129,42 +179,39 @@ pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
             }
         }
     }
+    tree
+}
+
+/// The non-tree walls opened for loops (`0.4 × loop_probability` each); in a maze whose
+/// long side is ≥ 19.5 m at least one: of 24 random walls, the one joining the cells
+/// furthest apart.
+fn loop_edges(
+    edges: &[Edge],
+    adj: &[Vec<usize>],
+    tree: &[bool],
+    base: usize,
+    long_m: f64,
+    cx: &mut Ctx,
+) -> Vec<usize> {
     let mut extra: Vec<usize> = (0..edges.len())
         .filter(|&e| !tree[e] && cx.rng.gen_bool(cx.p.loop_probability * 0.4))
         .collect();
-    if extra.is_empty() && area.long() as f64 * c.res >= 19.5 {
-        // One loop at least: of a few random walls, the one joining cells furthest apart.
-        let rest: Vec<usize> = (0..edges.len()).filter(|&e| !tree[e]).collect();
-        let mut best: Option<(usize, usize)> = None;
-        for _ in 0..24 {
-            let Some(&e) = rest.choose(&mut cx.rng) else {
-                break;
-            };
-            let d = tree_distance(
-                &edges,
-                &adj,
-                &tree,
-                edges[e].a - base,
-                edges[e].b - base,
-                base,
-            );
-            if best.is_none_or(|(bd, _)| d > bd) {
-                best = Some((d, e));
-            }
+    if !extra.is_empty() || long_m < 19.5 {
+        return extra;
+    }
+    let rest: Vec<usize> = (0..edges.len()).filter(|&e| !tree[e]).collect();
+    let mut best: Option<(usize, usize)> = None;
+    for _ in 0..24 {
+        let Some(&e) = rest.choose(&mut cx.rng) else {
+            break;
+        };
+        let d = tree_distance(edges, adj, tree, edges[e].a - base, edges[e].b - base, base);
+        if best.is_none_or(|(bd, _)| d > bd) {
+            best = Some((d, e));
         }
-        extra.extend(best.map(|(_, e)| e));
     }
-    for &e in &extra {
-        tree[e] = true;
-    }
-    for e in (0..edges.len()).filter(|&e| tree[e]) {
-        let ed = &edges[e];
-        let kind = passage(ed, &c, &mut cx.rng);
-        plan.link(ed.a, ed.b, kind);
-    }
-    if plan.start_room.is_none() {
-        plan.start_room = plaza.or(Some(base));
-    }
+    extra.extend(best.map(|(_, e)| e));
+    extra
 }
 
 fn other(e: &Edge, r: usize) -> usize {

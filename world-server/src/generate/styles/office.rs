@@ -7,7 +7,7 @@
 use rand::Rng;
 
 use crate::generate::geom::{Frame, Rect};
-use crate::generate::plan::{near, pick, subdivide, Ctx, LinkKind, Plan, RoomKind};
+use crate::generate::plan::{near, pick, subdivide, CellParams, Ctx, LinkKind, Plan, RoomKind};
 
 /// A piece of a band `[u0, u1)` and the stub inside it, if any.
 type Piece = (i32, i32, Option<(usize, Seg)>);
@@ -18,18 +18,52 @@ enum Seg {
     Stub { from_below: bool, len: i32 },
 }
 
+/// The long corridors of a frame and the cross-corridor columns shared by every band.
+struct Grid {
+    f: Frame,
+    zone: usize,
+    /// Local u extent of the frame.
+    lu: i32,
+    /// The long corridors' room ids, bottom to top.
+    corridors: Vec<usize>,
+    /// The walls `(below, above)` each long corridor.
+    walls: Vec<(i32, i32)>,
+    /// Cross corridor columns `[u0, u1)`.
+    cols: Vec<(i32, i32)>,
+}
+
+/// A band of rooms between long corridors (local v `[v0, v1)`), with the corridor and
+/// its wall below and above, if any.
+#[derive(Clone, Copy)]
+struct Band {
+    v0: i32,
+    v1: i32,
+    below: Option<(usize, i32)>,
+    above: Option<(usize, i32)>,
+}
+
+impl Band {
+    fn inner(&self) -> bool {
+        self.below.is_some() && self.above.is_some()
+    }
+    /// Local v range of a full cross corridor through this band (through its walls).
+    fn span(&self) -> (i32, i32) {
+        (
+            self.v0 - self.below.map_or(0, |b| b.1),
+            self.v1 + self.above.map_or(0, |a| a.1),
+        )
+    }
+}
+
+/// Lays out an office in `area`: long corridors and bands of rooms between them, cross
+/// corridors and stubs through the bands, then the room kinds.
 pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
     let c = cx.c;
     let f = Frame::random(area, true, &mut cx.rng);
     let (lu, lv) = (f.len_u(), f.len_v());
     let rmin = c.room.0;
     let inner_min = 2 * rmin + c.wall.1;
-    let mut n = ((lv as f64 * c.res - 4.0) / 13.0).round().max(1.0) as usize;
-    while n > 1
-        && 2 * rmin + (n as i32 - 1) * inner_min + n as i32 * (c.corridor.1 + 2 * c.wall.1) > lv
-    {
-        n -= 1;
-    }
+    let n = corridor_count(lv, &c);
     let mut cws: Vec<i32> = (0..n).map(|_| c.corridor(&mut cx.rng)).collect();
     let walls: Vec<(i32, i32)> = (0..n)
         .map(|_| (c.wall(&mut cx.rng), c.wall(&mut cx.rng)))
@@ -55,8 +89,57 @@ pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
         .map(|i| if i == 0 || i == n { 1.0 } else { 2.0 })
         .collect();
     let bands = shares(space, &weights, &mins, cx);
+    let (band_v, corridors) = long_corridors(&f, zone, &bands, &cws, &walls, plan);
+    debug_assert_eq!(band_v.last().map(|b| b.1), Some(lv));
+    let cols = cross_columns(lu, cx);
+    let g = Grid {
+        f,
+        zone,
+        lu,
+        corridors,
+        walls,
+        cols,
+    };
+    let mut all_corr = g.corridors.clone();
+    let mut rooms = Vec::new();
+    for (i, &(v0, v1)) in band_v.iter().enumerate() {
+        let band = Band {
+            v0,
+            v1,
+            below: (i > 0).then(|| (g.corridors[i - 1], g.walls[i - 1].1)),
+            above: (i < n).then(|| (g.corridors[i], g.walls[i].0)),
+        };
+        fill_band(&g, band, cx, plan, &mut all_corr, &mut rooms);
+    }
+    let corr_rects: Vec<Rect> = all_corr.iter().map(|&i| plan.rooms[i].rect).collect();
+    assign_kinds(&rooms, &corr_rects, cx, plan);
+}
 
-    // Long corridors and the band ranges between them (local v).
+/// Long corridors about every 13 m across local v (`lv` cells), fewer while the bands
+/// between them could not hold a room on each side.
+fn corridor_count(lv: i32, c: &CellParams) -> usize {
+    let rmin = c.room.0;
+    let inner_min = 2 * rmin + c.wall.1;
+    let mut n = ((lv as f64 * c.res - 4.0) / 13.0).round().max(1.0) as usize;
+    while n > 1
+        && 2 * rmin + (n as i32 - 1) * inner_min + n as i32 * (c.corridor.1 + 2 * c.wall.1) > lv
+    {
+        n -= 1;
+    }
+    n
+}
+
+/// Adds the long corridors (widths `cws`, walls `walls`) between bands of depths
+/// `bands`; returns the bands' local v ranges and the corridors' room ids.
+fn long_corridors(
+    f: &Frame,
+    zone: usize,
+    bands: &[i32],
+    cws: &[i32],
+    walls: &[(i32, i32)],
+    plan: &mut Plan,
+) -> (Vec<(i32, i32)>, Vec<usize>) {
+    let n = cws.len();
     let mut v = 0;
     let mut band_v = Vec::with_capacity(n + 1);
     let mut corridors = Vec::with_capacity(n);
@@ -65,140 +148,190 @@ pub fn plan(area: Rect, zone: usize, cx: &mut Ctx, plan: &mut Plan) {
         v += bands[i];
         if i < n {
             v += walls[i].0;
-            let r = f.global_of(Rect::new(0, v, lu, v + cws[i]));
+            let r = f.global_of(Rect::new(0, v, f.len_u(), v + cws[i]));
             corridors.push(plan.room(r, RoomKind::Corridor, zone));
             v += cws[i] + walls[i].1;
         }
     }
-    debug_assert_eq!(v, lv);
+    (band_v, corridors)
+}
 
-    // Cross corridor columns (local u), shared by every band.
+/// Cross corridor columns about every 16 m along local u (`lu` cells), jittered by up
+/// to an eighth of their spacing.
+fn cross_columns(lu: i32, cx: &mut Ctx) -> Vec<(i32, i32)> {
+    let c = cx.c;
     let m = ((lu as f64 * c.res - 6.0) / 16.0).round().max(0.0) as usize;
     let spacing = lu / (m as i32 + 1);
-    let cols: Vec<(i32, i32)> = (0..m)
+    (0..m)
         .map(|k| {
             let w = c.corridor(&mut cx.rng);
             let j = cx.rng.gen_range(-spacing / 8..=spacing / 8);
             let u0 = spacing * (k as i32 + 1) + j - w / 2;
             (u0, u0 + w)
         })
-        .collect();
+        .collect()
+}
 
-    let mut all_corr = corridors.clone();
-    let mut rooms = Vec::new();
-    for (i, &(bv0, bv1)) in band_v.iter().enumerate() {
-        let depth = bv1 - bv0;
-        let below = (i > 0).then(|| (corridors[i - 1], walls[i - 1].1));
-        let above = (i < n).then(|| (corridors[i], walls[i].0));
-        let inner = below.is_some() && above.is_some();
-        // Which columns cross this band, and how.
-        let mut segs: Vec<(usize, Seg)> = Vec::new();
-        for k in 0..m {
-            if !cx.rng.gen_bool(if inner { 0.75 } else { 0.35 }) {
-                continue;
-            }
-            let stub_len_max = depth - rmin - c.wall.1;
-            if cx.rng.gen_bool(0.3) && stub_len_max >= c.m(2.0) {
-                let from_below = match (below, above) {
-                    (Some(_), Some(_)) => cx.rng.gen_bool(0.5),
-                    (Some(_), None) => true,
-                    _ => false,
-                };
-                let len = pick(&mut cx.rng, c.m(2.0).max(depth * 35 / 100), stub_len_max)
-                    .min(stub_len_max);
-                segs.push((k, Seg::Stub { from_below, len }));
-            } else {
-                segs.push((k, Seg::Full));
-            }
+/// One band: which columns cross it, its full cross corridors, stubs and rooms.
+fn fill_band(
+    g: &Grid,
+    band: Band,
+    cx: &mut Ctx,
+    plan: &mut Plan,
+    all_corr: &mut Vec<usize>,
+    rooms: &mut Vec<usize>,
+) {
+    let segs = band_segments(band, g.cols.len(), cx);
+    let pieces = band_pieces(g, &segs, cx);
+    full_cross_corridors(g, band, &segs, plan, all_corr);
+    let blocks = band_blocks(g, band, &pieces, cx, plan, all_corr);
+    for b in blocks {
+        for r in subdivide(g.f.global_of(b), cx, 0.12) {
+            rooms.push(plan.room(r, RoomKind::Office, g.zone));
         }
-        // Every inner band gets a full cross corridor: the grid then has loops.
-        if inner && m > 0 && !segs.iter().any(|s| matches!(s.1, Seg::Full)) {
-            let k = cx.rng.gen_range(0..m);
-            segs.retain(|s| s.0 != k);
+    }
+}
+
+/// Which of the `m` columns cross `band`, and how (full, or a stub); every inner band
+/// gets a full cross corridor, so the grid has loops.
+fn band_segments(band: Band, m: usize, cx: &mut Ctx) -> Vec<(usize, Seg)> {
+    let c = cx.c;
+    let rmin = c.room.0;
+    let depth = band.v1 - band.v0;
+    let inner = band.inner();
+    let mut segs: Vec<(usize, Seg)> = Vec::new();
+    for k in 0..m {
+        if !cx.rng.gen_bool(if inner { 0.75 } else { 0.35 }) {
+            continue;
+        }
+        let stub_len_max = depth - rmin - c.wall.1;
+        if cx.rng.gen_bool(0.3) && stub_len_max >= c.m(2.0) {
+            let from_below = match (band.below, band.above) {
+                (Some(_), Some(_)) => cx.rng.gen_bool(0.5),
+                (Some(_), None) => true,
+                _ => false,
+            };
+            let len =
+                pick(&mut cx.rng, c.m(2.0).max(depth * 35 / 100), stub_len_max).min(stub_len_max);
+            segs.push((k, Seg::Stub { from_below, len }));
+        } else {
             segs.push((k, Seg::Full));
-            segs.sort_by_key(|s| s.0);
         }
-        // Pieces of the band between full cross corridors.
-        let mut pieces: Vec<Piece> = Vec::new();
-        let mut a = 0;
-        for &(k, s) in &segs {
-            if let Seg::Full = s {
-                let (u0, u1) = cols[k];
-                pieces.push((a, u0 - c.wall(&mut cx.rng), None));
-                a = u1 + c.wall(&mut cx.rng);
-            }
+    }
+    if inner && m > 0 && !segs.iter().any(|s| matches!(s.1, Seg::Full)) {
+        let k = cx.rng.gen_range(0..m);
+        segs.retain(|s| s.0 != k);
+        segs.push((k, Seg::Full));
+        segs.sort_by_key(|s| s.0);
+    }
+    segs
+}
+
+/// The pieces of a band between its full cross corridors, each holding at most one stub
+/// that leaves a room's width on both sides.
+fn band_pieces(g: &Grid, segs: &[(usize, Seg)], cx: &mut Ctx) -> Vec<Piece> {
+    let c = cx.c;
+    let rmin = c.room.0;
+    let mut pieces: Vec<Piece> = Vec::new();
+    let mut a = 0;
+    for &(k, s) in segs {
+        if let Seg::Full = s {
+            let (u0, u1) = g.cols[k];
+            pieces.push((a, u0 - c.wall(&mut cx.rng), None));
+            a = u1 + c.wall(&mut cx.rng);
         }
-        pieces.push((a, lu, None));
-        for &(k, s) in &segs {
-            if let Seg::Stub { .. } = s {
-                let (u0, u1) = cols[k];
-                let fits = |p: &Piece| {
-                    p.2.is_none() && u0 - c.wall.1 - p.0 >= rmin && p.1 - u1 - c.wall.1 >= rmin
-                };
-                if let Some(p) = pieces.iter_mut().find(|p| fits(p)) {
-                    p.2 = Some((k, s));
-                }
-            }
-        }
-        // Full cross corridors.
-        let lo = bv0 - below.map_or(0, |b| b.1);
-        let hi = bv1 + above.map_or(0, |a| a.1);
-        for &(k, s) in &segs {
-            if let Seg::Full = s {
-                let (u0, u1) = cols[k];
-                let id = plan.room(
-                    f.global_of(Rect::new(u0, lo, u1, hi)),
-                    RoomKind::Corridor,
-                    zone,
-                );
-                all_corr.push(id);
-                for (other, _) in below.iter().chain(above.iter()) {
-                    plan.link(id, *other, LinkKind::Open);
-                }
-            }
-        }
-        // Blocks: whole pieces, or three around a stub.
-        let mut blocks = Vec::new();
-        for &(pa, pb, stub) in &pieces {
-            if pb - pa <= 0 {
-                continue;
-            }
-            let Some((k, Seg::Stub { from_below, len })) = stub else {
-                blocks.push(Rect::new(pa, bv0, pb, bv1));
-                continue;
+    }
+    pieces.push((a, g.lu, None));
+    for &(k, s) in segs {
+        if let Seg::Stub { .. } = s {
+            let (u0, u1) = g.cols[k];
+            let fits = |p: &Piece| {
+                p.2.is_none() && u0 - c.wall.1 - p.0 >= rmin && p.1 - u1 - c.wall.1 >= rmin
             };
-            let (u0, u1) = cols[k];
-            let (tl, tr, te) = (
-                c.wall(&mut cx.rng),
-                c.wall(&mut cx.rng),
-                c.wall(&mut cx.rng),
-            );
-            let (corr, sv0, sv1, side_v0, side_v1, end_v0, end_v1) = if from_below {
-                let Some((corr, _)) = below else { continue };
-                (corr, lo, bv0 + len, bv0, bv0 + len, bv0 + len + te, bv1)
-            } else {
-                let Some((corr, _)) = above else { continue };
-                (corr, bv1 - len, hi, bv1 - len, bv1, bv0, bv1 - len - te)
-            };
-            let id = plan.room(
-                f.global_of(Rect::new(u0, sv0, u1, sv1)),
-                RoomKind::Corridor,
-                zone,
-            );
-            all_corr.push(id);
-            plan.link(id, corr, LinkKind::Open);
-            blocks.push(Rect::new(pa, side_v0, u0 - tl, side_v1));
-            blocks.push(Rect::new(u1 + tr, side_v0, pb, side_v1));
-            blocks.push(Rect::new(pa, end_v0, pb, end_v1));
-        }
-        for b in blocks {
-            for r in subdivide(f.global_of(b), cx, 0.12) {
-                rooms.push(plan.room(r, RoomKind::Office, zone));
+            if let Some(p) = pieces.iter_mut().find(|p| fits(p)) {
+                p.2 = Some((k, s));
             }
         }
     }
-    let corr_rects: Vec<Rect> = all_corr.iter().map(|&i| plan.rooms[i].rect).collect();
-    assign_kinds(&rooms, &corr_rects, cx, plan);
+    pieces
+}
+
+/// Adds the band's full cross corridors, open to the long corridors below and above.
+fn full_cross_corridors(
+    g: &Grid,
+    band: Band,
+    segs: &[(usize, Seg)],
+    plan: &mut Plan,
+    all_corr: &mut Vec<usize>,
+) {
+    let (lo, hi) = band.span();
+    for &(k, s) in segs {
+        if let Seg::Full = s {
+            let (u0, u1) = g.cols[k];
+            let id = plan.room(
+                g.f.global_of(Rect::new(u0, lo, u1, hi)),
+                RoomKind::Corridor,
+                g.zone,
+            );
+            all_corr.push(id);
+            for (other, _) in band.below.iter().chain(band.above.iter()) {
+                plan.link(id, *other, LinkKind::Open);
+            }
+        }
+    }
+}
+
+/// The band's blocks of rooms (local): whole pieces, or three around a stub (whose
+/// corridor this adds, open to the long corridor it starts from).
+fn band_blocks(
+    g: &Grid,
+    band: Band,
+    pieces: &[Piece],
+    cx: &mut Ctx,
+    plan: &mut Plan,
+    all_corr: &mut Vec<usize>,
+) -> Vec<Rect> {
+    let c = cx.c;
+    let (bv0, bv1) = (band.v0, band.v1);
+    let (lo, hi) = band.span();
+    let mut blocks = Vec::new();
+    for &(pa, pb, stub) in pieces {
+        if pb - pa <= 0 {
+            continue;
+        }
+        let Some((k, Seg::Stub { from_below, len })) = stub else {
+            blocks.push(Rect::new(pa, bv0, pb, bv1));
+            continue;
+        };
+        let (u0, u1) = g.cols[k];
+        let (tl, tr, te) = (
+            c.wall(&mut cx.rng),
+            c.wall(&mut cx.rng),
+            c.wall(&mut cx.rng),
+        );
+        let (corr, sv0, sv1, side_v0, side_v1, end_v0, end_v1) = if from_below {
+            let Some((corr, _)) = band.below else {
+                continue;
+            };
+            (corr, lo, bv0 + len, bv0, bv0 + len, bv0 + len + te, bv1)
+        } else {
+            let Some((corr, _)) = band.above else {
+                continue;
+            };
+            (corr, bv1 - len, hi, bv1 - len, bv1, bv0, bv1 - len - te)
+        };
+        let id = plan.room(
+            g.f.global_of(Rect::new(u0, sv0, u1, sv1)),
+            RoomKind::Corridor,
+            g.zone,
+        );
+        all_corr.push(id);
+        plan.link(id, corr, LinkKind::Open);
+        blocks.push(Rect::new(pa, side_v0, u0 - tl, side_v1));
+        blocks.push(Rect::new(u1 + tr, side_v0, pb, side_v1));
+        blocks.push(Rect::new(pa, end_v0, pb, end_v1));
+    }
+    blocks
 }
 
 /// Splits `space` cells in proportion to `weights` (jittered ±15 %), each at least its
