@@ -28,6 +28,7 @@
 
 mod events;
 mod replan;
+mod stuck;
 
 pub use events::{BrainEvent, DropReason, ReplanReason};
 
@@ -42,6 +43,8 @@ use crate::exploration::{make_strategy, Blacklist, GoalSource, GoalStrategy};
 use crate::mapping::{FusionConfig, GpConfig, GpMap, LogOddsMap, TeamMap};
 use crate::planning::CostmapConfig;
 use crate::timing::rescale_ticks;
+pub use stuck::StuckConfig;
+use stuck::StuckWatch;
 
 pub use crate::exploration::NeighbourView;
 
@@ -133,6 +136,8 @@ pub struct BrainConfig {
     pub seal: crate::exploration::seal::SealConfig,
     /// Barrier-certificate filter (`--strategy seal`).
     pub cbf: crate::control::cbf::CbfConfig,
+    /// When a robot that has a goal counts as stuck, and its recovery window.
+    pub stuck: StuckConfig,
 }
 
 impl Default for BrainConfig {
@@ -172,6 +177,7 @@ impl Default for BrainConfig {
             hull: crate::exploration::hull::HullConfig::default(),
             seal: crate::exploration::seal::SealConfig::default(),
             cbf: crate::control::cbf::CbfConfig::default(),
+            stuck: StuckConfig::default(),
         }
     }
 }
@@ -187,6 +193,11 @@ impl BrainConfig {
             blacklist_ticks: scale(self.blacklist_ticks),
             body_max_age_ticks: rescale_ticks(self.body_max_age_ticks, period_s),
             view_max_age_ticks: rescale_ticks(self.view_max_age_ticks, period_s),
+            stuck: StuckConfig {
+                stuck_ticks: scale(self.stuck.stuck_ticks),
+                recovery_ticks: scale(self.stuck.recovery_ticks),
+                ..self.stuck
+            },
             ..self
         }
     }
@@ -220,6 +231,8 @@ pub struct BrainStats {
     pub blocked_ticks: u64,
     /// Ticks on which the barrier certificates changed the command (`seal`).
     pub barrier_ticks: u64,
+    /// Recovery windows opened because the body stayed put with a goal.
+    pub recoveries: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -260,6 +273,7 @@ pub struct Brain {
     plan_failed: bool,
     frontiers: usize,
     blocked_run: u32,
+    stuck: StuckWatch,
     spun_rad: f64,
     last_yaw: Option<f64>,
     stats: BrainStats,
@@ -310,6 +324,7 @@ impl Brain {
             plan_failed: false,
             frontiers: 0,
             blocked_run: 0,
+            stuck: StuckWatch::default(),
             spun_rad: 0.0,
             last_yaw: None,
             stats: BrainStats::default(),
@@ -438,8 +453,14 @@ impl Brain {
             self.declare_done(tick);
             return self.stopped(true);
         };
+        self.watch_stuck(tick, pose_odom);
         let (v, w) = if self.strategy.barrier_filter() {
-            self.barrier(pose_odom, v, w, scan, neighbours.fresh)
+            let walls = if self.stuck.recovering(tick) {
+                None
+            } else {
+                scan
+            };
+            self.barrier(pose_odom, v, w, walls, neighbours.fresh)
         } else {
             (v, w)
         };
@@ -486,6 +507,23 @@ impl Brain {
         if tick.saturating_sub(g.last_progress_tick) > self.cfg.no_progress_ticks as u64 {
             let p = g.point;
             self.drop_goal(tick, p, DropReason::NoProgress);
+        }
+    }
+
+    /// Opens a recovery window (logged) when the body has stayed put with a goal.
+    fn watch_stuck(&mut self, tick: u64, pose: Pose2) {
+        let pos = (pose.x_m, pose.y_m);
+        if self
+            .stuck
+            .update(&self.cfg.stuck, tick, pos, self.goal.is_some())
+        {
+            self.stats.recoveries += 1;
+            self.events.push(BrainEvent::Recovery {
+                tick,
+                x_m: pos.0,
+                y_m: pos.1,
+                ticks: self.cfg.stuck.recovery_ticks,
+            });
         }
     }
 

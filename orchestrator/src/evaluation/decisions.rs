@@ -3,7 +3,7 @@
 //!
 //! Each line is one JSON object `{"robot", "sim_time_s", "tick", "event", …}` with `event`
 //! one of `goal` (with `source` frontier | region | market | fallback and `kept`: the same
-//! goal area as before), `drop` (with `reason`), `done`, `resumed`. A restarted agent
+//! goal area as before), `drop` (with `reason`), `done`, `resumed`, `recovery`. A restarted agent
 //! appends to the same file. Reading is forgiving: a line that is not such an object (a
 //! truncated last line of a killed agent, an unknown event, a goal without a known source or
 //! `kept`) is skipped and counted; empty lines are ignored.
@@ -23,6 +23,8 @@ pub struct DecisionTally {
     pub drops: BTreeMap<String, u64>,
     pub done: u64,
     pub resumed: u64,
+    /// "recovery" events (stuck body, barrier let the walls go for a window).
+    pub recoveries: u64,
     pub malformed: u64,
 }
 
@@ -60,6 +62,7 @@ impl DecisionTally {
             }
             Some("done") => self.done += 1,
             Some("resumed") => self.resumed += 1,
+            Some("recovery") => self.recoveries += 1,
             _ => return false,
         }
         true
@@ -88,6 +91,7 @@ impl DecisionTally {
         }
         self.done += other.done;
         self.resumed += other.resumed;
+        self.recoveries += other.recoveries;
         self.malformed += other.malformed;
     }
 
@@ -99,6 +103,7 @@ impl DecisionTally {
             drops: Some(self.drops.clone()),
             done_declarations: Some(self.done),
             resumptions: Some(self.resumed),
+            recoveries: Some(self.recoveries),
             decision_log_malformed_lines: Some(self.malformed),
         }
     }

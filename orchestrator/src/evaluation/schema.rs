@@ -202,6 +202,10 @@ pub struct DecisionCounts {
     /// "resumed" events: frontiers came back after "done".
     #[serde(default)]
     pub resumptions: Option<u64>,
+    /// "recovery" events: the body stayed put with a goal and the barrier let the walls go
+    /// for a short window.
+    #[serde(default)]
+    pub recoveries: Option<u64>,
     /// Lines of the log that were skipped (not a JSON object of a known event).
     #[serde(default)]
     pub decision_log_malformed_lines: Option<u64>,

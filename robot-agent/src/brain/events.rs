@@ -64,4 +64,12 @@ pub enum BrainEvent {
     },
     /// Frontiers appeared again after "done" (a neighbour's map, a changed map).
     Resumed { tick: u64 },
+    /// The body stayed put with a goal: for `ticks` the barrier ignores the walls' scan
+    /// points (neighbours and the lidar safety filter still apply).
+    Recovery {
+        tick: u64,
+        x_m: f64,
+        y_m: f64,
+        ticks: u32,
+    },
 }

@@ -318,7 +318,7 @@ fn decisions_section(md: &mut String, report: &Report) {
         "\n## Decisions (logs/decisions-<i>.jsonl)\n\nNew goals by source (a kept goal is not \
          new), every goal event, drops by reason, \"done\" declarations.\n\n\
          | id | frontier | region | market | fallback | goal events | drops | done | resumed | \
-         malformed lines |\n|---|---|---|---|---|---|---|---|---|---|\n",
+         stuck recoveries | malformed lines |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows: Vec<(String, &crate::evaluation::schema::DecisionCounts)> = report
         .agents
@@ -330,7 +330,7 @@ fn decisions_section(md: &mut String, report: &Report) {
         let g = d.goal_sources;
         put_line!(
             md,
-            "| {id} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {id} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             opt_u64(g.map(|g| g.frontier)),
             opt_u64(g.map(|g| g.region)),
             opt_u64(g.map(|g| g.market)),
@@ -339,6 +339,7 @@ fn decisions_section(md: &mut String, report: &Report) {
             drops_cell(d.drops.as_ref()),
             opt_u64(d.done_declarations),
             opt_u64(d.resumptions),
+            opt_u64(d.recoveries),
             opt_u64(d.decision_log_malformed_lines),
         );
     }

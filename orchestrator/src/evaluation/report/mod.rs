@@ -190,6 +190,7 @@ mod tests {
             "drops",
             "done_declarations",
             "resumptions",
+            "recoveries",
             "decision_log_malformed_lines",
             "region_goal_share",
         ] {
