@@ -10,6 +10,7 @@ use ipc_types::msg::{
 };
 
 use crate::evaluation::{report, schema, tables};
+use crate::recording::replay;
 use crate::runtime::bench::{self, BenchArgs};
 use crate::runtime::plan::UpArgs;
 use crate::runtime::up;
@@ -84,6 +85,18 @@ pub enum Cmd {
     },
     /// Re-render report.md of a run directory from its report.json.
     Report { run_dir: PathBuf },
+    /// Draw a recorded run (RUN_DIR/recording.mcap) as PNG frames and an HTML page that
+    /// plays them (RUN_DIR/replay/index.html), for watching without Foxglove.
+    Replay {
+        /// Run folder (or an .mcap file).
+        run_dir: PathBuf,
+        /// Simulated seconds between frames.
+        #[arg(long, default_value_t = 5.0)]
+        every: f64,
+        /// Output folder (default RUN_DIR/replay).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 impl Cli {
@@ -133,6 +146,26 @@ pub fn run(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Cmd::Report { run_dir } => rerender_report(&run_dir),
+        Cmd::Replay {
+            run_dir,
+            every,
+            out,
+        } => {
+            let s = replay::replay(
+                &run_dir,
+                &replay::ReplayOptions {
+                    every_s: every,
+                    out_dir: out,
+                },
+            )?;
+            println!(
+                "{} frames up to t = {:.0} s: open {}",
+                s.frames,
+                s.end_s,
+                s.out_dir.join("index.html").display()
+            );
+            Ok(0)
+        }
         Cmd::Down { run } => acted(run.as_deref(), CTL_DOWN, 0, 0),
     }
 }

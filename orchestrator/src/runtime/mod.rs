@@ -8,6 +8,8 @@
 //!   record), over [`bus`] (the run's iceoryx2 ports), [`children`] (the child command
 //!   lines, built from [`ipc_types::cli`]), [`agents`] (per-agent state), [`observe`]
 //!   (per-tick bookkeeping), [`serve`] (answering control requests) and [`display`];
+//! * [`recorder`]: what the observer copies out for `recording.mcap` and the live view
+//!   ([`crate::recording`]);
 //! * [`procs`]: spawning, `wait4` reaping with rusage, /proc metering, the stop ladder;
 //! * [`runs`]: the registry of active runs and iceoryx2 cleanup;
 //! * [`control`]: the `status`, `kill`, `restart`, `down` clients;
@@ -22,6 +24,7 @@ pub mod display;
 pub mod observe;
 pub mod plan;
 pub mod procs;
+pub mod recorder;
 pub mod runs;
 pub mod serve;
 pub mod supervise;

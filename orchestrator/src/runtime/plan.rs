@@ -14,6 +14,8 @@ use ipc_types::Pose2;
 use world_server::starts;
 use world_server::world::World;
 
+use crate::recording::{RecordLevel, DEFAULT_VIEW_ADDR};
+
 /// When a dead agent is started again.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum RestartPolicy {
@@ -69,6 +71,15 @@ pub struct UpArgs {
     /// Seconds the team may take to start (wall clock).
     #[arg(long = "startup-timeout", default_value_t = 60)]
     pub startup_timeout_s: u64,
+    // --- issue 16: recording and live view (crate::recording) ---
+    /// What `recording.mcap` holds: off, light (poses, plans, maps every 5 s) or full (maps
+    /// and GP beliefs every second, lidar scans).
+    #[arg(long, value_enum, default_value = "light")]
+    pub record: RecordLevel,
+    /// Serve the run live over the Foxglove WebSocket protocol (default 127.0.0.1:8765).
+    #[arg(long, num_args = 0..=1, default_missing_value = DEFAULT_VIEW_ADDR)]
+    pub view: Option<std::net::SocketAddr>,
+    // --- end issue 16 ---
 }
 
 impl UpArgs {
@@ -116,6 +127,13 @@ impl UpArgs {
             value("config", c);
         }
         value("startup-timeout", &self.startup_timeout_s.to_string());
+        // issue 16
+        if let Some(p) = self.record.to_possible_value() {
+            value("record", &p.get_name());
+        }
+        if let Some(addr) = self.view {
+            value("view", &addr.to_string());
+        }
         if self.quiet {
             a.push("--quiet".into());
         }
@@ -376,8 +394,13 @@ mod tests {
             config: Some("-odd.json".into()),
             quiet: true,
             startup_timeout_s: 5,
+            record: RecordLevel::Full,
+            view: Some("127.0.0.1:9001".parse().unwrap()),
             ..d
         };
         assert_eq!(parse(x.to_args()), x);
+        let bare = UpArgs::try_parse_from(["up", "--view", "--quiet"]).unwrap();
+        assert_eq!(bare.view, Some(DEFAULT_VIEW_ADDR.parse().unwrap()));
+        assert_eq!(d.record, RecordLevel::Light);
     }
 }

@@ -30,6 +30,7 @@ use crate::runtime::display::{Display, Every, Progress};
 use crate::runtime::observe::{End, Observer, PROGRESS_EVERY_TICKS};
 use crate::runtime::plan::{RestartPolicy, RunPlan};
 use crate::runtime::procs::{self, Exit};
+use crate::runtime::recorder::RunRecorder;
 use crate::runtime::serve::{self, RunView};
 
 /// Restarts of one agent after which it stays down.
@@ -52,9 +53,13 @@ pub struct UpOutcome {
 pub fn supervise(plan: &RunPlan) -> Result<UpOutcome> {
     let mut supervisor = Supervisor::start(plan)?;
     supervisor.run_until_end();
+    let recorder = supervisor.recorder.take(); // issue 16
     let collected = supervisor.teardown();
     let end = collected.end.clone();
     let record = assemble_record(plan, collected);
+    if let Some(r) = recorder {
+        r.finish(&record, &end); // issue 16: final maps, then the file is closed
+    }
     let report = evaluation::evaluate_and_write(
         &plan.run_dir,
         &record,
@@ -94,6 +99,8 @@ struct Supervisor<'a> {
     end: Option<End>,
     /// The tick whose truth ended the run; it was not acknowledged, so the world stays there.
     final_tick: Option<u64>,
+    /// issue 16: recording.mcap and the live view (only reads what the observer sees).
+    recorder: Option<RunRecorder>,
 }
 
 /// What teardown leaves for the record.
@@ -110,6 +117,7 @@ impl<'a> Supervisor<'a> {
     fn start(plan: &'a RunPlan) -> Result<Supervisor<'a>> {
         let n = plan.robots();
         let bus = Bus::open(&plan.bus, n)?;
+        let recorder = Some(RunRecorder::start(plan)?); // issue 16, before the children
         let children = Children::new(plan)?;
         let world_pid = children.spawn_world()?;
         let world = WorldProc {
@@ -140,6 +148,7 @@ impl<'a> Supervisor<'a> {
             wall_start: Instant::now(),
             end: None,
             final_tick: None,
+            recorder,
         })
     }
 
@@ -189,6 +198,9 @@ impl<'a> Supervisor<'a> {
         if k % PROGRESS_EVERY_TICKS == 0 {
             self.obs
                 .sample_progress(&mut self.agents, &self.plan.starts, &truth, self.wall_start);
+        }
+        if let Some(r) = self.recorder.as_mut() {
+            r.tick(&truth, &self.agents, &self.obs); // issue 16
         }
         let end = self
             .obs

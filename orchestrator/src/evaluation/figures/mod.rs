@@ -5,7 +5,8 @@
 //! * [`write_image_grid`]: a grid of labelled greyscale images (final maps per method ×
 //!   world, Fig. 3);
 //! * [`write_trajectory_plot`]: true (solid) and estimated (dashed) paths per agent over a
-//!   greyscale map (Fig. 5).
+//!   greyscale map (Fig. 5);
+//! * [`write_replay_frame`]: one frame of `orchestrator replay` (issue 16).
 //!
 //! Drawing is pure Rust: shapes by `tiny-skia` (anti-aliased, no system libraries), text by
 //! `ab_glyph` with the DejaVu Sans font bundled in `orchestrator/assets/` (licence beside it),
@@ -21,6 +22,7 @@ mod axes;
 mod canvas;
 mod grid;
 mod line_plot;
+mod replay_frame;
 mod trajectory;
 
 pub use axes::{format_tick, nice_ticks, widen_range};
@@ -29,6 +31,7 @@ pub use grid::{
     GRID_PAD, GRID_TITLE_HEIGHT,
 };
 pub use line_plot::{write_line_plot, LinePlot, Series};
+pub use replay_frame::{write_replay_frame, ReplayFrame, ReplayLink, ReplayRobot};
 pub use trajectory::{write_trajectory_plot, AgentPaths};
 
 /// Width of a line plot, in pixels.
