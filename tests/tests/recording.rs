@@ -149,7 +149,6 @@ fn a_full_recording_reads_back_with_its_channels_counts_times_and_final_maps() {
         ("/robot_0/map", "foxglove.Grid"),
         ("/robot_1/belief", "foxglove.Grid"),
         ("/robot_0/map_fused", "foxglove.Grid"),
-        ("/robot_1/belief_fused", "foxglove.Grid"),
         ("/robot_0/plan", "foxglove.SceneUpdate"),
         ("/robot_1/frontiers", "foxglove.SceneUpdate"),
         ("/robot_0/hull", "foxglove.SceneUpdate"),

@@ -59,10 +59,6 @@ pub fn belief(i: usize) -> String {
 pub fn map_fused(i: usize) -> String {
     format!("/robot_{i}/map_fused")
 }
-/// `foxglove.Grid` in `odom_i`, once at the end: the belief of the final fused map.
-pub fn belief_fused(i: usize) -> String {
-    format!("/robot_{i}/belief_fused")
-}
 /// `foxglove.SceneUpdate` in `odom_i`: goal (with its source) and planned path.
 pub fn plan(i: usize) -> String {
     format!("/robot_{i}/plan")
@@ -131,7 +127,6 @@ mod layout_tests {
                         map(i),
                         belief(i),
                         map_fused(i),
-                        belief_fused(i),
                         plan(i),
                         frontiers(i),
                         hull(i),

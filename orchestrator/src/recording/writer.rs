@@ -275,7 +275,6 @@ struct RobotChannels {
     map: Channel<Grid>,
     belief: Option<Channel<Grid>>,
     map_fused: Channel<Grid>,
-    belief_fused: Option<Channel<Grid>>,
     plan: Channel<SceneUpdate>,
     frontiers: Channel<SceneUpdate>,
     hull: Channel<SceneUpdate>,
@@ -327,9 +326,6 @@ impl Channels {
                     .gp
                     .then(|| ctx.channel_builder(topics::belief(i)).build()),
                 map_fused: ctx.channel_builder(topics::map_fused(i)).build(),
-                belief_fused: opts
-                    .gp
-                    .then(|| ctx.channel_builder(topics::belief_fused(i)).build()),
                 plan: ctx.channel_builder(topics::plan(i)).build(),
                 frontiers: ctx.channel_builder(topics::frontiers(i)).build(),
                 hull: ctx.channel_builder(topics::hull(i)).build(),
@@ -600,11 +596,9 @@ impl Writer {
             }
             self.fingerprints.insert(i, fp);
         }
+        // The fused map an agent leaves is log-odds only (no GP belief to show).
         let (occ, bel) = if fused {
-            (
-                &self.ch.robot[i].map_fused,
-                self.ch.robot[i].belief_fused.as_ref(),
-            )
+            (&self.ch.robot[i].map_fused, None)
         } else {
             (&self.ch.robot[i].map, self.ch.robot[i].belief.as_ref())
         };
