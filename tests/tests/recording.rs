@@ -400,6 +400,23 @@ fn the_live_view_speaks_the_foxglove_protocol_while_the_run_goes_on() {
     );
 }
 
+/// A report without what is metered on the wall clock (pids, CPU, RSS, wall time, RTF)
+/// or names the run (its id): everything else a lockstep run computes.
+fn computed(mut r: serde_json::Value) -> serde_json::Value {
+    for k in ["run_id", "wall_time_s", "real_time_factor"] {
+        r["run"].as_object_mut().unwrap().remove(k);
+    }
+    let metered = ["pid", "pids", "peak_rss_mb", "cpu_percent_realtime"];
+    for a in r["agents"].as_array_mut().unwrap() {
+        for k in metered {
+            a.as_object_mut().unwrap().remove(k);
+        }
+    }
+    r.as_object_mut().unwrap().remove("world_server");
+    r.as_object_mut().unwrap().remove("orchestrator");
+    r
+}
+
 #[test]
 fn recording_and_live_view_do_not_change_the_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -407,50 +424,38 @@ fn recording_and_live_view_do_not_change_the_run() {
     let plain = two_robot_args(&map, &["--max-sim-time", "30", "--record", "off"]);
     let watched = two_robot_args(
         &map,
-        &[
-            "--max-sim-time",
-            "30",
-            "--record",
-            "full",
-            "--view",
-            "127.0.0.1:0",
-        ],
+        &["--max-sim-time", "30", "--record", "light", "--view", "127.0.0.1:0"],
     );
     let mut a = start(tempfile::tempdir().unwrap(), &plain);
-    assert!(
-        matches!(a.wait(Duration::from_secs(300)), 0 | 1),
-        "{}",
-        a.stderr()
-    );
+    assert!(matches!(a.wait(Duration::from_secs(300)), 0 | 1), "{}", a.stderr());
     let mut b = start(tempfile::tempdir().unwrap(), &watched);
-    assert!(
-        matches!(b.wait(Duration::from_secs(300)), 0 | 1),
-        "{}",
-        b.stderr()
-    );
+    assert!(matches!(b.wait(Duration::from_secs(300)), 0 | 1), "{}", b.stderr());
     let (ra, rb) = (a.report(), b.report());
-    assert_eq!(ra["run"]["sim_time_s"], rb["run"]["sim_time_s"]);
-    for k in [
-        "explored_fraction",
-        "total_distance_m",
-        "ate_m",
-        "ale_m",
-        "map_ssim",
-        "collisions",
-    ] {
-        assert_eq!(
-            ra["team"][k], rb["team"][k],
-            "team {k} differs with recording"
-        );
+    assert!(ra["team"]["explored_fraction"].as_f64().unwrap() > 0.0);
+    let (ca, cb) = (computed(ra), computed(rb));
+    for part in ["run", "team", "agents"] {
+        assert_eq!(ca[part], cb[part], "report.json {part} differs with --record/--view");
     }
+    assert_eq!(ca, cb, "report.json differs with --record/--view");
+    assert!(!a.out.join("recording.mcap").exists(), "--record off writes no file");
+
+    // Light: maps every 5 s (when changed) plus the final one, no scans.
+    let rec = read_recording(&b.out.join("recording.mcap"));
+    assert!(!rec.messages.contains_key("/robot_0/scan"), "light has no scans");
+    assert!(!rec.schemas.contains_key("/robot_0/scan"));
+    let sim_time_s = cb["run"]["sim_time_s"].as_f64().unwrap();
+    let last_tick = (sim_time_s / DT_S).round() as u64;
+    assert_eq!(rec.messages["/tf"].len() as u64, last_tick + 1);
     for i in 0..2 {
-        for k in ["distance_m", "bytes_sent", "bytes_received", "ate_m"] {
-            assert_eq!(
-                ra["agents"][i][k], rb["agents"][i][k],
-                "agent {i} {k} differs with recording"
-            );
-        }
+        let maps: Vec<u64> = rec.messages[&format!("/robot_{i}/map")]
+            .iter()
+            .map(|m| m.0)
+            .collect();
+        let (_, rest) = maps.split_last().unwrap();
+        assert!(rest.iter().all(|t| t % 5_000_000_000 == 0), "{maps:?}");
+        assert!(maps.len() as u64 <= last_tick / 25 + 2, "{maps:?}");
+        let radio = &rec.messages[&format!("/robot_{i}/radio")];
+        assert!(radio.iter().all(|m| m.0 % 1_000_000_000 == 0), "radio at 1 Hz");
     }
-    assert!(b.out.join("recording.mcap").exists());
     drop(dir);
 }
