@@ -104,9 +104,7 @@ fn probe(addr: SocketAddr, wait: Duration) -> Result<(), String> {
             _ => {}
         }
     }
-    let (n, bytes) = counts
-        .values()
-        .fold((0, 0), |(n, b), c| (n + c.0, b + c.1));
+    let (n, bytes) = counts.values().fold((0, 0), |(n, b), c| (n + c.0, b + c.1));
     for (t, (m, b)) in &counts {
         println!("{t}\t{m} messages\t{b} bytes");
     }

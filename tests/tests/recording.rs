@@ -390,7 +390,7 @@ fn the_live_view_speaks_the_foxglove_protocol_while_the_run_goes_on() {
         stamps.windows(2).all(|w| w[1] > w[0]),
         "simulated time advances: {stamps:?}"
     );
-    let _ = ws.close(None);
+    ws.close(None).ok(); // the server may already be closing as the run ends
     drop(ws);
     let code = run.wait(Duration::from_secs(120));
     assert!(code == 0 || code == 1, "up failed: {}", run.stderr());
@@ -424,24 +424,48 @@ fn recording_and_live_view_do_not_change_the_run() {
     let plain = two_robot_args(&map, &["--max-sim-time", "30", "--record", "off"]);
     let watched = two_robot_args(
         &map,
-        &["--max-sim-time", "30", "--record", "light", "--view", "127.0.0.1:0"],
+        &[
+            "--max-sim-time",
+            "30",
+            "--record",
+            "light",
+            "--view",
+            "127.0.0.1:0",
+        ],
     );
     let mut a = start(tempfile::tempdir().unwrap(), &plain);
-    assert!(matches!(a.wait(Duration::from_secs(300)), 0 | 1), "{}", a.stderr());
+    assert!(
+        matches!(a.wait(Duration::from_secs(300)), 0 | 1),
+        "{}",
+        a.stderr()
+    );
     let mut b = start(tempfile::tempdir().unwrap(), &watched);
-    assert!(matches!(b.wait(Duration::from_secs(300)), 0 | 1), "{}", b.stderr());
+    assert!(
+        matches!(b.wait(Duration::from_secs(300)), 0 | 1),
+        "{}",
+        b.stderr()
+    );
     let (ra, rb) = (a.report(), b.report());
     assert!(ra["team"]["explored_fraction"].as_f64().unwrap() > 0.0);
     let (ca, cb) = (computed(ra), computed(rb));
     for part in ["run", "team", "agents"] {
-        assert_eq!(ca[part], cb[part], "report.json {part} differs with --record/--view");
+        assert_eq!(
+            ca[part], cb[part],
+            "report.json {part} differs with --record/--view"
+        );
     }
     assert_eq!(ca, cb, "report.json differs with --record/--view");
-    assert!(!a.out.join("recording.mcap").exists(), "--record off writes no file");
+    assert!(
+        !a.out.join("recording.mcap").exists(),
+        "--record off writes no file"
+    );
 
     // Light: maps every 5 s (when changed) plus the final one, no scans.
     let rec = read_recording(&b.out.join("recording.mcap"));
-    assert!(!rec.messages.contains_key("/robot_0/scan"), "light has no scans");
+    assert!(
+        !rec.messages.contains_key("/robot_0/scan"),
+        "light has no scans"
+    );
     assert!(!rec.schemas.contains_key("/robot_0/scan"));
     let sim_time_s = cb["run"]["sim_time_s"].as_f64().unwrap();
     let last_tick = (sim_time_s / DT_S).round() as u64;
@@ -455,7 +479,10 @@ fn recording_and_live_view_do_not_change_the_run() {
         assert!(rest.iter().all(|t| t % 5_000_000_000 == 0), "{maps:?}");
         assert!(maps.len() as u64 <= last_tick / 25 + 2, "{maps:?}");
         let radio = &rec.messages[&format!("/robot_{i}/radio")];
-        assert!(radio.iter().all(|m| m.0 % 1_000_000_000 == 0), "radio at 1 Hz");
+        assert!(
+            radio.iter().all(|m| m.0 % 1_000_000_000 == 0),
+            "radio at 1 Hz"
+        );
     }
     drop(dir);
 }

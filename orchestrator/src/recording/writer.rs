@@ -185,7 +185,9 @@ impl Recorder {
     /// Writes the final maps and the end, closes the file and stops the live server.
     pub fn finish(mut self, f: FinalSample) -> RecordingSummary {
         if let Some(tx) = self.tx.take() {
-            let _ = tx.send(Msg::Finish(Box::new(f)));
+            if tx.send(Msg::Finish(Box::new(f))).is_err() {
+                warn!("the recorder thread has stopped; the recording lacks the final maps");
+            }
         }
         match self.worker.take().map(JoinHandle::join) {
             Some(Ok(s)) => s,
@@ -203,7 +205,9 @@ impl Drop for Recorder {
         // Closing the queue lets the thread finish the file.
         self.tx.take();
         if let Some(w) = self.worker.take() {
-            let _ = w.join();
+            if w.join().is_err() {
+                warn!("the recorder thread panicked; the recording may lack its end");
+            }
         }
     }
 }
