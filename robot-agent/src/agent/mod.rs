@@ -177,8 +177,11 @@ impl Agent {
             ..BrainConfig::default()
         }
         .with_control_period(dt);
+        let mut loop_closure = true;
         for (name, value) in &cfg.tuning {
-            if !apply_tuning(&mut brain_cfg, name, *value) {
+            if name == "loop_closure" {
+                loop_closure = *value != 0.0;
+            } else if !apply_tuning(&mut brain_cfg, name, *value) {
                 warn!("unknown tuning parameter {name:?} ignored");
             }
         }
@@ -189,6 +192,7 @@ impl Agent {
                 radio: cfg.radio,
                 odom_noise: cfg.odom_noise,
                 mapping: cfg.mapping,
+                loop_closure,
                 ..LocalizerConfig::new(cfg.localization, me as u32)
             }
             .with_control_period(dt),

@@ -163,6 +163,17 @@ impl Agent {
             scans_rejected = self.scans_rejected,
             "localization summary"
         );
+        if let Some(c) = self.loc.closure_stats() {
+            info!(
+                keyframes = c.keyframes,
+                attempts = c.attempts,
+                accepted = c.accepted,
+                gated = c.gated,
+                rejected = c.rejected,
+                map_rebuilds = c.map_rebuilds,
+                "loop closure summary"
+            );
+        }
     }
 }
 

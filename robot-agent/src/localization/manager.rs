@@ -25,6 +25,7 @@ use nalgebra::Matrix3;
 
 use super::dgorl::{Dgorl, DgorlConfig, Hypothesis, RadioModel, RangeEdge};
 use super::field::LikelihoodField;
+use super::graph::{ClosureConfig, ClosureStats, GraphConfig, LoopCloser};
 use super::mapmatch::{self, MatchConfig, MatchResult, SearchWindow};
 use super::pf::{MapSource, ParticleFilter, PfConfig};
 use super::OccupancyView;
@@ -76,6 +77,9 @@ pub struct LocalizerConfig {
     /// A map-refined frame is rejected when its robust RSSI cost exceeds the best
     /// hypothesis' by more than this (the map found a look-alike place the radio rules out).
     pub rssi_slack: f64,
+    /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
+    /// gp`); `SEAL_TUNE=loop_closure=0` turns it off for comparisons.
+    pub loop_closure: bool,
 }
 
 impl LocalizerConfig {
@@ -99,6 +103,7 @@ impl LocalizerConfig {
             match_points: 400,
             map_support_gain: 20.0,
             rssi_slack: 30.0,
+            loop_closure: true,
         }
     }
 
@@ -173,6 +178,8 @@ pub struct Localizer {
     peers: BTreeMap<u32, PeerLoc>,
     known: BTreeMap<u32, Pose2>,
     stats: LocalizerStats,
+    /// The own pose graph ([`super::graph`]): `seal` with the filter's own scan map only.
+    closer: Option<LoopCloser>,
 }
 
 impl Localizer {
@@ -204,8 +211,17 @@ impl Localizer {
             peers: BTreeMap::new(),
             known,
             stats: LocalizerStats::default(),
+            closer: (cfg.loop_closure
+                && cfg.mode == Localization::Seal
+                && cfg.mapping == Mapping::Gp)
+                .then(|| LoopCloser::new(GraphConfig::default(), ClosureConfig::default())),
             cfg,
         }
+    }
+
+    /// What the loop closure did (`None` where it does not run).
+    pub fn closure_stats(&self) -> Option<ClosureStats> {
+        self.closer.as_ref().map(|c| c.stats())
     }
 
     pub fn mode(&self) -> Localization {
@@ -220,6 +236,12 @@ impl Localizer {
     /// `estimate ∘ odom⁻¹ ∘ odom_now`; the neighbours' frames are restored as they were.
     pub fn restore(&mut self, ck: &LocalizationCheckpoint) {
         self.restore = Some(ck.clone());
+        if self.closer.take().is_some() {
+            // The graph is not checkpointed: a new one would start at the restored pose
+            // without the scans the filter's seeded map holds, and its re-anchored map
+            // would lose them.
+            tracing::info!("loop closure off after a checkpoint restore");
+        }
         for &(robot, t, conf, map_supported) in &ck.frames {
             if robot == self.cfg.me || !t.is_finite() || !conf.is_finite() {
                 continue;
@@ -290,9 +312,19 @@ impl Localizer {
                 if let Some(prev) = self.last_odom {
                     pf.predict(prev, odom);
                 }
+                let mut corrected = None;
                 if let Some(scan) = scan.filter(|s| s.tick() == tick && !s.is_empty()) {
                     if let super::pf::Correction::Updated { .. } = pf.correct(own_map, scan) {
                         self.stats.corrections += 1;
+                        corrected = Some(scan);
+                    }
+                }
+                if let (Some(lc), Some(scan)) = (&mut self.closer, corrected) {
+                    if let Some(c) = lc.on_estimate(tick, pf.estimate(), scan) {
+                        pf.shift(c.world_from_old);
+                        if c.rebuild_map {
+                            pf.rebuild_scan_map(lc.keyframe_scans());
+                        }
                     }
                 }
                 pf.estimate()

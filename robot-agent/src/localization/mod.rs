@@ -11,6 +11,7 @@
 
 pub mod dgorl;
 pub mod field;
+pub mod graph;
 pub mod manager;
 pub mod mapmatch;
 pub mod pf;

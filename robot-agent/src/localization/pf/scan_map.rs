@@ -94,3 +94,36 @@ impl ParticleFilter {
         }
     }
 }
+
+impl ParticleFilter {
+    /// Moves the whole belief rigidly by `world_from_old` (a loop closure's correction of
+    /// the newest key frame): every particle and the carried refined estimate; the
+    /// likelihood table is rebuilt at the next correction.
+    pub fn shift(&mut self, world_from_old: Pose2) {
+        if !world_from_old.is_finite() {
+            return;
+        }
+        for (p, _) in &mut self.particles {
+            *p = world_from_old.compose(p);
+        }
+        self.refined = self.refined.map(|r| world_from_old.compose(&r));
+        self.reference = None;
+    }
+
+    /// Re-anchors the own scan map ([`MapSource::Own`]): a fresh map with `scans`
+    /// integrated at their poses, oldest first. No-op in [`MapSource::Caller`] mode.
+    ///
+    /// [`MapSource::Own`]: super::MapSource::Own
+    /// [`MapSource::Caller`]: super::MapSource::Caller
+    pub fn rebuild_scan_map<'a>(&mut self, scans: impl Iterator<Item = (Pose2, Scan<'a>)>) {
+        if self.scan_map.is_none() {
+            return;
+        }
+        let mut map = crate::mapping::LogOddsMap::new(self.cfg.scan_map_extent_m);
+        for (pose, scan) in scans {
+            map.integrate_scan(pose, &scan);
+        }
+        self.scan_map = Some(ScanMap(map));
+        self.reference = None;
+    }
+}
