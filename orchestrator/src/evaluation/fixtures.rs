@@ -93,6 +93,8 @@ pub(crate) fn sample_record(_world: &World) -> RunRecord {
         bytes_received: 2000,
         max_envelope_bytes: 300,
         envelopes_rejected: 0,
+        statuses_rejected: 0,
+        share_messages_unparsed: 0,
         truth: vec![stamped(0.0, 0.25, 0.25, 0.0), stamped(1.0, 0.28, 0.26, 0.0)],
         estimate_odom: vec![stamped(0.0, 0.0, 0.0, 0.0), stamped(1.0, 0.03, 0.01, 0.0)],
         relative: if id == 0 {

@@ -374,6 +374,8 @@ pub fn evaluate_with_truth(
                 bytes_received: a.bytes_received,
                 max_envelope_bytes: a.max_envelope_bytes,
                 envelopes_rejected: a.envelopes_rejected,
+                statuses_rejected: a.statuses_rejected,
+                share_messages_unparsed: a.share_messages_unparsed,
                 distance_m: finite_or_zero(a.distance_m),
                 collisions: a.collisions,
                 ate_m: start.and_then(|s| ate_m(&a.truth, &a.estimate_odom, s)),

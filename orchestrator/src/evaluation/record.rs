@@ -81,6 +81,10 @@ pub struct AgentRecord {
     pub bytes_received: u64,
     pub max_envelope_bytes: u64,
     pub envelopes_rejected: u64,
+    /// Statuses on the agent's service that were not its own (dropped).
+    pub statuses_rejected: u64,
+    /// Messages on its share service whose header did not parse (dropped).
+    pub share_messages_unparsed: u64,
     /// True trajectory in `world`.
     pub truth: Vec<Stamped>,
     /// The agent's own pose estimate in its `odom` frame, as reported in its status.

@@ -230,6 +230,14 @@ pub struct AgentReport {
     pub max_envelope_bytes: u64,
     #[serde(default)]
     pub envelopes_rejected: u64,
+    /// Statuses on the agent's status service that no incarnation of it sent (another id,
+    /// a stranger's pid, an unknown state, a non-finite pose), dropped by the orchestrator.
+    #[serde(default)]
+    pub statuses_rejected: u64,
+    /// Messages on the agent's share service whose envelope header did not parse, dropped
+    /// by the orchestrator (the receiving agents count their own rejections).
+    #[serde(default)]
+    pub share_messages_unparsed: u64,
     #[serde(deserialize_with = "f64_or_nan")]
     pub distance_m: f64,
     #[serde(default)]

@@ -44,6 +44,11 @@ pub struct AgentSlot {
     pub bytes_out_per_s: f64,
     pub cpu_percent: f64,
     pub record: AgentRecord,
+    /// Statuses on its service that no incarnation of it sent (wrong id, a stranger's pid,
+    /// an unknown state, a non-finite pose), dropped: (count, the first reason).
+    pub statuses_rejected: (u64, Option<&'static str>),
+    /// Messages on its share service whose envelope header did not parse, dropped.
+    pub shares_unparsed: u64,
 }
 
 impl AgentSlot {
@@ -76,6 +81,8 @@ impl AgentSlot {
                 id,
                 ..AgentRecord::default()
             },
+            statuses_rejected: (0, None),
+            shares_unparsed: 0,
         }
     }
 
@@ -109,6 +116,44 @@ impl AgentSlot {
             && self
                 .last_status
                 .is_some_and(|s| s.epoch == self.incarnation && s.state == AgentState::Done as u32)
+    }
+
+    /// Why `s`, read on this agent's status service, is not a status of any incarnation
+    /// of it (None: it is). Statuses are not authenticated; this keeps out what another
+    /// process on the bus publishes there by mistake or malice without forging a pid.
+    pub fn status_rejection(&self, s: &StatusMsg) -> Option<&'static str> {
+        if s.robot_id as usize != self.id {
+            Some("another robot's id")
+        } else if !self.pids.contains(&s.pid) {
+            Some("the pid of no incarnation of this agent")
+        } else if AgentState::from_u32(s.state).is_none() {
+            Some("an unknown state")
+        } else if !(s.x_m.is_finite() && s.y_m.is_finite() && s.yaw_rad.is_finite()) {
+            Some("a non-finite pose")
+        } else if s.neighbours as usize > s.neighbour.len() {
+            Some("more neighbour entries than the message holds")
+        } else {
+            None
+        }
+    }
+
+    /// Queues a status read on this agent's service, or drops and counts it.
+    pub fn admit_status(&mut self, s: StatusMsg) {
+        match self.status_rejection(&s) {
+            None => self.pending_status.push_back(s),
+            Some(why) => {
+                if self.statuses_rejected.0 == 0 {
+                    tracing::warn!(
+                        "agent {}: dropped a status on its service from pid {} ({why}); \
+                         further ones are counted in report.json",
+                        self.id,
+                        s.pid
+                    );
+                }
+                self.statuses_rejected.0 += 1;
+                self.statuses_rejected.1.get_or_insert(why);
+            }
+        }
     }
 
     /// The current incarnation has reported tick `tick` (or a later one).
@@ -211,6 +256,8 @@ impl AgentSlot {
         r.bytes_received = received;
         r.max_envelope_bytes = self.max_envelope;
         r.envelopes_rejected = rejected;
+        r.statuses_rejected = self.statuses_rejected.0;
+        r.share_messages_unparsed = self.shares_unparsed;
         r.final_state = state;
         r
     }

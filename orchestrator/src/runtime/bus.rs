@@ -109,12 +109,13 @@ impl Bus {
     pub fn drain_agents(&self, agents: &mut [AgentSlot]) {
         for (i, a) in agents.iter_mut().enumerate() {
             while let Ok(Some(s)) = self.status[i].receive() {
-                a.pending_status.push_back(*s.payload());
+                a.admit_status(*s.payload());
             }
             while let Ok(Some(s)) = self.share[i].receive() {
                 let bytes = s.payload();
-                if let Ok(h) = envelope::decode_header(bytes) {
-                    a.pending_shares.push((h.tick, bytes.to_vec()));
+                match envelope::decode_header(bytes) {
+                    Ok(h) => a.pending_shares.push((h.tick, bytes.to_vec())),
+                    Err(_) => a.shares_unparsed += 1,
                 }
             }
         }

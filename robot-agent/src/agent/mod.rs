@@ -177,7 +177,9 @@ impl Agent {
             ..BrainConfig::default()
         }
         .with_control_period(dt);
-        let mut loop_closure = true;
+        // The pose graph is opt-in (`SEAL_TUNE=loop_closure=1`): on the bookstore, seeds
+        // 1–3, it left the mean ATE flat (0.0785 → 0.0771 m) and made seed 1 worse.
+        let mut loop_closure = false;
         for (name, value) in &cfg.tuning {
             if name == "loop_closure" {
                 loop_closure = *value != 0.0;
