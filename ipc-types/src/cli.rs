@@ -59,6 +59,15 @@ pub struct WorldServerCli {
     /// JSON-lines log file.
     #[arg(long)]
     pub log_file: Option<PathBuf>,
+    /// The world's checkpoint file, rewritten every tick once every live agent has
+    /// answered (atomic write + rename).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Continue from `--checkpoint` (a restart after a crash): step the checkpointed tick
+    /// with its recorded commands and carry on from the next one, without the start-up
+    /// handshake. Without a checkpoint file the world starts afresh.
+    #[arg(long, requires = "checkpoint")]
+    pub resume: bool,
 }
 
 impl WorldServerCli {
@@ -80,6 +89,8 @@ impl WorldServerCli {
         a.switch("observer", self.observer);
         a.opt("max-ticks", self.max_ticks.map(|t| t.to_string()));
         a.opt("log-file", self.log_file.as_ref());
+        a.opt("checkpoint", self.checkpoint.as_ref());
+        a.switch("resume", self.resume);
         a.0
     }
 }
@@ -202,6 +213,8 @@ mod tests {
             observer: true,
             max_ticks: Some(10),
             log_file: Some("/tmp/run dir/logs/world-server.jsonl".into()),
+            checkpoint: Some("/tmp/run dir/checkpoints/world.ckpt".into()),
+            resume: true,
         }
     }
 
@@ -239,6 +252,8 @@ mod tests {
             observer: false,
             max_ticks: None,
             log_file: None,
+            checkpoint: None,
+            resume: false,
             ..full
         };
         let args = bare.to_args();
@@ -347,13 +362,16 @@ mod tests {
             robots in 0usize..20, starts in proptest::option::of(text()), seed in any::<u64>(),
             prefix in text(), root in text(), real_time in proptest::option::of(finite()),
             observer in any::<bool>(), max_ticks in proptest::option::of(any::<u64>()),
-            log_file in proptest::option::of(text()),
+            log_file in proptest::option::of(text()), resume in any::<bool>(),
         ) {
             let x = WorldServerCli {
                 world: if map.is_some() { DEFAULT_WORLD.into() } else { world },
                 map: map.map(PathBuf::from),
                 robots, starts, seed, config: None, prefix, root, real_time, observer, max_ticks,
+                checkpoint: (resume || log_file.is_some())
+                    .then(|| PathBuf::from(log_file.clone().unwrap_or_default() + ".ckpt")),
                 log_file: log_file.map(PathBuf::from),
+                resume,
             };
             prop_assert_eq!(parse::<WorldServerCli>("w", x.to_args()).unwrap(), x);
         }

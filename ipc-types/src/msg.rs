@@ -225,7 +225,7 @@ impl StatusMsg {
 
 /// Ground truth of one robot.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("seal.TruthRobot.v1")]
+#[type_name("seal.TruthRobot.v2")]
 #[repr(C)]
 pub struct TruthRobot {
     pub x_m: f64,
@@ -238,11 +238,15 @@ pub struct TruthRobot {
     pub _pad: [u8; 3],
     /// Reachable free world cells this robot's lidar has traversed so far.
     pub seen_cells: u64,
+    /// Control ticks so far the world stepped without a command from this robot's agent
+    /// (dead, restarting or silent: the robot stood still) — the agent's downtime in
+    /// simulated ticks.
+    pub ticks_uncommanded: u64,
 }
 
 /// World → orchestrator only: the truth at the start of a tick.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("seal.TruthMsg.v1")]
+#[type_name("seal.TruthMsg.v2")]
 #[repr(C)]
 pub struct TruthMsg {
     pub tick: u64,
@@ -279,6 +283,10 @@ pub const SUP_ACK: u32 = 0;
 pub const SUP_SHUTDOWN: u32 = 1;
 /// The orchestrator saw agent `robot` die: do not wait for it.
 pub const SUP_AGENT_DOWN: u32 = 2;
+/// Agent `robot` is (about to be) restarted: do not wait for it this tick, and hold the
+/// next tick's publication until it has said hello (bounded by the clock's
+/// `startup_timeout_ms`), so the ticks it misses do not depend on how fast it restarts.
+pub const SUP_AGENT_RESTARTING: u32 = 3;
 
 /// Orchestrator → world.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]

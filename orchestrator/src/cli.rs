@@ -84,6 +84,10 @@ pub enum Cmd {
     },
     /// Re-render report.md of a run directory from its report.json.
     Report { run_dir: PathBuf },
+    /// Remove what runs whose orchestrator died left behind (their processes, /dev/shm
+    /// files, iceoryx2 root folder, registry entry); live runs are not touched. Every other
+    /// subcommand does the same quietly first.
+    Clean,
 }
 
 impl Cli {
@@ -95,7 +99,13 @@ impl Cli {
 
 /// Runs one subcommand; returns the process exit code.
 pub fn run(cli: Cli) -> Result<i32> {
+    // Issue 14 item 4: leftovers of crashed orchestrators go before anything else starts.
+    let orphans = runs::clean_orphans();
     match cli.cmd {
+        Cmd::Clean => {
+            print_cleaned(&orphans);
+            Ok(0)
+        }
         Cmd::Up(args) => run_up(args),
         Cmd::Status { run } => {
             let (r, resp) = ask(run.as_deref(), CTL_STATUS, 0, 0)?;
@@ -134,6 +144,26 @@ pub fn run(cli: Cli) -> Result<i32> {
         }
         Cmd::Report { run_dir } => rerender_report(&run_dir),
         Cmd::Down { run } => acted(run.as_deref(), CTL_DOWN, 0, 0),
+    }
+}
+
+/// `clean`: one paragraph per run cleaned up.
+fn print_cleaned(orphans: &[runs::Orphan]) {
+    if orphans.is_empty() {
+        println!("nothing to clean (no run whose orchestrator is gone)");
+    }
+    for o in orphans {
+        println!(
+            "run {} (orchestrator pid {} gone, prefix {}): killed {:?}, removed {} entries",
+            o.run.run_id,
+            o.run.pid,
+            o.run.prefix,
+            o.killed,
+            o.removed.len()
+        );
+        for p in &o.removed {
+            println!("  {}", p.display());
+        }
     }
 }
 

@@ -94,8 +94,14 @@ impl Run {
     }
 
     pub fn start_in(dir: tempfile::TempDir, args: &[&str]) -> Run {
-        let out = dir.path().join("run");
         let state_dir = dir.path().join("state");
+        Self::start_with_registry(dir, args, state_dir)
+    }
+
+    /// [`Run::start_in`] with the run registry at `state_dir` (runs that share one see
+    /// each other, as runs on one machine do).
+    pub fn start_with_registry(dir: tempfile::TempDir, args: &[&str], state_dir: PathBuf) -> Run {
+        let out = dir.path().join("run");
         let stdout_path = dir.path().join("up.stdout");
         let stderr_path = dir.path().join("up.stderr");
         let child = Command::new(orchestrator())
@@ -167,17 +173,37 @@ impl Run {
 
     /// The run's iceoryx2 prefix, from the registry while running or config.json after.
     pub fn prefix(&self) -> Option<String> {
+        self.run_value("iceoryx2_prefix", "prefix")
+    }
+
+    /// The run's iceoryx2 root folder, from the registry while running or config.json after.
+    pub fn root_path(&self) -> Option<PathBuf> {
+        self.run_value("iceoryx2_root", "root_path")
+            .map(PathBuf::from)
+    }
+
+    /// `key` of config.json, else `registry_key` of the run's registry entry.
+    fn run_value(&self, key: &str, registry_key: &str) -> Option<String> {
         let cfg = std::fs::read_to_string(self.out.join("config.json")).ok();
         if let Some(v) = cfg.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) {
-            if let Some(p) = v["iceoryx2_prefix"].as_str() {
+            if let Some(p) = v[key].as_str() {
                 return Some(p.to_string());
             }
         }
+        // The registry may be shared with other runs: only this run's entry.
+        let out = std::fs::canonicalize(&self.out).unwrap_or_else(|_| self.out.clone());
         let rd = std::fs::read_dir(&self.state_dir).ok()?;
         for e in rd.flatten() {
-            let t = std::fs::read_to_string(e.path()).ok()?;
-            let v: serde_json::Value = serde_json::from_str(&t).ok()?;
-            if let Some(p) = v["prefix"].as_str() {
+            let Ok(t) = std::fs::read_to_string(e.path()) else {
+                continue;
+            };
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(&t) else {
+                continue;
+            };
+            if v["run_dir"].as_str().map(PathBuf::from) != Some(out.clone()) {
+                continue;
+            }
+            if let Some(p) = v[registry_key].as_str() {
                 return Some(p.to_string());
             }
         }
@@ -204,6 +230,7 @@ impl Run {
 impl Drop for Run {
     fn drop(&mut self) {
         let prefix = self.prefix();
+        let root = self.root_path();
         if let Some(mut c) = self.child.take() {
             // SAFETY: plain kill(2) on our own child.
             unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
@@ -225,6 +252,9 @@ impl Drop for Run {
             for f in shm_with_prefix(&p) {
                 let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
             }
+        }
+        if let Some(r) = root.filter(|r| r.starts_with("/tmp/seal-iox2")) {
+            let _ = std::fs::remove_dir_all(r);
         }
     }
 }

@@ -2,6 +2,7 @@
 //!
 //! Pure simulation modules (no IPC) and the iceoryx2 server loop that drives them.
 
+pub mod checkpoint;
 pub mod generate;
 pub mod lidar;
 pub mod odometry;

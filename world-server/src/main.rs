@@ -57,5 +57,7 @@ fn run(args: WorldServerCli) -> Result<()> {
         real_time_factor: args.real_time,
         observer: args.observer,
         max_ticks: args.max_ticks,
+        checkpoint: args.checkpoint,
+        resume: args.resume,
     })
 }

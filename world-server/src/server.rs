@@ -2,28 +2,36 @@
 //! orchestrator (DESIGN §2–3).
 //!
 //! One control tick `k`:
+//! 0. hold: if the supervisor announced that an agent is being restarted, wait (bounded by
+//!    the clock's `startup_timeout_ms`) until it has said hello, so it receives tick `k`;
 //! 1. publish `odom`, `scan`, `radio` of tick `k` for every robot and wake its agent;
 //!    publish `truth` of tick `k` and wake the observer (the orchestrator);
 //! 2. wait until every live agent has answered tick `k` with a command and the observer has
 //!    acknowledged tick `k` — an agent silent past `agent_timeout_ms` is marked absent, its
-//!    robot stops and the world no longer waits for it until it speaks again;
+//!    robot stops and the world no longer waits for it until it speaks again; as soon as
+//!    every live agent has answered, write the world checkpoint (state of `k` + commands);
 //! 3. step the physics one control period with those commands.
 //!
-//! The same seed therefore gives the same run however fast the machine is.
+//! The same seed therefore gives the same run however fast the machine is. A server
+//! started with `resume` continues from the checkpoint instead of the start-up handshake:
+//! it steps the checkpointed tick with the recorded commands and goes on with the next one
+//! ([`crate::checkpoint`]).
 
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use ipc_types::config::SimConfig;
 use ipc_types::msg::{
     CmdMsg, OdomMsg, RadioMsg, SupervisorMsg, TruthMsg, CMD_CONTROL, CMD_HELLO, SUP_ACK,
-    SUP_AGENT_DOWN, SUP_SHUTDOWN,
+    SUP_AGENT_DOWN, SUP_AGENT_RESTARTING, SUP_SHUTDOWN,
 };
 use ipc_types::names;
 use ipc_types::transport::{self, BestEffort, BusSpec, Pub, ScanPub, Sub};
 use ipc_types::Pose2;
 use tracing::{info, warn};
 
+use crate::checkpoint::{self, SlotState, WorldCheckpoint};
 use crate::sim::Sim;
 use crate::world::World;
 
@@ -40,6 +48,10 @@ pub struct ServerArgs {
     pub observer: bool,
     /// Stop after this many ticks (None: until told to stop).
     pub max_ticks: Option<u64>,
+    /// Write the world checkpoint here every tick.
+    pub checkpoint: Option<PathBuf>,
+    /// Continue from `checkpoint` if it exists (a restart after a crash).
+    pub resume: bool,
 }
 
 struct RobotPorts {
@@ -111,8 +123,29 @@ struct Slot {
     live: bool,
     /// Said hello while a tick was in flight: live from the next tick on.
     live_next: bool,
+    /// Its agent is being restarted: the next tick is not published before it said hello.
+    hold: bool,
     /// Command received for the tick in flight.
     cmd: Option<(f64, f64)>,
+}
+
+impl Slot {
+    fn state(&self) -> SlotState {
+        SlotState {
+            live: self.live,
+            live_next: self.live_next,
+            hold: self.hold,
+        }
+    }
+
+    fn from_state(s: SlotState, cmd: Option<(f64, f64)>) -> Slot {
+        Slot {
+            live: s.live,
+            live_next: s.live_next,
+            hold: s.hold,
+            cmd,
+        }
+    }
 }
 
 /// How waiting for a tick's answers ended.
@@ -133,6 +166,9 @@ struct Server {
     observer: bool,
     real_time_factor: Option<f64>,
     max_ticks: Option<u64>,
+    checkpoint: Option<PathBuf>,
+    checkpoint_warned: bool,
+    resume: bool,
     wall_start: Instant,
     /// Notifying the agents and the observer; a lost wake-up only delays them.
     notify: BestEffort,
@@ -155,6 +191,9 @@ pub fn run(args: ServerArgs) -> Result<()> {
         observer: args.observer,
         real_time_factor: args.real_time_factor,
         max_ticks: args.max_ticks,
+        checkpoint: args.checkpoint,
+        checkpoint_warned: false,
+        resume: args.resume,
         wall_start: Instant::now(),
         notify: BestEffort::new("notify the agents or the observer"),
         wait: BestEffort::new("wait on world/wake"),
@@ -167,13 +206,20 @@ pub fn run(args: ServerArgs) -> Result<()> {
 
 impl Server {
     fn run(&mut self) -> Result<()> {
-        if !self.await_hellos()? {
-            return Ok(());
+        if self.resume_from_checkpoint()? {
+            info!(tick = self.sim.tick(), "resumed from the world checkpoint");
+        } else {
+            if !self.await_hellos()? {
+                return Ok(());
+            }
+            info!("all agents ready; starting the clock");
         }
-        info!("all agents ready; starting the clock");
         self.wall_start = Instant::now();
         loop {
             let tick = self.begin_tick();
+            if let Answered::Stop = self.await_held_agents(tick) {
+                return Ok(());
+            }
             self.publish_tick()?;
             match self.await_answers(tick)? {
                 Answered::Stop => return Ok(()),
@@ -185,6 +231,37 @@ impl Server {
             }
             self.step();
         }
+    }
+
+    /// With `resume` and a checkpoint: restores it and steps its tick with its commands, so
+    /// the loop goes on with the next tick. False when there is nothing to resume from.
+    fn resume_from_checkpoint(&mut self) -> Result<bool> {
+        let Some(path) = self.checkpoint.as_ref().filter(|_| self.resume) else {
+            return Ok(false);
+        };
+        let Some(ck) = checkpoint::read(path)? else {
+            warn!(path = %path.display(), "no world checkpoint to resume from; starting afresh");
+            return Ok(false);
+        };
+        anyhow::ensure!(
+            ck.slots.len() == self.slots.len(),
+            "the world checkpoint {} has {} robots, this run {}",
+            path.display(),
+            ck.slots.len(),
+            self.slots.len()
+        );
+        self.sim
+            .restore(&ck.sim)
+            .with_context(|| format!("cannot resume from {}", path.display()))?;
+        for (slot, (s, cmd)) in self.slots.iter_mut().zip(ck.slots.iter().zip(&ck.cmds)) {
+            *slot = Slot::from_state(*s, *cmd);
+        }
+        info!(
+            tick = ck.tick(),
+            "stepping the checkpointed tick with its recorded commands"
+        );
+        self.step();
+        Ok(true)
     }
 
     /// Start-up handshake: every agent says hello once all its ports exist, so nothing it
@@ -223,6 +300,71 @@ impl Server {
             .world_wake
             .timed_wait(|_| {}, Duration::from_millis(20));
         self.wait.check(r);
+    }
+
+    /// Step 0: while an agent that is being restarted has not said hello, the tick is not
+    /// published (so the ticks it misses do not depend on how long its restart takes). A
+    /// hello (or an answer) releases it: its ports exist, it receives this tick. Bounded by
+    /// `startup_timeout_ms`, after which the tick goes on without it; the supervisor's
+    /// "agent down" releases it at once.
+    fn await_held_agents(&mut self, tick: u64) -> Answered {
+        if !self.slots.iter().any(|s| s.hold) {
+            return Answered::Step;
+        }
+        let bound = Duration::from_millis(self.cfg.clock.startup_timeout_ms);
+        let since = Instant::now();
+        let held: Vec<usize> = (0..self.slots.len())
+            .filter(|&i| self.slots[i].hold)
+            .collect();
+        info!(tick, ?held, "holding the clock for restarting agents");
+        loop {
+            let mut ignored_ack = false;
+            if self.read_supervisor(tick, &mut ignored_ack) {
+                info!(tick, "supervisor asked for shutdown");
+                return Answered::Stop;
+            }
+            for (i, p) in self.ports.robots.iter().enumerate() {
+                while let Ok(Some(s)) = p.cmd.receive() {
+                    let c = *s.payload();
+                    let slot = &mut self.slots[i];
+                    if c.kind == CMD_HELLO || (c.kind == CMD_CONTROL && slot.hold) {
+                        // Nothing of this tick is out yet: the agent receives all of it.
+                        if slot.hold {
+                            info!(robot = i, pid = c.pid, tick, "restarted agent said hello");
+                        }
+                        slot.hold = false;
+                        slot.live = true;
+                        slot.live_next = false;
+                    }
+                }
+            }
+            if !self.slots.iter().any(|s| s.hold) {
+                break;
+            }
+            if transport::termination_requested() {
+                info!(tick, "termination requested");
+                return Answered::Stop;
+            }
+            if since.elapsed() > bound {
+                for (i, s) in self.slots.iter_mut().enumerate().filter(|(_, s)| s.hold) {
+                    warn!(
+                        robot = i,
+                        tick,
+                        "restarting agent did not say hello within {bound:?}; going on without it"
+                    );
+                    s.hold = false;
+                    s.live = false;
+                }
+                break;
+            }
+            self.wait_for_wake();
+        }
+        for (i, s) in self.slots.iter().enumerate() {
+            self.sim.set_agent_live(i, s.live);
+        }
+        // Real-time pacing: the hold is not simulated time.
+        self.wall_start += since.elapsed();
+        Answered::Step
     }
 
     /// Clears last tick's commands and promotes agents that said hello; returns the tick.
@@ -275,13 +417,21 @@ impl Server {
         let observer_timeout = Duration::from_secs(60);
         let published = Instant::now();
         let mut observer_acked = !self.observer;
+        let mut checkpointed = false;
         loop {
-            self.collect_commands(tick);
+            // The supervisor first: its "agent restarting" precedes that agent's new hello.
             let shutdown = self.read_supervisor(tick, &mut observer_acked);
+            self.collect_commands(tick);
             let agents_answered = self.slots.iter().all(|s| !s.live || s.cmd.is_some());
             if shutdown {
                 info!(tick, "supervisor asked for shutdown");
                 return Ok(Answered::Stop);
+            }
+            if agents_answered && !checkpointed {
+                // Before the observer's acknowledgement: the orchestrator waits for this
+                // checkpoint before it injects a fault at this tick.
+                self.write_checkpoint();
+                checkpointed = true;
             }
             if agents_answered && observer_acked {
                 return Ok(Answered::Step);
@@ -340,13 +490,41 @@ impl Server {
                     if let Some(slot) = self.slots.get_mut(m.robot as usize) {
                         slot.live = false;
                         slot.live_next = false;
+                        slot.hold = false;
                         info!(robot = m.robot, "supervisor: agent is down");
+                    }
+                }
+                SUP_AGENT_RESTARTING => {
+                    if let Some(slot) = self.slots.get_mut(m.robot as usize) {
+                        // A command it already sent for this tick still counts.
+                        slot.live = false;
+                        slot.live_next = false;
+                        slot.hold = true;
+                        info!(robot = m.robot, "supervisor: agent is restarting");
                     }
                 }
                 _ => {}
             }
         }
         shutdown
+    }
+
+    /// The world checkpoint of the tick in flight: its state (its sensors already computed,
+    /// so its scans' seen cells are in) and its commands. A failed write is logged; the previous checkpoint stays.
+    fn write_checkpoint(&mut self) {
+        let Some(path) = &self.checkpoint else {
+            return;
+        };
+        let ck = WorldCheckpoint {
+            sim: self.sim.snapshot(),
+            cmds: self.slots.iter().map(|s| s.cmd).collect(),
+            slots: self.slots.iter().map(Slot::state).collect(),
+        };
+        if let Err(e) = checkpoint::write(path, &ck) {
+            if !std::mem::replace(&mut self.checkpoint_warned, true) {
+                warn!("{e} (further failures are not logged)");
+            }
+        }
     }
 
     fn drop_silent_agents(&mut self, tick: u64, agent_timeout: Duration) {

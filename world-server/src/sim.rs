@@ -9,6 +9,10 @@
 //!   used beyond that (the default control period, 0.2 s, is the paper's 5 Hz).
 //! * Radio links are computed at the end of each control step (and at construction) for
 //!   every directed pair; [`Sim::radio`] only reads them.
+//! * Checkpoints: [`Sim::snapshot`] is everything that is not a function of the run's
+//!   inputs (world, starts, config, seed) and the tick — bodies, odometry integrators, seen
+//!   cells, liveness, uncommanded ticks; [`Sim::restore`] puts it back into a `Sim` built
+//!   from the same inputs, bit for bit (the random streams need nothing beyond the tick).
 //! * Out-of-range robot indices never panic: accessors return a default message stamped
 //!   with the requested `robot_id` and the current tick (a scan with `beams = 0` that leaves
 //!   `out` untouched; [`Sim::true_pose`] returns the identity); setters ignore them.
@@ -18,6 +22,7 @@ use ipc_types::frames::Pose2;
 use ipc_types::msg::{OdomMsg, RadioLink, RadioMsg, ScanHeader, TruthMsg, TruthRobot};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::lidar;
 use crate::odometry::Odometry;
@@ -32,6 +37,8 @@ pub enum SimError {
     World(#[from] WorldError),
     #[error("invalid simulation config: {0}")]
     Config(String),
+    #[error("the checkpoint belongs to another run: {0}")]
+    OtherRun(String),
 }
 
 const STREAM_LIDAR: u64 = 1;
@@ -102,7 +109,58 @@ pub struct Sim {
     seen: Vec<CellSet>,
     team_seen: CellSet,
     live: Vec<bool>,
+    /// Per robot: control ticks stepped without a command from its agent.
+    uncommanded: Vec<u64>,
+    /// True start poses (part of the run's identity checked on restore).
+    starts: Vec<Pose2>,
     tick: u64,
+}
+
+/// What identifies the run a snapshot belongs to: a snapshot restores only into a `Sim`
+/// built from the same world, starts, config and seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunIdentity {
+    pub seed: u64,
+    pub world_name: String,
+    pub world_cells: (u64, u64),
+    /// Start poses as f64 bit patterns (x, y, yaw).
+    pub starts_bits: Vec<[u64; 3]>,
+    /// The config as JSON text.
+    pub config_json: String,
+}
+
+/// One body's state in a snapshot (see [`Body`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BodyState {
+    pub pose: Pose2,
+    pub distance_m: f64,
+    pub collisions: u32,
+    pub in_contact: bool,
+    pub v_mps: f64,
+    pub omega_rps: f64,
+}
+
+/// One odometry integrator in a snapshot (see [`Odometry`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OdomState {
+    pub pose: Pose2,
+    pub last_true: Pose2,
+    pub v_mps: f64,
+    pub omega_rps: f64,
+}
+
+/// The mutable state of a [`Sim`] at a tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimState {
+    pub identity: RunIdentity,
+    pub tick: u64,
+    pub bodies: Vec<BodyState>,
+    pub odom: Vec<OdomState>,
+    pub live: Vec<bool>,
+    pub uncommanded: Vec<u64>,
+    /// Per robot, the bit words of its seen-cell set.
+    pub seen: Vec<Vec<u64>>,
+    pub team_seen: Vec<u64>,
 }
 
 fn check_config(cfg: &SimConfig, robots: usize) -> Result<(), SimError> {
@@ -191,6 +249,8 @@ impl Sim {
             seen: (0..n).map(|_| CellSet::new(cells)).collect(),
             team_seen: CellSet::new(cells),
             live: vec![false; n],
+            uncommanded: vec![0; n],
+            starts,
             tick: 0,
             world,
             cfg,
@@ -270,6 +330,11 @@ impl Sim {
     /// One control period: `cfg.clock.substeps()` physics steps, then odometry and radio for
     /// the new tick are computed; tick += 1.
     pub fn step_control(&mut self, cmds: &[Option<(f64, f64)>]) {
+        for (i, u) in self.uncommanded.iter_mut().enumerate() {
+            if cmds.get(i).copied().flatten().is_none() {
+                *u += 1;
+            }
+        }
         for _ in 0..self.cfg.clock.substeps() {
             self.physics_step(cmds);
         }
@@ -421,6 +486,7 @@ impl Sim {
                 agent_live: self.live[i] as u8,
                 _pad: [0; 3],
                 seen_cells: self.seen[i].count,
+                ticks_uncommanded: self.uncommanded[i],
             };
         }
         t
@@ -431,6 +497,123 @@ impl Sim {
         if let Some(l) = self.live.get_mut(robot) {
             *l = live;
         }
+    }
+
+    /// Control ticks stepped without a command from `robot`'s agent (0 for unknown robots).
+    pub fn ticks_uncommanded(&self, robot: usize) -> u64 {
+        self.uncommanded.get(robot).copied().unwrap_or(0)
+    }
+
+    /// What identifies this run (world, starts, config, seed).
+    pub fn identity(&self) -> RunIdentity {
+        RunIdentity {
+            seed: self.seed,
+            world_name: self.world.name.clone(),
+            world_cells: (self.world.width as u64, self.world.height as u64),
+            starts_bits: self
+                .starts
+                .iter()
+                .map(|p| [p.x_m.to_bits(), p.y_m.to_bits(), p.yaw_rad.to_bits()])
+                .collect(),
+            config_json: serde_json::to_string(&self.cfg).unwrap_or_default(),
+        }
+    }
+
+    /// The state at the current tick (with the cells of whatever scans of this tick were
+    /// computed so far).
+    pub fn snapshot(&self) -> SimState {
+        SimState {
+            identity: self.identity(),
+            tick: self.tick,
+            bodies: self
+                .bodies
+                .iter()
+                .map(|b| BodyState {
+                    pose: b.pose,
+                    distance_m: b.distance_m,
+                    collisions: b.collisions,
+                    in_contact: b.in_contact,
+                    v_mps: b.v_mps,
+                    omega_rps: b.omega_rps,
+                })
+                .collect(),
+            odom: self
+                .odom
+                .iter()
+                .map(|o| OdomState {
+                    pose: o.pose,
+                    last_true: o.last_true,
+                    v_mps: o.v_mps,
+                    omega_rps: o.omega_rps,
+                })
+                .collect(),
+            live: self.live.clone(),
+            uncommanded: self.uncommanded.clone(),
+            seen: self.seen.iter().map(|s| s.bits.clone()).collect(),
+            team_seen: self.team_seen.bits.clone(),
+        }
+    }
+
+    /// Puts a [`Sim::snapshot`] of the same run back; afterwards this `Sim` behaves exactly
+    /// as the one the snapshot was taken from. Refuses a snapshot of another run or of
+    /// inconsistent shape (the `Sim` is unchanged then).
+    pub fn restore(&mut self, s: &SimState) -> Result<(), SimError> {
+        let mine = self.identity();
+        if s.identity != mine {
+            return Err(SimError::OtherRun(format!(
+                "world {} seed {} with {} robots, this run: world {} seed {} with {} robots \
+                 (or different starts / config)",
+                s.identity.world_name,
+                s.identity.seed,
+                s.identity.starts_bits.len(),
+                mine.world_name,
+                mine.seed,
+                mine.starts_bits.len()
+            )));
+        }
+        let n = self.robots();
+        let words = self.team_seen.bits.len();
+        let shaped = s.bodies.len() == n
+            && s.odom.len() == n
+            && s.live.len() == n
+            && s.uncommanded.len() == n
+            && s.seen.len() == n
+            && s.seen.iter().all(|b| b.len() == words)
+            && s.team_seen.len() == words;
+        if !shaped {
+            return Err(SimError::OtherRun(
+                "the snapshot's robot count or grid size does not match".into(),
+            ));
+        }
+        for (b, st) in self.bodies.iter_mut().zip(&s.bodies) {
+            *b = Body {
+                pose: st.pose,
+                distance_m: st.distance_m,
+                collisions: st.collisions,
+                in_contact: st.in_contact,
+                v_mps: st.v_mps,
+                omega_rps: st.omega_rps,
+            };
+        }
+        for (o, st) in self.odom.iter_mut().zip(&s.odom) {
+            *o = Odometry {
+                pose: st.pose,
+                last_true: st.last_true,
+                v_mps: st.v_mps,
+                omega_rps: st.omega_rps,
+            };
+        }
+        let set = |bits: &[u64]| CellSet {
+            bits: bits.to_vec(),
+            count: bits.iter().map(|w| w.count_ones() as u64).sum(),
+        };
+        self.seen = s.seen.iter().map(|b| set(b)).collect();
+        self.team_seen = set(&s.team_seen);
+        self.live = s.live.clone();
+        self.uncommanded = s.uncommanded.clone();
+        self.tick = s.tick;
+        self.compute_links();
+        Ok(())
     }
 }
 

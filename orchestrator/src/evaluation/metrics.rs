@@ -11,7 +11,9 @@ use world_server::world::World;
 use crate::evaluation::maps;
 use crate::evaluation::placement::{placed_maps, start_of, PlacedMap};
 use crate::evaluation::record::{ProgressSample, RelativeSample, RunRecord, Stamped};
-use crate::evaluation::schema::{AgentReport, ProcessReport, Report, RunReport, TeamReport};
+use crate::evaluation::schema::{
+    AgentReport, ProcessReport, Report, RobustnessReport, RunReport, TeamReport,
+};
 use crate::evaluation::ssim;
 
 /// Samples of two trajectories are paired when their simulated times differ by at most this.
@@ -335,6 +337,7 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
                 cpu_percent_realtime: cpu_percent_realtime(a.proc.cpu_s, sim_time_s),
                 bytes_sent: a.bytes_sent,
                 bytes_received: a.bytes_received,
+                bytes_published: record.robustness.bytes_published(a.id),
                 max_envelope_bytes: a.max_envelope_bytes,
                 envelopes_rejected: a.envelopes_rejected,
                 distance_m: finite_or_zero(a.distance_m),
@@ -403,6 +406,7 @@ pub fn evaluate_with_reachable(record: &RunRecord, world: &World, reachable: &[b
             peak_rss_mb: finite(record.world_server.peak_rss_mb),
             cpu_percent_realtime: cpu_percent_realtime(record.world_server.cpu_s, sim_time_s),
         },
+        robustness: Some(RobustnessReport::from_record(&record.robustness)),
     }
 }
 

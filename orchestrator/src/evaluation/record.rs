@@ -119,4 +119,65 @@ pub struct RunRecord {
     pub mapping_time_s: Option<f64>,
     /// The configuration the run resolved (written as config.json).
     pub config: serde_json::Value,
+    /// Faults, restarts, downtime and the orchestrator's own byte meter (issue 14).
+    #[serde(default)]
+    pub robustness: RobustnessRecord,
+}
+
+// ---- Robustness (issue 14: chaos, restarts, independent meters) ----
+
+/// One fault of a run: injected by `--chaos`, or a process that ended on its own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultRecord {
+    /// The tick at which it was injected (or noticed), and its simulated time.
+    pub tick: u64,
+    pub sim_time_s: f64,
+    /// `"agent-<i>"` or `"world-server"`.
+    pub target: String,
+    pub robot: Option<usize>,
+    pub pid: u32,
+    /// The signal sent ("SIGKILL", …) for an injected fault; how the process ended for
+    /// one that was noticed.
+    pub signal: String,
+    /// Injected by `--chaos` (false: the process ended without the orchestrator's doing).
+    pub injected: bool,
+    /// Injected at a tick the world had checkpointed with every live agent's command in,
+    /// i.e. at the same point of the simulation on every replay (see `runtime::chaos`).
+    pub at_checkpointed_tick: bool,
+    /// Restarted after it (false: policy, budget exhausted, or the run ended first).
+    pub restarted: bool,
+    /// Wall seconds from the fault until the new process was back (an agent's first status,
+    /// the world's first truth); `None` if it never came back.
+    pub recovery_wall_s: Option<f64>,
+}
+
+/// Per agent: what the supervisor saw of its failures, and its own meter.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct AgentRobustness {
+    pub id: usize,
+    pub restarts: u32,
+    /// Wall seconds this agent had no running incarnation that had reported (summed).
+    pub downtime_wall_s: f64,
+    /// Control ticks the world stepped without a command from this agent (its robot stood
+    /// still): the downtime in simulated time is this times the control period.
+    pub ticks_uncommanded: u64,
+    /// Its restart budget (`--max-restarts`) ran out.
+    pub restart_budget_exhausted: bool,
+    /// Bytes the orchestrator received on this agent's share service (its own meter: every
+    /// envelope the agent published reaches the orchestrator's mirror).
+    pub bytes_published: u64,
+}
+
+/// The run's robustness record.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobustnessRecord {
+    /// The `--chaos` spec in canonical form, if any.
+    pub chaos: Option<String>,
+    pub max_restarts: u32,
+    pub faults: Vec<FaultRecord>,
+    pub agents: Vec<AgentRobustness>,
+    pub world_restarts: u32,
+    pub world_downtime_wall_s: f64,
+    /// Ticks after which a restarted world-server resumed (its checkpoint ticks).
+    pub world_resumed_at_ticks: Vec<u64>,
 }

@@ -7,6 +7,8 @@ use std::path::Path;
 use anyhow::Context;
 use serde::{Deserialize, Deserializer, Serialize};
 
+use crate::evaluation::record::{AgentRobustness, FaultRecord, RobustnessRecord};
+
 /// Accepts `null` (what serde_json writes for a non-finite f64) as NaN, so every
 /// report.json loads back.
 fn f64_or_nan<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
@@ -80,6 +82,10 @@ pub struct AgentReport {
     pub cpu_percent_realtime: Option<f64>,
     pub bytes_sent: u64,
     pub bytes_received: u64,
+    /// Bytes published on this agent's share service as the orchestrator counted them (its
+    /// own meter, beside the agent's `bytes_sent`); null in reports from before issue 14.
+    #[serde(default)]
+    pub bytes_published: Option<u64>,
     #[serde(default)]
     pub max_envelope_bytes: u64,
     #[serde(default)]
@@ -124,6 +130,9 @@ pub struct Report {
     pub team: TeamReport,
     pub agents: Vec<AgentReport>,
     pub world_server: ProcessReport,
+    /// Faults, restarts and downtime (issue 14); null in reports from before it.
+    #[serde(default)]
+    pub robustness: Option<RobustnessReport>,
 }
 
 impl Report {
@@ -139,5 +148,57 @@ impl Report {
             .with_context(|| format!("cannot read report {}", path.display()))?;
         serde_json::from_str(&text)
             .with_context(|| format!("report {} is not a valid report.json", path.display()))
+    }
+}
+
+// ---- Robustness (issue 14: chaos, restarts, downtime, independent meters) ----
+
+/// report.json `robustness`: every fault of the run (injected by `--chaos` or noticed),
+/// the restart budget, and per process its restarts and downtime.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobustnessReport {
+    /// The `--chaos` spec in canonical form (null without chaos).
+    pub chaos: Option<String>,
+    /// `--max-restarts`: restarts allowed per agent (and for the world-server).
+    pub max_restarts: u32,
+    pub faults_injected: usize,
+    pub faults: Vec<FaultRecord>,
+    pub agents: Vec<AgentRobustness>,
+    pub world_server: WorldRobustness,
+}
+
+/// report.json `robustness.world_server`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct WorldRobustness {
+    pub restarts: u32,
+    pub downtime_wall_s: f64,
+    /// Checkpoint ticks the restarted world-servers resumed from.
+    pub resumed_at_ticks: Vec<u64>,
+}
+
+impl RobustnessReport {
+    pub fn from_record(r: &RobustnessRecord) -> RobustnessReport {
+        RobustnessReport {
+            chaos: r.chaos.clone(),
+            max_restarts: r.max_restarts,
+            faults_injected: r.faults.iter().filter(|f| f.injected).count(),
+            faults: r.faults.clone(),
+            agents: r.agents.clone(),
+            world_server: WorldRobustness {
+                restarts: r.world_restarts,
+                downtime_wall_s: r.world_downtime_wall_s,
+                resumed_at_ticks: r.world_resumed_at_ticks.clone(),
+            },
+        }
+    }
+}
+
+impl RobustnessRecord {
+    /// The orchestrator's count of agent `id`'s published bytes (None: not metered).
+    pub fn bytes_published(&self, id: usize) -> Option<u64> {
+        self.agents
+            .iter()
+            .find(|a| a.id == id)
+            .map(|a| a.bytes_published)
     }
 }

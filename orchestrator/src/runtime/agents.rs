@@ -24,6 +24,18 @@ pub struct AgentSlot {
     pub restart_at: Option<Instant>,
     /// Restart regardless of policy when it exits (from `orchestrator restart`).
     pub force_restart: bool,
+    /// Killed by `--chaos`: restarted at once, regardless of policy.
+    pub chaos_kill: bool,
+    /// Since when no incarnation of it is running and has reported (a fault or an exit).
+    pub down_since: Option<Instant>,
+    /// Wall seconds it was down, summed over its faults.
+    pub downtime_wall_s: f64,
+    /// The fault (index into the run's fault list) it is down from.
+    pub open_fault: Option<usize>,
+    /// Its restart budget ran out.
+    pub budget_exhausted: bool,
+    /// Bytes of every envelope the orchestrator received on its share service.
+    pub bytes_published: u64,
     /// Totals of finished incarnations.
     pub done_cpu_s: f64,
     pub peak_rss_mb: f64,
@@ -56,6 +68,12 @@ impl AgentSlot {
             restarts: 0,
             restart_at: None,
             force_restart: false,
+            chaos_kill: false,
+            down_since: None,
+            downtime_wall_s: 0.0,
+            open_fault: None,
+            budget_exhausted: false,
+            bytes_published: 0,
             done_cpu_s: 0.0,
             peak_rss_mb: 0.0,
             pids: vec![pid],
@@ -115,6 +133,24 @@ impl AgentSlot {
     pub fn reported(&self, tick: u64) -> bool {
         let current = |s: &StatusMsg| s.epoch == self.incarnation && s.tick >= tick;
         self.pending_status.iter().any(current) || self.last_status.as_ref().is_some_and(current)
+    }
+
+    /// Running and will not be restarted: chaos may hit it.
+    pub fn is_running(&self) -> bool {
+        self.pid.is_some() && self.restart_at.is_none()
+    }
+
+    /// If it was down and its current incarnation has reported: closes the downtime and
+    /// returns (the fault it came back from, the wall seconds it took).
+    pub fn note_recovery(&mut self) -> Option<(Option<usize>, f64)> {
+        let since = self.down_since?;
+        if self.pid.is_none() || !self.reported(0) {
+            return None;
+        }
+        let s = since.elapsed().as_secs_f64();
+        self.downtime_wall_s += s;
+        self.down_since = None;
+        Some((self.open_fault.take(), s))
     }
 
     /// Books a reaped process's resource usage; the slot has no live process afterwards.

@@ -6,7 +6,9 @@ use std::time::Duration;
 
 use anyhow::Result;
 use ipc_types::envelope;
-use ipc_types::msg::{StatusMsg, SupervisorMsg, TruthMsg, SUP_ACK, SUP_AGENT_DOWN, SUP_SHUTDOWN};
+use ipc_types::msg::{
+    StatusMsg, SupervisorMsg, TruthMsg, SUP_ACK, SUP_AGENT_DOWN, SUP_AGENT_RESTARTING, SUP_SHUTDOWN,
+};
 use ipc_types::names;
 use ipc_types::transport::{self, BestEffort, BusSpec, BytesSub, ControlServer, Pub, Sub};
 
@@ -99,13 +101,20 @@ impl Bus {
         self.tell_world(SUP_AGENT_DOWN, robot as u32, 0);
     }
 
+    /// Tells the world that `robot`'s agent is being restarted: it does not wait for it this
+    /// tick and holds the next one until the new incarnation said hello.
+    pub fn agent_restarting(&mut self, robot: usize) {
+        self.tell_world(SUP_AGENT_RESTARTING, robot as u32, 0);
+    }
+
     /// Asks the world to stop.
     pub fn shutdown(&mut self) {
         self.tell_world(SUP_SHUTDOWN, 0, 0);
     }
 
     /// Moves every status and share envelope waiting in the subscribers into the agents'
-    /// pending queues (an envelope whose header does not even parse is dropped here).
+    /// pending queues (an envelope whose header does not even parse is dropped here, but
+    /// its bytes are metered: `bytes_published` counts everything the agent published).
     pub fn drain_agents(&self, agents: &mut [AgentSlot]) {
         for (i, a) in agents.iter_mut().enumerate() {
             while let Ok(Some(s)) = self.status[i].receive() {
@@ -113,6 +122,7 @@ impl Bus {
             }
             while let Ok(Some(s)) = self.share[i].receive() {
                 let bytes = s.payload();
+                a.bytes_published += bytes.len() as u64;
                 if let Ok(h) = envelope::decode_header(bytes) {
                     a.pending_shares.push((h.tick, bytes.to_vec()));
                 }

@@ -61,9 +61,19 @@ impl Children {
         self.logs.join(format!("robot-agent-{robot}.stderr.log"))
     }
 
-    /// Starts the world-server; returns its pid.
-    pub fn spawn_world(&self) -> Result<u32> {
-        procs::spawn(&self.world_bin, &self.world.to_args(), &self.world_stderr())
+    /// Starts the world-server (`resume`: a restart that continues from the world
+    /// checkpoint); returns its pid.
+    pub fn spawn_world(&self, resume: bool) -> Result<u32> {
+        let cli = WorldServerCli {
+            resume,
+            ..self.world.clone()
+        };
+        procs::spawn(&self.world_bin, &cli.to_args(), &self.world_stderr())
+    }
+
+    /// The world-server's checkpoint file.
+    pub fn world_checkpoint(&self) -> Option<&std::path::Path> {
+        self.world.checkpoint.as_deref()
     }
 
     /// Starts agent `robot` (incarnation 1 for its first start); returns its pid.
@@ -96,6 +106,8 @@ fn world_cli(plan: &RunPlan) -> WorldServerCli {
         observer: true,
         max_ticks: None,
         log_file: Some(plan.logs_dir().join("world-server.jsonl")),
+        checkpoint: Some(world_server::checkpoint::path_in(&plan.checkpoint_dir())),
+        resume: false,
     }
 }
 

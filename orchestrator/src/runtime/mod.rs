@@ -8,14 +8,17 @@
 //!   record), over [`bus`] (the run's iceoryx2 ports), [`children`] (the child command
 //!   lines, built from [`ipc_types::cli`]), [`agents`] (per-agent state), [`observe`]
 //!   (per-tick bookkeeping), [`serve`] (answering control requests) and [`display`];
+//! * [`chaos`]: `--chaos` specs and their fault timetable in ticks;
 //! * [`procs`]: spawning, `wait4` reaping with rusage, /proc metering, the stop ladder;
-//! * [`runs`]: the registry of active runs and iceoryx2 cleanup;
+//! * [`runs`]: the registry of active runs, iceoryx2 cleanup, and cleanup after crashed
+//!   orchestrators (`orchestrator clean`);
 //! * [`control`]: the `status`, `kill`, `restart`, `down` clients;
 //! * [`bench`]: running the bench matrix (each run an `orchestrator up` child).
 
 pub mod agents;
 pub mod bench;
 pub mod bus;
+pub mod chaos;
 pub mod children;
 pub mod control;
 pub mod display;

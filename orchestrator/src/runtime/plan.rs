@@ -12,6 +12,8 @@ use ipc_types::config::{Localization, Mapping, SimConfig, Strategy, MAX_ROBOTS};
 use ipc_types::transport::BusSpec;
 use ipc_types::Pose2;
 use world_server::starts;
+
+use crate::runtime::chaos::ChaosSpec;
 use world_server::world::World;
 
 /// When a dead agent is started again.
@@ -54,6 +56,14 @@ pub struct UpArgs {
     pub max_sim_time_s: f64,
     #[arg(long, value_enum, default_value = "always")]
     pub restart: RestartPolicy,
+    /// Restarts allowed per agent (and for the world-server); one more failure ends the run
+    /// as "restart budget exhausted".
+    #[arg(long, default_value_t = 100)]
+    pub max_restarts: u32,
+    /// Inject faults at simulated times, seeded (a lockstep chaos run replays):
+    /// `kill-agent-every=20s[,kill-world-every=60s][,signal=KILL][,seed=N]`.
+    #[arg(long, value_parser = ChaosSpec::parse)]
+    pub chaos: Option<ChaosSpec>,
     /// Run directory (default runs/<run-id>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -105,6 +115,10 @@ impl UpArgs {
         value("max-sim-time", &self.max_sim_time_s.to_string());
         if let Some(p) = self.restart.to_possible_value() {
             value("restart", &p.get_name());
+        }
+        value("max-restarts", &self.max_restarts.to_string());
+        if let Some(c) = &self.chaos {
+            value("chaos", &c.to_string());
         }
         if let Some(o) = &self.out {
             value("out", o);
@@ -371,6 +385,12 @@ mod tests {
             mapping: Mapping::LogOdds,
             max_sim_time_s: 600.5,
             restart: RestartPolicy::OnFailure,
+            max_restarts: 7,
+            chaos: Some(
+                "kill-agent-every=10s,kill-world-every=1m,signal=TERM,seed=4"
+                    .parse()
+                    .unwrap(),
+            ),
             out: Some("/tmp/bench dir/trial-1".into()),
             real_time: Some(2.5),
             config: Some("-odd.json".into()),

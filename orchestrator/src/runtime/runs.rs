@@ -1,5 +1,12 @@
 //! Active runs: how `status`, `kill`, `restart` and `down` in another terminal find the
-//! running `up`, and cleanup of a run's iceoryx2 resources.
+//! running `up`, cleanup of a run's iceoryx2 resources, and cleanup after an orchestrator
+//! that died without its teardown (issue 14 item 4): its registry entry stays behind, and
+//! the next `orchestrator` invocation (or `orchestrator clean`) finds the entry whose
+//! orchestrator is gone — its pid dead, or reused by a process that started at another
+//! time — kills what is left of that run (processes whose command line carries the run's
+//! iceoryx2 prefix) and removes its `/dev/shm/<prefix>*` files, its iceoryx2 root folder
+//! and the entry. A live run's entry is never touched. The run's output folder (reports,
+//! logs) is the user's and stays.
 
 use std::path::{Path, PathBuf};
 
@@ -15,6 +22,30 @@ pub struct ActiveRun {
     pub root_path: String,
     pub run_dir: PathBuf,
     pub robots: usize,
+    /// The orchestrator's start time (clock ticks since boot, `/proc/<pid>/stat` field 22),
+    /// so a recycled pid is not taken for the run's orchestrator. Absent in entries written
+    /// before issue 14: those count as alive while the pid is.
+    #[serde(default)]
+    pub pid_start_ticks: Option<u64>,
+}
+
+impl ActiveRun {
+    /// The run's orchestrator is still running.
+    pub fn owner_alive(&self) -> bool {
+        match (self.pid_start_ticks, process_start_ticks(self.pid)) {
+            (_, None) => false,
+            (Some(want), Some(got)) => want == got,
+            (None, Some(_)) => true,
+        }
+    }
+}
+
+/// Start time of a live process in clock ticks since boot (`None`: no such process).
+pub fn process_start_ticks(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name start with field 3 (state).
+    let rest = stat.get(stat.rfind(')')? + 2..)?;
+    rest.split_whitespace().nth(19)?.parse().ok()
 }
 
 /// Folder of the registry (`SEAL_STATE_DIR`, default `/tmp/seal-swarm/active`).
@@ -52,12 +83,8 @@ fn remove_entry(path: &Path) {
     }
 }
 
-fn pid_alive(pid: u32) -> bool {
-    Path::new(&format!("/proc/{pid}")).exists()
-}
-
-/// Live registered runs (entries of dead orchestrators are removed on the way).
-pub fn list() -> Vec<ActiveRun> {
+/// Every readable registry entry with its file.
+fn entries() -> Vec<(PathBuf, ActiveRun)> {
     let mut out = Vec::new();
     let Ok(rd) = std::fs::read_dir(registry_dir()) else {
         return out;
@@ -73,14 +100,87 @@ pub fn list() -> Vec<ActiveRun> {
         let Ok(run) = serde_json::from_slice::<ActiveRun>(&bytes) else {
             continue;
         };
-        if pid_alive(run.pid) {
-            out.push(run);
-        } else {
-            remove_entry(&p);
-        }
+        out.push((p, run));
     }
-    out.sort_by(|a, b| a.run_id.cmp(&b.run_id));
+    out.sort_by(|a, b| a.1.run_id.cmp(&b.1.run_id));
     out
+}
+
+/// Live registered runs. Entries of dead orchestrators are left for [`clean_orphans`],
+/// which removes their iceoryx2 resources with them.
+pub fn list() -> Vec<ActiveRun> {
+    entries()
+        .into_iter()
+        .map(|(_, r)| r)
+        .filter(ActiveRun::owner_alive)
+        .collect()
+}
+
+/// What [`clean_orphans`] removed of one run whose orchestrator is gone.
+#[derive(Debug, Clone)]
+pub struct Orphan {
+    pub run: ActiveRun,
+    /// Processes of the run still alive, killed.
+    pub killed: Vec<u32>,
+    /// Files and folders removed.
+    pub removed: Vec<PathBuf>,
+}
+
+/// Cleans up after every registered run whose orchestrator is gone (see the module docs).
+pub fn clean_orphans() -> Vec<Orphan> {
+    let mut out = Vec::new();
+    for (entry, run) in entries() {
+        if run.owner_alive() {
+            continue;
+        }
+        let killed = kill_run_processes(&run.prefix);
+        let removed = cleanup_iceoryx_paths(&run.prefix, &run.root_path);
+        remove_entry(&entry);
+        tracing::info!(
+            run_id = run.run_id,
+            prefix = run.prefix,
+            ?killed,
+            removed = removed.len(),
+            "cleaned up after a run whose orchestrator is gone"
+        );
+        out.push(Orphan {
+            run,
+            killed,
+            removed,
+        });
+    }
+    out
+}
+
+/// SIGKILLs every process whose command line carries `--prefix=<prefix>` (the children of
+/// a run; the prefix is unique to it) and waits (bounded) until they are gone.
+fn kill_run_processes(prefix: &str) -> Vec<u32> {
+    let needle = format!("--prefix={prefix}");
+    let pids = processes_with_arg(&needle);
+    for &p in &pids {
+        crate::runtime::procs::send_signal(p, libc::SIGKILL);
+    }
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    while std::time::Instant::now() < deadline && !processes_with_arg(&needle).is_empty() {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    pids
+}
+
+/// Live processes (not zombies, not this one) with `arg` among their arguments.
+fn processes_with_arg(arg: &str) -> Vec<u32> {
+    let me = std::process::id();
+    let Ok(rd) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    rd.flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|&pid| pid != me)
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| c.split(|&b| b == 0).any(|a| a == arg.as_bytes()))
+        })
+        .collect()
 }
 
 /// The run a client command talks to: `--run ID` (or run folder), else the only live run.
@@ -111,21 +211,26 @@ pub fn resolve(selector: Option<&str>) -> Result<ActiveRun> {
 /// Removes the run's shared memory (`/dev/shm/<prefix>*`) and its iceoryx2 root folder —
 /// never anything of another prefix. Returns how many entries were removed.
 pub fn cleanup_iceoryx(prefix: &str, root_path: &str) -> usize {
-    let mut removed = 0;
+    cleanup_iceoryx_paths(prefix, root_path).len()
+}
+
+/// [`cleanup_iceoryx`], returning what it removed.
+pub fn cleanup_iceoryx_paths(prefix: &str, root_path: &str) -> Vec<PathBuf> {
+    let mut removed = Vec::new();
     if prefix.len() >= 6 {
         if let Ok(rd) = std::fs::read_dir("/dev/shm") {
             for e in rd.flatten() {
                 if e.file_name().to_string_lossy().starts_with(prefix)
                     && std::fs::remove_file(e.path()).is_ok()
                 {
-                    removed += 1;
+                    removed.push(e.path());
                 }
             }
         }
     }
     let root = Path::new(root_path);
     if root.starts_with("/tmp") && root.exists() && std::fs::remove_dir_all(root).is_ok() {
-        removed += 1;
+        removed.push(root.to_path_buf());
     }
     removed
 }

@@ -6,8 +6,10 @@
 //!      before it, the true poses, a progress sample every second, the completion check and
 //!      the acknowledgement that lets the world step on (the orchestrator is the lockstep
 //!      observer, so the record is the same for the same seed on any machine);
-//!    * [`Supervisor::housekeeping`] every 100 ms: reap and restart processes, meter them,
-//!      serve control requests, check the stop conditions, show progress;
+//!    * [`Supervisor::housekeeping`] every 100 ms: reap and restart processes (the
+//!      world-server too, from its checkpoint), meter them, serve control requests, check
+//!      the stop conditions, show progress;
+//!    * faults of `--chaos` are injected while a tick is observed ([`faults`]);
 //! 3. [`Supervisor::teardown`]: let the agents finish the last tick, stop everyone, drain
 //!    the last statuses and shares;
 //! 4. [`assemble_record`]: the [`RunRecord`] the evaluation turns into the run directory.
@@ -22,9 +24,12 @@ use ipc_types::transport;
 use tracing::{info, warn};
 
 use crate::evaluation;
-use crate::evaluation::record::{AgentRecord, ProcStats, RunInfo, RunRecord};
+use crate::evaluation::record::{
+    AgentRecord, FaultRecord, ProcStats, RobustnessRecord, RunInfo, RunRecord,
+};
 use crate::runtime::agents::AgentSlot;
 use crate::runtime::bus::Bus;
+use crate::runtime::chaos::Schedule;
 use crate::runtime::children::Children;
 use crate::runtime::display::{Display, Every, Progress};
 use crate::runtime::observe::{End, Observer, PROGRESS_EVERY_TICKS};
@@ -32,8 +37,8 @@ use crate::runtime::plan::{RestartPolicy, RunPlan};
 use crate::runtime::procs::{self, Exit};
 use crate::runtime::serve::{self, RunView};
 
-/// Restarts of one agent after which it stays down.
-const MAX_RESTARTS: u32 = 20;
+mod faults;
+
 /// SIGTERM → SIGKILL grace at teardown.
 const STOP_GRACE: Duration = Duration::from_secs(5);
 /// How long teardown waits for the agents' statuses of the last tick.
@@ -71,12 +76,21 @@ pub fn supervise(plan: &RunPlan) -> Result<UpOutcome> {
     })
 }
 
-/// The world-server process.
+/// The world-server process, across its restarts.
 struct WorldProc {
     pid: u32,
+    /// Summed over incarnations (CPU), maximum (peak RSS).
     stats: ProcStats,
     sample: procs::ProcSample,
+    /// The current process has ended and no other is running.
     exit: Option<Exit>,
+    restarts: u32,
+    /// Killed by `--chaos`: the fault it is down from.
+    chaos_kill: Option<usize>,
+    /// Down since (until the restarted world's first truth), and the fault it is down from.
+    down_since: Option<(Instant, Option<usize>)>,
+    downtime_wall_s: f64,
+    resumed_at_ticks: Vec<u64>,
 }
 
 /// The state of a running `up`.
@@ -94,12 +108,17 @@ struct Supervisor<'a> {
     end: Option<End>,
     /// The tick whose truth ended the run; it was not acknowledged, so the world stays there.
     final_tick: Option<u64>,
+    /// `--chaos` timetable.
+    chaos: Option<Schedule>,
+    /// Every fault so far (injected or noticed).
+    faults: Vec<FaultRecord>,
 }
 
 /// What teardown leaves for the record.
 struct Collected {
     agents: Vec<AgentSlot>,
     world_stats: ProcStats,
+    robustness: RobustnessRecord,
     obs: Observer,
     end: End,
     wall_time_s: f64,
@@ -111,15 +130,21 @@ impl<'a> Supervisor<'a> {
         let n = plan.robots();
         let bus = Bus::open(&plan.bus, n)?;
         let children = Children::new(plan)?;
-        let world_pid = children.spawn_world()?;
+        let world_pid = children.spawn_world(false)?;
         let world = WorldProc {
             pid: world_pid,
             stats: ProcStats {
                 pids: vec![world_pid],
+                cpu_s: Some(0.0),
                 ..ProcStats::default()
             },
             sample: procs::ProcSample::default(),
             exit: None,
+            restarts: 0,
+            chaos_kill: None,
+            down_since: None,
+            downtime_wall_s: 0.0,
+            resumed_at_ticks: Vec::new(),
         };
         let agents = spawn_team(&children, n)?;
         let obs = Observer::new(
@@ -140,6 +165,12 @@ impl<'a> Supervisor<'a> {
             wall_start: Instant::now(),
             end: None,
             final_tick: None,
+            chaos: plan
+                .args
+                .chaos
+                .as_ref()
+                .map(|c| Schedule::new(c, n, plan.sim_cfg.clock.control_period_s, plan.args.seed)),
+            faults: Vec::new(),
         })
     }
 
@@ -163,6 +194,7 @@ impl<'a> Supervisor<'a> {
     fn observe_ticks(&mut self) {
         // Shares and statuses first (they were sent before the truth that follows them).
         self.bus.drain_agents(&mut self.agents);
+        self.note_recoveries();
         while let Some(truth) = self.bus.next_truth() {
             self.observe_tick(truth);
             if self.end.is_some() {
@@ -174,6 +206,13 @@ impl<'a> Supervisor<'a> {
     /// One tick `k`: apply what the agents sent before `k`, record the truth, sample
     /// progress, check completion, and acknowledge `k` unless the run ends here.
     fn observe_tick(&mut self, truth: TruthMsg) {
+        self.world_is_back();
+        if self.obs.last_truth.is_some_and(|t| truth.tick <= t.tick) {
+            // A world restarted from an older checkpoint repeats a tick already observed:
+            // the record has it; the new world only needs the acknowledgement.
+            self.bus.ack(truth.tick);
+            return;
+        }
         if self.obs.first_truth_at.is_none() {
             self.obs.first_truth_at = Some(Instant::now());
             info!("all agents ready; clock running");
@@ -195,8 +234,12 @@ impl<'a> Supervisor<'a> {
             .completion(&self.agents, &truth, self.plan.args.max_sim_time_s);
         self.obs.last_truth = Some(truth);
         match end {
-            // The world may step on.
-            None => self.bus.ack(k),
+            // The world may step on (unless a chaos fault just killed it).
+            None => {
+                if !self.inject_faults(k) {
+                    self.bus.ack(k);
+                }
+            }
             Some(e) => {
                 self.final_tick = Some(k);
                 self.end = Some(e);
@@ -212,6 +255,9 @@ impl<'a> Supervisor<'a> {
         for i in 0..self.agents.len() {
             self.reap_agent(i);
             self.restart_if_due(i);
+        }
+        if self.end.is_some() {
+            return;
         }
         if self
             .agents
@@ -234,30 +280,14 @@ impl<'a> Supervisor<'a> {
         self.show_progress();
     }
 
-    /// A world-server that ended ends the run (with the tail of its stderr as the reason).
-    fn reap_world(&mut self) -> bool {
-        let Some(e) = procs::try_reap(self.world.pid) else {
-            return false;
-        };
-        self.world.stats.cpu_s = Some(e.cpu_s);
-        self.world.stats.peak_rss_mb = Some(e.peak_rss_mb);
-        self.world.exit = Some(e);
-        let why = tail(&self.children.world_stderr(), 5);
-        self.end = Some(End::failed(format!(
-            "world-server {}{}",
-            e.describe(),
-            if why.is_empty() {
-                String::new()
-            } else {
-                format!(": {why}")
-            }
-        )));
-        true
-    }
-
-    /// Reaps agent `i` if it ended: tells the world, cleans its iceoryx2 leftovers and
-    /// schedules its restart per policy (with back-off).
+    /// Reaps agent `i` if it ended: cleans its iceoryx2 leftovers, schedules its restart
+    /// per policy (with back-off; at once after a chaos kill) and tells the world — which
+    /// then holds the clock for the new incarnation — or, when it stays down, that it is
+    /// down. A restart past `--max-restarts` ends the run.
     fn reap_agent(&mut self, i: usize) {
+        let tick = self.obs.last_truth.map_or(0, |t| t.tick);
+        let sim_time_s = self.obs.sim_time_s();
+        let max_restarts = self.plan.args.max_restarts;
         let a = &mut self.agents[i];
         let Some(pid) = a.pid else {
             return;
@@ -266,28 +296,67 @@ impl<'a> Supervisor<'a> {
             return;
         };
         a.ended(&e);
-        self.bus.agent_down(a.id);
+        a.down_since.get_or_insert_with(Instant::now);
         match transport::cleanup_dead_nodes(&self.plan.bus) {
             Ok(c) => info!(robot = a.id, cleaned = c, "dead iceoryx2 nodes cleaned"),
             Err(e) => warn!("dead-node cleanup failed: {e}"),
         }
+        let chaos = std::mem::take(&mut a.chaos_kill);
         let policy = self.plan.args.restart;
-        let restart = a.force_restart
+        let restart = chaos
+            || a.force_restart
             || match policy {
                 RestartPolicy::Always => true,
                 RestartPolicy::OnFailure => !e.success(),
                 RestartPolicy::Never => false,
             };
         warn!(robot = a.id, pid, "agent {}", e.describe());
-        if restart && a.restarts < MAX_RESTARTS {
-            let backoff = if a.force_restart {
+        if a.open_fault.is_none() {
+            // Not injected: an outside kill, a crash or an exit.
+            self.faults.push(FaultRecord {
+                tick,
+                sim_time_s,
+                target: format!("agent-{}", a.id),
+                robot: Some(a.id),
+                pid,
+                signal: e.describe(),
+                injected: false,
+                at_checkpointed_tick: false,
+                restarted: false,
+                recovery_wall_s: None,
+            });
+            a.open_fault = Some(self.faults.len() - 1);
+        }
+        let exhausted = restart && a.restarts >= max_restarts;
+        if restart && !exhausted {
+            let backoff = if chaos {
+                Duration::ZERO
+            } else if a.force_restart {
                 Duration::from_millis(50)
             } else {
                 Duration::from_millis((250u64 << a.restarts.min(4)).min(4000))
             };
             a.restart_at = Some(Instant::now() + backoff);
-        } else if !restart {
-            info!(robot = a.id, "not restarted (policy {policy:?})");
+            if let Some(f) = a.open_fault.and_then(|f| self.faults.get_mut(f)) {
+                f.restarted = true;
+            }
+            self.bus.agent_restarting(a.id);
+        } else {
+            self.bus.agent_down(a.id);
+            if exhausted {
+                a.budget_exhausted = true;
+                let why = format!(
+                    "restart budget exhausted: agent {} ended ({}) after {} restarts \
+                     (--max-restarts {max_restarts})",
+                    a.id,
+                    e.describe(),
+                    a.restarts
+                );
+                warn!("{why}");
+                self.end = Some(End::failed(why));
+            } else {
+                info!(robot = a.id, "not restarted (policy {policy:?})");
+            }
         }
         a.force_restart = false;
     }
@@ -436,9 +505,7 @@ impl<'a> Supervisor<'a> {
         }
         for e in procs::stop_all(&pids, STOP_GRACE) {
             if e.pid == self.world.pid {
-                self.world.stats.cpu_s = Some(e.cpu_s);
-                self.world.stats.peak_rss_mb =
-                    Some(e.peak_rss_mb.max(self.world.sample.peak_rss_mb));
+                self.world.book_exit(&e);
             } else if let Some(a) = self.agents.iter_mut().find(|a| a.pid == Some(e.pid)) {
                 a.ended(&e);
             }
@@ -450,6 +517,8 @@ impl<'a> Supervisor<'a> {
             a.consume_due(u64::MAX, dt);
         }
         self.bus.report_failures();
+        self.note_recoveries();
+        let robustness = self.robustness();
         let Supervisor {
             bus,
             agents,
@@ -463,6 +532,7 @@ impl<'a> Supervisor<'a> {
         Collected {
             agents,
             world_stats: world.stats,
+            robustness,
             obs,
             end: end.unwrap_or_else(|| End::failed("ended")),
             wall_time_s: wall_start.elapsed().as_secs_f64(),
@@ -487,6 +557,7 @@ fn assemble_record(plan: &RunPlan, c: Collected) -> RunRecord {
         .map(|a| a.into_record(&checkpoints))
         .collect();
     RunRecord {
+        robustness: c.robustness,
         run: RunInfo {
             run_id: plan.run_id.clone(),
             world: plan.world_label.clone(),
@@ -517,9 +588,12 @@ fn assemble_record(plan: &RunPlan, c: Collected) -> RunRecord {
             "mapping": args.mapping.to_string(),
             "max_sim_time_s": args.max_sim_time_s,
             "restart": format!("{:?}", args.restart),
+            "max_restarts": args.max_restarts,
+            "chaos": args.chaos.as_ref().map(|c| c.to_string()),
             "real_time": args.real_time,
             "sim": plan.sim_cfg,
             "iceoryx2_prefix": plan.bus.prefix,
+            "iceoryx2_root": plan.bus.root_path,
         }),
     }
 }

@@ -20,6 +20,7 @@ pub fn up(args: UpArgs) -> Result<UpOutcome> {
         root_path: plan.bus.root_path.clone(),
         run_dir: std::fs::canonicalize(&plan.run_dir).unwrap_or(plan.run_dir.clone()),
         robots: plan.robots(),
+        pid_start_ticks: runs::process_start_ticks(std::process::id()),
     };
     runs::register(&active)?;
     info!(

@@ -75,6 +75,9 @@ pub fn render_markdown(report: &Report) -> String {
     run_section(&mut md, report);
     team_section(&mut md, report);
     agents_section(&mut md, report);
+    if let Some(r) = &report.robustness {
+        md.push_str(&super::robustness::section(r));
+    }
     maps_section(&mut md, report);
     trajectories_section(&mut md, report);
     md.push_str("\nSee also [progress.csv](progress.csv) and [config.json](config.json).\n");

@@ -5,6 +5,7 @@
 
 pub mod csv;
 pub mod markdown;
+pub mod robustness;
 pub mod tum;
 
 use std::path::Path;
