@@ -287,6 +287,10 @@ pub const SUP_AGENT_DOWN: u32 = 2;
 /// next tick's publication until it has said hello (bounded by the clock's
 /// `startup_timeout_ms`), so the ticks it misses do not depend on how fast it restarts.
 pub const SUP_AGENT_RESTARTING: u32 = 3;
+/// Agent `robot` already answered tick `tick` — to a world-server that died before stepping
+/// it — and will not answer it again: do not wait for it this tick (its robot stands
+/// still), wait for it from the next one.
+pub const SUP_AGENT_ANSWERED: u32 = 4;
 
 /// Orchestrator → world.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]

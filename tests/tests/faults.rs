@@ -193,7 +193,7 @@ fn an_outside_kill_of_the_world_server_is_survived() {
     let dir = tempfile::tempdir().unwrap();
     let map = two_rooms(dir.path());
     let map = map.to_str().unwrap().to_string();
-    let mut run = Run::start_in(dir, &up_args(&map, "2", "2", &["--real-time", "4"]));
+    let mut run = Run::start_in(dir, &up_args(&map, "2", "2", &["--real-time", "2"]));
     let world_pid = wait_for(Duration::from_secs(60), "a running team", || {
         let out = String::from_utf8_lossy(&run.client(&["status"]).stdout).into_owned();
         let rows = parse_status(&out);

@@ -24,7 +24,7 @@ use anyhow::{bail, Context, Result};
 use ipc_types::config::SimConfig;
 use ipc_types::msg::{
     CmdMsg, OdomMsg, RadioMsg, SupervisorMsg, TruthMsg, CMD_CONTROL, CMD_HELLO, SUP_ACK,
-    SUP_AGENT_DOWN, SUP_AGENT_RESTARTING, SUP_SHUTDOWN,
+    SUP_AGENT_ANSWERED, SUP_AGENT_DOWN, SUP_AGENT_RESTARTING, SUP_SHUTDOWN,
 };
 use ipc_types::names;
 use ipc_types::transport::{self, BestEffort, BusSpec, Pub, ScanPub, Sub};
@@ -214,7 +214,7 @@ impl Server {
             }
             info!("all agents ready; starting the clock");
         }
-        self.wall_start = Instant::now();
+        self.reset_pacing();
         loop {
             let tick = self.begin_tick();
             if let Answered::Stop = self.await_held_agents(tick) {
@@ -260,8 +260,21 @@ impl Server {
             tick = ck.tick(),
             "stepping the checkpointed tick with its recorded commands"
         );
-        self.step();
+        let cmds: Vec<Option<(f64, f64)>> = self.slots.iter().map(|s| s.cmd).collect();
+        self.sim.step_control(&cmds);
         Ok(true)
+    }
+
+    /// Real-time pacing goes on from the current simulated time, now.
+    fn reset_pacing(&mut self) {
+        let now = Instant::now();
+        let behind = match self.real_time_factor {
+            Some(f) if f > 0.0 => {
+                Duration::try_from_secs_f64(self.sim.sim_time_s() / f).unwrap_or_default()
+            }
+            _ => Duration::ZERO,
+        };
+        self.wall_start = now.checked_sub(behind).unwrap_or(now);
     }
 
     /// Start-up handshake: every agent says hello once all its ports exist, so nothing it
@@ -492,6 +505,18 @@ impl Server {
                         slot.live_next = false;
                         slot.hold = false;
                         info!(robot = m.robot, "supervisor: agent is down");
+                    }
+                }
+                SUP_AGENT_ANSWERED if m.tick == tick => {
+                    if let Some(slot) = self.slots.get_mut(m.robot as usize) {
+                        if slot.cmd.is_none() && slot.live {
+                            slot.live = false;
+                            slot.live_next = true;
+                            info!(
+                                robot = m.robot,
+                                tick, "agent answered this tick before the restart; not waited for"
+                            );
+                        }
                     }
                 }
                 SUP_AGENT_RESTARTING => {

@@ -26,8 +26,9 @@ pub struct AgentSlot {
     pub force_restart: bool,
     /// Killed by `--chaos`: restarted at once, regardless of policy.
     pub chaos_kill: bool,
-    /// Since when no incarnation of it is running and has reported (a fault or an exit).
-    pub down_since: Option<Instant>,
+    /// Since when no incarnation of it is running and has reported (a fault or an exit),
+    /// and the incarnation that went down: a later one's first status ends the downtime.
+    pub down_since: Option<(Instant, u32)>,
     /// Wall seconds it was down, summed over its faults.
     pub downtime_wall_s: f64,
     /// The fault (index into the run's fault list) it is down from.
@@ -143,8 +144,8 @@ impl AgentSlot {
     /// If it was down and its current incarnation has reported: closes the downtime and
     /// returns (the fault it came back from, the wall seconds it took).
     pub fn note_recovery(&mut self) -> Option<(Option<usize>, f64)> {
-        let since = self.down_since?;
-        if self.pid.is_none() || !self.reported(0) {
+        let (since, went_down) = self.down_since?;
+        if self.pid.is_none() || self.incarnation <= went_down || !self.reported(0) {
             return None;
         }
         let s = since.elapsed().as_secs_f64();

@@ -7,7 +7,8 @@ use std::time::Duration;
 use anyhow::Result;
 use ipc_types::envelope;
 use ipc_types::msg::{
-    StatusMsg, SupervisorMsg, TruthMsg, SUP_ACK, SUP_AGENT_DOWN, SUP_AGENT_RESTARTING, SUP_SHUTDOWN,
+    StatusMsg, SupervisorMsg, TruthMsg, SUP_ACK, SUP_AGENT_ANSWERED, SUP_AGENT_DOWN,
+    SUP_AGENT_RESTARTING, SUP_SHUTDOWN,
 };
 use ipc_types::names;
 use ipc_types::transport::{self, BestEffort, BusSpec, BytesSub, ControlServer, Pub, Sub};
@@ -105,6 +106,12 @@ impl Bus {
     /// tick and holds the next one until the new incarnation said hello.
     pub fn agent_restarting(&mut self, robot: usize) {
         self.tell_world(SUP_AGENT_RESTARTING, robot as u32, 0);
+    }
+
+    /// Tells a restarted world that `robot`'s agent answered `tick` already (to the world
+    /// that died) and will not again.
+    pub fn agent_answered(&mut self, robot: usize, tick: u64) {
+        self.tell_world(SUP_AGENT_ANSWERED, robot as u32, tick);
     }
 
     /// Asks the world to stop.

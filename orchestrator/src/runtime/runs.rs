@@ -27,6 +27,16 @@ pub struct ActiveRun {
     /// before issue 14: those count as alive while the pid is.
     #[serde(default)]
     pub pid_start_ticks: Option<u64>,
+    /// The run's control service is up: client commands may talk to it. An entry is
+    /// written before the run creates any iceoryx2 resource (so a crash at any point leaves
+    /// an entry to clean up after) and again with this set once the control server exists
+    /// (a request sent before would go unanswered).
+    #[serde(default = "yes")]
+    pub control_ready: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl ActiveRun {
@@ -106,13 +116,13 @@ fn entries() -> Vec<(PathBuf, ActiveRun)> {
     out
 }
 
-/// Live registered runs. Entries of dead orchestrators are left for [`clean_orphans`],
-/// which removes their iceoryx2 resources with them.
+/// Live registered runs whose control service is up. Entries of dead orchestrators are
+/// left for [`clean_orphans`], which removes their iceoryx2 resources with them.
 pub fn list() -> Vec<ActiveRun> {
     entries()
         .into_iter()
         .map(|(_, r)| r)
-        .filter(ActiveRun::owner_alive)
+        .filter(|r| r.control_ready && r.owner_alive())
         .collect()
 }
 

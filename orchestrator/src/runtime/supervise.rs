@@ -35,6 +35,7 @@ use crate::runtime::display::{Display, Every, Progress};
 use crate::runtime::observe::{End, Observer, PROGRESS_EVERY_TICKS};
 use crate::runtime::plan::{RestartPolicy, RunPlan};
 use crate::runtime::procs::{self, Exit};
+use crate::runtime::runs::{self, ActiveRun};
 use crate::runtime::serve::{self, RunView};
 
 mod faults;
@@ -53,9 +54,9 @@ pub struct UpOutcome {
     pub message: String,
 }
 
-/// Runs `plan` to its end and writes its run directory.
-pub fn supervise(plan: &RunPlan) -> Result<UpOutcome> {
-    let mut supervisor = Supervisor::start(plan)?;
+/// Runs `plan` (registered as `active`) to its end and writes its run directory.
+pub fn supervise(plan: &RunPlan, active: &ActiveRun) -> Result<UpOutcome> {
+    let mut supervisor = Supervisor::start(plan, active)?;
     supervisor.run_until_end();
     let collected = supervisor.teardown();
     let end = collected.end.clone();
@@ -125,10 +126,15 @@ struct Collected {
 }
 
 impl<'a> Supervisor<'a> {
-    /// Opens the bus, then starts the world-server and every agent.
-    fn start(plan: &'a RunPlan) -> Result<Supervisor<'a>> {
+    /// Opens the bus (then tells the registry that control requests are served), then
+    /// starts the world-server and every agent.
+    fn start(plan: &'a RunPlan, active: &ActiveRun) -> Result<Supervisor<'a>> {
         let n = plan.robots();
         let bus = Bus::open(&plan.bus, n)?;
+        runs::register(&ActiveRun {
+            control_ready: true,
+            ..active.clone()
+        })?;
         let children = Children::new(plan)?;
         let world_pid = children.spawn_world(false)?;
         let world = WorldProc {
@@ -206,7 +212,7 @@ impl<'a> Supervisor<'a> {
     /// One tick `k`: apply what the agents sent before `k`, record the truth, sample
     /// progress, check completion, and acknowledge `k` unless the run ends here.
     fn observe_tick(&mut self, truth: TruthMsg) {
-        self.world_is_back();
+        self.world_is_back(truth.tick);
         if self.obs.last_truth.is_some_and(|t| truth.tick <= t.tick) {
             // A world restarted from an older checkpoint repeats a tick already observed:
             // the record has it; the new world only needs the acknowledgement.
@@ -296,7 +302,9 @@ impl<'a> Supervisor<'a> {
             return;
         };
         a.ended(&e);
-        a.down_since.get_or_insert_with(Instant::now);
+        let went_down = a.incarnation;
+        a.down_since
+            .get_or_insert_with(|| (Instant::now(), went_down));
         match transport::cleanup_dead_nodes(&self.plan.bus) {
             Ok(c) => info!(robot = a.id, cleaned = c, "dead iceoryx2 nodes cleaned"),
             Err(e) => warn!("dead-node cleanup failed: {e}"),

@@ -21,6 +21,7 @@ pub fn up(args: UpArgs) -> Result<UpOutcome> {
         run_dir: std::fs::canonicalize(&plan.run_dir).unwrap_or(plan.run_dir.clone()),
         robots: plan.robots(),
         pid_start_ticks: runs::process_start_ticks(std::process::id()),
+        control_ready: false,
     };
     runs::register(&active)?;
     info!(
@@ -29,7 +30,7 @@ pub fn up(args: UpArgs) -> Result<UpOutcome> {
         run_dir = %plan.run_dir.display(),
         "run starting"
     );
-    let result = supervise::supervise(&plan);
+    let result = supervise::supervise(&plan, &active);
     let removed = runs::cleanup_iceoryx(&plan.bus.prefix, &plan.bus.root_path);
     info!(removed, "iceoryx2 resources of the run removed");
     runs::unregister(&plan.run_id);

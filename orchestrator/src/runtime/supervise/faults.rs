@@ -83,7 +83,7 @@ impl Supervisor<'_> {
                         self.bus.agent_down(i);
                     }
                     procs::send_signal(pid, p.signal);
-                    a.down_since = Some(Instant::now());
+                    a.down_since = Some((Instant::now(), a.incarnation));
                     self.faults.push(fault);
                     a.open_fault = Some(self.faults.len() - 1);
                 }
@@ -212,9 +212,11 @@ impl Supervisor<'_> {
         }
     }
 
-    /// At the first truth of a restarted world-server: closes its downtime and tells it
-    /// again which agents are down or restarting (it knows only its checkpoint).
-    pub(super) fn world_is_back(&mut self) {
+    /// At the first truth (of tick `k`) of a restarted world-server: closes its downtime
+    /// and tells it what its checkpoint cannot know — which agents are down or restarting,
+    /// and which answered `k` already (a world killed at a random moment may have published
+    /// `k` before it died; they ignore the repeated tick, and would be waited for in vain).
+    pub(super) fn world_is_back(&mut self, k: u64) {
         let Some((since, fault)) = self.world.down_since.take() else {
             return;
         };
@@ -227,6 +229,7 @@ impl Supervisor<'_> {
             match (a.pid, a.restart_at) {
                 (None, Some(_)) => self.bus.agent_restarting(a.id),
                 (None, None) => self.bus.agent_down(a.id),
+                _ if a.reported(k) => self.bus.agent_answered(a.id, k),
                 _ => {}
             }
         }
@@ -258,7 +261,7 @@ impl Supervisor<'_> {
                     id: a.id,
                     restarts: a.restarts,
                     downtime_wall_s: a.downtime_wall_s
-                        + a.down_since.map_or(0.0, |t| t.elapsed().as_secs_f64()),
+                        + a.down_since.map_or(0.0, |(t, _)| t.elapsed().as_secs_f64()),
                     ticks_uncommanded: truth
                         .and_then(|t| t.robots().get(a.id).map(|r| r.ticks_uncommanded))
                         .unwrap_or(0),
