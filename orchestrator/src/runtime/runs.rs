@@ -95,8 +95,12 @@ fn remove_entry(path: &Path) {
 
 /// Every readable registry entry with its file.
 fn entries() -> Vec<(PathBuf, ActiveRun)> {
+    entries_in(&registry_dir())
+}
+
+fn entries_in(dir: &Path) -> Vec<(PathBuf, ActiveRun)> {
     let mut out = Vec::new();
-    let Ok(rd) = std::fs::read_dir(registry_dir()) else {
+    let Ok(rd) = std::fs::read_dir(dir) else {
         return out;
     };
     for e in rd.flatten() {
@@ -138,8 +142,12 @@ pub struct Orphan {
 
 /// Cleans up after every registered run whose orchestrator is gone (see the module docs).
 pub fn clean_orphans() -> Vec<Orphan> {
+    clean_orphans_in(&registry_dir())
+}
+
+fn clean_orphans_in(registry: &Path) -> Vec<Orphan> {
     let mut out = Vec::new();
-    for (entry, run) in entries() {
+    for (entry, run) in entries_in(registry) {
         if run.owner_alive() {
             continue;
         }
@@ -243,4 +251,79 @@ pub fn cleanup_iceoryx_paths(prefix: &str, root_path: &str) -> Vec<PathBuf> {
         removed.push(root.to_path_buf());
     }
     removed
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// A pid that existed and is gone (a reaped child).
+    fn dead_pid() -> u32 {
+        let mut c = std::process::Command::new("/bin/true").spawn().unwrap();
+        let pid = c.id();
+        c.wait().unwrap();
+        pid
+    }
+
+    fn entry(dir: &Path, id: &str, pid: u32, start: Option<u64>) -> (ActiveRun, PathBuf) {
+        let prefix = format!("sealtest_{id}_{}_", std::process::id());
+        let root = PathBuf::from(format!("/tmp/seal-iox2/unit-{id}-{}/", std::process::id()));
+        std::fs::create_dir_all(root.join("nodes")).unwrap();
+        let shm = PathBuf::from(format!("/dev/shm/{prefix}service"));
+        std::fs::write(&shm, b"x").unwrap();
+        let run = ActiveRun {
+            run_id: id.into(),
+            pid,
+            prefix,
+            root_path: root.display().to_string(),
+            run_dir: dir.join(id),
+            robots: 1,
+            pid_start_ticks: start,
+            control_ready: true,
+        };
+        std::fs::write(
+            dir.join(format!("{id}.json")),
+            serde_json::to_vec(&run).unwrap(),
+        )
+        .unwrap();
+        (run, shm)
+    }
+
+    #[test]
+    fn orphans_are_cleaned_and_live_runs_are_not() {
+        let reg = tempfile::tempdir().unwrap();
+        let me = std::process::id();
+        let my_start = process_start_ticks(me);
+        assert!(my_start.is_some());
+        let (dead, dead_shm) = entry(reg.path(), "dead", dead_pid(), Some(1));
+        // This pid, but started at another time: a recycled pid.
+        let (reused, reused_shm) = entry(reg.path(), "reused", me, my_start.map(|t| t + 1));
+        let (live, live_shm) = entry(reg.path(), "live", me, my_start);
+        let (old, old_shm) = entry(reg.path(), "old", me, None);
+        assert!(!dead.owner_alive() && !reused.owner_alive());
+        assert!(live.owner_alive() && old.owner_alive());
+
+        let cleaned = clean_orphans_in(reg.path());
+        let mut ids: Vec<&str> = cleaned.iter().map(|o| o.run.run_id.as_str()).collect();
+        ids.sort();
+        assert_eq!(ids, ["dead", "reused"]);
+        for o in &cleaned {
+            // Its shm file and its root folder.
+            assert_eq!(o.removed.len(), 2, "{:?}", o.removed);
+            assert!(o.killed.is_empty());
+        }
+        for (r, shm) in [(&dead, &dead_shm), (&reused, &reused_shm)] {
+            assert!(!shm.exists());
+            assert!(!Path::new(&r.root_path).exists());
+            assert!(!reg.path().join(format!("{}.json", r.run_id)).exists());
+        }
+        for (r, shm) in [(&live, &live_shm), (&old, &old_shm)] {
+            assert!(shm.exists(), "a live run's shm was removed");
+            assert!(Path::new(&r.root_path).exists());
+            assert!(reg.path().join(format!("{}.json", r.run_id)).exists());
+            cleanup_iceoryx(&r.prefix, &r.root_path);
+        }
+        assert!(clean_orphans_in(reg.path()).is_empty());
+    }
 }
