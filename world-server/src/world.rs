@@ -5,9 +5,10 @@
 //! Unknown cells (between the free and occupied thresholds) are solid; so is everything
 //! outside the grid.
 //!
-//! Map loading follows ROS map_server: the YAML gives `image` (relative to the YAML's
-//! folder unless absolute), `resolution` (> 0), `origin: [x, y, yaw]` (yaw must be 0 — a
-//! rotated grid is rejected), `negate` (0/1 or bool, default 0), `occupied_thresh` (default
+//! Map loading follows ROS map_server: the YAML gives `image` (a regular file, relative to
+//! the YAML's folder unless absolute), `resolution` (> 0), `origin: [x, y, yaw]` (yaw must be
+//! 0 — a rotated grid is rejected; origin and resolution must leave the grid representable
+//! in f64 metres), `negate` (0/1 or bool, default 0), `occupied_thresh` (default
 //! 0.65), `free_thresh` (default 0.196) and an optional `mode` (`trinary` or `scale`, which
 //! give the same occupied/free/unknown split here; `raw` is rejected). The image is a PGM,
 //! binary `P5` (maxval ≤ 65535, two big-endian bytes per pixel above 255) or ASCII `P2`, with
@@ -28,6 +29,13 @@ const SMALL_HOUSE_PGM: &[u8] = include_bytes!("../../worlds/small-house/map.pgm"
 
 /// Largest grid accepted from a file (cells), so a hostile header cannot exhaust memory.
 pub const MAX_CELLS: usize = 1 << 28;
+/// Largest map YAML read (bytes).
+pub const MAX_YAML_BYTES: u64 = 1 << 20;
+/// Deepest `[`/`{` nesting accepted in a map YAML.
+pub const MAX_YAML_NESTING: usize = 32;
+/// Largest PGM file read (bytes): a 16-bit P5 of [`MAX_CELLS`] pixels, with room for an
+/// ASCII P2 or comments.
+pub const MAX_PGM_BYTES: u64 = 1 << 30;
 
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
@@ -43,6 +51,8 @@ pub enum WorldError {
         expected: usize,
         found: usize,
     },
+    #[error("map file {path} is over the {limit}-byte limit; use a smaller map")]
+    TooLarge { path: PathBuf, limit: u64 },
     #[error("unknown world {name:?}; built-in worlds: {}", BUILTIN_WORLDS.join(", "))]
     UnknownWorld { name: String },
     #[error("start pose {index} ({x_m:.2}, {y_m:.2}) is not free in {world}: {reason}")]
@@ -132,6 +142,21 @@ pub fn parse_map_yaml(text: &str, path: &Path) -> Result<MapMeta, WorldError> {
         path: path.to_path_buf(),
         reason,
     };
+    // The YAML scanner's time grows with flow nesting depth × length (100 000 unclosed
+    // `[` took 48 s); a map needs two levels. Counted on raw bytes, quotes included.
+    let mut depth = 0usize;
+    for b in text.bytes() {
+        match b {
+            b'[' | b'{' => depth += 1,
+            b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        if depth > MAX_YAML_NESTING {
+            return Err(err(format!(
+                "brackets nest deeper than {MAX_YAML_NESTING} levels"
+            )));
+        }
+    }
     let raw: RawMeta = serde_yaml::from_str(text).map_err(|e| err(e.to_string()))?;
     if raw.image.trim().is_empty() {
         return Err(err("`image` is empty".into()));
@@ -263,7 +288,9 @@ fn parse_pgm_header(bytes: &[u8], pos: &mut usize, path: &Path) -> Result<PgmHea
         return Err(header(format!("empty image {w}×{h}")));
     }
     if w.saturating_mul(h) > MAX_CELLS as u64 {
-        return Err(header(format!("image {w}×{h} is too large")));
+        return Err(header(format!(
+            "image {w}×{h} is over the limit of {MAX_CELLS} cells"
+        )));
     }
     if maxval == 0 || maxval > 65535 {
         return Err(header(format!("maxval {maxval} is not in 1..=65535")));
@@ -318,7 +345,9 @@ fn read_pgm_ascii(
     path: &Path,
 ) -> Result<Vec<u16>, WorldError> {
     let expected = h.width * h.height;
-    let mut pixels = Vec::with_capacity(expected);
+    // Reserve only what the data can hold (a pixel takes at least two bytes), so a header
+    // claiming a huge image over a few bytes allocates nothing large.
+    let mut pixels = Vec::with_capacity(expected.min(bytes.len().saturating_sub(pos) / 2 + 1));
     while pixels.len() < expected {
         let Some(t) = pgm_token(bytes, &mut pos) else {
             return Err(WorldError::PgmTruncated {
@@ -378,6 +407,63 @@ pub fn parse_pgm(bytes: &[u8], path: &Path) -> Result<Pgm, WorldError> {
     })
 }
 
+/// Reads a regular file of at most `limit` bytes (a FIFO, a device such as `/dev/zero`,
+/// or a directory is refused before it is opened); `of` names the YAML an image belongs to.
+fn read_capped(path: &Path, limit: u64, of: Option<&Path>) -> Result<Vec<u8>, WorldError> {
+    use std::io::Read;
+    let io = |reason: String| WorldError::Io {
+        path: path.to_path_buf(),
+        reason: match of {
+            Some(y) => format!("{reason} (image of {})", y.display()),
+            None => reason,
+        },
+    };
+    let meta = std::fs::metadata(path).map_err(|e| io(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(io("not a regular file".into()));
+    }
+    let too_large = || WorldError::TooLarge {
+        path: path.to_path_buf(),
+        limit,
+    };
+    if meta.len() > limit {
+        return Err(too_large());
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
+        .map_err(|e| io(e.to_string()))?;
+    if bytes.len() as u64 > limit {
+        return Err(too_large());
+    }
+    Ok(bytes)
+}
+
+/// The grid must be representable in metres: its far edges finite, and every cell wider
+/// than 1024 ulps at the grid's magnitude (so cells stay distinct points), which turns away
+/// absurd origins (±1e300) and resolutions (1e308) that would yield an empty or infinite
+/// world.
+fn check_extent(meta: &MapMeta, img: &Pgm, path: &Path) -> Result<(), WorldError> {
+    let r = meta.resolution_m;
+    for (axis, origin, cells) in [
+        ("x", meta.origin[0], img.width),
+        ("y", meta.origin[1], img.height),
+    ] {
+        let end = origin + cells as f64 * r;
+        let magnitude = origin.abs().max(end.abs());
+        if !end.is_finite() || r <= magnitude * f64::EPSILON * 1024.0 {
+            return Err(WorldError::Yaml {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "the grid is not representable: origin {axis} {origin} m with {cells} cells of \
+                     {r} m; use an origin nearer 0 or a sensible resolution"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl World {
     /// Loads a built-in world by name.
     pub fn builtin(name: &str) -> Result<World, WorldError> {
@@ -399,9 +485,11 @@ impl World {
     /// Loads a ROS map_server map (YAML + PGM P5/P2, `image`, `resolution`, `origin`,
     /// `negate`, `occupied_thresh`, `free_thresh`).
     pub fn load_yaml(path: &Path) -> Result<World, WorldError> {
-        let text = std::fs::read_to_string(path).map_err(|e| WorldError::Io {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
+        let text = String::from_utf8(read_capped(path, MAX_YAML_BYTES, None)?).map_err(|e| {
+            WorldError::Io {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            }
         })?;
         let meta = parse_map_yaml(&text, path)?;
         let image = Path::new(&meta.image);
@@ -410,11 +498,9 @@ impl World {
         } else {
             path.parent().unwrap_or(Path::new(".")).join(image)
         };
-        let bytes = std::fs::read(&image_path).map_err(|e| WorldError::Io {
-            path: image_path.clone(),
-            reason: format!("{e} (image of {})", path.display()),
-        })?;
+        let bytes = read_capped(&image_path, MAX_PGM_BYTES, Some(path))?;
         let img = parse_pgm(&bytes, &image_path)?;
+        check_extent(&meta, &img, path)?;
         let name = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -788,6 +874,103 @@ mod tests {
             assert!(e.contains(&img.display().to_string()), "{e}");
             assert!(e.contains("truncated"), "{e}");
         }
+    }
+
+    /// Issue 14 fuzzing: a header claiming 16384×16384 over a few bytes of data reserved
+    /// 512 MiB before finding the data short (found by `seal-fuzz`'s allocation budget,
+    /// which keeps guarding it); an image or YAML path naming `/dev/zero` read until memory
+    /// ran out, and one naming a FIFO blocked the loader forever.
+    #[test]
+    fn hostile_sizes_and_special_files_are_refused() {
+        for bad in [
+            b"P5\n16384 16384\n255\n\x00\x00".to_vec(),
+            b"P2\n16384 16384\n255\n0 0 0".to_vec(),
+        ] {
+            let e = parse_pgm(&bad, Path::new("x.pgm")).unwrap_err();
+            assert!(matches!(e, WorldError::PgmTruncated { .. }), "{e}");
+        }
+        let e = parse_pgm(b"P5 16385 16384 255\n", Path::new("x.pgm")).unwrap_err();
+        assert!(e.to_string().contains(&MAX_CELLS.to_string()), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("fifo");
+        let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        for image in ["/dev/zero", "fifo", "."] {
+            let y = write(
+                dir.path(),
+                "a.yaml",
+                YAML.replace("m.pgm", image).as_bytes(),
+            );
+            let e = World::load_yaml(&y).unwrap_err().to_string();
+            assert!(e.contains("not a regular file"), "{image}: {e}");
+        }
+        for yaml in [Path::new("/dev/zero"), fifo.as_path(), dir.path()] {
+            let e = World::load_yaml(yaml).unwrap_err().to_string();
+            assert!(e.contains("not a regular file"), "{}: {e}", yaml.display());
+        }
+        let big = dir.path().join("big.yaml");
+        std::fs::write(&big, vec![b'#'; MAX_YAML_BYTES as usize + 1]).unwrap();
+        let e = World::load_yaml(&big).unwrap_err();
+        assert!(matches!(e, WorldError::TooLarge { .. }), "{e}");
+    }
+
+    /// Issue 14 fuzzing (`seal-fuzz` map-yaml, its slowest cases): deeply nested flow
+    /// collections made the YAML scanner quadratic — 100 000 unclosed `[` (100 KB) took
+    /// 48 s to refuse.
+    #[test]
+    fn deep_flow_nesting_is_refused_before_parsing() {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), "m.pgm", &p5());
+        for deep in ["[".repeat(100_000), "{a: ".repeat(20_000), "[".repeat(33)] {
+            let y = write(
+                dir.path(),
+                "a.yaml",
+                format!("{YAML}extra: {deep}\n").as_bytes(),
+            );
+            let e = World::load_yaml(&y).unwrap_err().to_string();
+            assert!(e.contains("nest deeper than 32"), "{e}");
+        }
+        // Brackets that nest as deep as allowed reach the parser (and its own errors).
+        let ok = format!("{}{}", "[".repeat(32), "]".repeat(32));
+        let y = write(
+            dir.path(),
+            "a.yaml",
+            format!("{YAML}extra: {ok}\n").as_bytes(),
+        );
+        let e = World::load_yaml(&y).unwrap_err().to_string();
+        assert!(e.contains("unknown field `extra`"), "{e}");
+    }
+
+    /// Issue 14 fuzzing (`seal-fuzz` map-yaml): absurd but finite origins and resolutions
+    /// loaded as worlds with empty or infinite bounds.
+    #[test]
+    fn absurd_extents_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), "m.pgm", &p5());
+        for (res, origin) in [
+            ("0.05", "[1e300, 0.0, 0.0]"),
+            ("0.05", "[0.0, 1e17, 0.0]"),
+            ("1e308", "[0.0, 0.0, 0.0]"),
+            ("0.5", "[-1e308, -1e308, 0.0]"),
+        ] {
+            let y = write(
+                dir.path(),
+                "a.yaml",
+                YAML.replace("0.5", res)
+                    .replace("[-1.0, -2.0, 0.0]", origin)
+                    .as_bytes(),
+            );
+            let e = World::load_yaml(&y).unwrap_err().to_string();
+            assert!(e.contains("not representable"), "{res} {origin}: {e}");
+        }
+        let y = write(
+            dir.path(),
+            "a.yaml",
+            YAML.replace("[-1.0, -2.0, 0.0]", "[1e6, -1e6, 0.0]")
+                .as_bytes(),
+        );
+        assert!(World::load_yaml(&y).is_ok(), "a far but sane origin loads");
     }
 
     #[test]

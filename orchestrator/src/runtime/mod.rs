@@ -13,7 +13,8 @@
 //! * [`runs`]: the registry of active runs, iceoryx2 cleanup, and cleanup after crashed
 //!   orchestrators (`orchestrator clean`);
 //! * [`control`]: the `status`, `kill`, `restart`, `down` clients;
-//! * [`bench`]: running the bench matrix (each run an `orchestrator up` child).
+//! * [`bench`]: running the bench matrix (each run an `orchestrator up` child);
+//! * [`worlds`]: generated worlds (`world generate`, the bench's `--generated`).
 
 pub mod agents;
 pub mod bench;
@@ -29,3 +30,4 @@ pub mod runs;
 pub mod serve;
 pub mod supervise;
 pub mod up;
+pub mod worlds;

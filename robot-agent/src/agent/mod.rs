@@ -64,6 +64,8 @@ pub struct AgentConfig {
     pub hull_picture_times_s: Vec<f64>,
     /// Take a checkpoint at every share (the caller writes it; off when nobody would).
     pub checkpoints: bool,
+    /// A viz frame every this many ticks (0: never). Default 5 (1 s at 5 Hz).
+    pub viz_period_ticks: u64,
     /// Experiment overrides of brain parameters, `name=value` pairs (see
     /// [`apply_tuning`]); empty for the defaults.
     pub tuning: Vec<(String, f64)>,
@@ -88,6 +90,7 @@ impl AgentConfig {
             extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
             hull_picture_times_s: vec![30.0, 90.0, 180.0],
             checkpoints: true,
+            viz_period_ticks: 5,
             tuning: Vec::new(),
         }
     }
@@ -122,6 +125,8 @@ pub struct TickOutput {
     pub picture: Option<(String, HullPicture)>,
     /// The brain's decision-log entries of this tick.
     pub events: Vec<BrainEvent>,
+    /// A viz frame ([`ipc_types::viz`]) every `viz_period_ticks`.
+    pub viz: Option<Vec<u8>>,
 }
 
 /// Why a checkpoint was not restored.
@@ -148,7 +153,8 @@ pub struct Agent {
     frontiers: u32,
     /// Ticks at which a hull picture is due.
     picture_ticks: Vec<u64>,
-    /// A neighbour not heard from for this many ticks is left out of planning.
+    /// A teammate not heard from for this many ticks is left out of planning (30 s: the
+    /// brain uses the last 10 s for most things, the seal auction the whole window).
     neighbour_stale_ticks: u64,
     /// Scans whose header could not be used.
     scans_rejected: u64,
@@ -211,7 +217,7 @@ impl Agent {
             done: false,
             frontiers: 0,
             picture_ticks,
-            neighbour_stale_ticks: rescale_ticks(50, dt),
+            neighbour_stale_ticks: rescale_ticks(150, dt),
             scans_rejected: 0,
             cfg,
         }
@@ -234,6 +240,7 @@ impl Agent {
         if let Some(l) = &ck.localization {
             self.loc.restore(l);
         }
+        self.brain.resume(&ck.blacklist);
         // Restored tiles were shared before; nothing new to send for them.
         self.brain.map_mut().own_mut().take_dirty_tiles();
         Ok(())
@@ -315,6 +322,9 @@ impl Agent {
         self.loc.update_frames(tick, self.brain.map_mut());
         self.brain.map_mut().refresh();
         let status = self.status(tick, pose, radio_now.as_ref());
+        let viz = (self.cfg.viz_period_ticks > 0 && tick.is_multiple_of(self.cfg.viz_period_ticks))
+            .then(|| self.viz_frame(tick, pose, &neighbours).encode())
+            .and_then(|r| r.map_err(|e| warn!("viz frame not built: {e}")).ok());
         let cmd = CmdMsg {
             robot_id: self.cfg.robot_id as u32,
             kind: CMD_CONTROL,
@@ -331,6 +341,7 @@ impl Agent {
             checkpoint,
             picture,
             events: self.brain.take_events(),
+            viz,
         })
     }
 
@@ -368,6 +379,7 @@ pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
         "seal.visit_cap_m2" => s.visit_cap_m2 = v,
         "seal.min_gain_m2" => s.min_gain_m2 = v,
         "seal.local_m" => s.local_m = v,
+        "seal.component_open" => s.component_open = v != 0.0,
         "seal.gain_weight" => s.auction.gain_weight = v,
         "seal.commit_bonus_m" => s.auction.commit_bonus_m = v,
         "seal.hysteresis_m" => s.auction.hysteresis_m = v,
@@ -375,6 +387,7 @@ pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
         "seal.max_searches" => s.auction.max_searches = v.max(0.0) as usize,
         "min_frontier_cells" => cfg.min_frontier_cells = v.max(1.0) as usize,
         "tight_lethal_margin_m" => cfg.tight_lethal_margin_m = v,
+        "tight_ignores_neighbours" => cfg.tight_ignores_neighbours = v != 0.0,
         "replan_period_ticks" => cfg.replan_period_ticks = v.max(1.0) as u32,
         _ => return false,
     }
