@@ -93,6 +93,12 @@ impl Cli {
 pub fn run(cli: Cli) -> Result<i32> {
     // Issue 14 item 4: leftovers of crashed orchestrators go before anything else starts.
     let orphans = runs::clean_orphans();
+    if !matches!(cli.cmd, Cmd::Clean) {
+        // Logging may not be set up yet (`up` logs to its run folder): a line on stderr.
+        for o in &orphans {
+            eprintln!("orchestrator: {}", orphan_line(o));
+        }
+    }
     match cli.cmd {
         Cmd::Clean => {
             print_cleaned(&orphans);
@@ -130,18 +136,23 @@ fn print_cleaned(orphans: &[runs::Orphan]) {
         println!("nothing to clean (no run whose orchestrator is gone)");
     }
     for o in orphans {
-        println!(
-            "run {} (orchestrator pid {} gone, prefix {}): killed {:?}, removed {} entries",
-            o.run.run_id,
-            o.run.pid,
-            o.run.prefix,
-            o.killed,
-            o.removed.len()
-        );
+        println!("{}", orphan_line(o));
         for p in &o.removed {
             println!("  {}", p.display());
         }
     }
+}
+
+/// What was cleaned up after one run whose orchestrator is gone.
+fn orphan_line(o: &runs::Orphan) -> String {
+    format!(
+        "cleaned up after run {} (orchestrator pid {} gone, prefix {}): killed {:?}, removed {} entries",
+        o.run.run_id,
+        o.run.pid,
+        o.run.prefix,
+        o.killed,
+        o.removed.len()
+    )
 }
 
 /// `up`: 0 when exploration completed, 1 when the run ended otherwise.

@@ -323,3 +323,116 @@ pub fn parse_status(text: &str) -> Vec<(u32, Option<u32>, String, u32)> {
         })
         .collect()
 }
+
+// ---- Helpers of the fault tests (faults.rs, chaos.rs) ----
+
+/// `SEAL_LONG_TESTS=1`: the long variants (built-in worlds, seeds 1–3) run too.
+pub fn long_tests() -> bool {
+    std::env::var_os("SEAL_LONG_TESTS").is_some_and(|v| v != "0")
+}
+
+/// Nothing of `run` is left: no process carrying its prefix, no `/dev/shm` file of its
+/// prefix, no iceoryx2 root folder.
+pub fn assert_left_nothing(run: &Run) {
+    let procs = run.leftover_processes();
+    assert!(procs.is_empty(), "processes of the run are left: {procs:?}");
+    let shm = run.leftover_shm();
+    assert!(
+        shm.is_empty(),
+        "/dev/shm files of the run are left: {shm:?}"
+    );
+    if let Some(root) = run.root_path() {
+        assert!(!root.exists(), "iceoryx2 root {} is left", root.display());
+    }
+}
+
+/// progress.csv's `column`, one value a sample.
+pub fn progress_column(run: &Run, column: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(run.out.join("progress.csv")).expect("progress.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == column)
+        .unwrap_or_else(|| panic!("no {column} column in progress.csv"));
+    lines
+        .map(|l| {
+            l.split(',')
+                .nth(col)
+                .and_then(|v| v.parse().ok())
+                .expect("number")
+        })
+        .collect()
+}
+
+/// The team's explored area never drops from one progress sample to the next.
+pub fn assert_explored_never_drops(run: &Run) {
+    let p = progress_column(run, "explored_fraction");
+    assert!(!p.is_empty(), "no progress samples");
+    if let Some(w) = p.windows(2).find(|w| w[1] < w[0] - 1e-12) {
+        panic!("explored area dropped from {} to {}", w[0], w[1]);
+    }
+}
+
+/// `up` with the fast stack (nearest-frontier, known-start, log-odds) on `map`.
+pub fn fast_up_args<'a>(
+    map: &'a str,
+    robots: &'a str,
+    seed: &'a str,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
+    let mut a = vec![
+        "--robots",
+        robots,
+        "--map",
+        map,
+        "--seed",
+        seed,
+        "--strategy",
+        "nearest-frontier",
+        "--localization",
+        "known-start",
+        "--mapping",
+        "log-odds",
+        "--max-sim-time",
+        "900",
+    ];
+    a.extend_from_slice(extra);
+    a
+}
+
+/// Runs `up` to its end in `dir`; panics with its stderr if it did not finish.
+pub fn finished_run(dir: tempfile::TempDir, args: &[&str]) -> Run {
+    let mut run = Run::start_in(dir, args);
+    let code = run.wait(Duration::from_secs(600));
+    assert_eq!(code, 0, "run did not finish; stderr:\n{}", run.stderr());
+    assert_eq!(run.report()["run"]["finished"], true);
+    run
+}
+
+/// The team results two runs must share to be "the same run".
+pub fn outcome(r: &serde_json::Value) -> Vec<serde_json::Value> {
+    let mut v: Vec<serde_json::Value> = [
+        "explored_fraction",
+        "total_distance_m",
+        "mapping_time_s",
+        "collisions",
+        "restarts",
+    ]
+    .iter()
+    .map(|k| r["team"][k].clone())
+    .collect();
+    v.push(r["run"]["sim_time_s"].clone());
+    v.push(r["run"]["end_reason"].clone());
+    v
+}
+
+/// The faults of a report as (tick, target, signal, injected).
+pub fn fault_list(r: &serde_json::Value) -> Vec<serde_json::Value> {
+    r["robustness"]["faults"]
+        .as_array()
+        .expect("robustness.faults")
+        .iter()
+        .map(|f| serde_json::json!([f["tick"], f["target"], f["signal"], f["injected"]]))
+        .collect()
+}

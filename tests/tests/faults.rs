@@ -1,168 +1,26 @@
-//! Faults (issue 14): chaos runs, world-server restarts, cleanup after a crashed
-//! orchestrator. Each test has its own prefix, registry and temp dir and leaves /dev/shm as
-//! it found it. `SEAL_LONG_TESTS=1` adds the longer variants (a chaos replay, bookstore).
+//! Faults (issue 14 items 3 and 4): world-server restarts (by chaos and from outside) and
+//! cleanup after a crashed orchestrator (by `clean` and by the next invocation). Each test
+//! has its own prefix, registry and temp dir and leaves /dev/shm as it found it.
+//! `SEAL_LONG_TESTS=1` adds a built-in world with the world-server killed every 60 s.
+//! Chaos runs of agents: chaos.rs.
 
 use std::time::Duration;
 
-use seal_tests::{parse_status, processes_mentioning, shm_with_prefix, two_rooms, wait_for, Run};
-
-fn long_tests() -> bool {
-    std::env::var_os("SEAL_LONG_TESTS").is_some_and(|v| v != "0")
-}
-
-fn assert_clean(run: &Run) {
-    let procs = run.leftover_processes();
-    assert!(procs.is_empty(), "processes of the run are left: {procs:?}");
-    let shm = run.leftover_shm();
-    assert!(
-        shm.is_empty(),
-        "/dev/shm files of the run are left: {shm:?}"
-    );
-    if let Some(root) = run.root_path() {
-        assert!(!root.exists(), "iceoryx2 root {} is left", root.display());
-    }
-}
-
-fn progress_explored(run: &Run) -> Vec<f64> {
-    let text = std::fs::read_to_string(run.out.join("progress.csv")).expect("progress.csv");
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let col = header
-        .iter()
-        .position(|h| *h == "explored_fraction")
-        .expect("explored_fraction column");
-    lines
-        .map(|l| {
-            l.split(',')
-                .nth(col)
-                .and_then(|v| v.parse().ok())
-                .expect("number")
-        })
-        .collect()
-}
-
-fn up_args<'a>(map: &'a str, robots: &'a str, seed: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
-    let mut a = vec![
-        "--robots",
-        robots,
-        "--map",
-        map,
-        "--seed",
-        seed,
-        "--strategy",
-        "nearest-frontier",
-        "--localization",
-        "known-start",
-        "--mapping",
-        "log-odds",
-        "--max-sim-time",
-        "900",
-    ];
-    a.extend_from_slice(extra);
-    a
-}
-
-/// Runs `up` to its end in `dir`; panics with its stderr if it did not finish.
-fn finished_run(dir: tempfile::TempDir, args: &[&str]) -> Run {
-    let mut run = Run::start_in(dir, args);
-    let code = run.wait(Duration::from_secs(600));
-    assert_eq!(code, 0, "run did not finish; stderr:\n{}", run.stderr());
-    assert_eq!(run.report()["run"]["finished"], true);
-    run
-}
-
-/// The team results two runs must share to be "the same run".
-fn outcome(r: &serde_json::Value) -> Vec<serde_json::Value> {
-    let mut v: Vec<serde_json::Value> = [
-        "explored_fraction",
-        "total_distance_m",
-        "mapping_time_s",
-        "collisions",
-    ]
-    .iter()
-    .map(|k| r["team"][k].clone())
-    .collect();
-    v.push(r["run"]["sim_time_s"].clone());
-    v
-}
-
-#[test]
-fn chaos_kills_agents_at_fixed_ticks_and_the_run_finishes() {
-    let dir = tempfile::tempdir().unwrap();
-    let map = two_rooms(dir.path());
-    let map = map.to_str().unwrap().to_string();
-    let args = up_args(&map, "3", "1", &["--chaos", "kill-agent-every=10s"]);
-    let run = finished_run(dir, &args);
-    let r = run.report();
-    let rob = &r["robustness"];
-    assert_eq!(rob["chaos"], "kill-agent-every=10s,signal=KILL");
-    let faults = rob["faults"].as_array().unwrap();
-    let injected: Vec<&serde_json::Value> =
-        faults.iter().filter(|f| f["injected"] == true).collect();
-    assert!(!injected.is_empty(), "no fault injected: {rob}");
-    assert_eq!(injected.len(), faults.len(), "unexpected faults: {rob}");
-    for (m, f) in injected.iter().enumerate() {
-        // Every 10 s = 50 ticks, delivered at a tick the world had checkpointed.
-        assert_eq!(f["tick"].as_u64().unwrap(), 50 * (m as u64 + 1), "{f}");
-        assert_eq!(f["signal"], "SIGKILL");
-        assert_eq!(f["at_checkpointed_tick"], true, "{f}");
-        assert_eq!(f["restarted"], true, "{f}");
-        assert!(f["recovery_wall_s"].as_f64().is_some(), "{f}");
-    }
-    let restarts: u64 = rob["agents"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|a| a["restarts"].as_u64().unwrap())
-        .sum();
-    assert_eq!(restarts, injected.len() as u64);
-    assert_eq!(r["team"]["restarts"].as_u64().unwrap(), restarts);
-    for a in rob["agents"].as_array().unwrap() {
-        // The world held the clock for every restart: no tick went without a command.
-        assert_eq!(a["ticks_uncommanded"], 0, "{a}");
-        assert_eq!(a["restart_budget_exhausted"], false);
-    }
-    for a in r["agents"].as_array().unwrap() {
-        // The orchestrator's own meter agrees with the agent's count.
-        assert_eq!(a["bytes_published"], a["bytes_sent"], "{a}");
-        assert!(a["bytes_sent"].as_u64().unwrap() > 0);
-    }
-    assert_eq!(r["team"]["collisions"], 0);
-    let p = progress_explored(&run);
-    assert!(
-        p.windows(2).all(|w| w[1] >= w[0] - 1e-12),
-        "explored area dropped"
-    );
-    let md = std::fs::read_to_string(run.out.join("report.md")).unwrap();
-    assert!(md.contains("## Faults and restarts"), "{md}");
-    assert_clean(&run);
-
-    if long_tests() {
-        // A lockstep chaos run replays: the same seed and spec give the same run.
-        let dir = tempfile::tempdir().unwrap();
-        let again = finished_run(dir, &args);
-        let r2 = again.report();
-        assert_eq!(outcome(&r), outcome(&r2));
-        let ticks = |r: &serde_json::Value| -> Vec<serde_json::Value> {
-            r["robustness"]["faults"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|f| serde_json::json!([f["tick"], f["target"]]))
-                .collect()
-        };
-        assert_eq!(ticks(&r), ticks(&r2));
-        assert_clean(&again);
-    }
-}
+use seal_tests::{
+    assert_explored_never_drops, assert_left_nothing, fast_up_args, finished_run, long_tests,
+    outcome, parse_status, processes_mentioning, shm_with_prefix, two_rooms, wait_for, Run,
+};
 
 #[test]
 fn a_killed_world_server_resumes_from_its_checkpoint_and_changes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let map = two_rooms(dir.path());
     let map = map.to_str().unwrap().to_string();
-    let plain = finished_run(tempfile::tempdir().unwrap(), &up_args(&map, "2", "3", &[]));
-    let chaos_args = up_args(&map, "2", "3", &["--chaos", "kill-world-every=15s"]);
+    let plain = finished_run(
+        tempfile::tempdir().unwrap(),
+        &fast_up_args(&map, "2", "3", &[]),
+    );
+    let chaos_args = fast_up_args(&map, "2", "3", &["--chaos", "kill-world-every=15s"]);
     let chaos = finished_run(dir, &chaos_args);
     let (rp, rc) = (plain.report(), chaos.report());
     let world = &rc["robustness"]["world_server"];
@@ -182,10 +40,14 @@ fn a_killed_world_server_resumes_from_its_checkpoint_and_changes_nothing() {
     // Resumed exactly where it was killed: the run is the run without the kills.
     assert_eq!(outcome(&rp), outcome(&rc));
     assert_eq!(rc["team"]["restarts"], 0);
-    let p = progress_explored(&chaos);
-    assert!(p.windows(2).all(|w| w[1] >= w[0] - 1e-12));
-    assert_clean(&plain);
-    assert_clean(&chaos);
+    for i in 0..2 {
+        let truth =
+            |r: &Run| std::fs::read(r.out.join(format!("trajectories/agent-{i}-truth.tum")));
+        assert_eq!(truth(&plain).unwrap(), truth(&chaos).unwrap(), "agent {i}");
+    }
+    assert_explored_never_drops(&chaos);
+    assert_left_nothing(&plain);
+    assert_left_nothing(&chaos);
 }
 
 #[test]
@@ -193,7 +55,7 @@ fn an_outside_kill_of_the_world_server_is_survived() {
     let dir = tempfile::tempdir().unwrap();
     let map = two_rooms(dir.path());
     let map = map.to_str().unwrap().to_string();
-    let mut run = Run::start_in(dir, &up_args(&map, "2", "2", &["--real-time", "2"]));
+    let mut run = Run::start_in(dir, &fast_up_args(&map, "2", "2", &["--real-time", "2"]));
     let world_pid = wait_for(Duration::from_secs(60), "a running team", || {
         let out = String::from_utf8_lossy(&run.client(&["status"]).stdout).into_owned();
         let rows = parse_status(&out);
@@ -217,9 +79,8 @@ fn an_outside_kill_of_the_world_server_is_survived() {
     assert_eq!(f["injected"], false);
     assert_eq!(f["restarted"], true);
     assert_eq!(r["team"]["collisions"], 0);
-    let p = progress_explored(&run);
-    assert!(p.windows(2).all(|w| w[1] >= w[0] - 1e-12));
-    assert_clean(&run);
+    assert_explored_never_drops(&run);
+    assert_left_nothing(&run);
 }
 
 #[test]
@@ -228,7 +89,7 @@ fn a_crashed_orchestrator_is_cleaned_up_and_a_live_run_is_not_touched() {
     let registry = shared.path().join("registry");
     let map = two_rooms(shared.path());
     let map = map.to_str().unwrap().to_string();
-    let paced = up_args(&map, "2", "1", &["--real-time", "1"]);
+    let paced = fast_up_args(&map, "2", "1", &["--real-time", "1"]);
     let mut doomed =
         Run::start_with_registry(tempfile::tempdir().unwrap(), &paced, registry.clone());
     let mut live = Run::start_with_registry(tempfile::tempdir().unwrap(), &paced, registry.clone());
@@ -299,6 +160,76 @@ fn a_crashed_orchestrator_is_cleaned_up_and_a_live_run_is_not_touched() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_ne!(live.wait(Duration::from_secs(60)), 0);
-    assert_clean(&live);
+    assert_left_nothing(&live);
     assert_eq!(registry.read_dir().map_or(0, |d| d.count()), 0);
+}
+
+#[test]
+fn the_next_invocation_after_a_crashed_orchestrator_cleans_up() {
+    let shared = tempfile::tempdir().unwrap();
+    let registry = shared.path().join("registry");
+    let map = two_rooms(shared.path());
+    let map = map.to_str().unwrap().to_string();
+    let paced = fast_up_args(&map, "2", "1", &["--real-time", "1"]);
+    let mut doomed =
+        Run::start_with_registry(tempfile::tempdir().unwrap(), &paced, registry.clone());
+    wait_for(Duration::from_secs(90), "a running team", || {
+        let out = doomed.client(&["status"]);
+        let rows = parse_status(&String::from_utf8_lossy(&out.stdout));
+        (rows.len() == 2 && rows.iter().all(|r| r.1.is_some())).then_some(())
+    });
+    let prefix = doomed.prefix().expect("prefix of the doomed run");
+    let root = doomed.root_path().expect("root of the doomed run");
+    assert!(!shm_with_prefix(&prefix).is_empty());
+    let pid = doomed.child.as_ref().unwrap().id();
+    // SAFETY: plain kill(2) of our own child.
+    unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+    doomed.wait(Duration::from_secs(10));
+
+    // The next `up` (sharing the registry) cleans up before it starts, says so on stderr,
+    // and runs as usual.
+    let short = ["--robots", "1", "--map", &map, "--max-sim-time", "5"];
+    let mut next = Run::start_with_registry(tempfile::tempdir().unwrap(), &short, registry.clone());
+    assert_eq!(next.wait(Duration::from_secs(120)), 1, "{}", next.stderr());
+    let said = next.stderr();
+    assert!(
+        said.contains("cleaned up after run") && said.contains(&prefix),
+        "the next up did not say it cleaned up: {said}"
+    );
+    assert!(processes_mentioning(&prefix).is_empty());
+    assert!(
+        shm_with_prefix(&prefix).is_empty(),
+        "{:?}",
+        shm_with_prefix(&prefix)
+    );
+    assert!(!root.exists(), "{} left", root.display());
+    assert_eq!(
+        next.report()["run"]["end_reason"],
+        "max sim time 5 s reached"
+    );
+    assert_left_nothing(&next);
+    assert_eq!(registry.read_dir().map_or(0, |d| d.count()), 0);
+    // Its logs stay: the run folder is the user's.
+    assert!(doomed.out.join("logs").exists());
+}
+
+/// The world-server of a built-in world killed every 60 simulated seconds: the run
+/// finishes and is the run without the kills. `SEAL_LONG_TESTS=1`.
+#[test]
+fn long_world_kills_on_a_built_in_world_change_nothing() {
+    if !long_tests() {
+        eprintln!("skipped: set SEAL_LONG_TESTS=1");
+        return;
+    }
+    let base = ["--world", "bookstore", "--robots", "3", "--seed", "2"];
+    let plain = finished_run(tempfile::tempdir().unwrap(), &base);
+    let mut args = base.to_vec();
+    args.extend(["--chaos", "kill-world-every=60s"]);
+    let chaos = finished_run(tempfile::tempdir().unwrap(), &args);
+    let world = &chaos.report()["robustness"]["world_server"];
+    assert!(world["restarts"].as_u64().unwrap() >= 1, "{world}");
+    assert_eq!(outcome(&plain.report()), outcome(&chaos.report()));
+    assert_explored_never_drops(&chaos);
+    assert_left_nothing(&plain);
+    assert_left_nothing(&chaos);
 }
