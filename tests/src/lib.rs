@@ -257,7 +257,11 @@ impl Drop for Run {
             }
         }
         if let Some(r) = root.filter(|r| r.starts_with("/tmp/seal-iox2")) {
-            let _ = std::fs::remove_dir_all(r);
+            if let Err(e) = std::fs::remove_dir_all(&r) {
+                if e.kind() != std::io::ErrorKind::NotFound {
+                    eprintln!("could not remove {}: {e}", r.display());
+                }
+            }
         }
     }
 }

@@ -1,9 +1,15 @@
 //! report.md's "Faults and restarts" section (issue 14): the `robustness` block of
 //! report.json as tables. Shown only when something happened (a fault, a restart, chaos).
 
-use std::fmt::Write;
-
 use crate::evaluation::schema::RobustnessReport;
+
+/// One line of `format!` arguments appended to a String (writing to a String cannot fail).
+macro_rules! put_line {
+    ($dst:expr, $($arg:tt)*) => {{
+        $dst.push_str(&format!($($arg)*));
+        $dst.push('\n');
+    }};
+}
 
 /// The section, or "" when the run had no fault, no restart and no chaos.
 pub fn section(r: &RobustnessReport) -> String {
@@ -12,7 +18,7 @@ pub fn section(r: &RobustnessReport) -> String {
         return String::new();
     }
     let mut md = String::from("\n## Faults and restarts\n\n");
-    let _ = writeln!(
+    put_line!(
         md,
         "chaos: `{}` · restart budget {} per process · {} fault(s) injected · world-server \
          restarts {} (resumed after ticks {:?}, down {:.1} s wall)\n",
@@ -27,7 +33,7 @@ pub fn section(r: &RobustnessReport) -> String {
         "| agent | restarts | downtime (wall s) | ticks without command | budget exhausted | bytes published (orchestrator's meter) |\n|---|---|---|---|---|---|\n",
     );
     for a in &r.agents {
-        let _ = writeln!(
+        put_line!(
             md,
             "| {} | {} | {:.1} | {} | {} | {} |",
             a.id,
@@ -47,7 +53,7 @@ pub fn section(r: &RobustnessReport) -> String {
             "\n| tick | sim time s | target | pid | signal | injected | at a checkpointed tick | restarted | back after (wall s) |\n|---|---|---|---|---|---|---|---|---|\n",
         );
         for f in &r.faults {
-            let _ = writeln!(
+            put_line!(
                 md,
                 "| {} | {:.1} | {} | {} | {} | {} | {} | {} | {} |",
                 f.tick,
