@@ -213,6 +213,9 @@ fn an_exhausted_restart_budget_ends_the_run_and_says_so() {
     assert_eq!(faults.len(), 2, "{faults:?}");
     assert_eq!(faults[0]["restarted"], true);
     assert_eq!(faults[1]["restarted"], false);
+    // The world held the tick after the fatal fault (tick 20): the run ends there.
+    assert_eq!(faults[1]["tick"], 20);
+    assert_eq!(r["run"]["sim_time_s"].as_f64().unwrap(), 4.0);
     assert_left_nothing(&run);
 }
 

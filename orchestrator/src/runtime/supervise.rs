@@ -350,7 +350,10 @@ impl<'a> Supervisor<'a> {
             }
             self.bus.agent_restarting(a.id);
         } else {
-            self.bus.agent_down(a.id);
+            if !(chaos && exhausted) {
+                // A chaos victim past its budget keeps the world's hold: the run ends here.
+                self.bus.agent_down(a.id);
+            }
             if exhausted {
                 a.budget_exhausted = true;
                 let why = format!(

@@ -40,7 +40,6 @@ impl Supervisor<'_> {
         }
         let checkpointed = self.wait_world_checkpoint(k);
         let sim_time_s = self.obs.sim_time_s();
-        let max_restarts = self.plan.args.max_restarts;
         let mut world_hit = false;
         for p in due {
             let mut fault = FaultRecord {
@@ -75,13 +74,10 @@ impl Supervisor<'_> {
                     };
                     fault.pid = pid;
                     // Before the signal, so the world holds tick k + 1 for the new incarnation
-                    // (its command of tick k is in). Past the budget, it stays down.
-                    if a.restarts < max_restarts {
-                        a.chaos_kill = true;
-                        self.bus.agent_restarting(i);
-                    } else {
-                        self.bus.agent_down(i);
-                    }
+                    // (its command of tick k is in). Past the budget the hold stays until the
+                    // run ends on the reap: the run stops at tick k on every replay.
+                    a.chaos_kill = true;
+                    self.bus.agent_restarting(i);
                     procs::send_signal(pid, p.signal);
                     a.down_since = Some((Instant::now(), a.incarnation));
                     self.faults.push(fault);
