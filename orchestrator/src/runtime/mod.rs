@@ -9,6 +9,8 @@
 //!   lines, built from [`ipc_types::cli`]), [`agents`] (per-agent state), [`observe`]
 //!   (per-tick bookkeeping), [`serve`] (answering control requests) and [`display`];
 //! * [`chaos`]: `--chaos` specs and their fault timetable in ticks;
+//! * [`recorder`]: what the observer copies out for `recording.mcap` and the live view
+//!   ([`crate::recording`]);
 //! * [`procs`]: spawning, `wait4` reaping with rusage, /proc metering, the stop ladder;
 //! * [`runs`]: the registry of active runs, iceoryx2 cleanup, and cleanup after crashed
 //!   orchestrators (`orchestrator clean`);
@@ -26,6 +28,7 @@ pub mod display;
 pub mod observe;
 pub mod plan;
 pub mod procs;
+pub mod recorder;
 pub mod runs;
 pub mod serve;
 pub mod supervise;

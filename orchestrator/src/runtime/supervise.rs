@@ -36,6 +36,7 @@ use crate::runtime::observe::{End, Observer, PROGRESS_EVERY_TICKS};
 use crate::runtime::plan::{RestartPolicy, RunPlan};
 use crate::runtime::procs::{self, Exit};
 use crate::runtime::runs::{self, ActiveRun};
+use crate::runtime::recorder::RunRecorder;
 use crate::runtime::serve::{self, RunView};
 
 mod faults;
@@ -58,9 +59,13 @@ pub struct UpOutcome {
 pub fn supervise(plan: &RunPlan, active: &ActiveRun) -> Result<UpOutcome> {
     let mut supervisor = Supervisor::start(plan, active)?;
     supervisor.run_until_end();
+    let recorder = supervisor.recorder.take(); // issue 16
     let collected = supervisor.teardown();
     let end = collected.end.clone();
     let record = assemble_record(plan, collected);
+    if let Some(r) = recorder {
+        r.finish(&record, &end); // issue 16: final maps, then the file is closed
+    }
     let report = evaluation::evaluate_and_write(
         &plan.run_dir,
         &record,
@@ -113,6 +118,8 @@ struct Supervisor<'a> {
     chaos: Option<Schedule>,
     /// Every fault so far (injected or noticed).
     faults: Vec<FaultRecord>,
+    /// issue 16: recording.mcap and the live view (only reads what the observer sees).
+    recorder: Option<RunRecorder>,
 }
 
 /// What teardown leaves for the record.
@@ -135,6 +142,7 @@ impl<'a> Supervisor<'a> {
             control_ready: true,
             ..active.clone()
         })?;
+        let recorder = Some(RunRecorder::start(plan)?); // issue 16, before the children
         let children = Children::new(plan)?;
         let world_pid = children.spawn_world(false)?;
         let world = WorldProc {
@@ -177,6 +185,7 @@ impl<'a> Supervisor<'a> {
                 .as_ref()
                 .map(|c| Schedule::new(c, n, plan.sim_cfg.clock.control_period_s, plan.args.seed)),
             faults: Vec::new(),
+            recorder,
         })
     }
 
@@ -234,6 +243,9 @@ impl<'a> Supervisor<'a> {
         if k % PROGRESS_EVERY_TICKS == 0 {
             self.obs
                 .sample_progress(&mut self.agents, &self.plan.starts, &truth, self.wall_start);
+        }
+        if let Some(r) = self.recorder.as_mut() {
+            r.tick(&truth, &self.agents, &self.obs); // issue 16
         }
         let end = self
             .obs
