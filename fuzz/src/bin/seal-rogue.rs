@@ -57,7 +57,9 @@ fn main() -> anyhow::Result<()> {
         root_path: a.root.clone(),
         robots: a.robots,
     };
-    let node = spec.node("seal-rogue").context("joining the run's iceoryx2 domain")?;
+    let node = spec
+        .node("seal-rogue")
+        .context("joining the run's iceoryx2 domain")?;
     let share = transport::bytes_publisher(&spec, &node, &names::share(a.target))
         .context("the share service")?;
     let status = transport::publisher::<StatusMsg>(

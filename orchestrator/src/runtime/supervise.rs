@@ -35,8 +35,8 @@ use crate::runtime::display::{Display, Every, Progress};
 use crate::runtime::observe::{End, Observer, PROGRESS_EVERY_TICKS};
 use crate::runtime::plan::{RestartPolicy, RunPlan};
 use crate::runtime::procs::{self, Exit};
-use crate::runtime::runs::{self, ActiveRun};
 use crate::runtime::recorder::RunRecorder;
+use crate::runtime::runs::{self, ActiveRun};
 use crate::runtime::serve::{self, RunView};
 
 mod faults;
