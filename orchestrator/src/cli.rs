@@ -69,6 +69,10 @@ pub enum Cmd {
     },
     /// Re-render report.md of a run directory from its report.json.
     Report { run_dir: PathBuf },
+    /// Remove what runs whose orchestrator died left behind (their processes, /dev/shm
+    /// files, iceoryx2 root folder, registry entry); live runs are not touched. Every other
+    /// subcommand does the same quietly first.
+    Clean,
     /// Draw a recorded run (RUN_DIR/recording.mcap) as PNG frames and an HTML page that
     /// plays them (RUN_DIR/replay/index.html), for watching without Foxglove.
     Replay {
@@ -100,7 +104,19 @@ impl Cli {
 
 /// Runs one subcommand; returns the process exit code.
 pub fn run(cli: Cli) -> Result<i32> {
+    // Issue 14 item 4: leftovers of crashed orchestrators go before anything else starts.
+    let orphans = runs::clean_orphans();
+    if !matches!(cli.cmd, Cmd::Clean) {
+        // Logging may not be set up yet (`up` logs to its run folder): a line on stderr.
+        for o in &orphans {
+            eprintln!("orchestrator: {}", orphan_line(o));
+        }
+    }
     match cli.cmd {
+        Cmd::Clean => {
+            print_cleaned(&orphans);
+            Ok(0)
+        }
         Cmd::Up(args) => run_up(args),
         Cmd::Status { run } => {
             let (r, resp) = ask(run.as_deref(), CTL_STATUS, 0, 0)?;
@@ -145,6 +161,31 @@ pub fn run(cli: Cli) -> Result<i32> {
         }
         Cmd::Down { run } => acted(run.as_deref(), CTL_DOWN, 0, 0),
     }
+}
+
+/// `clean`: one paragraph per run cleaned up.
+fn print_cleaned(orphans: &[runs::Orphan]) {
+    if orphans.is_empty() {
+        println!("nothing to clean (no run whose orchestrator is gone)");
+    }
+    for o in orphans {
+        println!("{}", orphan_line(o));
+        for p in &o.removed {
+            println!("  {}", p.display());
+        }
+    }
+}
+
+/// What was cleaned up after one run whose orchestrator is gone.
+fn orphan_line(o: &runs::Orphan) -> String {
+    format!(
+        "cleaned up after run {} (orchestrator pid {} gone, prefix {}): killed {:?}, removed {} entries",
+        o.run.run_id,
+        o.run.pid,
+        o.run.prefix,
+        o.killed,
+        o.removed.len()
+    )
 }
 
 /// `up`: 0 when exploration completed, 1 when the run ended otherwise.

@@ -94,8 +94,14 @@ impl Run {
     }
 
     pub fn start_in(dir: tempfile::TempDir, args: &[&str]) -> Run {
-        let out = dir.path().join("run");
         let state_dir = dir.path().join("state");
+        Self::start_with_registry(dir, args, state_dir)
+    }
+
+    /// [`Run::start_in`] with the run registry at `state_dir` (runs that share one see
+    /// each other, as runs on one machine do).
+    pub fn start_with_registry(dir: tempfile::TempDir, args: &[&str], state_dir: PathBuf) -> Run {
+        let out = dir.path().join("run");
         let stdout_path = dir.path().join("up.stdout");
         let stderr_path = dir.path().join("up.stderr");
         let child = Command::new(orchestrator())
@@ -167,17 +173,37 @@ impl Run {
 
     /// The run's iceoryx2 prefix, from the registry while running or config.json after.
     pub fn prefix(&self) -> Option<String> {
+        self.run_value("iceoryx2_prefix", "prefix")
+    }
+
+    /// The run's iceoryx2 root folder, from the registry while running or config.json after.
+    pub fn root_path(&self) -> Option<PathBuf> {
+        self.run_value("iceoryx2_root", "root_path")
+            .map(PathBuf::from)
+    }
+
+    /// `key` of config.json, else `registry_key` of the run's registry entry.
+    fn run_value(&self, key: &str, registry_key: &str) -> Option<String> {
         let cfg = std::fs::read_to_string(self.out.join("config.json")).ok();
         if let Some(v) = cfg.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) {
-            if let Some(p) = v["iceoryx2_prefix"].as_str() {
+            if let Some(p) = v[key].as_str() {
                 return Some(p.to_string());
             }
         }
+        // The registry may be shared with other runs: only this run's entry.
+        let out = std::fs::canonicalize(&self.out).unwrap_or_else(|_| self.out.clone());
         let rd = std::fs::read_dir(&self.state_dir).ok()?;
         for e in rd.flatten() {
-            let t = std::fs::read_to_string(e.path()).ok()?;
-            let v: serde_json::Value = serde_json::from_str(&t).ok()?;
-            if let Some(p) = v["prefix"].as_str() {
+            let Ok(t) = std::fs::read_to_string(e.path()) else {
+                continue;
+            };
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(&t) else {
+                continue;
+            };
+            if v["run_dir"].as_str().map(PathBuf::from) != Some(out.clone()) {
+                continue;
+            }
+            if let Some(p) = v[registry_key].as_str() {
                 return Some(p.to_string());
             }
         }
@@ -204,6 +230,7 @@ impl Run {
 impl Drop for Run {
     fn drop(&mut self) {
         let prefix = self.prefix();
+        let root = self.root_path();
         if let Some(mut c) = self.child.take() {
             // SAFETY: plain kill(2) on our own child.
             unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
@@ -226,6 +253,13 @@ impl Drop for Run {
             for f in shm_with_prefix(&p) {
                 if let Err(e) = std::fs::remove_file(Path::new("/dev/shm").join(&f)) {
                     eprintln!("could not remove /dev/shm/{f}: {e}");
+                }
+            }
+        }
+        if let Some(r) = root.filter(|r| r.starts_with("/tmp/seal-iox2")) {
+            if let Err(e) = std::fs::remove_dir_all(&r) {
+                if e.kind() != std::io::ErrorKind::NotFound {
+                    eprintln!("could not remove {}: {e}", r.display());
                 }
             }
         }
@@ -294,5 +328,118 @@ pub fn parse_status(text: &str) -> Vec<(u32, Option<u32>, String, u32)> {
             let restarts = f[3].parse().ok()?;
             Some((id, pid, f[2].to_string(), restarts))
         })
+        .collect()
+}
+
+// ---- Helpers of the fault tests (faults.rs, chaos.rs) ----
+
+/// `SEAL_LONG_TESTS=1`: the long variants (built-in worlds, seeds 1–3) run too.
+pub fn long_tests() -> bool {
+    std::env::var_os("SEAL_LONG_TESTS").is_some_and(|v| v != "0")
+}
+
+/// Nothing of `run` is left: no process carrying its prefix, no `/dev/shm` file of its
+/// prefix, no iceoryx2 root folder.
+pub fn assert_left_nothing(run: &Run) {
+    let procs = run.leftover_processes();
+    assert!(procs.is_empty(), "processes of the run are left: {procs:?}");
+    let shm = run.leftover_shm();
+    assert!(
+        shm.is_empty(),
+        "/dev/shm files of the run are left: {shm:?}"
+    );
+    if let Some(root) = run.root_path() {
+        assert!(!root.exists(), "iceoryx2 root {} is left", root.display());
+    }
+}
+
+/// progress.csv's `column`, one value a sample.
+pub fn progress_column(run: &Run, column: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(run.out.join("progress.csv")).expect("progress.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = header
+        .iter()
+        .position(|h| *h == column)
+        .unwrap_or_else(|| panic!("no {column} column in progress.csv"));
+    lines
+        .map(|l| {
+            l.split(',')
+                .nth(col)
+                .and_then(|v| v.parse().ok())
+                .expect("number")
+        })
+        .collect()
+}
+
+/// The team's explored area never drops from one progress sample to the next.
+pub fn assert_explored_never_drops(run: &Run) {
+    let p = progress_column(run, "explored_fraction");
+    assert!(!p.is_empty(), "no progress samples");
+    if let Some(w) = p.windows(2).find(|w| w[1] < w[0] - 1e-12) {
+        panic!("explored area dropped from {} to {}", w[0], w[1]);
+    }
+}
+
+/// `up` with the fast stack (nearest-frontier, known-start, log-odds) on `map`.
+pub fn fast_up_args<'a>(
+    map: &'a str,
+    robots: &'a str,
+    seed: &'a str,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
+    let mut a = vec![
+        "--robots",
+        robots,
+        "--map",
+        map,
+        "--seed",
+        seed,
+        "--strategy",
+        "nearest-frontier",
+        "--localization",
+        "known-start",
+        "--mapping",
+        "log-odds",
+        "--max-sim-time",
+        "900",
+    ];
+    a.extend_from_slice(extra);
+    a
+}
+
+/// Runs `up` to its end in `dir`; panics with its stderr if it did not finish.
+pub fn finished_run(dir: tempfile::TempDir, args: &[&str]) -> Run {
+    let mut run = Run::start_in(dir, args);
+    let code = run.wait(Duration::from_secs(600));
+    assert_eq!(code, 0, "run did not finish; stderr:\n{}", run.stderr());
+    assert_eq!(run.report()["run"]["finished"], true);
+    run
+}
+
+/// The team results two runs must share to be "the same run".
+pub fn outcome(r: &serde_json::Value) -> Vec<serde_json::Value> {
+    let mut v: Vec<serde_json::Value> = [
+        "explored_fraction",
+        "total_distance_m",
+        "mapping_time_s",
+        "collisions",
+        "restarts",
+    ]
+    .iter()
+    .map(|k| r["team"][k].clone())
+    .collect();
+    v.push(r["run"]["sim_time_s"].clone());
+    v.push(r["run"]["end_reason"].clone());
+    v
+}
+
+/// The faults of a report as (tick, target, signal, injected).
+pub fn fault_list(r: &serde_json::Value) -> Vec<serde_json::Value> {
+    r["robustness"]["faults"]
+        .as_array()
+        .expect("robustness.faults")
+        .iter()
+        .map(|f| serde_json::json!([f["tick"], f["target"], f["signal"], f["injected"]]))
         .collect()
 }

@@ -13,7 +13,8 @@ use crate::evaluation::maps;
 use crate::evaluation::placement::{placed_maps, start_of, PlacedMap};
 use crate::evaluation::record::{ProgressSample, RelativeSample, RunRecord, Stamped};
 use crate::evaluation::schema::{
-    AgentReport, DoorwayReport, MapAccuracy, ProcessReport, Report, RunReport, TeamReport,
+    AgentReport, DoorwayReport, MapAccuracy, ProcessReport, Report, RobustnessReport, RunReport,
+    TeamReport,
 };
 use crate::evaluation::{seen, unexplored};
 
@@ -372,6 +373,7 @@ pub fn evaluate_with_truth(
                 cpu_percent_realtime: cpu_percent_realtime(a.proc.cpu_s, sim_time_s),
                 bytes_sent: a.bytes_sent,
                 bytes_received: a.bytes_received,
+                bytes_published: record.robustness.bytes_published(a.id),
                 max_envelope_bytes: a.max_envelope_bytes,
                 envelopes_rejected: a.envelopes_rejected,
                 statuses_rejected: a.statuses_rejected,
@@ -468,6 +470,7 @@ pub fn evaluate_with_truth(
             peak_rss_mb: finite(record.world_server.peak_rss_mb),
             cpu_percent_realtime: cpu_percent_realtime(record.world_server.cpu_s, sim_time_s),
         },
+        robustness: Some(RobustnessReport::from_record(&record.robustness)),
     }
 }
 

@@ -20,6 +20,8 @@ pub fn up(args: UpArgs) -> Result<UpOutcome> {
         root_path: plan.bus.root_path.clone(),
         run_dir: std::fs::canonicalize(&plan.run_dir).unwrap_or(plan.run_dir.clone()),
         robots: plan.robots(),
+        pid_start_ticks: runs::process_start_ticks(std::process::id()),
+        control_ready: false,
     };
     runs::register(&active)?;
     info!(
@@ -28,7 +30,7 @@ pub fn up(args: UpArgs) -> Result<UpOutcome> {
         run_dir = %plan.run_dir.display(),
         "run starting"
     );
-    let result = supervise::supervise(&plan);
+    let result = supervise::supervise(&plan, &active);
     let removed = runs::cleanup_iceoryx(&plan.bus.prefix, &plan.bus.root_path);
     info!(removed, "iceoryx2 resources of the run removed");
     runs::unregister(&plan.run_id);

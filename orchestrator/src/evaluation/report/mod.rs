@@ -6,6 +6,7 @@
 
 pub mod csv;
 pub mod markdown;
+pub mod robustness;
 pub mod tum;
 pub mod wall_error;
 
