@@ -434,6 +434,7 @@ impl Brain {
         if let Some(reason) = self.replan_reason(tick) {
             self.replan(tick, pose_odom, neighbours, reason);
         }
+        let _control = crate::profile::scope(crate::profile::Stage::Control);
         let Some((v, w)) = self.steer(tick, pose_odom, neighbours) else {
             self.declare_done(tick);
             return self.stopped(true);

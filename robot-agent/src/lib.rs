@@ -14,5 +14,6 @@ pub mod localization;
 pub mod mapping;
 pub mod node;
 pub mod planning;
+pub mod profile;
 pub mod share;
 pub mod timing;

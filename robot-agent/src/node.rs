@@ -21,6 +21,7 @@ use tracing::{info, warn};
 
 use crate::agent::{Agent, AgentConfig, HullPicture, TickInput, TickOutput};
 use crate::checkpoint;
+use crate::profile::{self, Stage};
 
 /// Everything the agent needs, resolved by `main`.
 #[derive(Debug, Clone)]
@@ -223,14 +224,18 @@ pub fn run(args: AgentArgs) -> Result<()> {
     };
     let mut decisions = DecisionLog::open(args.decision_log.as_deref(), me);
     let mut last_activity = Instant::now();
+    let mut wakeups = 0u64;
     loop {
         if transport::termination_requested() {
+            write_profile(&args, &agent, wakeups);
             finish(&mut agent, &args, ckpt_path.as_deref());
             return Ok(());
         }
         if let Err(e) = ports.wake.timed_wait(|_| {}, Duration::from_millis(50)) {
             warn!("wake-up wait failed: {e:?}");
         }
+        wakeups += 1;
+        let _ipc = profile::scope(Stage::Ipc);
         sensors.drain(&ports);
         for (sender, sub) in &ports.shares {
             while let Ok(Some(s)) = sub.receive() {
@@ -247,6 +252,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
         }
         let Some(input) = sensors.complete().filter(|i| agent.is_new_tick(i.tick)) else {
             if world_gone(last_activity, args.idle_exit) {
+                write_profile(&args, &agent, wakeups);
                 return Ok(());
             }
             continue;
@@ -255,7 +261,10 @@ pub fn run(args: AgentArgs) -> Result<()> {
         let Some(out) = agent.step(&input) else {
             continue;
         };
-        decisions.write(&out.events, args.control_period_s);
+        {
+            let _s = profile::scope(Stage::Report);
+            decisions.write(&out.events, args.control_period_s);
+        }
         publish(&ports, &mut agent, out, &args, ckpt_path.as_deref(), pid)?;
         ports.wake_world(&mut wake_warned);
     }
@@ -318,6 +327,7 @@ fn publish(
     pid: u32,
 ) -> Result<()> {
     if let (Some(ck), Some(path)) = (&out.checkpoint, ckpt_path) {
+        let _s = profile::scope(Stage::Checkpoint);
         if let Err(e) = checkpoint::write(path, ck) {
             warn!("{e}");
         }
@@ -430,4 +440,45 @@ fn world_gone(last_activity: Instant, idle_exit: Duration) -> bool {
         warn!("no tick for {idle_exit:?}; the world is gone, exiting");
     }
     gone
+}
+
+/// Where an agent leaves its CPU profile (issue 15): `profile-<id>.json` beside its
+/// checkpoint.
+pub fn profile_path(dir: &Path, robot: usize) -> PathBuf {
+    dir.join(format!("profile-{robot}.json"))
+}
+
+/// Writes the stage profile ([`crate::profile`]) of this incarnation, with the simulated
+/// time it covers, the loop's wake-ups and the process' CPU time (getrusage), and logs it.
+fn write_profile(args: &AgentArgs, agent: &Agent, wakeups: u64) {
+    let p = profile::snapshot();
+    let ticks = agent.ticks_stepped();
+    let sim_s = ticks as f64 * args.control_period_s;
+    let mut j = p.to_json(sim_s);
+    j["robot"] = args.robot_id.into();
+    j["robots"] = args.robots.into();
+    j["incarnation"] = args.incarnation.into();
+    j["ticks"] = ticks.into();
+    j["wakeups"] = wakeups.into();
+    j["process_cpu_s"] = process_cpu_s().into();
+    info!(profile = %j, "stage profile");
+    let Some(dir) = &args.checkpoint_dir else {
+        return;
+    };
+    let path = profile_path(dir, args.robot_id);
+    let text = serde_json::to_string_pretty(&j).unwrap_or_default();
+    if let Err(e) = std::fs::write(&path, text) {
+        warn!("cannot write {}: {e}", path.display());
+    }
+}
+
+/// User + system CPU seconds of this process so far.
+fn process_cpu_s() -> f64 {
+    // SAFETY: getrusage only writes the zeroed struct it is given.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return f64::NAN;
+    }
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
 }

@@ -17,6 +17,7 @@ use tracing::warn;
 use super::Agent;
 use crate::checkpoint::Checkpoint;
 use crate::exploration::NeighbourView;
+use crate::profile::{self, Stage};
 use crate::share::Extras;
 
 /// Envelopes waiting for their tick beyond this many push out the oldest (counted).
@@ -68,6 +69,7 @@ impl Agent {
     /// logged once per kind.
     pub fn receive(&mut self, service: u32, bytes: &[u8]) {
         self.counters.bytes_heard += bytes.len() as u64;
+        let _s = profile::scope(Stage::Decode);
         match envelope::decode(bytes) {
             Ok((header, body)) if header.sender == service => {
                 if self.pending.len() >= MAX_PENDING {
@@ -187,9 +189,13 @@ impl Agent {
         if !((tick + me).is_multiple_of(period) || self.outbox.has_answers()) {
             return (None, None);
         }
+        let _s = profile::scope(Stage::ShareBuild);
         let dirty = self.brain.map_mut().own_mut().take_dirty_tiles();
         self.outbox.mark_dirty(dirty);
-        let checkpoint = self.cfg.checkpoints.then(|| self.checkpoint(tick));
+        let checkpoint = self.cfg.checkpoints.then(|| {
+            let _c = profile::scope(Stage::Checkpoint);
+            self.checkpoint(tick)
+        });
         let extras = Extras {
             pose_odom: Some(pose),
             goal_odom: self.decision_goal,

@@ -31,6 +31,7 @@ use tracing::warn;
 use crate::brain::{Brain, BrainConfig, BrainEvent};
 use crate::checkpoint::Checkpoint;
 use crate::localization::manager::{Localizer, LocalizerConfig};
+use crate::profile::{self, Stage};
 use crate::share::{Inbox, Outbox};
 use crate::timing::{rescale_ticks, DEFAULT_CONTROL_PERIOD_S};
 
@@ -158,6 +159,8 @@ pub struct Agent {
     neighbour_stale_ticks: u64,
     /// Scans whose header could not be used.
     scans_rejected: u64,
+    /// Ticks stepped by this incarnation.
+    stepped: u64,
 }
 
 impl Agent {
@@ -219,6 +222,7 @@ impl Agent {
             picture_ticks,
             neighbour_stale_ticks: rescale_ticks(150, dt),
             scans_rejected: 0,
+            stepped: 0,
             cfg,
         }
     }
@@ -271,6 +275,11 @@ impl Agent {
         self.last_tick
     }
 
+    /// Ticks stepped by this incarnation.
+    pub fn ticks_stepped(&self) -> u64 {
+        self.stepped
+    }
+
     /// Whether `tick` is new (ticks are stepped once, in increasing order).
     pub fn is_new_tick(&self, tick: u64) -> bool {
         self.last_tick.is_none_or(|t| tick > t)
@@ -282,12 +291,17 @@ impl Agent {
         if !self.is_new_tick(tick) {
             return None;
         }
+        let _tick_scope = profile::scope(Stage::Tick);
+        self.stepped += 1;
         self.last_tick = Some(tick);
         let radio_now = input.radio.filter(|r| r.tick == tick);
         if let Some(r) = &radio_now {
             self.loc.record_radio(tick, r);
         }
-        self.consume_due(tick, radio_now.as_ref());
+        {
+            let _s = profile::scope(Stage::Accept);
+            self.consume_due(tick, radio_now.as_ref());
+        }
 
         let scan_ok = input.scan_header.tick == tick && !input.ranges.is_empty();
         let scan = if scan_ok {
@@ -295,10 +309,13 @@ impl Agent {
         } else {
             None
         };
-        let pose = self
-            .loc
-            .update_own(tick, input.odom, self.brain.map().own(), scan.as_ref());
+        let pose = {
+            let _s = profile::scope(Stage::ParticleFilter);
+            self.loc
+                .update_own(tick, input.odom, self.brain.map().own(), scan.as_ref())
+        };
         if let Some(s) = &scan {
+            let _s = profile::scope(Stage::MapUpdate);
             self.brain.on_scan(pose, s);
         }
         let neighbours = self.neighbour_views(tick);
@@ -318,9 +335,16 @@ impl Agent {
         };
 
         let (checkpoint, envelope) = self.share(tick, pose);
-        let picture = self.picture_due(tick);
+        let picture = {
+            let _s = profile::scope(Stage::Report);
+            self.picture_due(tick)
+        };
         self.loc.update_frames(tick, self.brain.map_mut());
-        self.brain.map_mut().refresh();
+        {
+            let _s = profile::scope(Stage::Fusion);
+            self.brain.map_mut().refresh();
+        }
+        let _report = profile::scope(Stage::Report);
         let status = self.status(tick, pose, radio_now.as_ref());
         let viz = (self.cfg.viz_period_ticks > 0 && tick.is_multiple_of(self.cfg.viz_period_ticks))
             .then(|| self.viz_frame(tick, pose, &neighbours).encode())

@@ -11,6 +11,7 @@ use crate::exploration::strategy::{Candidate, GoalChoice, LookAt, PlanContext};
 use crate::exploration::{find_frontiers, FrontierCluster};
 use crate::mapping::{cell_center, cell_of, CellRect};
 use crate::planning::{dijkstra, Costmap, CostmapConfig, DistanceField};
+use crate::profile::{self, Stage};
 
 /// The planning window, its costmap and the distance field from the robot.
 type Field = (CellRect, Costmap, DistanceField);
@@ -30,7 +31,11 @@ impl Brain {
         self.last_replan = Some(tick);
         self.replan_now = false;
         self.plan_failed = true;
-        self.map.refresh();
+        {
+            let _s = profile::scope(Stage::Fusion);
+            self.map.refresh();
+        }
+        let _s = profile::scope(Stage::Planning);
         let Some(field) = self.plan_field(pose, views.fresh, &self.cfg.costmap) else {
             self.goal = None;
             return;
@@ -98,7 +103,10 @@ impl Brain {
             blacklist: &self.blacklist,
             current_goal: self.goal.map(|g| g.point),
         };
-        let answer = self.strategy.choose(&ctx);
+        let answer = {
+            let _s = profile::scope(Stage::GoalChoice);
+            self.strategy.choose(&ctx)
+        };
         let Some(choice) = answer.goal else {
             self.leftovers = answer
                 .dropped

@@ -30,6 +30,7 @@ use super::pf::{MapSource, ParticleFilter, PfConfig};
 use super::OccupancyView;
 use crate::checkpoint::LocalizationCheckpoint;
 use crate::mapping::TeamMap;
+use crate::profile::{self, Stage};
 
 /// Walls between two points of the own frame (the map coupling of the RSSI model).
 type WallsFn<'a> = &'a dyn Fn((f64, f64), (f64, f64)) -> f64;
@@ -532,7 +533,10 @@ impl Localizer {
             if !(tick + 7 * id as u64).is_multiple_of(period) {
                 continue;
             }
-            self.solve_peer(id, team, &mut own_field);
+            {
+                let _s = profile::scope(Stage::FrameSolve);
+                self.solve_peer(id, team, &mut own_field);
+            }
             let p = self.peers.get_mut(&id).expect("peer exists");
             // The fusion weight of the neighbour's map: how sure we are of its frame times
             // how sure it is of its own pose. Re-placing a map costs a full refresh, so a
@@ -583,6 +587,7 @@ impl Localizer {
         }
         if seal {
             if let Some(store) = team.neighbour_store(id) {
+                let _s = profile::scope(Stage::MapMatch);
                 frame = self.map_coupling(id, store, team, own_field, &hyps, frame);
             }
             // Seal uses a frame before the maps confirm it only when DGORL alone is sure.

@@ -19,7 +19,9 @@ impl TeamMap {
         let mut rects = Vec::new();
         if self.full {
             self.full = false;
+            self.rebox = false;
             self.pending.clear();
+            self.pending_tiles.clear();
             self.own.take_fuse_dirty();
             let (Some(g), Some(own)) = (self.gp.as_mut(), self.own.as_gp()) else {
                 return;
@@ -43,6 +45,7 @@ impl TeamMap {
             }
         } else {
             tiles.extend(self.own.take_fuse_dirty());
+            tiles.append(&mut self.pending_tiles);
             rects.append(&mut self.pending);
         }
         let bounds = self.own.bounds();
@@ -62,6 +65,7 @@ impl TeamMap {
         for (tx, ty) in tiles {
             self.recompute_gp_tile(tx, ty, &mut scratch);
         }
+        self.rebox_if_needed();
     }
 
     /// Fuses one own-frame tile from the own GP map and every placed neighbour (Eq. 7).
@@ -69,9 +73,16 @@ impl TeamMap {
         let Some(own) = self.own.as_gp() else {
             return;
         };
+        // The sources of a tile are the own map and the placed neighbours covering it. A
+        // neighbour that covers none of it would read as the prior in every cell: no
+        // weight in any E-step, and in the M-step only a floored mixing proportion that
+        // scales every other source alike — it changes nothing but float rounding, and
+        // leaving it out makes a tile's fusion independent of neighbours elsewhere (so a
+        // re-placement recomputes only the tiles it touches).
         let placed: Vec<(&TileStore, Pose2, f32)> = self
             .neighbours
             .values()
+            .filter(|n| n.covers.contains(&(tx, ty)))
             .filter_map(|n| n.inverse.map(|inv| (&n.store, inv, n.confidence)))
             .filter(|(s, _, _)| !s.gp.is_empty())
             .collect();

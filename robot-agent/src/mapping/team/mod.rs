@@ -7,10 +7,14 @@
 //! whenever any source observed it. Summing log-odds is the independent-evidence fusion rule.
 //!
 //! Fusion is incremental: [`TeamMap::refresh`] recomputes only the own tiles dirtied by scans
-//! and the own-frame bounding boxes of newly inserted neighbour tiles; a changed transform
-//! or a forgotten neighbour triggers one full recompute. Neighbours live in a `BTreeMap`, so
-//! the summation order (irrelevant for integers anyway) and every iteration are
-//! deterministic.
+//! and the own-frame bounding boxes of newly inserted neighbour tiles. A changed transform
+//! (or a forgotten neighbour) recomputes only the own tiles that neighbour's tiles cover
+//! under the old and the new transform (its *cover*, kept per neighbour), never the whole
+//! map: a tile no placed neighbour covers fuses to the own values, so the result equals a
+//! full recompute (tested) while the cost of a re-placement is one neighbour's area, not
+//! the team's. In the GP mixture a neighbour is a source only of the own tiles it covers
+//! (see `mixture`). Neighbours live in a `BTreeMap`, so the summation order
+//! (irrelevant for integers anyway) and every iteration are deterministic.
 //!
 //! Stages: this file (the map, neighbours' tiles, the log-odds sum) and `mixture` (the GP
 //! branch: Eq. 7 EM mixture per tile).
@@ -22,7 +26,7 @@ mod tests;
 
 pub use mixture::{fuse_cell, fuse_tile_em};
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use ipc_types::frames::Pose2;
 use ipc_types::scan::Scan;
@@ -40,6 +44,8 @@ struct Neighbour {
     /// Pose confidence of the transform in `[0, 1]` (GP fusion weight factor; 1 for known
     /// start poses).
     confidence: f32,
+    /// Own tiles (inside the grid) some of its tiles land in under `transform`.
+    covers: BTreeSet<(i32, i32)>,
 }
 
 impl Default for Neighbour {
@@ -49,6 +55,7 @@ impl Default for Neighbour {
             transform: None,
             inverse: None,
             confidence: 1.0,
+            covers: BTreeSet::new(),
         }
     }
 }
@@ -96,6 +103,11 @@ pub struct TeamMap {
     fused_bbox: Option<CellRect>,
     /// Own-frame regions to recompute on the next refresh (neighbour tiles).
     pending: Vec<CellRect>,
+    /// Own tiles to recompute on the next refresh (a neighbour re-placed or removed).
+    pending_tiles: BTreeSet<(i32, i32)>,
+    /// A neighbour was re-placed or removed: the fused bounding box is rebuilt as a full
+    /// recompute would build it.
+    rebox: bool,
     /// A transform changed or a neighbour was forgotten: recompute everything.
     full: bool,
     /// Present when the own map is a GP map.
@@ -130,6 +142,8 @@ impl TeamMap {
             fused_observed: 0,
             fused_bbox: None,
             pending: Vec::new(),
+            pending_tiles: BTreeSet::new(),
+            rebox: false,
             full: true,
             gp,
             fusion: FusionConfig::default(),
@@ -176,6 +190,7 @@ impl TeamMap {
         if let Some(t) = nb.transform {
             if let Some(r) = placed_tile_rect(&t, tile.tx, tile.ty) {
                 self.pending.push(r);
+                nb.covers.extend(rect_tiles(&r, &b));
             }
         }
         true
@@ -203,14 +218,17 @@ impl TeamMap {
             return false;
         }
         let confidence = confidence.clamp(0.0, 1.0) as f32;
+        let bounds = self.own.bounds();
         let nb = self.neighbours.entry(robot).or_default();
         if nb.transform != Some(odom_self_from_odom_j) || nb.confidence != confidence {
+            let old = std::mem::take(&mut nb.covers);
             nb.transform = Some(odom_self_from_odom_j);
             nb.inverse = Some(odom_self_from_odom_j.inverse());
             nb.confidence = confidence;
-            if !nb.store.tiles.is_empty() {
-                self.full = true;
-            }
+            nb.covers = cover_of(&odom_self_from_odom_j, &nb.store, &bounds);
+            self.pending_tiles.extend(old);
+            self.pending_tiles.extend(nb.covers.iter().copied());
+            self.rebox = true;
         }
         true
     }
@@ -221,9 +239,8 @@ impl TeamMap {
         if let Some(nb) = self.neighbours.get_mut(&robot) {
             if nb.transform.take().is_some() {
                 nb.inverse = None;
-                if !nb.store.tiles.is_empty() {
-                    self.full = true;
-                }
+                self.pending_tiles.append(&mut nb.covers);
+                self.rebox = true;
             }
         }
     }
@@ -254,8 +271,9 @@ impl TeamMap {
 
     /// Drops everything known about a neighbour (full recompute on the next refresh).
     pub fn forget_neighbour(&mut self, robot: u32) {
-        if self.neighbours.remove(&robot).is_some() {
-            self.full = true;
+        if let Some(mut nb) = self.neighbours.remove(&robot) {
+            self.pending_tiles.append(&mut nb.covers);
+            self.rebox = true;
         }
     }
 
@@ -306,7 +324,8 @@ impl TeamMap {
             self.full_recompute();
             return;
         }
-        let dirty = self.own.take_fuse_dirty();
+        let mut dirty: BTreeSet<(i32, i32)> = self.own.take_fuse_dirty().into_iter().collect();
+        dirty.append(&mut self.pending_tiles);
         for (tx, ty) in dirty {
             self.recompute(tile_rect(tx, ty));
         }
@@ -314,11 +333,48 @@ impl TeamMap {
         for r in pending {
             self.recompute(r);
         }
+        self.rebox_if_needed();
+    }
+
+    /// After a re-placement: the fused bounding box as a full recompute builds it (the own
+    /// observed box, grown by every fused observed cell of the tiles placed neighbours
+    /// cover), instead of a box that only ever grew.
+    pub(super) fn rebox_if_needed(&mut self) {
+        if !std::mem::take(&mut self.rebox) {
+            return;
+        }
+        let mut bbox = self.own.observed_bbox();
+        let covered: BTreeSet<(i32, i32)> = self
+            .neighbours
+            .values()
+            .filter(|n| n.transform.is_some())
+            .flat_map(|n| n.covers.iter().copied())
+            .collect();
+        let bounds = self.own.bounds();
+        for (tx, ty) in covered {
+            let Some(r) = tile_rect(tx, ty).intersect(&bounds) else {
+                continue;
+            };
+            for gy in r.min_gy..=r.max_gy {
+                for gx in r.min_gx..=r.max_gx {
+                    let observed = self.own.index(gx, gy).is_some_and(|i| self.fused[i] != 0);
+                    if observed {
+                        match &mut bbox {
+                            Some(b) => b.include(gx, gy),
+                            None => bbox = Some(CellRect::point(gx, gy)),
+                        }
+                    }
+                }
+            }
+        }
+        self.fused_bbox = bbox;
     }
 
     fn full_recompute(&mut self) {
         self.full = false;
+        self.rebox = false;
         self.pending.clear();
+        self.pending_tiles.clear();
         self.own.take_fuse_dirty();
         self.fused.copy_from_slice(self.own.raw());
         self.fused_observed = self.own.observed_cells();
@@ -392,6 +448,27 @@ impl TeamMap {
             }
         }
     }
+}
+
+/// The own tiles (inside `bounds`) a cell rectangle touches.
+fn rect_tiles(r: &CellRect, bounds: &CellRect) -> Vec<(i32, i32)> {
+    let Some(r) = r.intersect(bounds) else {
+        return Vec::new();
+    };
+    let (t0x, t0y) = LogOddsMap::tile_of(r.min_gx, r.min_gy);
+    let (t1x, t1y) = LogOddsMap::tile_of(r.max_gx, r.max_gy);
+    (t0y..=t1y)
+        .flat_map(|ty| (t0x..=t1x).map(move |tx| (tx, ty)))
+        .collect()
+}
+
+/// The own tiles a neighbour's stored tiles (log-odds or GP) land in under `self_from_j`.
+fn cover_of(self_from_j: &Pose2, store: &TileStore, bounds: &CellRect) -> BTreeSet<(i32, i32)> {
+    let keys: BTreeSet<(i32, i32)> = store.tiles.keys().chain(store.gp.keys()).copied().collect();
+    keys.into_iter()
+        .filter_map(|(tx, ty)| placed_tile_rect(self_from_j, tx, ty))
+        .flat_map(|r| rect_tiles(&r, bounds))
+        .collect()
 }
 
 /// The global cells of tile `(tx, ty)`.

@@ -279,3 +279,59 @@ fn gp_own_only_and_incremental_equals_full() {
     // Log-odds tiles sent to a GP team map are stored but carry no GP values.
     assert!(a.insert_neighbour_tile(5, &uniform_tile(0, 0, -20, 1)));
 }
+
+/// Re-placing, clearing and forgetting neighbours recomputes only their covers, and the
+/// result (values, observed count, bounding box) equals a full recompute.
+fn assert_equals_full(a: &TeamMap, what: &str) {
+    let mut b = a.clone();
+    b.full = true;
+    b.refresh();
+    if let (Some(ga), Some(gb)) = (a.gp.as_ref(), b.gp.as_ref()) {
+        let diff = (0..ga.mu.len()).find(|&i| ga.mu[i] != gb.mu[i] || ga.var[i] != gb.var[i]);
+        assert!(diff.is_none(), "{what}: GP cell {diff:?} differs");
+    }
+    assert!(a.fused == b.fused, "{what}: fused views differ");
+    assert_eq!(a.explored_cells(), b.explored_cells(), "{what}");
+    assert_eq!(a.fused_bbox(), b.fused_bbox(), "{what}");
+}
+
+#[test]
+fn replacing_a_neighbour_is_incremental_and_equals_full() {
+    for gp in [false, true] {
+        let mut a = if gp {
+            gp_team()
+        } else {
+            TeamMap::new(LogOddsMap::new(20.0))
+        };
+        let tile = |tx: i32, ty: i32, k: usize| {
+            if gp {
+                gp_tile(tx, ty, -0.6 + 0.2 * k as f32, 0.2, 1)
+            } else {
+                uniform_tile(tx, ty, -20 + 9 * k as i8, 1)
+            }
+        };
+        a.integrate_scan(Pose2::new(0.2, 0.0, 0.1), &scan(&[2.5; 361]));
+        a.set_neighbour_transform(2, Pose2::new(0.7, -0.4, 0.5));
+        a.set_neighbour_estimate(3, Pose2::new(-1.5, 0.8, -0.2), 0.7);
+        for (k, tx) in (-2..2).enumerate() {
+            a.insert_neighbour_tile(2, &tile(tx, 0, k));
+            a.insert_neighbour_tile(3, &tile(tx, 1, k + 1));
+        }
+        a.refresh();
+        assert_equals_full(&a, "placed");
+        a.set_neighbour_transform(2, Pose2::new(3.0, 2.0, 1.2));
+        a.refresh();
+        assert!(a.pending_tiles.is_empty() && !a.full);
+        assert_equals_full(&a, "moved");
+        a.set_neighbour_estimate(3, Pose2::new(-1.5, 0.8, -0.2), 0.2);
+        a.refresh();
+        assert_equals_full(&a, "re-weighted");
+        a.clear_neighbour_transform(2);
+        a.refresh();
+        assert_equals_full(&a, "cleared");
+        a.forget_neighbour(3);
+        a.refresh();
+        assert_equals_full(&a, "forgotten");
+        assert_eq!(a.explored_cells(), a.own().observed_cells());
+    }
+}
