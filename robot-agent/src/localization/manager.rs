@@ -50,6 +50,15 @@ pub struct LocalizerConfig {
     pub seed: u64,
     /// Re-solve a neighbour's frame every this many ticks (25 = 5 s), staggered per neighbour.
     pub solve_period_ticks: u64,
+    /// A map-supported frame that a solve left in place is re-solved at twice the previous
+    /// interval, up to this many times `solve_period_ticks` (8: 40 s); a frame that moved,
+    /// is not map-supported or lost its support goes back to `solve_period_ticks` (issue
+    /// 15: a confident, stable frame is not re-solved every 5 s).
+    pub max_solve_backoff: u64,
+    /// At most this many neighbours' frames are solved in one tick; the others wait for
+    /// the next ticks, most overdue first (bounds one tick's cost in a large team, where
+    /// the lockstep clock would wait for it). Default 1.
+    pub max_solves_per_tick: usize,
     /// Ticks of own-pose history (and of RSSI waiting for a neighbour's pose) kept: 300 =
     /// 60 s, far longer than a share round trip.
     pub history_ticks: u64,
@@ -89,6 +98,8 @@ impl LocalizerConfig {
             odom_noise: OdomNoiseConfig::default(),
             seed: me as u64,
             solve_period_ticks: 25,
+            max_solve_backoff: 8,
+            max_solves_per_tick: 1,
             history_ticks: 300,
             share_points: 10,
             fuse_min_belief: 0.9,
@@ -147,6 +158,10 @@ struct PeerLoc {
     pose_confidence: f64,
     /// What was last set on the team map: (frame, fusion confidence).
     applied: Option<(Pose2, f64)>,
+    /// Tick at which the frame is next solved (`None`: not scheduled yet).
+    next_solve: Option<u64>,
+    /// Current re-solve interval (ticks).
+    solve_interval: u64,
 }
 
 /// Counters of what the localization did (for logs and tests).
@@ -267,6 +282,8 @@ impl Localizer {
             recent: std::collections::VecDeque::new(),
             pose_confidence: 1.0,
             applied: None,
+            next_solve: None,
+            solve_interval: 0,
         })
     }
 
@@ -521,26 +538,24 @@ impl Localizer {
             .collect()
     }
 
-    /// Re-solves the frames that are due this tick and sets the used ones on the team map.
+    /// Re-solves the frames that are due this tick (at most `max_solves_per_tick`, most
+    /// overdue first) and sets the used ones on the team map.
     pub fn update_frames(&mut self, tick: u64, team: &mut TeamMap) {
         if !self.estimates_frames() {
             return;
         }
-        let period = self.cfg.solve_period_ticks.max(1);
-        let ids: Vec<u32> = self.peers.keys().copied().collect();
         let mut own_field: Option<LikelihoodField> = None;
-        for id in ids {
-            if !(tick + 7 * id as u64).is_multiple_of(period) {
-                continue;
-            }
+        for id in self.due_peers(tick) {
             {
                 let _s = profile::scope(Stage::FrameSolve);
                 self.solve_peer(id, team, &mut own_field);
             }
+            let base = self.cfg.solve_period_ticks.max(1);
+            let max_interval = base * self.cfg.max_solve_backoff.max(1);
             let p = self.peers.get_mut(&id).expect("peer exists");
             // The fusion weight of the neighbour's map: how sure we are of its frame times
-            // how sure it is of its own pose. Re-placing a map costs a full refresh, so a
-            // weight change alone is applied only when it is a large one.
+            // how sure it is of its own pose. Re-placing a map costs a refresh of its area,
+            // so a weight change alone is applied only when it is a large one.
             let want = p.frame.filter(|f| f.used).map(|f| {
                 (
                     f.transform,
@@ -552,6 +567,13 @@ impl Localizer {
                 (None, None) => false,
                 _ => true,
             };
+            let supported = p.frame.is_some_and(|f| f.map_supported && f.used);
+            p.solve_interval = if supported && !changed {
+                (p.solve_interval * 2).clamp(base, max_interval)
+            } else {
+                base
+            };
+            p.next_solve = Some(tick + p.solve_interval);
             if changed {
                 match want {
                     Some((t, c)) => {
@@ -562,6 +584,29 @@ impl Localizer {
                 p.applied = want;
             }
         }
+    }
+
+    /// The neighbours whose solve is due at `tick`, most overdue first (ties by id), at
+    /// most `max_solves_per_tick`. A neighbour is first scheduled at the first tick `t ≥
+    /// tick` with `(t + 7·id) mod solve_period_ticks = 0` (the staggering of the fixed
+    /// schedule this replaces).
+    fn due_peers(&mut self, tick: u64) -> Vec<u32> {
+        let period = self.cfg.solve_period_ticks.max(1);
+        let mut due: Vec<(u64, u32)> = Vec::new();
+        for (&id, p) in self.peers.iter_mut() {
+            let next = *p.next_solve.get_or_insert_with(|| {
+                let phase = (tick + 7 * id as u64) % period;
+                tick + (period - phase) % period
+            });
+            if next <= tick {
+                due.push((next, id));
+            }
+        }
+        due.sort_unstable();
+        due.into_iter()
+            .take(self.cfg.max_solves_per_tick.max(1))
+            .map(|(_, id)| id)
+            .collect()
     }
 
     fn solve_peer(&mut self, id: u32, team: &TeamMap, own_field: &mut Option<LikelihoodField>) {
