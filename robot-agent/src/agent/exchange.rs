@@ -134,6 +134,7 @@ impl Agent {
                     acc.pose_confidence,
                 );
                 if acc.new_epoch {
+                    self.loc.solve_soon(acc.sender);
                     if let Some(t) = self.loc.transform_of(acc.sender) {
                         self.brain.map_mut().set_neighbour_transform(acc.sender, t);
                     }
