@@ -99,6 +99,10 @@ pub fn run(cli: Cli) -> Result<i32> {
             acted(run.as_deref(), CTL_KILL, robot, sig)
         }
         Cmd::Restart { robot, run } => acted(run.as_deref(), CTL_RESTART, robot, 0),
+        Cmd::Bench(args) if args.scale.is_some() => {
+            println!("{}", crate::runtime::scale::run(&args)?);
+            Ok(0)
+        }
         Cmd::Bench(args) => {
             println!("{}", tables::render_markdown(&args.run()?));
             Ok(0)

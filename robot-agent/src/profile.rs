@@ -118,7 +118,11 @@ impl Profile {
             .iter()
             .map(|s| {
                 let ns = self.cpu_ns[s.index()] as f64;
-                let per_sim = if sim_s > 0.0 { ns / 1e6 / sim_s } else { f64::NAN };
+                let per_sim = if sim_s > 0.0 {
+                    ns / 1e6 / sim_s
+                } else {
+                    f64::NAN
+                };
                 (
                     s.name().to_string(),
                     serde_json::json!({
@@ -250,6 +254,11 @@ mod tests {
             1
         );
         let j = p.to_json(1.0);
-        assert!(j["stages"]["planning"]["cpu_ms_per_sim_s"].as_f64().unwrap() >= 6.0);
+        assert!(
+            j["stages"]["planning"]["cpu_ms_per_sim_s"]
+                .as_f64()
+                .unwrap()
+                >= 6.0
+        );
     }
 }

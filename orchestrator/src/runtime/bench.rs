@@ -89,6 +89,11 @@ pub struct BenchCli {
     /// Only rebuild the tables from the runs already in this folder.
     #[arg(long)]
     pub summarize: Option<PathBuf>,
+    /// Scale bench instead of Table I: comma-separated team sizes (e.g. 1,3,6,12,24,32),
+    /// one run each of the first world and column (seed 101), into <out>/scale/; writes
+    /// scale.{md,csv} and scale.png (issue 15).
+    #[arg(long, value_delimiter = ',')]
+    pub scale: Option<Vec<usize>>,
 }
 
 impl BenchCli {
@@ -159,9 +164,9 @@ pub struct BenchArgs {
 }
 
 /// One world of the matrix.
-struct BenchWorld {
+pub(crate) struct BenchWorld {
     /// Folder and table name.
-    label: String,
+    pub(crate) label: String,
     /// A built-in name, or `None` with `map`.
     builtin: Option<String>,
     map: Option<PathBuf>,
@@ -182,7 +187,7 @@ pub fn trial_seed(k: u32) -> u64 {
 }
 
 /// The `--worlds` entries, then the generated worlds (written now when absent).
-fn bench_worlds(args: &BenchArgs) -> Result<Vec<BenchWorld>> {
+pub(crate) fn bench_worlds(args: &BenchArgs) -> Result<Vec<BenchWorld>> {
     let mut out: Vec<BenchWorld> = args
         .worlds
         .iter()
@@ -289,7 +294,7 @@ pub fn bench(args: &BenchArgs) -> Result<BenchSummary> {
 
 /// The `up` of one trial: the bench's team, the column's stack, seed of trial `k`, the
 /// time bound, quiet, into its own folder; every other flag at its default.
-fn trial_args(
+pub(crate) fn trial_args(
     args: &BenchArgs,
     world: &BenchWorld,
     stack: &Stack,
@@ -318,7 +323,7 @@ fn trial_args(
 /// Whether `dir` holds a completed run of exactly this trial: its mark, a report of the
 /// same seed, stack and team size, and a config of the same map and time bound (a folder
 /// from a bench with other seeds or another --max-sim-time is run again).
-fn completed_before(dir: &Path, up: &UpArgs) -> bool {
+pub(crate) fn completed_before(dir: &Path, up: &UpArgs) -> bool {
     if !dir.join(COMPLETE_MARK).exists() {
         return false;
     }
@@ -344,7 +349,7 @@ fn completed_before(dir: &Path, up: &UpArgs) -> bool {
 /// Runs one `orchestrator up` child into `dir` (emptied first: a half-written directory of
 /// an interrupted bench is started again) and marks it complete once it has a report.
 /// Returns a one-line summary.
-fn run_trial(exe: &Path, up: &UpArgs, dir: &Path, label: &str) -> Result<String> {
+pub(crate) fn run_trial(exe: &Path, up: &UpArgs, dir: &Path, label: &str) -> Result<String> {
     remove_dir_if_any(dir)?;
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let out = Command::new(exe)

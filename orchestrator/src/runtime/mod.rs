@@ -24,6 +24,7 @@ pub mod observe;
 pub mod plan;
 pub mod procs;
 pub mod runs;
+pub mod scale;
 pub mod serve;
 pub mod supervise;
 pub mod up;
