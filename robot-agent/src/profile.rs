@@ -221,6 +221,7 @@ pub fn snapshot() -> Profile {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -11,7 +11,6 @@
 //! by stage) and `scale.png` (RTF, CPU % per agent, RSS per agent, MB sent per agent,
 //! world-server CPU and mapping time against team size).
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
@@ -177,9 +176,8 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
             (Some(false), None) => "no".to_string(),
             (None, _) => "no report".to_string(),
         };
-        let _ = writeln!(
-            s,
-            "| {} | {finished} | {} | {} | {} | {} | {} | {} ({}) | {} | {} |",
+        s += &format!(
+            "| {} | {finished} | {} | {} | {} | {} | {} | {} ({}) | {} | {} |\n",
             r.robots,
             cell(r.sim_time_s, 1),
             cell(r.mapping_time_s, 1),
@@ -194,22 +192,22 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
     }
     s.push_str("\nAgent CPU per simulated second by stage (ms, mean over agents; thread CPU time, `robot_agent::profile`):\n\n| stage |");
     for r in rows {
-        let _ = write!(s, " {} |", r.robots);
+        s += &format!(" {} |", r.robots);
     }
     s.push_str("\n|---|");
     s.push_str(&"---|".repeat(rows.len()));
     s.push('\n');
     for (k, name) in STAGES.iter().enumerate() {
-        let _ = write!(s, "| {name} |");
+        s += &format!("| {name} |");
         for r in rows {
-            let _ = write!(s, " {} |", cell(r.stage_ms.get(k).copied().flatten(), 2));
+            s += &format!(" {} |", cell(r.stage_ms.get(k).copied().flatten(), 2));
         }
         s.push('\n');
     }
-    let _ = write!(s, "| **total** |");
+    s.push_str("| **total** |");
     for r in rows {
         let total: Option<f64> = r.stage_ms.iter().try_fold(0.0, |acc, v| v.map(|x| acc + x));
-        let _ = write!(s, " {} |", cell(total, 2));
+        s += &format!(" {} |", cell(total, 2));
     }
     s.push('\n');
     s
@@ -219,13 +217,12 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
 pub fn render_csv(rows: &[ScaleRow]) -> String {
     let mut s = String::from("robots,finished,end_reason,sim_time_s,mapping_time_s,explored_fraction,real_time_factor,cpu_percent_per_agent,peak_rss_mb_per_agent,peak_rss_mb_max,sent_mb_per_agent,world_server_cpu_percent");
     for name in STAGES {
-        let _ = write!(s, ",{name}_cpu_ms_per_sim_s");
+        s += &format!(",{name}_cpu_ms_per_sim_s");
     }
     s.push('\n');
     let f = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
     for r in rows {
-        let _ = write!(
-            s,
+        s += &format!(
             "{},{},\"{}\",{},{},{},{},{},{},{},{},{}",
             r.robots,
             r.finished.map_or(String::new(), |b| b.to_string()),
@@ -241,7 +238,7 @@ pub fn render_csv(rows: &[ScaleRow]) -> String {
             f(r.world_cpu_pct),
         );
         for v in &r.stage_ms {
-            let _ = write!(s, ",{}", f(*v));
+            s += &format!(",{}", f(*v));
         }
         s.push('\n');
     }

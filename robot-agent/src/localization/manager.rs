@@ -25,6 +25,7 @@ use nalgebra::Matrix3;
 
 use super::dgorl::{Dgorl, DgorlConfig, Hypothesis, RadioModel, RangeEdge};
 use super::field::LikelihoodField;
+use super::graph::{ClosureConfig, ClosureStats, GraphConfig, LoopCloser};
 use super::mapmatch::{self, MatchConfig, MatchResult, SearchWindow};
 use super::pf::{MapSource, ParticleFilter, PfConfig};
 use super::OccupancyView;
@@ -92,6 +93,9 @@ pub struct LocalizerConfig {
     /// A map-refined frame is rejected when its robust RSSI cost exceeds the best
     /// hypothesis' by more than this (the map found a look-alike place the radio rules out).
     pub rssi_slack: f64,
+    /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
+    /// gp`); `SEAL_TUNE=loop_closure=0` turns it off for comparisons.
+    pub loop_closure: bool,
 }
 
 impl LocalizerConfig {
@@ -118,6 +122,7 @@ impl LocalizerConfig {
             match_points: 400,
             map_support_gain: 20.0,
             rssi_slack: 30.0,
+            loop_closure: true,
         }
     }
 
@@ -196,6 +201,8 @@ pub struct Localizer {
     peers: BTreeMap<u32, PeerLoc>,
     known: BTreeMap<u32, Pose2>,
     stats: LocalizerStats,
+    /// The own pose graph ([`super::graph`]): `seal` with the filter's own scan map only.
+    closer: Option<LoopCloser>,
 }
 
 impl Localizer {
@@ -227,8 +234,17 @@ impl Localizer {
             peers: BTreeMap::new(),
             known,
             stats: LocalizerStats::default(),
+            closer: (cfg.loop_closure
+                && cfg.mode == Localization::Seal
+                && cfg.mapping == Mapping::Gp)
+                .then(|| LoopCloser::new(GraphConfig::default(), ClosureConfig::default())),
             cfg,
         }
+    }
+
+    /// What the loop closure did (`None` where it does not run).
+    pub fn closure_stats(&self) -> Option<ClosureStats> {
+        self.closer.as_ref().map(|c| c.stats())
     }
 
     pub fn mode(&self) -> Localization {
@@ -243,6 +259,12 @@ impl Localizer {
     /// `estimate ∘ odom⁻¹ ∘ odom_now`; the neighbours' frames are restored as they were.
     pub fn restore(&mut self, ck: &LocalizationCheckpoint) {
         self.restore = Some(ck.clone());
+        if self.closer.take().is_some() {
+            // The graph is not checkpointed: a new one would start at the restored pose
+            // without the scans the filter's seeded map holds, and its re-anchored map
+            // would lose them.
+            tracing::info!("loop closure off after a checkpoint restore");
+        }
         for &(robot, t, conf, map_supported) in &ck.frames {
             if robot == self.cfg.me || !t.is_finite() || !conf.is_finite() {
                 continue;
@@ -315,9 +337,19 @@ impl Localizer {
                 if let Some(prev) = self.last_odom {
                     pf.predict(prev, odom);
                 }
+                let mut corrected = None;
                 if let Some(scan) = scan.filter(|s| s.tick() == tick && !s.is_empty()) {
                     if let super::pf::Correction::Updated { .. } = pf.correct(own_map, scan) {
                         self.stats.corrections += 1;
+                        corrected = Some(scan);
+                    }
+                }
+                if let (Some(lc), Some(scan)) = (&mut self.closer, corrected) {
+                    if let Some(c) = lc.on_estimate(tick, pf.estimate(), scan) {
+                        pf.shift(c.world_from_old);
+                        if c.rebuild_map {
+                            pf.rebuild_scan_map(lc.keyframe_scans());
+                        }
                     }
                 }
                 pf.estimate()
@@ -435,7 +467,9 @@ impl Localizer {
             let Some(own) = self.history.get(&tick).copied() else {
                 continue;
             };
-            let p = self.peers.get_mut(&peer).expect("peer exists");
+            let Some(p) = self.peers.get_mut(&peer) else {
+                break;
+            };
             if p.dgorl.add_edge(RangeEdge {
                 tick,
                 own,
@@ -564,7 +598,9 @@ impl Localizer {
                 1
             };
             let max_interval = base * backoff;
-            let p = self.peers.get_mut(&id).expect("peer exists");
+            let Some(p) = self.peers.get_mut(&id) else {
+                continue;
+            };
             // The fusion weight of the neighbour's map: how sure we are of its frame times
             // how sure it is of its own pose. Re-placing a map costs a refresh of its area,
             // so a weight change alone is applied only when it is a large one.
@@ -635,7 +671,9 @@ impl Localizer {
         let mut extra = self.relayed_transforms(id);
         let own = team.own();
         let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
-        let p = self.peers.get_mut(&id).expect("peer exists");
+        let Some(p) = self.peers.get_mut(&id) else {
+            return;
+        };
         if let Some(f) = p.frame {
             extra.push(f.transform);
         }
@@ -658,7 +696,9 @@ impl Localizer {
             }
             // Seal uses a frame before the maps confirm it only when DGORL alone is sure.
         }
-        let p = self.peers.get_mut(&id).expect("peer exists");
+        let Some(p) = self.peers.get_mut(&id) else {
+            return;
+        };
         p.frame = frame;
     }
 
@@ -715,7 +755,9 @@ impl Localizer {
                 best = Some((*h, m));
             }
         }
-        let p = self.peers.get_mut(&id).expect("peer exists");
+        let Some(p) = self.peers.get_mut(&id) else {
+            return frame;
+        };
         if !hyps.is_empty() {
             p.dgorl.apply_log_likelihoods(&log_lik);
         }
