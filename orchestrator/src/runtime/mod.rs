@@ -30,6 +30,7 @@ pub mod plan;
 pub mod procs;
 pub mod recorder;
 pub mod runs;
+pub mod scale;
 pub mod serve;
 pub mod supervise;
 pub mod up;

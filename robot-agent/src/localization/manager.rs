@@ -31,6 +31,7 @@ use super::pf::{MapSource, ParticleFilter, PfConfig};
 use super::OccupancyView;
 use crate::checkpoint::LocalizationCheckpoint;
 use crate::mapping::TeamMap;
+use crate::profile::{self, Stage};
 
 /// Walls between two points of the own frame (the map coupling of the RSSI model).
 type WallsFn<'a> = &'a dyn Fn((f64, f64), (f64, f64)) -> f64;
@@ -50,6 +51,21 @@ pub struct LocalizerConfig {
     pub seed: u64,
     /// Re-solve a neighbour's frame every this many ticks (25 = 5 s), staggered per neighbour.
     pub solve_period_ticks: u64,
+    /// A map-supported frame that a solve left in place is re-solved at twice the previous
+    /// interval, up to this many times `solve_period_ticks` (8: 40 s); a frame that moved,
+    /// is not map-supported or lost its support goes back to `solve_period_ticks` (issue
+    /// 15: a confident, stable frame is not re-solved every 5 s).
+    pub max_solve_backoff: u64,
+    /// The back-off applies only with at least this many neighbours (default 4: teams of 5
+    /// or more). Small teams keep re-solving every frame every period: it is cheap there,
+    /// and in a two-robot restart (`agent::tests::a_restarted_agent_resumes_…`) the
+    /// back-off made the restarted team take 120 ticks instead of < 40 to be done again —
+    /// a cause not yet understood (issue 15 note).
+    pub backoff_min_neighbours: usize,
+    /// At most this many neighbours' frames are solved in one tick; the others wait for
+    /// the next ticks, most overdue first (bounds one tick's cost in a large team, where
+    /// the lockstep clock would wait for it). Default 1.
+    pub max_solves_per_tick: usize,
     /// Ticks of own-pose history (and of RSSI waiting for a neighbour's pose) kept: 300 =
     /// 60 s, far longer than a share round trip.
     pub history_ticks: u64,
@@ -93,6 +109,9 @@ impl LocalizerConfig {
             odom_noise: OdomNoiseConfig::default(),
             seed: me as u64,
             solve_period_ticks: 25,
+            max_solve_backoff: 8,
+            backoff_min_neighbours: 4,
+            max_solves_per_tick: 1,
             history_ticks: 300,
             share_points: 10,
             fuse_min_belief: 0.9,
@@ -152,6 +171,10 @@ struct PeerLoc {
     pose_confidence: f64,
     /// What was last set on the team map: (frame, fusion confidence).
     applied: Option<(Pose2, f64)>,
+    /// Tick at which the frame is next solved (`None`: not scheduled yet).
+    next_solve: Option<u64>,
+    /// Current re-solve interval (ticks).
+    solve_interval: u64,
 }
 
 /// Counters of what the localization did (for logs and tests).
@@ -289,6 +312,8 @@ impl Localizer {
             recent: std::collections::VecDeque::new(),
             pose_confidence: 1.0,
             applied: None,
+            next_solve: None,
+            solve_interval: 0,
         })
     }
 
@@ -555,25 +580,31 @@ impl Localizer {
             .collect()
     }
 
-    /// Re-solves the frames that are due this tick and sets the used ones on the team map.
+    /// Re-solves the frames that are due this tick (at most `max_solves_per_tick`, most
+    /// overdue first) and sets the used ones on the team map.
     pub fn update_frames(&mut self, tick: u64, team: &mut TeamMap) {
         if !self.estimates_frames() {
             return;
         }
-        let period = self.cfg.solve_period_ticks.max(1);
-        let ids: Vec<u32> = self.peers.keys().copied().collect();
         let mut own_field: Option<LikelihoodField> = None;
-        for id in ids {
-            if !(tick + 7 * id as u64).is_multiple_of(period) {
-                continue;
+        for id in self.due_peers(tick) {
+            {
+                let _s = profile::scope(Stage::FrameSolve);
+                self.solve_peer(id, team, &mut own_field);
             }
-            self.solve_peer(id, team, &mut own_field);
+            let base = self.cfg.solve_period_ticks.max(1);
+            let backoff = if self.peers.len() >= self.cfg.backoff_min_neighbours {
+                self.cfg.max_solve_backoff.max(1)
+            } else {
+                1
+            };
+            let max_interval = base * backoff;
             let Some(p) = self.peers.get_mut(&id) else {
                 continue;
             };
             // The fusion weight of the neighbour's map: how sure we are of its frame times
-            // how sure it is of its own pose. Re-placing a map costs a full refresh, so a
-            // weight change alone is applied only when it is a large one.
+            // how sure it is of its own pose. Re-placing a map costs a refresh of its area,
+            // so a weight change alone is applied only when it is a large one.
             let want = p.frame.filter(|f| f.used).map(|f| {
                 (
                     f.transform,
@@ -585,6 +616,13 @@ impl Localizer {
                 (None, None) => false,
                 _ => true,
             };
+            let supported = p.frame.is_some_and(|f| f.map_supported && f.used);
+            p.solve_interval = if supported && !changed {
+                (p.solve_interval * 2).clamp(base, max_interval)
+            } else {
+                base
+            };
+            p.next_solve = Some(tick + p.solve_interval);
             if changed {
                 match want {
                     Some((t, c)) => {
@@ -595,6 +633,38 @@ impl Localizer {
                 p.applied = want;
             }
         }
+    }
+
+    /// A neighbour restarted (new share epoch): its frame goes back to the base solve
+    /// interval, solved at its next staggered slot.
+    pub fn solve_soon(&mut self, peer: u32) {
+        if let Some(p) = self.peers.get_mut(&peer) {
+            p.next_solve = None;
+            p.solve_interval = 0;
+        }
+    }
+
+    /// The neighbours whose solve is due at `tick`, most overdue first (ties by id), at
+    /// most `max_solves_per_tick`. A neighbour is first scheduled at the first tick `t ≥
+    /// tick` with `(t + 7·id) mod solve_period_ticks = 0` (the staggering of the fixed
+    /// schedule this replaces).
+    fn due_peers(&mut self, tick: u64) -> Vec<u32> {
+        let period = self.cfg.solve_period_ticks.max(1);
+        let mut due: Vec<(u64, u32)> = Vec::new();
+        for (&id, p) in self.peers.iter_mut() {
+            let next = *p.next_solve.get_or_insert_with(|| {
+                let phase = (tick + 7 * id as u64) % period;
+                tick + (period - phase) % period
+            });
+            if next <= tick {
+                due.push((next, id));
+            }
+        }
+        due.sort_unstable();
+        due.into_iter()
+            .take(self.cfg.max_solves_per_tick.max(1))
+            .map(|(_, id)| id)
+            .collect()
     }
 
     fn solve_peer(&mut self, id: u32, team: &TeamMap, own_field: &mut Option<LikelihoodField>) {
@@ -622,6 +692,7 @@ impl Localizer {
         }
         if seal {
             if let Some(store) = team.neighbour_store(id) {
+                let _s = profile::scope(Stage::MapMatch);
                 frame = self.map_coupling(id, store, team, own_field, &hyps, frame);
             }
             // Seal uses a frame before the maps confirm it only when DGORL alone is sure.
