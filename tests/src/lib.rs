@@ -93,6 +93,17 @@ impl Run {
         Self::start_in(dir, args)
     }
 
+    /// Starts `orchestrator up` with `robots` robots on the two-room map ([`two_rooms`])
+    /// in a fresh temp dir, plus `args`.
+    pub fn in_two_rooms(robots: usize, args: &[&str]) -> Run {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let map = two_rooms(dir.path());
+        let (n, map) = (robots.to_string(), map.display().to_string());
+        let mut all = vec!["--robots", n.as_str(), "--map", map.as_str()];
+        all.extend_from_slice(args);
+        Self::start_in(dir, &all)
+    }
+
     pub fn start_in(dir: tempfile::TempDir, args: &[&str]) -> Run {
         let state_dir = dir.path().join("state");
         Self::start_with_registry(dir, args, state_dir)

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use seal_tests::{two_rooms, Run};
+use seal_tests::Run;
 
 fn unit(v: &serde_json::Value, what: &str) -> f64 {
     let x = v
@@ -15,21 +15,7 @@ fn unit(v: &serde_json::Value, what: &str) -> f64 {
 
 #[test]
 fn a_short_run_reports_map_accuracy_completion_and_decisions() {
-    let dir = tempfile::tempdir().unwrap();
-    let map = two_rooms(dir.path());
-    let mut run = Run::start_in(
-        dir,
-        &[
-            "--robots",
-            "2",
-            "--map",
-            map.to_str().unwrap(),
-            "--seed",
-            "3",
-            "--max-sim-time",
-            "120",
-        ],
-    );
+    let mut run = Run::in_two_rooms(2, &["--seed", "3", "--max-sim-time", "120"]);
     // 0: explored everything; 1: stopped at the simulated-time bound. Both report.
     let code = run.wait(Duration::from_secs(600));
     assert!(

@@ -5,7 +5,7 @@
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use seal_tests::{bin_dir, parse_status, two_rooms, wait_for, Run};
+use seal_tests::{bin_dir, parse_status, wait_for, Run};
 
 /// The run's iceoryx2 prefix and root folder, from its registry entry.
 fn bus_of(run: &Run) -> (String, String) {
@@ -23,21 +23,7 @@ fn bus_of(run: &Run) -> (String, String) {
 
 #[test]
 fn a_rogue_publisher_on_an_agents_services_is_refused_counted_and_the_run_finishes() {
-    let dir = tempfile::tempdir().unwrap();
-    let map = two_rooms(dir.path());
-    let mut run = Run::start_in(
-        dir,
-        &[
-            "--robots",
-            "2",
-            "--map",
-            map.to_str().unwrap(),
-            "--real-time",
-            "2",
-            "--max-sim-time",
-            "600",
-        ],
-    );
+    let mut run = Run::in_two_rooms(2, &["--real-time", "2", "--max-sim-time", "600"]);
     wait_for(Duration::from_secs(60), "a running team", || {
         let rows = parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
         (rows.len() == 2 && rows.iter().all(|r| r.1.is_some())).then_some(())

@@ -34,21 +34,7 @@ fn progress_explored(run: &Run) -> Vec<f64> {
 
 #[test]
 fn three_robots_explore_a_small_world_and_leave_nothing_behind() {
-    let dir = tempfile::tempdir().unwrap();
-    let map = two_rooms(dir.path());
-    let mut run = Run::start_in(
-        dir,
-        &[
-            "--robots",
-            "3",
-            "--map",
-            map.to_str().unwrap(),
-            "--seed",
-            "1",
-            "--max-sim-time",
-            "900",
-        ],
-    );
+    let mut run = Run::in_two_rooms(3, &["--seed", "1", "--max-sim-time", "900"]);
     let code = run.wait(Duration::from_secs(600));
     let r = run.report();
     assert_eq!(code, 0, "up failed; stderr:\n{}", run.stderr());
