@@ -20,6 +20,10 @@ use crate::exploration::NeighbourView;
 use crate::profile::{self, Stage};
 use crate::share::Extras;
 
+/// A robot counts as alone (sends only heartbeats) once no teammate was in radio range
+/// for this many share periods: two, so one faded tick does not hold back a share.
+const ALONE_AFTER_PERIODS: u64 = 2;
+
 /// Envelopes waiting for their tick beyond this many push out the oldest (counted).
 const MAX_PENDING: usize = 256;
 
@@ -178,6 +182,14 @@ impl Agent {
             .collect()
     }
 
+    /// No teammate was in radio range in this tick or the last [`ALONE_AFTER_PERIODS`]
+    /// share periods (or none ever was, in this incarnation).
+    pub(super) fn alone(&self, tick: u64) -> bool {
+        let window = ALONE_AFTER_PERIODS * self.cfg.share_period_ticks.max(1);
+        self.last_in_range_tick
+            .is_none_or(|t| tick > t.saturating_add(window))
+    }
+
     /// Every share period (or when answers are owed): the checkpoint first, then the
     /// envelope (counted as sent when built; see [`Agent::unpublished`]).
     pub(super) fn share(
@@ -207,10 +219,20 @@ impl Agent {
             pose_confidence: self.loc.pose_confidence() as f32,
         };
         let heartbeat = tick.is_multiple_of(period * 5);
-        let map = self.brain.map();
-        let built = self.outbox.build(tick, extras, heartbeat, |tx, ty, v| {
-            map.own().tile(tx, ty, v)
-        });
+        let built = if self.alone(tick) {
+            // Nobody would hear tiles or a trajectory: a small heartbeat now and then, the
+            // changed tiles wait for a neighbour (issue 15).
+            if heartbeat {
+                self.outbox.heartbeat(tick, &extras).map(Some)
+            } else {
+                Ok(None)
+            }
+        } else {
+            let map = self.brain.map();
+            self.outbox.build(tick, extras, heartbeat, |tx, ty, v| {
+                map.own().tile(tx, ty, v)
+            })
+        };
         let envelope = match built {
             Ok(Some(bytes)) => {
                 self.counters.bytes_sent += bytes.len() as u64;

@@ -161,6 +161,8 @@ pub struct Agent {
     scans_rejected: u64,
     /// Ticks stepped by this incarnation.
     stepped: u64,
+    /// The last tick whose radio had a teammate in range (sharing to nobody is skipped).
+    last_in_range_tick: Option<u64>,
 }
 
 impl Agent {
@@ -229,6 +231,7 @@ impl Agent {
             neighbour_stale_ticks: rescale_ticks(150, dt),
             scans_rejected: 0,
             stepped: 0,
+            last_in_range_tick: None,
             cfg,
         }
     }
@@ -303,6 +306,10 @@ impl Agent {
         let radio_now = input.radio.filter(|r| r.tick == tick);
         if let Some(r) = &radio_now {
             self.loc.record_radio(tick, r);
+            let me = self.cfg.robot_id as u32;
+            if r.links().iter().any(|l| l.in_range == 1 && l.peer != me) {
+                self.last_in_range_tick = Some(tick);
+            }
         }
         {
             let _s = profile::scope(Stage::Accept);

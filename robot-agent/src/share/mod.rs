@@ -11,6 +11,8 @@
 //! a new sender or a restarted one (new epoch) makes it ask for a resync. Tile versions are
 //! stored as `epoch << 40 | seq`, so a restarted sender's tiles replace its old ones.
 
+mod change;
+
 use std::collections::{BTreeMap, BTreeSet};
 
 use ipc_types::envelope::{
@@ -49,6 +51,15 @@ pub struct Outbox {
     unsent: BTreeSet<(i32, i32)>,
     /// requester → smallest `since_seq` asked for.
     answers: BTreeMap<u32, u64>,
+    /// Each tile's content as last sent ([`change::significant`] compares with it; not
+    /// checkpointed: a restarted agent sends its next changes in full).
+    sent: BTreeMap<(i32, i32), Tile>,
+    unchanged_skipped: u64,
+    /// A tile whose values only drifted ([`change::Change::Drift`]) is resent at most every
+    /// this many envelopes (default 4: 4 s at the default share period; a class change goes
+    /// out at once — holding those back too, at most every second envelope, cost the
+    /// bookstore seed-1 run 17 s of mapping time and ATE 0.068 → 0.096 m).
+    pub drift_min_envelopes: u64,
     pub zstd_level: i32,
 }
 
@@ -61,7 +72,12 @@ impl Outbox {
             tile_seq: BTreeMap::new(),
             unsent: BTreeSet::new(),
             answers: BTreeMap::new(),
-            zstd_level: 3,
+            sent: BTreeMap::new(),
+            unchanged_skipped: 0,
+            drift_min_envelopes: 4,
+            // Level 9, not 3: 5 % fewer bytes on the bookstore (seed 1) for ≈ 0.1 ms per
+            // envelope of a few kB.
+            zstd_level: 9,
         }
     }
 
@@ -102,7 +118,9 @@ impl Outbox {
 
     /// Builds the next envelope, or `None` when there is nothing worth sending and
     /// `heartbeat` is false. `tile_of(tx, ty, version)` returns the current content of an
-    /// own tile.
+    /// own tile. A changed tile whose content is not [`change::significant`]ly different
+    /// from what was last sent is left out (it stays as sent) and counted
+    /// ([`Self::unchanged_skipped`]).
     pub fn build(
         &mut self,
         tick: u64,
@@ -110,7 +128,8 @@ impl Outbox {
         heartbeat: bool,
         mut tile_of: impl FnMut(i32, i32, u64) -> Option<Tile>,
     ) -> Result<Option<Vec<u8>>, EnvelopeError> {
-        if self.unsent.is_empty()
+        let changed = self.fresh_changes(&mut tile_of);
+        if changed.is_empty()
             && self.answers.is_empty()
             && extras.requests.is_empty()
             && extras.trajectory.is_empty()
@@ -118,32 +137,26 @@ impl Outbox {
         {
             return Ok(None);
         }
-        // A restored checkpoint (corrupt but checksummed) may carry any sequence number.
-        self.seq = self.seq.checked_add(1).ok_or_else(|| {
-            EnvelopeError::Encode("the sequence numbers of this epoch are exhausted".into())
-        })?;
-        let seq = self.seq;
-        let changed: Vec<(i32, i32)> = std::mem::take(&mut self.unsent).into_iter().collect();
-        for t in &changed {
-            self.tile_seq.insert(*t, seq);
+        let seq = self.next_seq()?;
+        let mut tiles: BTreeMap<(i32, i32), Tile> = BTreeMap::new();
+        for (key, mut t) in changed.iter().cloned() {
+            t.version = seq;
+            tiles.insert(key, t);
         }
-        let min_since = self.answers.values().copied().min();
-        let mut keys: BTreeSet<(i32, i32)> = changed.iter().copied().collect();
-        if let Some(since) = min_since {
-            keys.extend(
-                self.tile_seq
-                    .iter()
-                    .filter(|(_, &s)| s > since)
-                    .map(|(k, _)| *k),
-            );
+        if let Some(since) = self.answers.values().copied().min() {
+            let owed: Vec<((i32, i32), u64)> = self
+                .tile_seq
+                .iter()
+                .filter(|(k, &s)| s > since && !tiles.contains_key(k))
+                .map(|(k, s)| (*k, *s))
+                .collect();
+            for ((tx, ty), v) in owed {
+                if let Some(t) = tile_of(tx, ty, v) {
+                    tiles.insert((tx, ty), t);
+                }
+            }
         }
-        let mut tiles: Vec<Tile> = keys
-            .iter()
-            .filter_map(|&(tx, ty)| {
-                let v = self.tile_seq.get(&(tx, ty)).copied().unwrap_or(seq);
-                tile_of(tx, ty, v)
-            })
-            .collect();
+        let mut tiles: Vec<Tile> = tiles.into_values().collect();
         let mut covers: Vec<ResyncCover> = self
             .answers
             .iter()
@@ -152,12 +165,7 @@ impl Outbox {
                 since_seq: since,
             })
             .collect();
-        let header = EnvelopeHeader {
-            sender: self.robot,
-            epoch: self.epoch,
-            seq,
-            tick,
-        };
+        let header = self.header(seq, tick);
         loop {
             let body = ShareBody {
                 pose_odom: extras.pose_odom,
@@ -175,6 +183,7 @@ impl Outbox {
                     if !covers.is_empty() {
                         self.answers.clear();
                     }
+                    self.record_sent(seq, &tiles, &changed);
                     return Ok(Some(bytes));
                 }
                 Err(EnvelopeError::EncodeTooLarge(_)) if tiles.len() > 1 => {
@@ -182,13 +191,92 @@ impl Outbox {
                     // unsent (and any answer stays pending, so it is completed later).
                     let keep = tiles.len() / 2;
                     for t in tiles.drain(keep..) {
-                        if changed.contains(&(t.tx, t.ty)) {
+                        if changed.iter().any(|(k, _)| *k == (t.tx, t.ty)) {
                             self.unsent.insert((t.tx, t.ty));
                         }
                     }
                     covers.clear();
                 }
                 Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// A heartbeat for a robot with nobody in radio range (issue 15): who it is, where and
+    /// whether it is done — no tiles, trajectory, frames or answers. The changed tiles stay
+    /// unsent (they go out once a neighbour is in range); pending answers are dropped (the
+    /// requester is out of range and asks again).
+    pub fn heartbeat(&mut self, tick: u64, extras: &Extras) -> Result<Vec<u8>, EnvelopeError> {
+        let seq = self.next_seq()?;
+        self.answers.clear();
+        let body = ShareBody {
+            pose_odom: extras.pose_odom,
+            goal_odom: extras.goal_odom,
+            done: extras.done,
+            pose_confidence: extras.pose_confidence,
+            ..ShareBody::default()
+        };
+        envelope::encode(&self.header(seq, tick), &body, self.zstd_level)
+    }
+
+    /// Changed tiles sent so far that were left out because their content had not changed.
+    pub fn unchanged_skipped(&self) -> u64 {
+        self.unchanged_skipped
+    }
+
+    fn next_seq(&mut self) -> Result<u64, EnvelopeError> {
+        // A restored checkpoint (corrupt but checksummed) may carry any sequence number.
+        self.seq = self.seq.checked_add(1).ok_or_else(|| {
+            EnvelopeError::Encode("the sequence numbers of this epoch are exhausted".into())
+        })?;
+        Ok(self.seq)
+    }
+
+    fn header(&self, seq: u64, tick: u64) -> EnvelopeHeader {
+        EnvelopeHeader {
+            sender: self.robot,
+            epoch: self.epoch,
+            seq,
+            tick,
+        }
+    }
+
+    /// The unsent tiles worth sending now, with their content: a class change always, a
+    /// drift once the tile's last send is `drift_min_envelopes` envelopes old (until then
+    /// it stays unsent); the others are dropped from `unsent`.
+    fn fresh_changes(
+        &mut self,
+        tile_of: &mut impl FnMut(i32, i32, u64) -> Option<Tile>,
+    ) -> Vec<((i32, i32), Tile)> {
+        let mut out = Vec::new();
+        let mut held = Vec::new();
+        for (tx, ty) in std::mem::take(&mut self.unsent) {
+            let Some(t) = tile_of(tx, ty, 0) else {
+                continue;
+            };
+            let change = self
+                .sent
+                .get(&(tx, ty))
+                .map_or(change::Change::Class, |s| change::compare(s, &t));
+            let recent = self.tile_seq.get(&(tx, ty)).is_some_and(|&s| {
+                self.seq.saturating_add(1).saturating_sub(s) < self.drift_min_envelopes
+            });
+            match change {
+                change::Change::None => self.unchanged_skipped += 1,
+                change::Change::Drift if recent => held.push((tx, ty)),
+                _ => out.push(((tx, ty), t)),
+            }
+        }
+        self.unsent.extend(held);
+        out
+    }
+
+    /// The changed tiles that went out in envelope `seq` now carry that sequence number.
+    fn record_sent(&mut self, seq: u64, sent: &[Tile], changed: &[((i32, i32), Tile)]) {
+        for (key, t) in changed {
+            if sent.iter().any(|s| (s.tx, s.ty) == *key) {
+                self.tile_seq.insert(*key, seq);
+                self.sent.insert(*key, t.clone());
             }
         }
     }
@@ -426,7 +514,9 @@ mod tests {
         let mut inbox = Inbox::new(1, 2);
         let mut store = TileStore::default();
         let mut out = Outbox::new(0, 1);
-        for _ in 0..10 {
+        for k in 0..10 {
+            // Changed content each time (an unchanged tile is not resent).
+            map.insert((0, 0), 5 + k);
             out.mark_dirty([(0, 0)]);
             let e = out
                 .build(1, Extras::default(), false, tile_of(&map))
@@ -504,6 +594,100 @@ mod tests {
             .unwrap_err();
         assert!(e.to_string().contains("exhausted"), "{e}");
         assert_eq!(out.seq, u64::MAX);
+    }
+
+    fn gp_tile_of(
+        map: &BTreeMap<(i32, i32), (u8, u8)>,
+    ) -> impl FnMut(i32, i32, u64) -> Option<Tile> + '_ {
+        use ipc_types::tiles::{TileEncoding, GP_TILE_AREA, HIT_BITS_LEN};
+        move |tx, ty, v| {
+            map.get(&(tx, ty)).map(|&(m, var)| {
+                let mut data = vec![m; GP_TILE_AREA];
+                data.extend(std::iter::repeat_n(var, GP_TILE_AREA));
+                data.extend(std::iter::repeat_n(0u8, HIT_BITS_LEN));
+                Tile {
+                    tx,
+                    ty,
+                    version: v,
+                    encoding: TileEncoding::GpMeanVarHitsU8 as u8,
+                    data,
+                }
+            })
+        }
+    }
+
+    fn tiles_in(bytes: &[u8]) -> Vec<(i32, i32)> {
+        let (_, b) = envelope::decode(bytes).unwrap();
+        b.tiles.iter().map(|t| (t.tx, t.ty)).collect()
+    }
+
+    /// Issue 15: a tile is resent when a cell changes class at once, after a small drift
+    /// only every `drift_min_envelopes` envelopes, and not at all when nothing moved.
+    #[test]
+    fn unchanged_and_drifting_tiles_wait() {
+        let mut map = BTreeMap::new();
+        map.insert((0, 0), (13u8, 25u8));
+        let mut out = Outbox::new(0, 1);
+        let hb = Extras::default();
+        out.mark_dirty([(0, 0)]);
+        let e = out.build(1, hb.clone(), false, gp_tile_of(&map)).unwrap();
+        assert_eq!(tiles_in(&e.unwrap()), vec![(0, 0)]);
+        // Dirty but the same content: nothing to send.
+        out.mark_dirty([(0, 0)]);
+        assert!(out
+            .build(2, hb.clone(), false, gp_tile_of(&map))
+            .unwrap()
+            .is_none());
+        assert_eq!(out.unchanged_skipped(), 1);
+        // A drift past a step waits until the tile's last send is old enough.
+        map.insert((0, 0), (13, 25 - change::VAR_STEP_Q));
+        let mut sent_at = None;
+        for k in 0..out.drift_min_envelopes + 1 {
+            out.mark_dirty([(0, 0)]);
+            let e = out
+                .build(3 + k, hb.clone(), true, gp_tile_of(&map))
+                .unwrap();
+            if !tiles_in(&e.unwrap()).is_empty() {
+                sent_at = Some(k);
+                break;
+            }
+        }
+        assert_eq!(sent_at, Some(out.drift_min_envelopes - 1));
+        // A class change (free → unknown: variance back above 1 − θ) goes out at once.
+        map.insert((0, 0), (13, 250));
+        out.mark_dirty([(0, 0)]);
+        let e = out.build(20, hb, false, gp_tile_of(&map)).unwrap();
+        assert_eq!(tiles_in(&e.unwrap()), vec![(0, 0)]);
+    }
+
+    /// Issue 15: a robot alone sends a heartbeat without tiles; its changes wait and go out
+    /// with the next share.
+    #[test]
+    fn a_heartbeat_holds_the_changes() {
+        let mut map = BTreeMap::new();
+        map.insert((0, 0), 5i8);
+        let mut out = Outbox::new(0, 1);
+        out.mark_dirty([(0, 0)]);
+        let extras = Extras {
+            trajectory: vec![
+                TrajPoint {
+                    tick: 1,
+                    x_m: 0.0,
+                    y_m: 0.0,
+                    yaw_rad: 0.0,
+                };
+                3
+            ],
+            ..Extras::default()
+        };
+        let hb = out.heartbeat(1, &extras).unwrap();
+        let (h, b) = envelope::decode(&hb).unwrap();
+        assert_eq!(h.seq, 1);
+        assert!(b.tiles.is_empty() && b.trajectory.is_empty());
+        assert_eq!(out.unsent(), vec![(0, 0)]);
+        let e = out.build(2, extras, false, tile_of(&map)).unwrap().unwrap();
+        assert_eq!(tiles_in(&e), vec![(0, 0)]);
+        assert!(e.len() > hb.len());
     }
 
     #[test]
