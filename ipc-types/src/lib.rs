@@ -5,8 +5,10 @@
 //! structs with their documented defaults, and frame/transform types. This crate does no
 //! algorithm work; [`transport`] only opens iceoryx2 ports by the contracts defined here,
 //! [`cli`] defines the child binaries' command lines once (they parse it, the orchestrator
-//! writes it) and [`raster`] is the one PNG encoder of the project.
+//! writes it) and [`raster`] is the one PNG encoder of the project; [`ckptfile`] is the checkpoint file
+//! frame (atomic, versioned, checksummed) of the world-server and the agents.
 
+pub mod ckptfile;
 pub mod cli;
 pub mod config;
 pub mod envelope;

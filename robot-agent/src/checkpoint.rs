@@ -3,11 +3,12 @@
 //! with everything it ever shared.
 //!
 //! File layout: magic `SEALCKPT` (8 bytes), format version (u32 LE), CRC-32 of the payload
-//! (u32 LE), payload = zstd(bincode-2 standard([`Checkpoint`])).
+//! (u32 LE), payload = zstd(bincode-2 standard([`Checkpoint`])); the frame is
+//! [`ipc_types::ckptfile`], shared with the world's checkpoint.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use ipc_types::ckptfile::{self, CkptFileError};
 use ipc_types::tiles::Tile;
 use serde::{Deserialize, Serialize};
 
@@ -62,58 +63,41 @@ fn config() -> impl bincode::config::Config {
     bincode::config::standard().with_limit::<MAX_CHECKPOINT_BYTES>()
 }
 
+/// Writes `ckpt` to `path` atomically ([`ipc_types::ckptfile`]).
 pub fn write(path: &Path, ckpt: &Checkpoint) -> Result<(), CheckpointError> {
-    let io = |e: std::io::Error| CheckpointError::Io {
+    let io = |reason: String| CheckpointError::Io {
         path: path.to_path_buf(),
-        reason: e.to_string(),
+        reason,
     };
-    let raw = bincode::serde::encode_to_vec(ckpt, config()).map_err(|e| CheckpointError::Io {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    })?;
-    let payload = zstd::bulk::compress(&raw, 1).map_err(io)?;
-    let tmp = path.with_extension("ckpt.tmp");
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(MAGIC).map_err(io)?;
-        f.write_all(&VERSION.to_le_bytes()).map_err(io)?;
-        f.write_all(&crc32fast::hash(&payload).to_le_bytes())
-            .map_err(io)?;
-        f.write_all(&payload).map_err(io)?;
-        // No fsync: the contract is surviving a killed process (the page cache outlives
-        // it), and an fsync every share period would stall the lockstep clock.
+    let raw = bincode::serde::encode_to_vec(ckpt, config()).map_err(|e| io(e.to_string()))?;
+    let payload = zstd::bulk::compress(&raw, 1).map_err(|e| io(e.to_string()))?;
+    ckptfile::write(path, MAGIC, VERSION, &[&payload]).map_err(|e| file_error(path, e))
+}
+
+/// The shared file frame's error as this checkpoint's.
+fn file_error(path: &Path, e: CkptFileError) -> CheckpointError {
+    match e {
+        CkptFileError::Io { source, .. } => CheckpointError::Io {
+            path: path.to_path_buf(),
+            reason: source.to_string(),
+        },
+        e => CheckpointError::Corrupt {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        },
     }
-    std::fs::rename(&tmp, path).map_err(io)
 }
 
 /// Loads a checkpoint; `Ok(None)` when there is none.
 pub fn read(path: &Path) -> Result<Option<Checkpoint>, CheckpointError> {
-    let bytes = match std::fs::read(path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => {
-            return Err(CheckpointError::Io {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })
-        }
+    let Some(bytes) = ckptfile::read_bytes(path).map_err(|e| file_error(path, e))? else {
+        return Ok(None);
     };
     let corrupt = |reason: String| CheckpointError::Corrupt {
         path: path.to_path_buf(),
         reason,
     };
-    if bytes.len() < 16 || &bytes[..8] != MAGIC {
-        return Err(corrupt("bad magic".into()));
-    }
-    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-    if version != VERSION {
-        return Err(corrupt(format!("unsupported format version {version}")));
-    }
-    let crc = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]);
-    let payload = &bytes[16..];
-    if crc32fast::hash(payload) != crc {
-        return Err(corrupt("checksum mismatch".into()));
-    }
+    let payload = ckptfile::body(&bytes, MAGIC, VERSION).map_err(|e| file_error(path, e))?;
     let raw = zstd::bulk::decompress(payload, MAX_CHECKPOINT_BYTES)
         .map_err(|e| corrupt(e.to_string()))?;
     let (ckpt, _): (Checkpoint, usize) =

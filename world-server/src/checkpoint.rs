@@ -12,12 +12,13 @@
 //! File layout (all little-endian): magic `SEALWCKP` (8 bytes), format version (u32), CRC-32
 //! of everything after it (u32), the checkpoint's tick (u64, so the orchestrator can poll
 //! it cheaply with [`peek_tick`]), payload = bincode-2 standard([`WorldCheckpoint`]).
-//! Written to a temporary file and renamed over the old one, so a reader sees the previous
-//! checkpoint or the new one, never half of one.
+//! The frame (magic, version, CRC; temporary file + rename) is [`ipc_types::ckptfile`],
+//! shared with the agents' checkpoints.
 
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
+use ipc_types::ckptfile::{self, CkptFileError};
 use serde::{Deserialize, Serialize};
 
 use crate::sim::SimState;
@@ -68,44 +69,33 @@ fn config() -> impl bincode::config::Config {
     bincode::config::standard().with_limit::<MAX_CHECKPOINT_BYTES>()
 }
 
-/// Writes `ck` to `path` atomically (temporary file + rename). No fsync: the contract is
-/// surviving a killed process, whose writes the page cache keeps.
+/// Writes `ck` to `path` atomically ([`ipc_types::ckptfile`]).
 pub fn write(path: &Path, ck: &WorldCheckpoint) -> Result<(), CheckpointError> {
-    let io = |e: std::io::Error| CheckpointError::Io {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    };
     let payload = bincode::serde::encode_to_vec(ck, config()).map_err(|e| CheckpointError::Io {
         path: path.to_path_buf(),
         reason: e.to_string(),
     })?;
     let tick = ck.tick().to_le_bytes();
-    let mut crc = crc32fast::Hasher::new();
-    crc.update(&tick);
-    crc.update(&payload);
-    let tmp = path.with_extension("ckpt.tmp");
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(MAGIC).map_err(io)?;
-        f.write_all(&VERSION.to_le_bytes()).map_err(io)?;
-        f.write_all(&crc.finalize().to_le_bytes()).map_err(io)?;
-        f.write_all(&tick).map_err(io)?;
-        f.write_all(&payload).map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)
+    ckptfile::write(path, MAGIC, VERSION, &[&tick, &payload]).map_err(|e| match e {
+        CkptFileError::Io { source, .. } => CheckpointError::Io {
+            path: path.to_path_buf(),
+            reason: source.to_string(),
+        },
+        e => CheckpointError::Corrupt {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        },
+    })
 }
 
 /// Loads a checkpoint; `Ok(None)` when there is none.
 pub fn read(path: &Path) -> Result<Option<WorldCheckpoint>, CheckpointError> {
-    let bytes = match std::fs::read(path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => {
-            return Err(CheckpointError::Io {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })
-        }
+    let bytes = ckptfile::read_bytes(path).map_err(|e| CheckpointError::Io {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let Some(bytes) = bytes else {
+        return Ok(None);
     };
     decode(&bytes)
         .map(Some)
@@ -117,10 +107,7 @@ pub fn read(path: &Path) -> Result<Option<WorldCheckpoint>, CheckpointError> {
 
 fn decode(bytes: &[u8]) -> Result<WorldCheckpoint, String> {
     let tick = header_tick(bytes)?;
-    let crc = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]);
-    if crc32fast::hash(&bytes[16..]) != crc {
-        return Err("checksum mismatch".into());
-    }
+    ckptfile::body(bytes, MAGIC, VERSION).map_err(|e| e.to_string())?;
     let (ck, used): (WorldCheckpoint, usize) =
         bincode::serde::decode_from_slice(&bytes[HEADER_BYTES..], config())
             .map_err(|e| e.to_string())?;
@@ -146,13 +133,10 @@ fn decode(bytes: &[u8]) -> Result<WorldCheckpoint, String> {
 
 /// Magic and version checked; the header's tick.
 fn header_tick(bytes: &[u8]) -> Result<u64, String> {
-    if bytes.len() < HEADER_BYTES || &bytes[..8] != MAGIC {
+    if bytes.len() < HEADER_BYTES {
         return Err("bad magic (not a world checkpoint)".into());
     }
-    let version = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]);
-    if version != VERSION {
-        return Err(format!("unsupported format version {version}"));
-    }
+    ckptfile::check_header(bytes, MAGIC, VERSION).map_err(|e| e.to_string())?;
     let mut t = [0u8; 8];
     t.copy_from_slice(&bytes[16..24]);
     Ok(u64::from_le_bytes(t))

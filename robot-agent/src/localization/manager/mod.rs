@@ -1,0 +1,410 @@
+//! One agent's localization, per `--localization` mode (DESIGN §6.4–6.5).
+//!
+//! | mode | own pose | neighbours' frames `odom_self_from_odom_j` |
+//! |---|---|---|
+//! | `known-start` | dead reckoning | from the start poses handed over |
+//! | `odometry` | dead reckoning | none: neighbours' maps are kept but never placed |
+//! | `dgorl` | dead reckoning | RSSI pose graph ([`super::dgorl`]) only |
+//! | `seal` | particle filter ([`super::pf`]) | DGORL with walls from the map in the RSSI model, hypotheses scored and refined by map matching ([`super::mapmatch`]) |
+//!
+//! Data flow: every tick the own estimate is stored (`history`) and the RSSI of every
+//! neighbour in range is kept until that neighbour's shared trajectory brings its own
+//! estimate of the same tick; the pair becomes a [`RangeEdge`]. Every
+//! [`LocalizerConfig::solve_period_ticks`] (staggered per neighbour) the neighbour's frame is
+//! re-solved and, when good enough, set on the [`TeamMap`] (which re-places its tiles).
+
+use std::collections::BTreeMap;
+
+use ipc_types::config::{Localization, Mapping, OdomNoiseConfig, RadioConfig};
+use ipc_types::envelope::FrameEstimate;
+use ipc_types::scan::Scan;
+use ipc_types::Pose2;
+
+use super::dgorl::{Dgorl, DgorlConfig, RadioModel};
+use super::graph::{ClosureConfig, ClosureStats, GraphConfig, LoopCloser};
+use super::mapmatch::MatchResult;
+use super::pf::{MapSource, ParticleFilter, PfConfig};
+use super::OccupancyView;
+use crate::checkpoint::LocalizationCheckpoint;
+
+mod exchange;
+mod frames;
+mod walls;
+
+pub use walls::count_walls;
+
+/// Walls between two points of the own frame (the map coupling of the RSSI model).
+type WallsFn<'a> = &'a dyn Fn((f64, f64), (f64, f64)) -> f64;
+
+/// Parameters of the per-mode localization.
+#[derive(Debug, Clone)]
+pub struct LocalizerConfig {
+    pub mode: Localization,
+    pub me: u32,
+    /// The agent's own map kind: with log-odds the particle filter weighs scans against that
+    /// map; with GP it keeps a log-odds scan map of its own (see [`MapSource::Own`]).
+    pub mapping: Mapping,
+    /// The agent's radio calibration (path-loss model); matches the world's defaults.
+    pub radio: RadioConfig,
+    /// The agent's odometry noise calibration (the particle filter's motion model).
+    pub odom_noise: OdomNoiseConfig,
+    pub seed: u64,
+    /// Re-solve a neighbour's frame every this many ticks (25 = 5 s), staggered per neighbour.
+    pub solve_period_ticks: u64,
+    /// A map-supported frame that a solve left in place is re-solved at twice the previous
+    /// interval, up to this many times `solve_period_ticks` (8: 40 s); a frame that moved,
+    /// is not map-supported or lost its support goes back to `solve_period_ticks` (issue
+    /// 15: a confident, stable frame is not re-solved every 5 s).
+    pub max_solve_backoff: u64,
+    /// The back-off applies only with at least this many neighbours (default 4: teams of 5
+    /// or more). Small teams keep re-solving every frame every period: it is cheap there,
+    /// and in a two-robot restart (`agent::tests::a_restarted_agent_resumes_…`) the
+    /// back-off made the restarted team take 120 ticks instead of < 40 to be done again —
+    /// a cause not yet understood (issue 15 note).
+    pub backoff_min_neighbours: usize,
+    /// At most this many neighbours' frames are solved in one tick; the others wait for
+    /// the next ticks, most overdue first (bounds one tick's cost in a large team, where
+    /// the lockstep clock would wait for it). Default 1.
+    pub max_solves_per_tick: usize,
+    /// Ticks of own-pose history (and of RSSI waiting for a neighbour's pose) kept: 300 =
+    /// 60 s, far longer than a share round trip.
+    pub history_ticks: u64,
+    /// Own-pose points per share envelope: two share periods, so one lost envelope loses
+    /// no pose.
+    pub share_points: usize,
+    /// A DGORL-only frame is used (fused, planned with) from this hypothesis belief on …
+    pub fuse_min_belief: f64,
+    /// … and this position uncertainty (1 σ, m) down …
+    pub fuse_max_sigma_m: f64,
+    /// … when the best transform of the last `stable_solves` solves …
+    pub stable_solves: usize,
+    /// … stayed within this distance (m) of the current one.
+    pub stable_m: f64,
+    /// A map match is accepted when at least this share of the neighbour's overlapping
+    /// occupied cells lie next to own occupied cells …
+    pub match_min_inliers: f64,
+    /// … and at least this many of its points overlap the own known area.
+    pub match_min_overlap: usize,
+    /// Occupied points of a neighbour's map used for matching.
+    pub match_points: usize,
+    /// Log-likelihood a fully supported map match adds to the hypothesis it refines (Eq. 13:
+    /// the map belief scores the hypotheses).
+    pub map_support_gain: f64,
+    /// A map-refined frame is rejected when its robust RSSI cost exceeds the best
+    /// hypothesis' by more than this (the map found a look-alike place the radio rules out).
+    pub rssi_slack: f64,
+    /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
+    /// gp`). Off by default (it has not earned its place yet: see the README);
+    /// `SEAL_TUNE=loop_closure=1` turns it on.
+    pub loop_closure: bool,
+}
+
+impl LocalizerConfig {
+    pub fn new(mode: Localization, me: u32) -> Self {
+        Self {
+            mode,
+            me,
+            mapping: Mapping::LogOdds,
+            radio: RadioConfig::default(),
+            odom_noise: OdomNoiseConfig::default(),
+            seed: me as u64,
+            solve_period_ticks: 25,
+            max_solve_backoff: 8,
+            backoff_min_neighbours: 4,
+            max_solves_per_tick: 1,
+            history_ticks: 300,
+            share_points: 10,
+            fuse_min_belief: 0.9,
+            fuse_max_sigma_m: 0.3,
+            stable_solves: 4,
+            stable_m: 0.3,
+            match_min_inliers: 0.6,
+            match_min_overlap: 60,
+            match_points: 400,
+            map_support_gain: 20.0,
+            rssi_slack: 30.0,
+            loop_closure: false,
+        }
+    }
+
+    /// The tick-valued periods rescaled from the default 5 Hz to a control period of
+    /// `period_s` (same durations in seconds; unchanged at 0.2 s).
+    pub fn with_control_period(self, period_s: f64) -> Self {
+        use crate::timing::rescale_ticks;
+        Self {
+            solve_period_ticks: rescale_ticks(self.solve_period_ticks, period_s),
+            history_ticks: rescale_ticks(self.history_ticks, period_s),
+            ..self
+        }
+    }
+}
+
+/// A neighbour's frame as currently estimated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameState {
+    /// `odom_self_from_odom_j`.
+    pub transform: Pose2,
+    pub confidence: f64,
+    /// Position uncertainty (1 σ, m) of the estimate.
+    pub sigma_m: f64,
+    /// Refined and confirmed by map matching.
+    pub map_supported: bool,
+    /// Good enough to place the neighbour's map and position (fusion, planning).
+    pub used: bool,
+}
+
+#[derive(Debug)]
+struct PeerLoc {
+    /// The neighbour's shared own-pose estimates by tick.
+    traj: BTreeMap<u64, Pose2>,
+    /// Our RSSI of the neighbour by tick, waiting for its pose of that tick.
+    rssi: BTreeMap<u64, f64>,
+    dgorl: Dgorl,
+    frame: Option<FrameState>,
+    /// The neighbour's estimates of other robots' frames.
+    frames_of_peer: Vec<FrameEstimate>,
+    new_edges: usize,
+    last_match: Option<MatchResult>,
+    /// Best DGORL transforms of the last solves (stability gate).
+    recent: std::collections::VecDeque<Pose2>,
+    /// The neighbour's own-pose confidence, from its last share.
+    pose_confidence: f64,
+    /// What was last set on the team map: (frame, fusion confidence).
+    applied: Option<(Pose2, f64)>,
+    /// Tick at which the frame is next solved (`None`: not scheduled yet).
+    next_solve: Option<u64>,
+    /// Current re-solve interval (ticks).
+    solve_interval: u64,
+}
+
+/// Counters of what the localization did (for logs and tests).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LocalizerStats {
+    pub corrections: u64,
+    pub edges: u64,
+    pub solves: u64,
+    pub matches_tried: u64,
+    pub matches_accepted: u64,
+    pub matches_rejected_by_rssi: u64,
+}
+
+/// The localization of one agent.
+pub struct Localizer {
+    cfg: LocalizerConfig,
+    model: RadioModel,
+    pf: Option<ParticleFilter>,
+    last_odom: Option<Pose2>,
+    /// `estimate = offset ∘ odom` in the dead-reckoning modes (identity unless restored).
+    offset: Pose2,
+    restore: Option<LocalizationCheckpoint>,
+    estimate: Pose2,
+    history: BTreeMap<u64, Pose2>,
+    peers: BTreeMap<u32, PeerLoc>,
+    known: BTreeMap<u32, Pose2>,
+    stats: LocalizerStats,
+    /// The own pose graph ([`super::graph`]): `seal` with the filter's own scan map only.
+    closer: Option<LoopCloser>,
+}
+
+impl Localizer {
+    /// `known`: neighbours' frames handed over (known-start mode only).
+    pub fn new(cfg: LocalizerConfig, known: BTreeMap<u32, Pose2>) -> Self {
+        let model = RadioModel::from_config(&cfg.radio);
+        let pf = matches!(cfg.mode, Localization::Seal | Localization::SlamKnownStart).then(|| {
+            ParticleFilter::new(
+                PfConfig {
+                    noise: cfg.odom_noise,
+                    seed: cfg.seed,
+                    map_source: match cfg.mapping {
+                        Mapping::LogOdds => MapSource::Caller,
+                        Mapping::Gp => MapSource::Own,
+                    },
+                    ..PfConfig::default()
+                },
+                Pose2::IDENTITY,
+            )
+        });
+        Self {
+            model,
+            pf,
+            last_odom: None,
+            offset: Pose2::IDENTITY,
+            restore: None,
+            estimate: Pose2::IDENTITY,
+            history: BTreeMap::new(),
+            peers: BTreeMap::new(),
+            known,
+            stats: LocalizerStats::default(),
+            closer: (cfg.loop_closure
+                && cfg.mode == Localization::Seal
+                && cfg.mapping == Mapping::Gp)
+                .then(|| LoopCloser::new(GraphConfig::default(), ClosureConfig::default())),
+            cfg,
+        }
+    }
+
+    /// What the loop closure did (`None` where it does not run).
+    pub fn closure_stats(&self) -> Option<ClosureStats> {
+        self.closer.as_ref().map(|c| c.stats())
+    }
+
+    pub fn mode(&self) -> Localization {
+        self.cfg.mode
+    }
+
+    pub fn stats(&self) -> LocalizerStats {
+        self.stats
+    }
+
+    /// Continues from a checkpoint: the next [`Self::update_own`] places the estimate at
+    /// `estimate ∘ odom⁻¹ ∘ odom_now`; the neighbours' frames are restored as they were.
+    pub fn restore(&mut self, ck: &LocalizationCheckpoint) {
+        self.restore = Some(ck.clone());
+        if self.closer.take().is_some() {
+            // The graph is not checkpointed: a new one would start at the restored pose
+            // without the scans the filter's seeded map holds, and its re-anchored map
+            // would lose them.
+            tracing::info!("loop closure off after a checkpoint restore");
+        }
+        for &(robot, t, conf, map_supported) in &ck.frames {
+            if robot == self.cfg.me || !t.is_finite() || !conf.is_finite() {
+                continue;
+            }
+            let used = map_supported || self.cfg.mode == Localization::Dgorl;
+            let p = self.peer(robot);
+            p.frame = Some(FrameState {
+                transform: t,
+                confidence: conf.clamp(0.0, 1.0),
+                sigma_m: f64::NAN,
+                map_supported,
+                used,
+            });
+        }
+    }
+
+    /// What a checkpoint needs.
+    pub fn checkpoint(&self) -> Option<LocalizationCheckpoint> {
+        let odom = self.last_odom?;
+        Some(LocalizationCheckpoint {
+            estimate: self.estimate,
+            odom,
+            frames: self
+                .peers
+                .iter()
+                .filter_map(|(&id, p)| {
+                    p.frame
+                        .map(|f| (id, f.transform, f.confidence, f.map_supported))
+                })
+                .collect(),
+        })
+    }
+
+    fn peer(&mut self, id: u32) -> &mut PeerLoc {
+        let model = self.model;
+        self.peers.entry(id).or_insert_with(|| PeerLoc {
+            traj: BTreeMap::new(),
+            rssi: BTreeMap::new(),
+            dgorl: Dgorl::new(DgorlConfig::default(), model),
+            frame: None,
+            frames_of_peer: Vec::new(),
+            new_edges: 0,
+            last_match: None,
+            recent: std::collections::VecDeque::new(),
+            pose_confidence: 1.0,
+            applied: None,
+            next_solve: None,
+            solve_interval: 0,
+        })
+    }
+
+    /// The own pose of this tick, from the odometry of this tick and (seal) the scan
+    /// against the own map before the scan is integrated.
+    pub fn update_own<V: OccupancyView + ?Sized>(
+        &mut self,
+        tick: u64,
+        odom: Pose2,
+        own_map: &V,
+        scan: Option<&Scan>,
+    ) -> Pose2 {
+        if let Some(ck) = self.restore.take() {
+            self.offset = ck.estimate.compose(&ck.odom.inverse());
+            if let Some(pf) = &mut self.pf {
+                pf.reset(self.offset.compose(&odom));
+            }
+            self.last_odom = Some(odom);
+        }
+        let est = match &mut self.pf {
+            Some(pf) => {
+                if let Some(prev) = self.last_odom {
+                    pf.predict(prev, odom);
+                }
+                let mut corrected = None;
+                if let Some(scan) = scan.filter(|s| s.tick() == tick && !s.is_empty()) {
+                    if let super::pf::Correction::Updated { .. } = pf.correct(own_map, scan) {
+                        self.stats.corrections += 1;
+                        corrected = Some(scan);
+                    }
+                }
+                if let (Some(lc), Some(scan)) = (&mut self.closer, corrected) {
+                    if let Some(c) = lc.on_estimate(tick, pf.estimate(), scan) {
+                        pf.shift(c.world_from_old);
+                        if c.rebuild_map {
+                            pf.rebuild_scan_map(lc.keyframe_scans());
+                        }
+                    }
+                }
+                pf.estimate()
+            }
+            None => self.offset.compose(&odom),
+        };
+        self.last_odom = Some(odom);
+        self.estimate = est;
+        self.history.insert(tick, est);
+        let keep_from = tick.saturating_sub(self.cfg.history_ticks);
+        while let Some((&t, _)) = self.history.first_key_value() {
+            if t >= keep_from {
+                break;
+            }
+            self.history.remove(&t);
+        }
+        est
+    }
+
+    pub fn estimate(&self) -> Pose2 {
+        self.estimate
+    }
+
+    /// 1-σ position uncertainty of the own pose (NaN in the dead-reckoning modes).
+    pub fn pose_sigma_m(&self) -> f64 {
+        self.pf.as_ref().map_or(f64::NAN, |p| p.pose_sigma_m())
+    }
+
+    /// Entropy of the own-pose belief (Eq. 14; NaN in the dead-reckoning modes).
+    pub fn pose_entropy(&self) -> f64 {
+        self.pf.as_ref().map_or(f64::NAN, |p| p.entropy())
+    }
+
+    /// Own-pose confidence in `[0, 1]`: one minus the Eq. 14 entropy normalised by its
+    /// maximum `ln N` (0 when the particles are spread over as many bins as there are
+    /// particles, 1 when they share one); 1 in the dead-reckoning modes. This is what weighs
+    /// this robot's map in its neighbours' fusion.
+    pub fn pose_confidence(&self) -> f64 {
+        self.pf.as_ref().map_or(1.0, |p| {
+            let n = p.particles().len().max(2) as f64;
+            (1.0 - p.entropy() / n.ln()).clamp(0.0, 1.0)
+        })
+    }
+
+    fn estimates_frames(&self) -> bool {
+        matches!(self.cfg.mode, Localization::Dgorl | Localization::Seal)
+    }
+
+    /// Trajectories are shared where a neighbour can place them: the modes estimating
+    /// frames (range edges) and known-start (its neighbours' positions, for `ale_m`).
+    fn shares_trajectory(&self) -> bool {
+        self.cfg.mode != Localization::Odometry
+    }
+}
+
+#[cfg(test)]
+mod tests;
