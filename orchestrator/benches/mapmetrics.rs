@@ -60,9 +60,10 @@ fn thickened(world: &World, classes: &[CellClass]) -> Vec<CellClass> {
 fn bench(c: &mut Criterion) {
     let world = World::builtin("bookstore").expect("the bookstore is built in");
     let seen = vec![true; world.width * world.height];
-    c.bench_function("map metrics: truth grid of the bookstore (once per run)", |b| {
-        b.iter(|| TruthGrid::new(&world, &seen))
-    });
+    c.bench_function(
+        "map metrics: truth grid of the bookstore (once per run)",
+        |b| b.iter(|| TruthGrid::new(&world, &seen)),
+    );
     let truth = TruthGrid::new(&world, &seen);
     let exact = perfect(&world, &truth);
     let maps = [
