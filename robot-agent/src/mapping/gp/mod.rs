@@ -47,6 +47,7 @@
 //! fusion), this file (the map's storage and view) and `tiles` (sharing and checkpoints).
 
 mod blocks;
+mod hits;
 mod regression;
 mod tiles;
 mod training;
@@ -188,6 +189,8 @@ pub struct GpMap {
     /// One bit per map cell: a lidar return ended in it (walls are anchored to these; see
     /// [`ipc_types::tiles::gp_hits_view`]).
     hits: Vec<u64>,
+    /// Wall evidence behind `hits` ([`hits`]).
+    evidence: hits::HitEvidence,
     dirty_share: Vec<bool>,
     dirty_fuse: Vec<bool>,
     observed: usize,
@@ -231,6 +234,7 @@ impl GpMap {
             eta: vec![0.0; gside * gside],
             view: vec![0; side * side],
             hits: vec![0; (side * side).div_ceil(64)],
+            evidence: hits::HitEvidence::default(),
             dirty_share: vec![false; tiles_side * tiles_side],
             dirty_fuse: vec![false; tiles_side * tiles_side],
             observed: 0,
@@ -354,43 +358,6 @@ impl GpMap {
         super::slot_tile(self.min_t, self.tiles_side, slot)
     }
 
-    /// Whether a return ended in the map cell of dense view index `j`.
-    #[inline]
-    pub(crate) fn hit(&self, j: usize) -> bool {
-        self.hits
-            .get(j / 64)
-            .is_some_and(|w| w & (1 << (j % 64)) != 0)
-    }
-
-    /// Whether a return ended in a global map cell.
-    pub fn hit_cell(&self, gx: i64, gy: i64) -> bool {
-        self.index(gx, gy).is_some_and(|j| self.hit(j))
-    }
-
-    /// Marks returns in map cells (dense view indices) and refreshes their views.
-    pub(super) fn mark_hits(&mut self, cells: &[usize]) {
-        for &j in cells {
-            let Some(w) = self.hits.get_mut(j / 64) else {
-                continue;
-            };
-            let bit = 1u64 << (j % 64);
-            if *w & bit != 0 {
-                continue;
-            }
-            *w |= bit;
-            let (mx, my) = (j % self.side, j / self.side);
-            let gi = (my / GP_CELL_FACTOR) * self.gside + mx / GP_CELL_FACTOR;
-            let (m, v) = self.gp_value_at_index(gi);
-            let q = hits_view_of(gp_view(m, v, self.cfg.theta), true);
-            let tslot = (my / TILE_CELLS) * self.tiles_side + mx / TILE_CELLS;
-            self.dirty_share[tslot] = true;
-            if self.view[j] != q {
-                self.view[j] = q;
-                self.dirty_fuse[tslot] = true;
-            }
-        }
-    }
-
     /// Sets a GP cell (dense index) and refreshes its view cells, counters and dirty flags.
     fn store_gp(&mut self, i: usize, prec: f32, eta: f32) {
         let (om, ov) = self.gp_value_at_index(i);
@@ -456,7 +423,12 @@ impl GpMap {
         let mut sc = std::mem::take(&mut self.scratch);
         self.collect_points(&mut sc, pose_odom, rmax, scan);
         self.process_blocks(&mut sc, pose_odom, rmax);
-        self.mark_hits(&sc.hit_cells);
+        let (mut hit_cells, mut pass_cells) = (
+            std::mem::take(&mut sc.hit_cells),
+            std::mem::take(&mut sc.pass_cells),
+        );
+        self.apply_hit_evidence(&mut hit_cells, &mut pass_cells);
+        (sc.hit_cells, sc.pass_cells) = (hit_cells, pass_cells);
         self.scratch = sc;
         self.stats.integrated += 1;
     }

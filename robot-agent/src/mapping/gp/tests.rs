@@ -223,6 +223,56 @@ fn walls_are_anchored_to_the_returns() {
     }
 }
 
+/// A wall drawn where one scan from a pose 0.1 m off put it is taken back by the next
+/// scans from the right pose, whose beams pass through those cells just before their own
+/// returns ([`super::hits`]); the wall where they end stays.
+#[test]
+fn passes_take_back_a_wall_drawn_from_a_wrong_pose() {
+    let mut m = GpMap::new(16.0, GpConfig::default());
+    let h = header(1500);
+    let scan = box_scan(&h);
+    let wall_cols =
+        |m: &GpMap, gy: i64| -> Vec<i64> { (30..50).filter(|&gx| m.hit_cell(gx, gy)).collect() };
+    // Believed 0.1 m short of the truth: the +x wall (x = 2.0) lands at x = 1.9.
+    integrate(&mut m, Pose2::new(-0.1, 0.0, 0.0), &h, &scan);
+    assert!(wall_cols(&m, 0).contains(&38), "{:?}", wall_cols(&m, 0));
+    for k in 0..4 {
+        // Slightly different poses, as a robot moving along gives.
+        integrate(
+            &mut m,
+            Pose2::new(0.01 * k as f64, 0.0, 0.0),
+            &h,
+            &box_scan_from(&h, 0.01 * k as f64),
+        );
+    }
+    for gy in [-10i64, 0, 10] {
+        let cols = wall_cols(&m, gy);
+        assert!(!cols.is_empty(), "row {gy}: the true wall must stay");
+        assert!(cols.iter().all(|&gx| gx >= 40), "row {gy}: {cols:?}");
+    }
+}
+
+/// [`box_scan`] of a robot at `(x, 0)` facing +x.
+fn box_scan_from(h: &ScanHeader, x: f64) -> Vec<f32> {
+    (0..h.beams)
+        .map(|i| {
+            let a = (h.angle_min_rad + h.angle_increment_rad * i as f32) as f64;
+            let (s, c) = a.sin_cos();
+            let tx = if c > 1e-9 {
+                (2.0 - x) / c
+            } else {
+                f64::INFINITY
+            };
+            let ty = if s.abs() > 1e-9 {
+                1.5 / s.abs()
+            } else {
+                f64::INFINITY
+            };
+            tx.min(ty) as f32
+        })
+        .collect()
+}
+
 #[test]
 fn hostile_input_never_panics() {
     let mut m = GpMap::new(8.0, GpConfig::default());

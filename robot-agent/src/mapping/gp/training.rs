@@ -21,6 +21,8 @@ pub(super) struct Scratch {
     pub(super) sorted: Vec<TrainPoint>,
     /// Map cells (dense view index) a return ended in this scan, to mark after the update.
     pub(super) hit_cells: Vec<usize>,
+    /// Map cells a beam passed through just before its return this scan ([`super::hits`]).
+    pub(super) pass_cells: Vec<usize>,
 }
 
 impl GpMap {
@@ -46,6 +48,7 @@ impl GpMap {
         sc.touched_hits.clear();
         sc.touched_free.clear();
         sc.hit_cells.clear();
+        sc.pass_cells.clear();
         let bounds = self.bounds();
         let inside = |x: f64, y: f64| {
             crate::mapping::cell_of(x, y).is_some_and(|(gx, gy)| bounds.contains(gx, gy))
@@ -62,10 +65,17 @@ impl GpMap {
             if !inside(x, y) {
                 continue;
             }
-            if let Some(j) = crate::mapping::cell_of(x, y).and_then(|(gx, gy)| self.index(gx, gy)) {
-                if !self.hit(j) {
-                    sc.hit_cells.push(j);
-                }
+            let cell = |t: f64| {
+                crate::mapping::cell_of(pose.x_m + c * t, pose.y_m + s * t)
+                    .and_then(|(gx, gy)| self.index(gx, gy))
+            };
+            if let Some(j) = cell(rh) {
+                sc.hit_cells.push(j);
+                sc.pass_cells.extend(
+                    super::hits::pass_samples(r)
+                        .filter_map(cell)
+                        .filter(|&p| p != j),
+                );
             }
             let bx = (x / hb).floor() as i64 - h0x;
             let by = (y / hb).floor() as i64 - h0y;
