@@ -219,7 +219,7 @@ impl Agent {
             pose_confidence: self.loc.pose_confidence() as f32,
         };
         let heartbeat = tick.is_multiple_of(period * 5);
-        let built = if self.alone(tick) {
+        let built = if self.cfg.quiet_when_alone && self.alone(tick) {
             // Nobody would hear tiles or a trajectory: a small heartbeat now and then, the
             // changed tiles wait for a neighbour (issue 15).
             if heartbeat {

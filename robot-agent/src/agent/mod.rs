@@ -57,6 +57,11 @@ pub struct AgentConfig {
     pub odom_noise: OdomNoiseConfig,
     /// Share every this many ticks.
     pub share_period_ticks: u64,
+    /// With no teammate in radio range, send only heartbeats (issue 15.2). Off by default:
+    /// the orchestrator's explored fraction and map mirror are built from the shared
+    /// tiles, so a lone robot's run reported 0 % explored with it on (bookstore, 1 robot,
+    /// seed 101). On once the orchestrator has another source of the agents' maps.
+    pub quiet_when_alone: bool,
     /// Simulated seconds per control tick (the world's `clock.control_period_s`).
     pub control_period_s: f64,
     /// Side of the square the own map can cover, centred on the start (m).
@@ -87,6 +92,7 @@ impl AgentConfig {
             radio: RadioConfig::default(),
             odom_noise: OdomNoiseConfig::default(),
             share_period_ticks: 5,
+            quiet_when_alone: false,
             control_period_s: DEFAULT_CONTROL_PERIOD_S,
             extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
             hull_picture_times_s: vec![30.0, 90.0, 180.0],
