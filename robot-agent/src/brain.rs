@@ -29,17 +29,21 @@
 mod events;
 mod replan;
 mod stuck;
+mod wedge;
 
-pub use events::{BrainEvent, DropReason, ReplanReason};
+pub use events::{BrainEvent, DropReason, RecoveryKind, ReplanReason};
 
 use ipc_types::config::{Mapping, RobotConfig, Strategy};
 use ipc_types::frames::{normalize_angle, Pose2};
 use ipc_types::scan::Scan;
 
 use crate::control::follower::rotate_towards;
+use crate::control::unstick::{Unstick, UnstickConfig};
 use crate::control::{FollowerConfig, PathFollower, SafetyConfig, SafetyFilter};
 use crate::exploration::strategy::StrategyParams;
-use crate::exploration::{make_strategy, Blacklist, GoalSource, GoalStrategy};
+use crate::exploration::{
+    make_strategy, Blacklist, GoalSource, GoalStrategy, LookConfig, LookCounter,
+};
 use crate::mapping::{FusionConfig, GpConfig, GpMap, LogOddsMap, TeamMap};
 use crate::planning::CostmapConfig;
 use crate::timing::rescale_ticks;
@@ -138,6 +142,10 @@ pub struct BrainConfig {
     pub cbf: crate::control::cbf::CbfConfig,
     /// When a robot that has a goal counts as stuck, and its recovery window.
     pub stuck: StuckConfig,
+    /// When the lidar safety stop has wedged a robot, and how it backs off and turns.
+    pub unstick: UnstickConfig,
+    /// When a frontier cell looked at from close range counts as unobservable.
+    pub looks: LookConfig,
 }
 
 impl Default for BrainConfig {
@@ -178,6 +186,8 @@ impl Default for BrainConfig {
             seal: crate::exploration::seal::SealConfig::default(),
             cbf: crate::control::cbf::CbfConfig::default(),
             stuck: StuckConfig::default(),
+            unstick: UnstickConfig::default(),
+            looks: LookConfig::default(),
         }
     }
 }
@@ -197,6 +207,16 @@ impl BrainConfig {
                 stuck_ticks: scale(self.stuck.stuck_ticks),
                 recovery_ticks: scale(self.stuck.recovery_ticks),
                 ..self.stuck
+            },
+            unstick: UnstickConfig {
+                blocked_ticks: scale(self.unstick.blocked_ticks),
+                backoff_ticks: scale(self.unstick.backoff_ticks),
+                turn_ticks: scale(self.unstick.turn_ticks),
+                ..self.unstick
+            },
+            looks: LookConfig {
+                min_interval_ticks: rescale_ticks(self.looks.min_interval_ticks, period_s),
+                ..self.looks
             },
             ..self
         }
@@ -233,6 +253,12 @@ pub struct BrainStats {
     pub barrier_ticks: u64,
     /// Recovery windows opened because the body stayed put with a goal.
     pub recoveries: u64,
+    /// Safety-stop recoveries (back off, turn, replan).
+    pub backoffs: u64,
+    /// Goals given up after repeated safety-stop recoveries at one spot.
+    pub wedged: u64,
+    /// Frontier cells found unobservable.
+    pub unobservable_cells: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -266,6 +292,7 @@ pub struct Brain {
     strategy: Box<dyn GoalStrategy>,
     goal: Option<GoalState>,
     blacklist: Blacklist,
+    looks: LookCounter,
     last_replan: Option<u64>,
     replan_now: bool,
     /// The last replan could not plan at all (robot off the grid or boxed in by lethal
@@ -274,6 +301,7 @@ pub struct Brain {
     frontiers: usize,
     blocked_run: u32,
     stuck: StuckWatch,
+    unstick: Unstick,
     spun_rad: f64,
     last_yaw: Option<f64>,
     stats: BrainStats,
@@ -317,6 +345,7 @@ impl Brain {
             safety: SafetyFilter { cfg: cfg.safety },
             strategy,
             blacklist: Blacklist::new(cfg.blacklist_radius_m, cfg.blacklist_ticks as u64),
+            looks: LookCounter::default(),
             cfg,
             goal: None,
             last_replan: None,
@@ -325,6 +354,7 @@ impl Brain {
             frontiers: 0,
             blocked_run: 0,
             stuck: StuckWatch::default(),
+            unstick: Unstick::default(),
             spun_rad: 0.0,
             last_yaw: None,
             stats: BrainStats::default(),
@@ -450,6 +480,9 @@ impl Brain {
             self.replan(tick, pose_odom, neighbours, reason);
         }
         let _control = crate::profile::scope(crate::profile::Stage::Control);
+        if let Some(d) = self.recovering(tick, pose_odom, scan, neighbours) {
+            return d;
+        }
         let Some((v, w)) = self.steer(tick, pose_odom, neighbours) else {
             self.declare_done(tick);
             return self.stopped(true);
@@ -466,6 +499,7 @@ impl Brain {
             (v, w)
         };
         let s = self.safety.filter(v, w, scan, &self.cfg.robot);
+        self.watch_wedge(tick, pose_odom, v > 0.02 && s.v_mps < 0.01);
         if s.blocked {
             self.stats.blocked_ticks += 1;
             self.blocked_run += 1;
@@ -523,7 +557,9 @@ impl Brain {
                 tick,
                 x_m: pos.0,
                 y_m: pos.1,
+                kind: RecoveryKind::Barrier,
                 ticks: self.cfg.stuck.recovery_ticks,
+                attempt: 1,
             });
         }
     }

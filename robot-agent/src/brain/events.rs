@@ -26,6 +26,21 @@ pub enum ReplanReason {
     Blocked,
     /// The previous replan could not plan at all (off the grid, boxed in).
     NoPlan,
+    /// A safety-stop recovery (back off, turn) has just ended.
+    Recovered,
+}
+
+/// What a recovery does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RecoveryKind {
+    /// The body stayed put with a goal: for `ticks` the barrier ignores the walls' scan
+    /// points (neighbours and the lidar safety filter still apply).
+    Barrier,
+    /// The lidar safety stop held a robot with a goal in place: it backs off along its own
+    /// trail (rear-checked against the trail, its map and its teammates), turns to the
+    /// freest heading the scan shows, and replans.
+    BackOff,
 }
 
 /// One entry of the decision log.
@@ -64,12 +79,15 @@ pub enum BrainEvent {
     },
     /// Frontiers appeared again after "done" (a neighbour's map, a changed map).
     Resumed { tick: u64 },
-    /// The body stayed put with a goal: for `ticks` the barrier ignores the walls' scan
-    /// points (neighbours and the lidar safety filter still apply).
+    /// A stuck robot's recovery (see [`RecoveryKind`]); `ticks`: the barrier window
+    /// (barrier) or the longest back-off (back-off); `attempt`: recoveries at this spot
+    /// (back-off; 1 for barrier windows).
     Recovery {
         tick: u64,
         x_m: f64,
         y_m: f64,
+        kind: RecoveryKind,
         ticks: u32,
+        attempt: u32,
     },
 }

@@ -8,9 +8,11 @@ use ipc_types::tiles::CELL_M;
 use super::{Brain, BrainEvent, DropReason, GoalState, NeighbourView, ReplanReason, Views};
 use crate::exploration::frontier::all_frontier_clusters;
 use crate::exploration::strategy::{Candidate, GoalChoice, LookAt, PlanContext};
+use crate::exploration::unobservable::clear_line;
 use crate::exploration::{find_frontiers, FrontierCluster};
+use crate::exploration::{LookCounter, N8};
 use crate::mapping::{cell_center, cell_of, CellRect};
-use crate::planning::{dijkstra, Costmap, CostmapConfig, DistanceField};
+use crate::planning::{dijkstra, CellClass, Costmap, CostmapConfig, DistanceField};
 use crate::profile::{self, Stage};
 
 /// The planning window, its costmap and the distance field from the robot.
@@ -78,7 +80,7 @@ impl Brain {
         views: &Views<'_>,
         field: Field,
     ) -> Option<(GoalChoice, Vec<FrontierCluster>, DistanceField)> {
-        let (field, clusters, candidates) = self.frontiers_on(tick, field, views.recent);
+        let (field, clusters, candidates) = self.frontiers_on(tick, pose, field, views.recent);
         let (rect, cm, df) = field;
         self.frontiers = candidates.len();
         self.last_frontiers = candidates
@@ -101,6 +103,8 @@ impl Brain {
             neighbours: views.recent,
             team: views.team,
             blacklist: &self.blacklist,
+            looks: &self.looks,
+            look_cfg: &self.cfg.looks,
             current_goal: self.goal.map(|g| g.point),
         };
         let answer = {
@@ -125,14 +129,57 @@ impl Brain {
 
     /// Frontier clusters and eligible candidates on one costmap.
     fn frontiers_on(
-        &self,
+        &mut self,
         tick: u64,
+        pose: Pose2,
         field: Field,
         neighbours: &[NeighbourView],
     ) -> (Field, Vec<FrontierCluster>, Vec<Candidate>) {
         let clusters = find_frontiers(&field.1, &field.2, self.cfg.min_frontier_cells);
+        let clusters = self.drop_unobservable(tick, pose, &field.1, clusters);
         let candidates = self.candidates(tick, &clusters, neighbours);
         (field, clusters, candidates)
+    }
+
+    /// Counts this replan's close looks at the frontier cells, logs the cells that became
+    /// unobservable (one drop per cluster, at their centroid) and removes them.
+    fn drop_unobservable(
+        &mut self,
+        tick: u64,
+        pose: Pose2,
+        cm: &Costmap,
+        clusters: Vec<FrontierCluster>,
+    ) -> Vec<FrontierCluster> {
+        let cfg = self.cfg.looks;
+        if let Some(me) = cell_of(pose.x_m, pose.y_m) {
+            let free = |x, y| cm.class(x, y) == CellClass::Free;
+            // An unknown neighbour in view, with free cells all the way to it.
+            let looked_at = |c: (i64, i64)| {
+                N8.iter().any(|(dx, dy)| {
+                    let u = (c.0 + dx, c.1 + dy);
+                    cm.class(u.0, u.1) == CellClass::Unknown
+                        && LookCounter::in_view(pose, u, &cfg)
+                        && clear_line(me, u, free)
+                })
+            };
+            for (_, cells) in self.looks.count(tick, pose, &clusters, looked_at, &cfg) {
+                let n = cells.len();
+                let (sx, sy) = cells.iter().fold((0.0, 0.0), |(x, y), c| {
+                    let p = cell_center(c.0, c.1);
+                    (x + p.0, y + p.1)
+                });
+                self.stats.unobservable_cells += n as u64;
+                self.events.push(BrainEvent::Drop {
+                    tick,
+                    x_m: sx / n as f64,
+                    y_m: sy / n as f64,
+                    reason: DropReason::Unobservable,
+                    count: n,
+                });
+            }
+        }
+        self.looks
+            .filter(clusters, self.cfg.min_frontier_cells, &cfg)
     }
 
     /// Every frontier left on the map, with the reason it is not eligible.
@@ -146,12 +193,18 @@ impl Brain {
         for cells in all_frontier_clusters(cm) {
             let reachable: Vec<&(i64, i64)> =
                 cells.iter().filter(|c| df.reachable(c.0, c.1)).collect();
-            let open = reachable
+            let observable: Vec<&&(i64, i64)> = reachable
+                .iter()
+                .filter(|c| !self.looks.unobservable(***c, &self.cfg.looks))
+                .collect();
+            let open = observable
                 .iter()
                 .filter(|c| !self.blacklist.contains(cell_center(c.0, c.1), tick))
                 .count();
             let reason = if reachable.is_empty() {
                 DropReason::Unreachable
+            } else if observable.is_empty() {
+                DropReason::Unobservable
             } else if open == 0 {
                 DropReason::Blacklisted
             } else {

@@ -194,7 +194,8 @@ fn run_with(world: &World, start: Pose2, ticks: u64, mapping: Mapping) -> RunRes
             brain.on_scan(odom, &s);
         };
         let d = brain.decide(tick, odom, view(&h, &ranges).as_ref(), &[]);
-        assert!(d.v_mps >= 0.0 && d.v_mps <= robot.max_v_mps + 1e-9);
+        // Backwards only in a safety-stop recovery, along the robot's own trail.
+        assert!(d.v_mps.abs() <= robot.max_v_mps + 1e-9);
         assert!(d.omega_rps.abs() <= robot.max_omega_rps + 1e-9);
         trace.push((d.v_mps.to_bits(), d.omega_rps.to_bits()));
         if d.done {

@@ -6,3 +6,4 @@ pub mod safety;
 pub use follower::{FollowerConfig, FollowerOutput, PathFollower};
 pub use safety::{SafetyConfig, SafetyFilter};
 pub mod cbf;
+pub mod unstick;

@@ -11,12 +11,14 @@ pub mod mmpf;
 pub mod rrt;
 pub mod seal;
 pub mod strategy;
+pub mod unobservable;
 pub mod utility;
 pub mod voronoi;
 
 pub use blacklist::Blacklist;
 pub use frontier::{find_frontiers, FrontierCluster};
 pub use strategy::{make_strategy, GoalChoice, GoalSource, GoalStrategy, NeighbourView};
+pub use unobservable::{LookConfig, LookCounter};
 
 /// The 8-neighbourhood of a grid cell, 4-neighbours first (frontier clustering, hull regions).
 pub(crate) const N8: [(i64, i64); 8] = [

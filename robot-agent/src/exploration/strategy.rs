@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use super::blacklist::Blacklist;
 use super::frontier::FrontierCluster;
+use super::unobservable::{LookConfig, LookCounter};
 use crate::mapping::{CellRect, TeamMap};
 use crate::planning::{Costmap, DistanceField};
 
@@ -123,6 +124,13 @@ pub enum DropReason {
     /// The strategy predicts nothing worth seeing behind it (`seal`: the unknown side is
     /// predicted occupied — unseen wall depth, shelf interiors).
     PredictedOccupied,
+    /// The lidar safety stop held the robot at the same spot through repeated recoveries
+    /// (back off, turn, replan): the goal is given up and blacklisted.
+    Wedged,
+    /// Frontier cells the robot looked at from close range, in view and in line of sight,
+    /// several times without them clearing (under or between shelves, seen through a
+    /// gap): they cannot be observed and no longer count.
+    Unobservable,
 }
 
 /// A strategy's answer at one replan: the goal, and the candidates it refused and why.
@@ -182,6 +190,9 @@ pub struct PlanContext<'a> {
     /// their announced goals still say where they are heading.
     pub team: &'a [NeighbourView],
     pub blacklist: &'a Blacklist,
+    /// Frontier cells found unobservable (see [`super::unobservable`]).
+    pub looks: &'a LookCounter,
+    pub look_cfg: &'a LookConfig,
     /// The goal being pursued before this replan.
     pub current_goal: Option<(f64, f64)>,
 }
@@ -212,9 +223,10 @@ impl PlanContext<'_> {
             .collect()
     }
 
-    /// Whether a point (odom frame, m) is blacklisted now.
+    /// Whether a point (odom frame, m) is blacklisted now, or next to a frontier cell
+    /// found unobservable.
     pub fn blacklisted(&self, p: (f64, f64)) -> bool {
-        self.blacklist.contains(p, self.tick)
+        self.blacklist.contains(p, self.tick) || self.looks.near_unobservable(p, self.look_cfg)
     }
 
     /// Path length (m) from the robot to a cell, if reachable.

@@ -5,7 +5,7 @@
 //! Neighbours are visited in a fixed order and buckets are FIFO, so ties always break the
 //! same way and runs are deterministic.
 
-use super::costmap::Costmap;
+use super::costmap::{CellClass, Costmap};
 
 /// No parent / not reached.
 const NONE: u32 = u32::MAX;
@@ -75,7 +75,8 @@ impl DistanceField {
 
 /// Runs Dijkstra from `start`. If the start cell is lethal (the robot stands inside the
 /// inflation of a wall) the search starts from the nearest non-lethal cell within
-/// `recovery_radius_cells` (ties broken by scan order); `None` if there is none or the
+/// `recovery_radius_cells` that a 4-connected walk through non-occupied cells reaches (never
+/// one behind a wall; ties by lower (y, x)); `None` if there is none or the
 /// costmap is empty.
 pub fn dijkstra(
     cm: &Costmap,
@@ -208,19 +209,28 @@ pub fn dijkstra(
 
 /// Nearest non-lethal cell to `c` within `radius` cells (Euclidean; ties in row-major order).
 fn nearest_free(cm: &Costmap, c: (i64, i64), radius: i64) -> Option<(i64, i64)> {
+    // Flood (4-connected) through cells that are not occupied, within the radius: the
+    // nearest free cell on the other side of a thin wall is not where the robot is, and a
+    // path from there leads the robot straight into the wall.
+    let inside = |p: (i64, i64)| {
+        let (dx, dy) = (p.0 - c.0, p.1 - c.1);
+        dx * dx + dy * dy <= radius * radius && cm.index(p.0, p.1).is_some()
+    };
+    let mut seen = std::collections::HashSet::from([c]);
+    let mut queue = std::collections::VecDeque::from([c]);
     let mut best: Option<(i64, (i64, i64))> = None;
-    for dy in -radius..=radius {
-        for dx in -radius..=radius {
-            let d2 = dx * dx + dy * dy;
-            if d2 > radius * radius {
-                continue;
-            }
-            let p = (c.0 + dx, c.1 + dy);
-            if cm.is_lethal(p.0, p.1) {
-                continue;
-            }
-            if best.is_none_or(|(bd, _)| d2 < bd) {
+    while let Some(p) = queue.pop_front() {
+        let d2 = (p.0 - c.0).pow(2) + (p.1 - c.1).pow(2);
+        if !cm.is_lethal(p.0, p.1) {
+            if best.is_none_or(|(bd, bp)| (d2, p.1, p.0) < (bd, bp.1, bp.0)) {
                 best = Some((d2, p));
+            }
+            continue;
+        }
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let q = (p.0 + dx, p.1 + dy);
+            if inside(q) && cm.class(q.0, q.1) != CellClass::Occupied && seen.insert(q) {
+                queue.push_back(q);
             }
         }
     }
@@ -333,5 +343,39 @@ mod tests {
         assert!(df.path_to(10, 18).is_some());
         assert!(df.path_to(10, 5).is_none(), "wall blocks the other side");
         assert!(dijkstra(&cm, (10, 12), 1).is_none(), "radius too small");
+    }
+
+    #[test]
+    fn start_recovery_never_jumps_a_thin_wall() {
+        let rect = CellRect {
+            min_gx: 0,
+            min_gy: 0,
+            max_gx: 29,
+            max_gy: 29,
+        };
+        // A one-cell wall at y = 10 with free space on both sides; the robot at (10, 11)
+        // hugs it. Above, a second wall at y = 16 (x ≤ 13) closes the gap with its
+        // inflation, so the nearest non-lethal cell by distance alone is below the wall,
+        // at (10, 6); the nearest on the robot's own side is past the second wall's end.
+        let cm = Costmap::build(
+            rect,
+            &CostmapConfig::default(),
+            |x, y| {
+                if y == 10 || (y == 16 && x <= 13) {
+                    60
+                } else {
+                    -60
+                }
+            },
+            &[],
+        );
+        assert!(cm.is_lethal(10, 11));
+        let df = dijkstra(&cm, (10, 11), 8).unwrap();
+        assert!(df.start_recovered());
+        assert!(
+            df.start().1 > 10,
+            "recovered onto its own side: {:?}",
+            df.start()
+        );
     }
 }
