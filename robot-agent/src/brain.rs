@@ -22,6 +22,13 @@
 //! without progress for `no_progress_ticks`, or that cannot be planned to, are blacklisted
 //! ([`crate::exploration::Blacklist`]: longer on every strike, for good from the third).
 //!
+//! Two watches free a robot that has a goal but does not move: the stuck watch
+//! (`brain/stuck.rs`, the barrier lets the walls go for a window) and the safety-stop
+//! recovery (`brain/wedge.rs` around [`crate::control::unstick`]: back off along the own
+//! trail, turn, replan; the third wedge at one spot gives the goal up as `wedged`). Frontier
+//! cells looked at in plain view without clearing are dropped as `unobservable`
+//! ([`crate::exploration::unobservable`]).
+//!
 //! `done` is reported when no eligible reachable frontier cluster remains — but never before
 //! the robot has turned through a full circle, so a first scan that sees only the half-plane
 //! ahead (or a scan that is all garbage) cannot end the exploration.

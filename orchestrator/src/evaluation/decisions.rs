@@ -23,7 +23,7 @@ pub struct DecisionTally {
     pub drops: BTreeMap<String, u64>,
     pub done: u64,
     pub resumed: u64,
-    /// "recovery" events (stuck body, barrier let the walls go for a window).
+    /// "recovery" events (stuck body: barrier window or safety-stop back-off).
     pub recoveries: u64,
     pub malformed: u64,
 }

@@ -205,7 +205,8 @@ pub struct DecisionCounts {
     #[serde(default)]
     pub resumptions: Option<u64>,
     /// "recovery" events: the body stayed put with a goal and the barrier let the walls go
-    /// for a short window.
+    /// for a short window (`kind` barrier), or the lidar safety stop held it and it backed
+    /// off along its trail and turned (`kind` back-off).
     #[serde(default)]
     pub recoveries: Option<u64>,
     /// Lines of the log that were skipped (not a JSON object of a known event).

@@ -5,7 +5,9 @@
 //! corridor `|y| ≤ radius + lateral_margin`, `x > 0` (robot frame) bound the speed by
 //! `v ≤ (x_min − radius − front_margin) / horizon_s`, and at zero clearance forward motion
 //! stops. Rotation in place is always allowed — a rotating disc cannot newly collide. The
-//! robot never reverses (`v ≥ 0`), and the output is clamped to the body's limits.
+//! filter never commands reverse (`v ≥ 0`), and the output is clamped to the body's limits;
+//! the only backward motion is the brain's safety-stop recovery, which checks the space
+//! behind the body itself ([`crate::control::unstick`]).
 
 use ipc_types::config::RobotConfig;
 use ipc_types::scan::Scan;
