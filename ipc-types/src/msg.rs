@@ -321,7 +321,7 @@ pub struct ControlRequest {
 
 /// One agent row of `orchestrator status`.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
-#[type_name("seal.AgentRow.v1")]
+#[type_name("seal.AgentRow.v2")]
 #[repr(C)]
 pub struct AgentRow {
     pub id: u32,
@@ -339,12 +339,31 @@ pub struct AgentRow {
     /// The agent's own-pose uncertainty (m, 1 σ) and Eq. 14 entropy; NaN without a filter.
     pub pose_sigma_m: f32,
     pub pose_entropy: f32,
+    /// issue 17: the host the agent runs on (UTF-8, NUL-padded, cut to 16 bytes).
+    pub host: [u8; AGENT_HOST_LEN],
+}
+
+pub const AGENT_HOST_LEN: usize = 16;
+
+impl AgentRow {
+    pub fn set_host(&mut self, s: &str) {
+        let mut n = s.len().min(AGENT_HOST_LEN);
+        while n > 0 && !s.is_char_boundary(n) {
+            n -= 1;
+        }
+        self.host = [0; AGENT_HOST_LEN];
+        self.host[..n].copy_from_slice(&s.as_bytes()[..n]);
+    }
+    pub fn host(&self) -> String {
+        let n = self.host.iter().position(|&b| b == 0).unwrap_or(AGENT_HOST_LEN);
+        String::from_utf8_lossy(&self.host[..n]).into_owned()
+    }
 }
 
 pub const CONTROL_MESSAGE_LEN: usize = 160;
 
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("seal.ControlResponse.v2")]
+#[type_name("seal.ControlResponse.v3")]
 #[repr(C)]
 pub struct ControlResponse {
     pub ok: u32,

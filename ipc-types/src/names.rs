@@ -43,3 +43,7 @@ pub const OBSERVER_WAKE: &str = "seal/observer/wake";
 pub const SUPERVISOR: &str = "seal/supervisor";
 /// Request-response: another orchestrator invocation → the running `up`.
 pub const CONTROL: &str = "seal/control";
+/// issue 17, main host: the bridge → orchestrator, reports of joined hosts (JSON bytes).
+pub const REMOTE_REPORT: &str = "seal/remote/report";
+/// issue 17, main host: orchestrator → the bridge, orders for joined hosts (JSON bytes).
+pub const REMOTE_ORDER: &str = "seal/remote/order";

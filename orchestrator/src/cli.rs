@@ -14,6 +14,8 @@ use crate::evaluation::{report, schema, tables};
 use crate::recording::replay;
 use crate::runtime::bench::BenchCli;
 use crate::runtime::plan::UpArgs;
+use crate::runtime::remote::bridge::BridgeArgs;
+use crate::runtime::remote::join::JoinArgs;
 use crate::runtime::up;
 use crate::runtime::worlds::{self, GenerateArgs};
 use crate::runtime::{control, runs};
@@ -59,6 +61,12 @@ pub enum Cmd {
         #[arg(long)]
         run: Option<String>,
     },
+    /// Run a run's agents named by `up --remote` on this host, in its own iceoryx2 domain,
+    /// connected to the main host's bridge over zenoh (issue 17).
+    Join(JoinArgs),
+    /// The main host's zenoh bridge of a run (started by `up --remote`, not by hand).
+    #[command(hide = true)]
+    Bridge(BridgeArgs),
     /// Run the matrix worlds × methods × trials and write Table I (table.md/.csv/.json,
     /// runs.csv, figures/).
     Bench(BenchCli),
@@ -98,7 +106,7 @@ pub enum WorldCmd {
 impl Cli {
     /// `up` logs to its run directory once it exists; the other commands to stderr only.
     pub fn logs_to_stderr_only(&self) -> bool {
-        !matches!(self.cmd, Cmd::Up(_))
+        !matches!(self.cmd, Cmd::Up(_) | Cmd::Bridge(_))
     }
 }
 
@@ -164,6 +172,8 @@ pub fn run(cli: Cli) -> Result<i32> {
             Ok(0)
         }
         Cmd::Down { run } => acted(run.as_deref(), CTL_DOWN, 0, 0),
+        Cmd::Join(args) => crate::runtime::remote::join::run(&args),
+        Cmd::Bridge(args) => crate::runtime::remote::bridge::run(&args),
     }
 }
 

@@ -150,5 +150,6 @@ pub(crate) fn sample_record(_world: &World) -> RunRecord {
         mapping_time_s: Some(9.5),
         config: serde_json::json!({"robots": 2}),
         robustness: Default::default(),
+        remote: None,
     }
 }

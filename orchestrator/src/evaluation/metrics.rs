@@ -471,6 +471,7 @@ pub fn evaluate_with_truth(
             cpu_percent_realtime: cpu_percent_realtime(record.world_server.cpu_s, sim_time_s),
         },
         robustness: Some(RobustnessReport::from_record(&record.robustness)),
+        remote: record.remote.clone(),
     }
 }
 

@@ -126,6 +126,22 @@ pub struct RunRecord {
     /// Faults, restarts, downtime and the orchestrator's own byte meter (issue 14).
     #[serde(default)]
     pub robustness: RobustnessRecord,
+    /// Agents on joined hosts and the zenoh hop (issue 17); None for one-host runs.
+    #[serde(default)]
+    pub remote: Option<RemoteRecord>,
+}
+
+/// report.json `remote` (issue 17): where the agents ran and what crossed the hop.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RemoteRecord {
+    /// Robot id → the host its agent ran on (robots not listed ran on the main host).
+    pub hosts: std::collections::BTreeMap<String, String>,
+    /// Times the main host's bridge ended and was restarted (each a link failure).
+    pub bridge_restarts: u32,
+    /// Each bridge's meter (the main host's, then each joined host's): frames and bytes
+    /// sent and received (by kind), frames lost, frames refused, and the one-way latency
+    /// (p50/p99/max, µs) of the frames it received.
+    pub bridges: Vec<serde_json::Value>,
 }
 
 // ---- Robustness (issue 14: chaos, restarts, independent meters) ----

@@ -293,6 +293,9 @@ pub struct Report {
     /// Faults, restarts and downtime (issue 14); null in reports from before it.
     #[serde(default)]
     pub robustness: Option<RobustnessReport>,
+    /// Agents on other hosts and the zenoh bridges (issue 17); null for one-host runs.
+    #[serde(default)]
+    pub remote: Option<crate::evaluation::record::RemoteRecord>,
 }
 
 impl Report {

@@ -62,6 +62,11 @@ pub struct AgentSlot {
     pub statuses_rejected: (u64, Option<&'static str>),
     /// Messages on its share service whose envelope header did not parse, dropped.
     pub shares_unparsed: u64,
+    /// issue 17: runs on a joined host; its pids are that host's, its process is started,
+    /// reaped and metered there (reported through the bridge).
+    pub remote: bool,
+    /// The joined host it runs on (None: this host).
+    pub host: Option<String>,
 }
 
 impl AgentSlot {
@@ -102,7 +107,21 @@ impl AgentSlot {
             },
             statuses_rejected: (0, None),
             shares_unparsed: 0,
+            remote: false,
+            host: None,
         }
+    }
+
+    /// Agent `id` on a joined host, not started yet (its host reports when it is).
+    pub fn remote(id: usize) -> AgentSlot {
+        let mut a = AgentSlot::new(id, 0);
+        a.pid = None;
+        a.pids.clear();
+        a.incarnation = 0;
+        a.remote = true;
+        // "restarting" (not "dead") until its host starts it.
+        a.restart_at = Some(Instant::now() + Duration::from_secs(86_400));
+        a
     }
 
     pub fn bytes_sent(&self) -> u64 {
@@ -250,7 +269,7 @@ impl AgentSlot {
     /// Samples the live process (CPU %, RSS) and the byte rates for `status`; `dt_wall` is
     /// the wall time since the previous sample.
     pub fn meter(&mut self, dt_wall: Duration) {
-        if let Some(pid) = self.pid {
+        if let Some(pid) = self.pid.filter(|_| !self.remote) {
             if let Some(s) = procs::sample(pid) {
                 let prev_cpu = self.live_sample.cpu_s;
                 self.live_sample = s;

@@ -49,7 +49,7 @@ pub fn print_status(run: &ActiveRun, r: &ControlResponse) {
         r.world_pid
     );
     println!(
-        "{:>5} {:>8} {:>11} {:>8} {:>7} {:>8} {:>10} {:>10} {:>10} {:>9} {:>9}",
+        "{:>5} {:>8} {:>11} {:>8} {:>7} {:>8} {:>10} {:>10} {:>10} {:>9} {:>9} {:<16}",
         "robot",
         "pid",
         "state",
@@ -60,11 +60,12 @@ pub fn print_status(run: &ActiveRun, r: &ControlResponse) {
         "out B/s",
         "neighbours",
         "pose σ m",
-        "pose H"
+        "pose H",
+        "host"
     );
     for a in r.agents() {
         println!(
-            "{:>5} {:>8} {:>11} {:>8} {:>7.1} {:>8.1} {:>10.0} {:>10.0} {:>10} {:>9} {:>9}",
+            "{:>5} {:>8} {:>11} {:>8} {:>7.1} {:>8.1} {:>10.0} {:>10.0} {:>10} {:>9} {:>9} {:<16}",
             a.id,
             if a.pid == 0 {
                 "-".to_string()
@@ -79,7 +80,8 @@ pub fn print_status(run: &ActiveRun, r: &ControlResponse) {
             a.bytes_out_per_s,
             a.neighbours,
             finite_or_dash(a.pose_sigma_m, 3),
-            finite_or_dash(a.pose_entropy, 2)
+            finite_or_dash(a.pose_entropy, 2),
+            a.host()
         );
     }
 }

@@ -16,7 +16,8 @@
 //!   orchestrators (`orchestrator clean`);
 //! * [`control`]: the `status`, `kill`, `restart`, `down` clients;
 //! * [`bench`]: running the bench matrix (each run an `orchestrator up` child);
-//! * [`worlds`]: generated worlds (`world generate`, the bench's `--generated`).
+//! * [`worlds`]: generated worlds (`world generate`, the bench's `--generated`);
+//! * [`remote`]: agents on other hosts over zenoh (`up --remote`, `bridge`, `join`).
 
 pub mod agents;
 pub mod bench;
@@ -29,6 +30,7 @@ pub mod observe;
 pub mod plan;
 pub mod procs;
 pub mod recorder;
+pub mod remote;
 pub mod runs;
 pub mod scale;
 pub mod serve;

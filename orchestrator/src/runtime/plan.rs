@@ -90,6 +90,15 @@ pub struct UpArgs {
     #[arg(long, num_args = 0..=1, default_missing_value = DEFAULT_VIEW_ADDR)]
     pub view: Option<std::net::SocketAddr>,
     // --- end issue 16 ---
+    // --- issue 17: agents on other hosts (crate::runtime::remote) ---
+    /// Robots whose agents run on hosts that `orchestrator join` this run, e.g. `2` or
+    /// `3,4,5`; the others run here.
+    #[arg(long, value_delimiter = ',')]
+    pub remote: Vec<usize>,
+    /// Where this run's bridge listens for joined hosts, e.g. tcp/0.0.0.0:7447 (needed with
+    /// --remote).
+    #[arg(long)]
+    pub zenoh_listen: Option<String>,
 }
 
 impl UpArgs {
@@ -148,10 +157,40 @@ impl UpArgs {
         if let Some(addr) = self.view {
             value("view", &addr.to_string());
         }
+        if !self.remote.is_empty() {
+            let r: Vec<String> = self.remote.iter().map(|r| r.to_string()).collect();
+            value("remote", &r.join(","));
+        }
+        if let Some(l) = &self.zenoh_listen {
+            value("zenoh-listen", l);
+        }
         if self.quiet {
             a.push("--quiet".into());
         }
         a
+    }
+
+    /// `--remote` and `--zenoh-listen` make sense together and with the team.
+    pub fn check_remote(&self) -> Result<()> {
+        if self.remote.is_empty() {
+            anyhow::ensure!(
+                self.zenoh_listen.is_none(),
+                "--zenoh-listen without --remote: no agent runs on another host"
+            );
+            return Ok(());
+        }
+        anyhow::ensure!(
+            self.zenoh_listen.is_some(),
+            "--remote needs --zenoh-listen tcp/HOST:PORT (where joined hosts connect)"
+        );
+        if let Some(r) = self.remote.iter().find(|&&r| r >= self.robots) {
+            anyhow::bail!("--remote {r}: the team has robots 0..{}", self.robots.saturating_sub(1));
+        }
+        anyhow::ensure!(
+            self.chaos.is_none(),
+            "--chaos with --remote is not supported: faults are injected by pid on this host"
+        );
+        Ok(())
     }
 }
 
@@ -242,6 +281,7 @@ pub fn resolve_world(args: &UpArgs) -> Result<ResolvedWorld> {
 /// Resolves the run and prepares its folder: `logs/` (and the orchestrator's log file),
 /// `maps/`, `trajectories/`, an empty `checkpoints/`, `sim-config.json`.
 pub fn prepare(args: UpArgs) -> Result<RunPlan> {
+    args.check_remote()?;
     let ResolvedWorld {
         world,
         builtin,
@@ -320,7 +360,7 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
 }
 
 /// A short iceoryx2 prefix unique to this run (time and pid hashed).
-fn fresh_prefix() -> String {
+pub(crate) fn fresh_prefix() -> String {
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap_or_default();

@@ -107,6 +107,7 @@ pub fn fill_status(resp: &mut ControlResponse, run: &RunView) {
     resp.real_time_factor = resp.sim_time_s / run.wall_start.elapsed().as_secs_f64().max(1e-3);
     resp.world_pid = run.world_pid;
     resp.agents = run.agents.len().min(MAX_ROBOTS) as u32;
+    let here = crate::runtime::remote::join::host_name();
     for (row, a) in resp.agent.iter_mut().zip(run.agents) {
         *row = AgentRow {
             id: a.id as u32,
@@ -123,7 +124,9 @@ pub fn fill_status(resp: &mut ControlResponse, run: &RunView) {
             bytes_out_per_s: a.bytes_out_per_s as f32,
             bytes_sent: a.bytes_sent(),
             bytes_received: a.bytes_received(),
+            host: [0; ipc_types::msg::AGENT_HOST_LEN],
         };
+        row.set_host(a.host.as_deref().unwrap_or(&here));
     }
 }
 

@@ -36,10 +36,12 @@ use crate::runtime::observe::{End, Observer, PROGRESS_EVERY_TICKS};
 use crate::runtime::plan::{RestartPolicy, RunPlan};
 use crate::runtime::procs::{self, Exit};
 use crate::runtime::recorder::RunRecorder;
+use crate::runtime::remote::RemoteTeam;
 use crate::runtime::runs::{self, ActiveRun};
 use crate::runtime::serve::{self, RunView};
 
 mod faults;
+mod remote;
 
 /// SIGTERM → SIGKILL grace at teardown.
 const STOP_GRACE: Duration = Duration::from_secs(5);
@@ -120,6 +122,8 @@ struct Supervisor<'a> {
     faults: Vec<FaultRecord>,
     /// issue 16: recording.mcap and the live view (only reads what the observer sees).
     recorder: Option<RunRecorder>,
+    /// issue 17: agents on joined hosts and the bridge to them.
+    remote: Option<RemoteTeam>,
 }
 
 /// What teardown leaves for the record.
@@ -130,6 +134,7 @@ struct Collected {
     obs: Observer,
     end: End,
     wall_time_s: f64,
+    remote: Option<crate::evaluation::record::RemoteRecord>,
 }
 
 impl<'a> Supervisor<'a> {
@@ -160,7 +165,8 @@ impl<'a> Supervisor<'a> {
             downtime_wall_s: 0.0,
             resumed_at_ticks: Vec::new(),
         };
-        let agents = spawn_team(&children, n)?;
+        let remote = RemoteTeam::start(plan, &children)?;
+        let agents = spawn_team(&children, n, remote.as_ref())?;
         let obs = Observer::new(
             &plan.world,
             &plan.starts,
@@ -186,6 +192,7 @@ impl<'a> Supervisor<'a> {
                 .map(|c| Schedule::new(c, n, plan.sim_cfg.clock.control_period_s, plan.args.seed)),
             faults: Vec::new(),
             recorder,
+            remote,
         })
     }
 
@@ -207,6 +214,8 @@ impl<'a> Supervisor<'a> {
 
     /// Every truth sample waiting, in order, until one ends the run.
     fn observe_ticks(&mut self) {
+        // Remote hosts' reports (pids of new incarnations) before their statuses.
+        self.drain_remote();
         // Shares and statuses first (they were sent before the truth that follows them).
         self.bus.drain_agents(&mut self.agents);
         self.note_recoveries();
@@ -270,6 +279,8 @@ impl<'a> Supervisor<'a> {
         if self.reap_world() {
             return;
         }
+        self.drain_remote();
+        self.reap_bridge();
         for i in 0..self.agents.len() {
             self.reap_agent(i);
             self.restart_if_due(i);
@@ -307,7 +318,7 @@ impl<'a> Supervisor<'a> {
         let sim_time_s = self.obs.sim_time_s();
         let max_restarts = self.plan.args.max_restarts;
         let a = &mut self.agents[i];
-        let Some(pid) = a.pid else {
+        let Some(pid) = a.pid.filter(|_| !a.remote) else {
             return;
         };
         let Some(e) = procs::try_reap(pid) else {
@@ -387,7 +398,7 @@ impl<'a> Supervisor<'a> {
     /// Starts agent `i`'s next incarnation once its back-off has passed.
     fn restart_if_due(&mut self, i: usize) {
         let a = &mut self.agents[i];
-        if a.pid.is_some() || a.restart_at.is_none_or(|t| Instant::now() < t) {
+        if a.remote || a.pid.is_some() || a.restart_at.is_none_or(|t| Instant::now() < t) {
             return;
         }
         a.restart_at = None;
@@ -423,7 +434,10 @@ impl<'a> Supervisor<'a> {
         let mut down = false;
         while let Ok(Some(req)) = self.bus.control.receive() {
             let r: ControlRequest = *req.payload();
-            let (mut resp, asked_down) = serve::act(&r, &mut self.agents);
+            let (mut resp, asked_down) = match self.remote_act(&r) {
+                Some(resp) => (resp, false),
+                None => serve::act(&r, &mut self.agents),
+            };
             down |= asked_down;
             let view = RunView {
                 agents: &self.agents,
@@ -522,9 +536,20 @@ impl<'a> Supervisor<'a> {
             self.await_final_statuses(k);
         }
         self.bus.shutdown();
-        let mut pids: Vec<u32> = self.agents.iter().filter_map(|a| a.pid).collect();
+        if let Some(r) = self.remote.as_mut() {
+            r.stop_agents(&mut self.agents);
+        }
+        let mut pids: Vec<u32> = self
+            .agents
+            .iter()
+            .filter(|a| !a.remote)
+            .filter_map(|a| a.pid)
+            .collect();
         if self.world.exit.is_none() {
             pids.push(self.world.pid);
+        }
+        if let Some(b) = self.remote.as_ref().and_then(|r| r.bridge_pid) {
+            pids.push(b);
         }
         for e in procs::stop_all(&pids, STOP_GRACE) {
             if e.pid == self.world.pid {
@@ -542,6 +567,7 @@ impl<'a> Supervisor<'a> {
         self.bus.report_failures();
         self.note_recoveries();
         let robustness = self.robustness();
+        let remote = self.remote.as_ref().map(|r| r.record(&self.plan.run_dir));
         let Supervisor {
             bus,
             agents,
@@ -559,14 +585,22 @@ impl<'a> Supervisor<'a> {
             obs,
             end: end.unwrap_or_else(|| End::failed("ended")),
             wall_time_s: wall_start.elapsed().as_secs_f64(),
+            remote,
         }
     }
 }
 
-/// Starts agents `0..n`, first incarnation each.
-fn spawn_team(children: &Children, n: usize) -> Result<Vec<AgentSlot>> {
+/// Starts agents `0..n`, first incarnation each (those on joined hosts are started there).
+fn spawn_team(
+    children: &Children,
+    n: usize,
+    remote: Option<&RemoteTeam>,
+) -> Result<Vec<AgentSlot>> {
     (0..n)
-        .map(|i| Ok(AgentSlot::new(i, children.spawn_agent(i, 1)?)))
+        .map(|i| match remote.filter(|r| r.is_remote(i)) {
+            Some(_) => Ok(AgentSlot::remote(i)),
+            None => Ok(AgentSlot::new(i, children.spawn_agent(i, 1)?)),
+        })
         .collect()
 }
 
@@ -617,7 +651,10 @@ fn assemble_record(plan: &RunPlan, c: Collected) -> RunRecord {
             "sim": plan.sim_cfg,
             "iceoryx2_prefix": plan.bus.prefix,
             "iceoryx2_root": plan.bus.root_path,
+            "remote": args.remote,
+            "zenoh_listen": args.zenoh_listen,
         }),
+        remote: c.remote,
     }
 }
 
