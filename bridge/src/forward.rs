@@ -52,7 +52,9 @@ impl Side {
         self.bus.robots
     }
     fn away(&self) -> Vec<usize> {
-        (0..self.robots()).filter(|r| !self.here.contains(r)).collect()
+        (0..self.robots())
+            .filter(|r| !self.here.contains(r))
+            .collect()
     }
     fn out_key(&self) -> String {
         if self.main {
@@ -117,8 +119,7 @@ pub struct Bridge {
 impl Bridge {
     /// Declares the key expressions on `session` and starts both directions.
     pub fn start(session: &zenoh::Session, side: Side) -> Result<Bridge> {
-        let meter = Arc::new(Mutex::new(Meter::new(&side.domain)))
-            ;
+        let meter = Arc::new(Mutex::new(Meter::new(&side.domain)));
         let publisher = session
             .declare_publisher(side.out_key())
             .congestion_control(zenoh::qos::CongestionControl::Block)
@@ -134,7 +135,9 @@ impl Bridge {
             .callback(move |s| {
                 let from = s.key_expr().as_str().to_string();
                 // The receiving thread is gone only while the bridge shuts down.
-                frames_tx.send((from, s.payload().to_bytes().into_owned())).ok();
+                frames_tx
+                    .send((from, s.payload().to_bytes().into_owned()))
+                    .ok();
             })
             .wait()
             .map_err(|e| anyhow!("zenoh subscriber {}: {e}", side.in_key()))?;
@@ -202,7 +205,10 @@ struct AgentOut {
 
 fn send_or_warn(sender: &Sender, kind: Kind, robot: usize, payload: &[u8], warned: &mut bool) {
     if !sender.send(kind, robot, payload) && !std::mem::replace(warned, true) {
-        warn!("zenoh refused a {} frame; further refusals are not logged", kind.name());
+        warn!(
+            "zenoh refused a {} frame; further refusals are not logged",
+            kind.name()
+        );
     }
 }
 
@@ -252,9 +258,10 @@ fn outbound_main(
     while !stop.load(Ordering::SeqCst) {
         if world.is_empty() {
             std::thread::sleep(Duration::from_millis(5));
-        } else if let Err(e) = waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_millis(20))
-        {
+        } else if let Err(e) = waitset.wait_and_process_once_with_timeout(
+            |_| CallbackProgression::Continue,
+            Duration::from_millis(20),
+        ) {
             warn!("bridge wait failed: {e:?}");
             std::thread::sleep(Duration::from_millis(5));
         }
@@ -271,7 +278,11 @@ fn outbound_main(
                 buf.push((Kind::Odom, w.robot, wire::bytes_of(s.payload()).to_vec()));
             }
             while let Ok(Some(s)) = w.scan.receive() {
-                buf.push((Kind::Scan, w.robot, wire::scan_bytes(s.user_header(), s.payload())));
+                buf.push((
+                    Kind::Scan,
+                    w.robot,
+                    wire::scan_bytes(s.user_header(), s.payload()),
+                ));
             }
             while let Ok(Some(s)) = w.radio.receive() {
                 buf.push((Kind::Radio, w.robot, wire::bytes_of(s.payload()).to_vec()));
@@ -388,11 +399,15 @@ impl InPorts {
         let away = side.away();
         Ok(if side.main {
             InPorts::Main {
-                cmd: for_each(&away, |r| transport::publisher(bus, node, &names::cmd(r), p2p()))?,
+                cmd: for_each(&away, |r| {
+                    transport::publisher(bus, node, &names::cmd(r), p2p())
+                })?,
                 status: for_each(&away, |r| {
                     transport::publisher(bus, node, &names::status(r), p2p())
                 })?,
-                viz: for_each(&away, |r| transport::viz_publisher(bus, node, &names::viz(r)))?,
+                viz: for_each(&away, |r| {
+                    transport::viz_publisher(bus, node, &names::viz(r))
+                })?,
                 share: for_each(&away, |r| {
                     transport::bytes_publisher(bus, node, &names::share(r))
                 })?,
@@ -401,7 +416,9 @@ impl InPorts {
         } else {
             let here = &side.here;
             InPorts::Joined {
-                odom: for_each(here, |r| transport::publisher(bus, node, &names::odom(r), p2p()))?,
+                odom: for_each(here, |r| {
+                    transport::publisher(bus, node, &names::odom(r), p2p())
+                })?,
                 scan: for_each(here, |r| {
                     transport::scan_publisher(bus, node, &names::scan(r), MAX_BEAMS)
                 })?,
@@ -530,7 +547,10 @@ fn inbound(
         let own_share = !side.main && h.kind == Kind::Share && side.here.contains(&robot);
         if !own_share && !ports.publish(h.kind, robot, payload) {
             if !std::mem::replace(&mut refused_logged, true) {
-                warn!(kind = h.kind.name(), robot, "frame not taken by this domain; counted");
+                warn!(
+                    kind = h.kind.name(),
+                    robot, "frame not taken by this domain; counted"
+                );
             }
             if let Ok(mut m) = meter.lock() {
                 m.refused();

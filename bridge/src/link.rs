@@ -25,7 +25,9 @@ impl Endpoints {
             }
         }
         if self.listen.is_empty() && self.connect.is_empty() {
-            return Err(anyhow!("a bridge needs a zenoh endpoint to listen on or connect to"));
+            return Err(anyhow!(
+                "a bridge needs a zenoh endpoint to listen on or connect to"
+            ));
         }
         Ok(())
     }

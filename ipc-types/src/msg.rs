@@ -355,7 +355,11 @@ impl AgentRow {
         self.host[..n].copy_from_slice(&s.as_bytes()[..n]);
     }
     pub fn host(&self) -> String {
-        let n = self.host.iter().position(|&b| b == 0).unwrap_or(AGENT_HOST_LEN);
+        let n = self
+            .host
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(AGENT_HOST_LEN);
         String::from_utf8_lossy(&self.host[..n]).into_owned()
     }
 }

@@ -15,7 +15,10 @@ fn free_port() -> u16 {
 
 /// A prefix of our own for the joined domain.
 fn join_prefix(port: u16) -> String {
-    format!("seal_{:08x}_", (std::process::id() << 16) ^ port as u32 ^ 0x5a5a_0000)
+    format!(
+        "seal_{:08x}_",
+        (std::process::id() << 16) ^ port as u32 ^ 0x5a5a_0000
+    )
 }
 
 /// `orchestrator join` as a child; on drop, killed with its agents and its shared memory
@@ -61,7 +64,10 @@ impl Joined {
             if let Some(s) = c.try_wait().unwrap() {
                 return s.code().unwrap_or(-1);
             }
-            assert!(Instant::now() < deadline, "join did not end within {bound:?}");
+            assert!(
+                Instant::now() < deadline,
+                "join did not end within {bound:?}"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
     }
@@ -114,17 +120,38 @@ fn agent_two_in_a_second_domain_gives_the_single_domain_numbers() {
     let mut joined = Joined::start(port, dir.path(), &state_dir);
     let mut run = Run::start_with_registry(dir, &args, state_dir);
     let code = run.wait(Duration::from_secs(600));
-    assert_eq!(code, 0, "two-domain run failed:\n{}\njoin:\n{}", run.stderr(), joined.stderr());
-    assert_eq!(joined.wait(Duration::from_secs(60)), 0, "join:\n{}", joined.stderr());
+    assert_eq!(
+        code,
+        0,
+        "two-domain run failed:\n{}\njoin:\n{}",
+        run.stderr(),
+        joined.stderr()
+    );
+    assert_eq!(
+        joined.wait(Duration::from_secs(60)),
+        0,
+        "join:\n{}",
+        joined.stderr()
+    );
     let (a, b) = (single.report(), run.report());
-    assert_eq!(outcome(&a), outcome(&b), "exploration differs across domains");
+    assert_eq!(
+        outcome(&a),
+        outcome(&b),
+        "exploration differs across domains"
+    );
     // Agent 2 really ran in the second domain: its pid is one the join started.
     let log = std::fs::read_to_string(joined.dir.join("logs/robot-agent-2.jsonl")).unwrap();
-    assert!(log.contains("agent ready"), "agent 2 did not run on the joined host");
+    assert!(
+        log.contains("agent ready"),
+        "agent 2 did not run on the joined host"
+    );
     assert!(!b["agents"][2]["pids"].as_array().unwrap().is_empty());
     // Its fused map came back, so map_ssim is computed as on one host.
     assert_eq!(a["team"]["map_ssim"], b["team"]["map_ssim"]);
     assert_left_nothing(&run);
-    assert!(shm_with_prefix(&joined.prefix).is_empty(), "joined domain's /dev/shm left");
+    assert!(
+        shm_with_prefix(&joined.prefix).is_empty(),
+        "joined domain's /dev/shm left"
+    );
     assert!(processes_mentioning(&joined.prefix).is_empty());
 }

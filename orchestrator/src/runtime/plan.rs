@@ -184,7 +184,10 @@ impl UpArgs {
             "--remote needs --zenoh-listen tcp/HOST:PORT (where joined hosts connect)"
         );
         if let Some(r) = self.remote.iter().find(|&&r| r >= self.robots) {
-            anyhow::bail!("--remote {r}: the team has robots 0..{}", self.robots.saturating_sub(1));
+            anyhow::bail!(
+                "--remote {r}: the team has robots 0..{}",
+                self.robots.saturating_sub(1)
+            );
         }
         anyhow::ensure!(
             self.chaos.is_none(),

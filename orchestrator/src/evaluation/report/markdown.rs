@@ -625,18 +625,30 @@ mod tests {
 /// Issue 17: the hosts of the agents and the bridges' meters.
 fn remote_section(md: &mut String, r: &crate::evaluation::record::RemoteRecord) {
     md.push_str("\n## Hosts and the zenoh hop\n\n");
-    let hosts: Vec<String> = r.hosts.iter().map(|(k, v)| format!("agent {k} on {v}")).collect();
+    let hosts: Vec<String> = r
+        .hosts
+        .iter()
+        .map(|(k, v)| format!("agent {k} on {v}"))
+        .collect();
     put_line!(
         md,
         "Remote agents: {}; other agents on the main host. Bridge restarts (link failures): {}.\n",
-        if hosts.is_empty() { "none started".to_string() } else { hosts.join(", ") },
+        if hosts.is_empty() {
+            "none started".to_string()
+        } else {
+            hosts.join(", ")
+        },
         r.bridge_restarts
     );
     md.push_str("| bridge | frames sent | bytes sent | frames received | bytes received | lost | refused | latency p50 (µs) | p99 (µs) |\n");
     md.push_str("|---|---|---|---|---|---|---|---|---|\n");
     for b in &r.bridges {
         let n = |k: &str, f: &str| b[k][f].as_u64().map_or("—".to_string(), |v| v.to_string());
-        let l = |f: &str| b["latency"][f].as_f64().map_or("—".to_string(), |v| format!("{v:.0}"));
+        let l = |f: &str| {
+            b["latency"][f]
+                .as_f64()
+                .map_or("—".to_string(), |v| format!("{v:.0}"))
+        };
         put_line!(
             md,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",

@@ -98,7 +98,9 @@ pub fn run(args: &BridgeArgs) -> Result<i32> {
         bus: bus.clone(),
         run: placement.run_id.clone(),
         domain: "main".into(),
-        here: (0..args.robots).filter(|r| !args.remote.contains(r)).collect(),
+        here: (0..args.robots)
+            .filter(|r| !args.remote.contains(r))
+            .collect(),
         main: true,
     };
     let bridge = Bridge::start(&session, side)?;
@@ -108,7 +110,9 @@ pub fn run(args: &BridgeArgs) -> Result<i32> {
         .declare_subscriber(link::keys::JOIN_ALL)
         .callback(move |s| {
             let key = s.key_expr().as_str().to_string();
-            join_tx.send((key, s.payload().to_bytes().into_owned())).ok();
+            join_tx
+                .send((key, s.payload().to_bytes().into_owned()))
+                .ok();
         })
         .wait()
         .map_err(|e| anyhow::anyhow!("zenoh subscriber: {e}"))?;
@@ -228,7 +232,10 @@ fn save_file(args: &BridgeArgs, domain: &str, robot: usize, name: &str, data: &[
         format!("decisions-{robot}.jsonl"),
     ];
     if !control::safe_file_name(name) || !expected.iter().any(|e| e == name) {
-        warn!(domain, robot, name, "refused a file that is not one of the robot's");
+        warn!(
+            domain,
+            robot, name, "refused a file that is not one of the robot's"
+        );
         return;
     }
     let dir = if name.ends_with(".fused") {
@@ -238,7 +245,13 @@ fn save_file(args: &BridgeArgs, domain: &str, robot: usize, name: &str, data: &[
     };
     let path = args.run_dir.join(dir).join(name);
     match std::fs::write(&path, data) {
-        Ok(()) => info!(domain, robot, bytes = data.len(), "wrote {}", path.display()),
+        Ok(()) => info!(
+            domain,
+            robot,
+            bytes = data.len(),
+            "wrote {}",
+            path.display()
+        ),
         Err(e) => warn!("cannot write {}: {e}", path.display()),
     }
 }

@@ -115,7 +115,10 @@ pub fn run(args: &JoinArgs) -> Result<i32> {
     })?;
     let (robots, placement) = await_placement(&session, args, &domain, &host)?;
     info!(domain, ?robots, run = placement.run_id, "placed");
-    let dir = args.dir.clone().unwrap_or_else(|| PathBuf::from("seal-join"));
+    let dir = args
+        .dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("seal-join"));
     let prefix = args
         .prefix
         .clone()
@@ -291,7 +294,11 @@ impl Join {
         let cli = RobotAgentCli {
             robot_id: a.robot,
             incarnation: a.incarnation,
-            log_file: Some(self.dir.join("logs").join(format!("robot-agent-{}.jsonl", a.robot))),
+            log_file: Some(
+                self.dir
+                    .join("logs")
+                    .join(format!("robot-agent-{}.jsonl", a.robot)),
+            ),
             ..self.agent.clone()
         };
         let stderr = self
@@ -300,7 +307,12 @@ impl Join {
             .join(format!("robot-agent-{}.stderr.log", a.robot));
         let pid = procs::spawn(&self.agent_bin, &cli.to_args(), &stderr)?;
         a.pid = Some(pid);
-        info!(robot = a.robot, pid, incarnation = a.incarnation, "agent started");
+        info!(
+            robot = a.robot,
+            pid,
+            incarnation = a.incarnation,
+            "agent started"
+        );
         let c = Control::Started {
             robot: a.robot,
             pid,
@@ -358,7 +370,12 @@ impl Join {
     }
 
     fn kill(&self, robot: usize, signal: i32) {
-        match self.agents.iter().find(|a| a.robot == robot).and_then(|a| a.pid) {
+        match self
+            .agents
+            .iter()
+            .find(|a| a.robot == robot)
+            .and_then(|a| a.pid)
+        {
             Some(pid) => {
                 info!(robot, pid, signal, "signal from the main host");
                 procs::send_signal(pid, signal);
@@ -435,8 +452,12 @@ impl Join {
         }
         for a in &self.agents {
             let files = [
-                self.dir.join("checkpoints").join(format!("agent-{}.fused", a.robot)),
-                self.dir.join("logs").join(format!("decisions-{}.jsonl", a.robot)),
+                self.dir
+                    .join("checkpoints")
+                    .join(format!("agent-{}.fused", a.robot)),
+                self.dir
+                    .join("logs")
+                    .join(format!("decisions-{}.jsonl", a.robot)),
             ];
             for path in files {
                 let Ok(data) = std::fs::read(&path) else {
@@ -446,7 +467,14 @@ impl Join {
                     .file_name()
                     .map(|n| n.to_string_lossy().into_owned())
                     .unwrap_or_default();
-                self.send(bridge, &Control::File { robot: a.robot, name }, Some(&data));
+                self.send(
+                    bridge,
+                    &Control::File {
+                        robot: a.robot,
+                        name,
+                    },
+                    Some(&data),
+                );
             }
         }
         // The meter before the last word, so the main host has it when it writes the report.

@@ -124,7 +124,11 @@ impl RemoteTeam {
         let mut a: Vec<std::ffi::OsString> = vec!["bridge".into()];
         a.extend(self.bridge_args.to_args());
         let pid = procs::spawn(&exe, &a, &self.stderr)?;
-        info!(pid, listen = self.bridge_args.zenoh_listen, "bridge started");
+        info!(
+            pid,
+            listen = self.bridge_args.zenoh_listen,
+            "bridge started"
+        );
         self.bridge_pid = Some(pid);
         Ok(())
     }
@@ -280,7 +284,10 @@ impl RemoteTeam {
             .copied()
             .filter(|r| !self.stopped.contains(r))
             .collect();
-        warn!(?missing, "remote agents did not confirm their stop within {STOP_WAIT:?}");
+        warn!(
+            ?missing,
+            "remote agents did not confirm their stop within {STOP_WAIT:?}"
+        );
         for r in missing {
             if let Some(a) = agents.get_mut(r) {
                 a.pid = None;
@@ -311,7 +318,11 @@ impl RemoteTeam {
             bridges.extend(joined.iter().filter_map(|p| read(p)));
         }
         RemoteRecord {
-            hosts: self.hosts.iter().map(|(r, h)| (r.to_string(), h.clone())).collect(),
+            hosts: self
+                .hosts
+                .iter()
+                .map(|(r, h)| (r.to_string(), h.clone()))
+                .collect(),
             bridge_restarts: self.bridge_restarts,
             bridges,
         }

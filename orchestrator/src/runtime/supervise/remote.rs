@@ -30,7 +30,8 @@ impl Supervisor<'_> {
             let tick = self.obs.last_truth.map_or(0, |t| t.tick);
             let a = &mut self.agents[robot];
             let went_down = a.incarnation;
-            a.down_since.get_or_insert_with(|| (Instant::now(), went_down));
+            a.down_since
+                .get_or_insert_with(|| (Instant::now(), went_down));
             if a.open_fault.is_none() {
                 self.faults.push(FaultRecord {
                     tick,
