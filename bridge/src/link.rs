@@ -1,7 +1,8 @@
 //! The zenoh session of one bridge: peer mode, TCP endpoints given on the command line,
 //! scouting off (no multicast, no gossip: a bridge reaches exactly the endpoints it was
 //! told, which is what keeps tests on loopback and runs on a LAN from finding strangers),
-//! and reconnection every second while the other end is away.
+//! and reconnection (zenoh's default back-off, 1 s growing to 4 s) while the other end is
+//! away.
 
 use anyhow::{anyhow, Context, Result};
 use zenoh::Wait;
@@ -54,8 +55,6 @@ pub fn open(ep: &Endpoints) -> Result<zenoh::Session> {
     // Keep trying while the other end is down (a restarted bridge is found again).
     set(&mut cfg, "connect/timeout_ms", "0")?;
     set(&mut cfg, "connect/exit_on_failure", "false")?;
-    set(&mut cfg, "connect/retry/period_init_ms", "250")?;
-    set(&mut cfg, "connect/retry/period_max_ms", "1000")?;
     set(&mut cfg, "listen/exit_on_failure", "true")?;
     zenoh::open(cfg)
         .wait()
