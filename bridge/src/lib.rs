@@ -3,8 +3,10 @@
 //! decision (the receiving agent filters, as on one host).
 
 pub mod control;
+#[cfg(feature = "zenoh")]
 pub mod forward;
 pub mod frame;
+#[cfg(feature = "zenoh")]
 pub mod link;
 pub mod meter;
 pub mod wire;

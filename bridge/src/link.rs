@@ -52,8 +52,10 @@ pub fn open(ep: &Endpoints) -> Result<zenoh::Session> {
     set(&mut cfg, "scouting/gossip/enabled", "false")?;
     set(&mut cfg, "listen/endpoints", &json_list(&ep.listen))?;
     set(&mut cfg, "connect/endpoints", &json_list(&ep.connect))?;
-    // Keep trying while the other end is down (a restarted bridge is found again).
-    set(&mut cfg, "connect/timeout_ms", "0")?;
+    // Keep trying while the other end is down (a restarted bridge is found again): -1
+    // connects in the background for ever; 0 would try once at open, and a join started
+    // before the main bridge listened would never connect.
+    set(&mut cfg, "connect/timeout_ms", "-1")?;
     set(&mut cfg, "connect/exit_on_failure", "false")?;
     set(&mut cfg, "listen/exit_on_failure", "true")?;
     zenoh::open(cfg)

@@ -1,11 +1,31 @@
 //! Issue 17: agents on another host over zenoh, tested on one machine with two iceoryx2
 //! domains (separate prefixes and roots) and the zenoh hop on loopback.
+//!
+//! The binaries must be built with zenoh (`cargo build --release --features remote`), which
+//! the default build leaves out; so these tests run only with `SEAL_REMOTE_TESTS=1`:
+//!
+//! ```text
+//! cargo build --release --features remote
+//! SEAL_REMOTE_TESTS=1 cargo test --release -p seal-tests --test remote
+//! ```
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use seal_tests::*;
+
+/// False (and says so) unless `SEAL_REMOTE_TESTS=1`.
+fn remote_tests_enabled(test: &str) -> bool {
+    if std::env::var("SEAL_REMOTE_TESTS").is_ok_and(|v| v == "1") {
+        return true;
+    }
+    eprintln!(
+        "skipped {test}: set SEAL_REMOTE_TESTS=1 and build with \
+         `cargo build --release --features remote` to run it"
+    );
+    false
+}
 
 /// A TCP port on 127.0.0.1 that nobody listens on right now.
 fn free_port() -> u16 {
@@ -110,6 +130,9 @@ const FAST: [&str; 12] = [
 
 #[test]
 fn agent_two_in_a_second_domain_gives_the_single_domain_numbers() {
+    if !remote_tests_enabled("agent_two_in_a_second_domain_gives_the_single_domain_numbers") {
+        return;
+    }
     let single = finished_run(tempfile::tempdir().unwrap(), &FAST);
     let port = free_port();
     let dir = tempfile::tempdir().unwrap();
@@ -153,5 +176,63 @@ fn agent_two_in_a_second_domain_gives_the_single_domain_numbers() {
         shm_with_prefix(&joined.prefix).is_empty(),
         "joined domain's /dev/shm left"
     );
+    assert!(processes_mentioning(&joined.prefix).is_empty());
+}
+
+#[test]
+fn killing_the_remote_agent_restarts_it_through_join() {
+    if !remote_tests_enabled("killing_the_remote_agent_restarts_it_through_join") {
+        return;
+    }
+    let port = free_port();
+    let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("state");
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let mut args = FAST.to_vec();
+    // Paced at 2× real time so there is time to kill the agent mid-run.
+    args.extend(["--real-time", "2", "--remote", "2", "--zenoh-listen", &listen]);
+    let mut joined = Joined::start(port, dir.path(), &state_dir);
+    let mut run = Run::start_with_registry(dir, &args, state_dir);
+    let status = |run: &Run| parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
+    let before = wait_for(Duration::from_secs(120), "agent 2 exploring on the joined host", || {
+        let rows = status(&run);
+        (rows.len() == 3 && rows[2].2 == "exploring" && rows[2].1.is_some()).then_some(rows)
+    });
+    let old_pid = before[2].1.unwrap();
+    assert!(
+        processes_mentioning(&joined.prefix).contains(&old_pid),
+        "agent 2 (pid {old_pid}) is not in the joined domain"
+    );
+    let out = run.client(&["kill", "--robot", "2", "--signal", "KILL"]);
+    assert!(
+        out.status.success(),
+        "kill failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let new_pid = wait_for(Duration::from_secs(60), "agent 2 back with a new pid", || {
+        status(&run)
+            .get(2)
+            .and_then(|r| r.1.filter(|p| *p != old_pid && r.3 == 1))
+    });
+    assert!(processes_mentioning(&joined.prefix).contains(&new_pid));
+    let code = run.wait(Duration::from_secs(900));
+    assert_eq!(code, 0, "run failed:\n{}\njoin:\n{}", run.stderr(), joined.stderr());
+    assert_eq!(joined.wait(Duration::from_secs(60)), 0, "join:\n{}", joined.stderr());
+    let r = run.report();
+    assert_eq!(r["agents"][2]["restarts"], 1);
+    let pids: Vec<u64> = r["agents"][2]["pids"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|p| p.as_u64())
+        .collect();
+    assert_eq!(pids, vec![old_pid as u64, new_pid as u64]);
+    assert!(
+        fault_list(&r).iter().any(|f| f.to_string().contains("agent-2")),
+        "the kill is not among the faults: {:?}",
+        fault_list(&r)
+    );
+    assert_left_nothing(&run);
+    assert!(shm_with_prefix(&joined.prefix).is_empty(), "joined domain's /dev/shm left");
     assert!(processes_mentioning(&joined.prefix).is_empty());
 }

@@ -179,6 +179,9 @@ impl UpArgs {
             );
             return Ok(());
         }
+        if cfg!(not(feature = "remote")) {
+            return Err(crate::runtime::remote::not_built().context("--remote"));
+        }
         anyhow::ensure!(
             self.zenoh_listen.is_some(),
             "--remote needs --zenoh-listen tcp/HOST:PORT (where joined hosts connect)"
@@ -425,6 +428,22 @@ mod tests {
             panic!("an unknown world must be refused")
         };
         assert!(format!("{err:#}").contains("atlantis"));
+    }
+
+    #[test]
+    fn remote_without_the_feature_says_how_to_build_it() {
+        let args = UpArgs {
+            remote: vec![1],
+            zenoh_listen: Some("tcp/127.0.0.1:7447".into()),
+            ..UpArgs::defaults().unwrap()
+        };
+        let r = args.check_remote();
+        if cfg!(feature = "remote") {
+            r.unwrap();
+        } else {
+            let msg = format!("{:#}", r.unwrap_err());
+            assert!(msg.contains("--features remote"), "{msg}");
+        }
     }
 
     #[test]

@@ -34,6 +34,13 @@ use self::bridge::BridgeArgs;
 /// How long teardown waits for the joined hosts to stop their agents and send files.
 const STOP_WAIT: Duration = Duration::from_secs(20);
 
+/// The error of `up --remote`, `join` and `bridge` in a binary built without zenoh.
+pub fn not_built() -> anyhow::Error {
+    anyhow::anyhow!(
+        "built without the `remote` feature; build with `cargo build --release --features remote`"
+    )
+}
+
 /// What a joined host reported that the supervisor acts on.
 #[derive(Debug)]
 pub enum RemoteEvent {
