@@ -190,14 +190,26 @@ fn killing_the_remote_agent_restarts_it_through_join() {
     let listen = format!("tcp/127.0.0.1:{port}");
     let mut args = FAST.to_vec();
     // Paced at 2× real time so there is time to kill the agent mid-run.
-    args.extend(["--real-time", "2", "--remote", "2", "--zenoh-listen", &listen]);
+    args.extend([
+        "--real-time",
+        "2",
+        "--remote",
+        "2",
+        "--zenoh-listen",
+        &listen,
+    ]);
     let mut joined = Joined::start(port, dir.path(), &state_dir);
     let mut run = Run::start_with_registry(dir, &args, state_dir);
-    let status = |run: &Run| parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
-    let before = wait_for(Duration::from_secs(120), "agent 2 exploring on the joined host", || {
-        let rows = status(&run);
-        (rows.len() == 3 && rows[2].2 == "exploring" && rows[2].1.is_some()).then_some(rows)
-    });
+    let status =
+        |run: &Run| parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
+    let before = wait_for(
+        Duration::from_secs(120),
+        "agent 2 exploring on the joined host",
+        || {
+            let rows = status(&run);
+            (rows.len() == 3 && rows[2].2 == "exploring" && rows[2].1.is_some()).then_some(rows)
+        },
+    );
     let old_pid = before[2].1.unwrap();
     assert!(
         processes_mentioning(&joined.prefix).contains(&old_pid),
@@ -209,15 +221,30 @@ fn killing_the_remote_agent_restarts_it_through_join() {
         "kill failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let new_pid = wait_for(Duration::from_secs(60), "agent 2 back with a new pid", || {
-        status(&run)
-            .get(2)
-            .and_then(|r| r.1.filter(|p| *p != old_pid && r.3 == 1))
-    });
+    let new_pid = wait_for(
+        Duration::from_secs(60),
+        "agent 2 back with a new pid",
+        || {
+            status(&run)
+                .get(2)
+                .and_then(|r| r.1.filter(|p| *p != old_pid && r.3 == 1))
+        },
+    );
     assert!(processes_mentioning(&joined.prefix).contains(&new_pid));
     let code = run.wait(Duration::from_secs(900));
-    assert_eq!(code, 0, "run failed:\n{}\njoin:\n{}", run.stderr(), joined.stderr());
-    assert_eq!(joined.wait(Duration::from_secs(60)), 0, "join:\n{}", joined.stderr());
+    assert_eq!(
+        code,
+        0,
+        "run failed:\n{}\njoin:\n{}",
+        run.stderr(),
+        joined.stderr()
+    );
+    assert_eq!(
+        joined.wait(Duration::from_secs(60)),
+        0,
+        "join:\n{}",
+        joined.stderr()
+    );
     let r = run.report();
     assert_eq!(r["agents"][2]["restarts"], 1);
     let pids: Vec<u64> = r["agents"][2]["pids"]
@@ -228,11 +255,16 @@ fn killing_the_remote_agent_restarts_it_through_join() {
         .collect();
     assert_eq!(pids, vec![old_pid as u64, new_pid as u64]);
     assert!(
-        fault_list(&r).iter().any(|f| f.to_string().contains("agent-2")),
+        fault_list(&r)
+            .iter()
+            .any(|f| f.to_string().contains("agent-2")),
         "the kill is not among the faults: {:?}",
         fault_list(&r)
     );
     assert_left_nothing(&run);
-    assert!(shm_with_prefix(&joined.prefix).is_empty(), "joined domain's /dev/shm left");
+    assert!(
+        shm_with_prefix(&joined.prefix).is_empty(),
+        "joined domain's /dev/shm left"
+    );
     assert!(processes_mentioning(&joined.prefix).is_empty());
 }

@@ -64,7 +64,6 @@ pub fn joined_meter_path(run_dir: &Path, domain: &str) -> PathBuf {
     run_dir.join("logs").join(format!("bridge-{domain}.json"))
 }
 
-
 /// Without the `remote` feature there is no zenoh in the binary: a clear error.
 #[cfg(not(feature = "remote"))]
 pub fn run(_args: &BridgeArgs) -> anyhow::Result<i32> {

@@ -207,7 +207,9 @@ impl RemoteTeam {
                 a.pids.push(pid);
                 a.restart_at = None;
                 if incarnation > a.incarnation {
-                    a.restarts += incarnation - a.incarnation;
+                    // Incarnations after the first are restarts; the slot starts at 0
+                    // (nothing started yet), so the first `Started` is not one.
+                    a.restarts += incarnation - a.incarnation.max(1);
                     a.incarnation = incarnation;
                 }
                 info!(robot, pid, incarnation, host, "remote agent started");
