@@ -52,7 +52,7 @@ pub fn scan_bytes(h: &ScanHeader, ranges: &[f32]) -> Vec<u8> {
 /// The header and ranges of a scan payload (None: not a scan).
 pub fn scan_from(b: &[u8]) -> Option<(ScanHeader, Vec<f32>)> {
     let n = std::mem::size_of::<ScanHeader>();
-    if b.len() < n || (b.len() - n) % 4 != 0 {
+    if b.len() < n || !(b.len() - n).is_multiple_of(4) {
         return None;
     }
     let h = from_bytes::<ScanHeader>(&b[..n])?;

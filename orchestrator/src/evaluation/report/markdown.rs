@@ -553,6 +553,50 @@ pub fn summary_table(report: &Report) -> String {
     out
 }
 
+/// Issue 17: the hosts of the agents and the bridges' meters.
+fn remote_section(md: &mut String, r: &crate::evaluation::record::RemoteRecord) {
+    md.push_str("\n## Hosts and the zenoh hop\n\n");
+    let hosts: Vec<String> = r
+        .hosts
+        .iter()
+        .map(|(k, v)| format!("agent {k} on {v}"))
+        .collect();
+    put_line!(
+        md,
+        "Remote agents: {}; other agents on the main host. Bridge restarts (link failures): {}.\n",
+        if hosts.is_empty() {
+            "none started".to_string()
+        } else {
+            hosts.join(", ")
+        },
+        r.bridge_restarts
+    );
+    md.push_str("| bridge | frames sent | bytes sent | frames received | bytes received | lost | refused | latency p50 (µs) | p99 (µs) |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    for b in &r.bridges {
+        let n = |k: &str, f: &str| b[k][f].as_u64().map_or("—".to_string(), |v| v.to_string());
+        let l = |f: &str| {
+            b["latency"][f]
+                .as_f64()
+                .map_or("—".to_string(), |v| format!("{v:.0}"))
+        };
+        put_line!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            b["name"].as_str().unwrap_or("?"),
+            n("sent", "frames"),
+            n("sent", "bytes"),
+            n("received", "frames"),
+            n("received", "bytes"),
+            b["lost_frames"].as_u64().unwrap_or(0),
+            b["refused_frames"].as_u64().unwrap_or(0),
+            l("p50_us"),
+            l("p99_us")
+        );
+    }
+    md.push_str("\nLatency is one way, receiver's clock minus the sender's stamp: exact on one host, offset by the clocks' difference across hosts.\n");
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -620,48 +664,4 @@ mod tests {
         assert_eq!(human_bytes(1500), "1.5 kB");
         assert_eq!(human_bytes(2_500_000), "2.5 MB");
     }
-}
-
-/// Issue 17: the hosts of the agents and the bridges' meters.
-fn remote_section(md: &mut String, r: &crate::evaluation::record::RemoteRecord) {
-    md.push_str("\n## Hosts and the zenoh hop\n\n");
-    let hosts: Vec<String> = r
-        .hosts
-        .iter()
-        .map(|(k, v)| format!("agent {k} on {v}"))
-        .collect();
-    put_line!(
-        md,
-        "Remote agents: {}; other agents on the main host. Bridge restarts (link failures): {}.\n",
-        if hosts.is_empty() {
-            "none started".to_string()
-        } else {
-            hosts.join(", ")
-        },
-        r.bridge_restarts
-    );
-    md.push_str("| bridge | frames sent | bytes sent | frames received | bytes received | lost | refused | latency p50 (µs) | p99 (µs) |\n");
-    md.push_str("|---|---|---|---|---|---|---|---|---|\n");
-    for b in &r.bridges {
-        let n = |k: &str, f: &str| b[k][f].as_u64().map_or("—".to_string(), |v| v.to_string());
-        let l = |f: &str| {
-            b["latency"][f]
-                .as_f64()
-                .map_or("—".to_string(), |v| format!("{v:.0}"))
-        };
-        put_line!(
-            md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            b["name"].as_str().unwrap_or("?"),
-            n("sent", "frames"),
-            n("sent", "bytes"),
-            n("received", "frames"),
-            n("received", "bytes"),
-            b["lost_frames"].as_u64().unwrap_or(0),
-            b["refused_frames"].as_u64().unwrap_or(0),
-            l("p50_us"),
-            l("p99_us")
-        );
-    }
-    md.push_str("\nLatency is one way, receiver's clock minus the sender's stamp: exact on one host, offset by the clocks' difference across hosts.\n");
 }

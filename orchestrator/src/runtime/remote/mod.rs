@@ -92,7 +92,7 @@ impl RemoteTeam {
                 .into_iter()
                 .map(|a| a.to_string_lossy().into_owned())
                 .collect(),
-            sim_config: serde_json::to_value(&plan.sim_cfg)?,
+            sim_config: serde_json::to_value(plan.sim_cfg)?,
             max_restarts: args.max_restarts,
         };
         let placement_path = plan.run_dir.join("placement.json");
