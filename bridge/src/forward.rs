@@ -362,6 +362,8 @@ fn outbound_joined(
 }
 
 /// Where inbound frames go in this domain.
+// One value per bridge process, built once: the variants' size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
 enum InPorts {
     /// Main host: the remote agents' services.
     Main {

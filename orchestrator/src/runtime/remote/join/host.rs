@@ -440,7 +440,7 @@ impl Join {
             }
         }
         // The meter before the last word, so the main host has it when it writes the report.
-        if let Some(snapshot) = bridge.meter.lock().map(|m| m.snapshot()).ok() {
+        if let Ok(snapshot) = bridge.meter.lock().map(|m| m.snapshot()) {
             let snapshot = serde_json::to_value(&snapshot).unwrap_or_default();
             self.send(bridge, &Control::BridgeMeter { snapshot }, None);
         }
