@@ -100,23 +100,7 @@ fn header(beams: u32) -> ScanHeader {
 
 /// Ranges of a robot at (0, 0) facing +x in a box |x| ≤ 2, |y| ≤ 1.5.
 fn box_scan(h: &ScanHeader) -> Vec<f32> {
-    (0..h.beams)
-        .map(|i| {
-            let a = (h.angle_min_rad + h.angle_increment_rad * i as f32) as f64;
-            let (s, c) = a.sin_cos();
-            let tx = if c.abs() > 1e-9 {
-                2.0 / c.abs()
-            } else {
-                f64::INFINITY
-            };
-            let ty = if s.abs() > 1e-9 {
-                1.5 / s.abs()
-            } else {
-                f64::INFINITY
-            };
-            tx.min(ty) as f32
-        })
-        .collect()
+    box_scan_from(h, 0.0)
 }
 
 #[test]
@@ -260,6 +244,8 @@ fn box_scan_from(h: &ScanHeader, x: f64) -> Vec<f32> {
             let (s, c) = a.sin_cos();
             let tx = if c > 1e-9 {
                 (2.0 - x) / c
+            } else if c < -1e-9 {
+                (-2.0 - x) / c
             } else {
                 f64::INFINITY
             };
