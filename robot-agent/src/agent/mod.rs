@@ -62,6 +62,11 @@ pub struct AgentConfig {
     /// tiles, so a lone robot's run reported 0 % explored with it on (bookstore, 1 robot,
     /// seed 101). On once the orchestrator has another source of the agents' maps.
     pub quiet_when_alone: bool,
+    /// The team map is fully re-fused every this many ticks (and at every replan, which
+    /// refreshes first); the ticks in between re-fuse only own tiles no neighbour covers
+    /// ([`crate::mapping::TeamMap::refresh_local`], issue 15). Default 5 (1 s at 5 Hz),
+    /// staggered by robot id; written for 5 Hz and rescaled to the control period.
+    pub fuse_period_ticks: u64,
     /// Simulated seconds per control tick (the world's `clock.control_period_s`).
     pub control_period_s: f64,
     /// Side of the square the own map can cover, centred on the start (m).
@@ -93,6 +98,7 @@ impl AgentConfig {
             odom_noise: OdomNoiseConfig::default(),
             share_period_ticks: 5,
             quiet_when_alone: false,
+            fuse_period_ticks: 5,
             control_period_s: DEFAULT_CONTROL_PERIOD_S,
             extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
             hull_picture_times_s: vec![30.0, 90.0, 180.0],
@@ -169,6 +175,8 @@ pub struct Agent {
     stepped: u64,
     /// The last tick whose radio had a teammate in range (sharing to nobody is skipped).
     last_in_range_tick: Option<u64>,
+    /// `cfg.fuse_period_ticks` rescaled to the control period (at least 1).
+    fuse_period_ticks: u64,
 }
 
 impl Agent {
@@ -238,6 +246,7 @@ impl Agent {
             scans_rejected: 0,
             stepped: 0,
             last_in_range_tick: None,
+            fuse_period_ticks: rescale_ticks(cfg.fuse_period_ticks, dt).max(1),
             cfg,
         }
     }
@@ -361,7 +370,11 @@ impl Agent {
         self.loc.update_frames(tick, self.brain.map_mut());
         {
             let _s = profile::scope(Stage::Fusion);
-            self.brain.map_mut().refresh();
+            if (tick + self.cfg.robot_id as u64).is_multiple_of(self.fuse_period_ticks) {
+                self.brain.map_mut().refresh();
+            } else {
+                self.brain.map_mut().refresh_local();
+            }
         }
         let _report = profile::scope(Stage::Report);
         let status = self.status(tick, pose, radio_now.as_ref());

@@ -33,6 +33,32 @@ impl Dgorl {
         extra_inits: &[Pose2],
         walls: Option<&dyn Fn((f64, f64), (f64, f64)) -> f64>,
     ) -> usize {
+        self.solve_with(extra_inits, walls, true)
+    }
+
+    /// The re-solve of a frame the maps already confirm (issue 15: scheduled by need): LM
+    /// on all edges (wall rounds included) from the current hypotheses and `extra_inits`
+    /// only — no coarse multi-start and no wall pattern search, which look for basins the
+    /// hypotheses do not cover yet. Such a frame is placed by map matching; the hypotheses
+    /// only cross-check it (RSSI cost of a match), so they need tracking, not searching.
+    /// Without hypotheses this is [`Self::solve`]. Returns the number of hypotheses.
+    #[allow(clippy::type_complexity)]
+    pub fn track(
+        &mut self,
+        extra_inits: &[Pose2],
+        walls: Option<&dyn Fn((f64, f64), (f64, f64)) -> f64>,
+    ) -> usize {
+        let full = self.hypotheses.is_empty();
+        self.solve_with(extra_inits, walls, full)
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn solve_with(
+        &mut self,
+        extra_inits: &[Pose2],
+        walls: Option<&dyn Fn((f64, f64), (f64, f64)) -> f64>,
+        search: bool,
+    ) -> usize {
         let n = self.edges.len();
         if n < self.cfg.min_edges.max(1) {
             self.hypotheses.clear();
@@ -42,11 +68,15 @@ impl Dgorl {
         let refp = Self::reference(&obs);
 
         // (a) Coarse multi-start on a subsample with the edges' own walls.
-        let coarse_reps = self.coarse_survivors(&obs, refp);
+        let coarse_reps = if search {
+            self.coarse_survivors(&obs, refp)
+        } else {
+            Vec::new()
+        };
         // (b) warm starts, (c) extra inits, then the coarse survivors not already covered.
         let starts = self.starts(extra_inits, coarse_reps, refp);
         let oracle = walls.map(|f| WallOracle::new(f, self.cfg.walls_memo_m));
-        let clusters = self.refine_starts(&obs, &starts, oracle.as_ref(), refp);
+        let clusters = self.refine_starts(&obs, &starts, oracle.as_ref(), refp, search);
         if clusters.is_empty() {
             self.hypotheses.clear();
             return 0;
@@ -144,6 +174,7 @@ impl Dgorl {
         starts: &[(Vector3<f64>, Option<usize>)],
         oracle: Option<&WallOracle>,
         refp: (f64, f64),
+        pattern_search: bool,
     ) -> Vec<Cluster> {
         let mut cands: Vec<Candidate> = starts
             .iter()
@@ -158,7 +189,7 @@ impl Dgorl {
             .filter(|c| c.eval.cost.is_finite() && c.x.iter().all(|v| v.is_finite()))
             .collect();
         let mut clusters = self.cluster(&cands, refp);
-        if let Some(f) = oracle {
+        if let Some(f) = oracle.filter(|_| pattern_search) {
             // Wall counts make the cost piecewise: fixed-wall LM rounds can settle in a cell next
             // to the best one. A small pattern search around each relevant hypothesis crosses
             // such steps; its results join the candidates.

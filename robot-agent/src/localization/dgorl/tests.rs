@@ -656,3 +656,47 @@ fn walls_memo_saves_closure_calls() {
     );
     assert!(err(&memo.best().unwrap().transform, &t_true()).0 < 0.3);
 }
+
+/// `track` follows the hypotheses as edges arrive (same answer as a full solve within LM
+/// noise, with walls too) while asking the walls closure far less; without hypotheses it
+/// is a full solve.
+#[test]
+fn tracking_follows_the_full_solve_for_less() {
+    let (own, peer) = curved(500);
+    let edges = make_edges(&own, &peer, &t_true(), 2.0, 77, 0, &wall_x4);
+    let calls = std::cell::Cell::new(0usize);
+    let counted = |a: (f64, f64), b: (f64, f64)| {
+        calls.set(calls.get() + 1);
+        wall_x4(a, b)
+    };
+    let mut tracked = filled(&edges[..300]);
+    assert!(
+        tracked.track(&[], Some(&counted)) >= 1,
+        "no hypotheses: full solve"
+    );
+    let mut full = filled(&edges[..300]);
+    full.solve(&[], Some(&wall_x4));
+    for e in &edges[300..] {
+        assert!(tracked.add_edge(*e));
+        assert!(full.add_edge(*e));
+    }
+    calls.set(0);
+    assert!(tracked.track(&[], Some(&counted)) >= 1);
+    let tracking_calls = calls.get();
+    calls.set(0);
+    full.solve(&[], Some(&counted));
+    let full_calls = calls.get();
+    let (t, f) = (tracked.best().unwrap(), full.best().unwrap());
+    let (et, ey) = err(&t.transform, &f.transform);
+    assert!(
+        et < 0.05 && ey < 0.02,
+        "tracked {:?} full {:?}",
+        t.transform,
+        f.transform
+    );
+    assert!(err(&t.transform, &t_true()).0 < 0.3);
+    assert!(
+        tracking_calls * 3 < full_calls,
+        "closure calls: tracking {tracking_calls}, full {full_calls}"
+    );
+}

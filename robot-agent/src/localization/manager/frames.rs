@@ -120,7 +120,16 @@ impl Localizer {
         }
         p.new_edges = 0;
         let walls: Option<WallsFn> = if seal { Some(&walls_fn) } else { None };
-        let n = p.dgorl.solve(&extra, walls);
+        let supported = p.frame.is_some_and(|f| f.map_supported);
+        let search = !supported || p.since_search + 1 >= self.cfg.search_every.max(1);
+        let n = if search {
+            p.since_search = 0;
+            p.dgorl.solve(&extra, walls)
+        } else {
+            p.since_search += 1;
+            self.stats.tracked_solves += 1;
+            p.dgorl.track(&extra, walls)
+        };
         self.stats.solves += 1;
         let hyps = p.dgorl.hypotheses().to_vec();
         let mut frame = p.frame;

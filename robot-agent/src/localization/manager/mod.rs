@@ -66,6 +66,13 @@ pub struct LocalizerConfig {
     /// the next ticks, most overdue first (bounds one tick's cost in a large team, where
     /// the lockstep clock would wait for it). Default 1.
     pub max_solves_per_tick: usize,
+    /// A map-supported frame's DGORL solve only tracks the current hypotheses
+    /// ([`super::dgorl::Dgorl::track`]: no multi-start, no wall pattern search), with a
+    /// full search every this many solves (default 4), so a basin that only new edges
+    /// reveal is still found. Frames without map support are always searched. On the
+    /// bookstore (3 robots, seed 101) the full search was 9.7 of 39 ms of an agent's CPU
+    /// per simulated second (issue 15).
+    pub search_every: u64,
     /// Ticks of own-pose history (and of RSSI waiting for a neighbour's pose) kept: 300 =
     /// 60 s, far longer than a share round trip.
     pub history_ticks: u64,
@@ -112,6 +119,7 @@ impl LocalizerConfig {
             max_solve_backoff: 8,
             backoff_min_neighbours: 4,
             max_solves_per_tick: 1,
+            search_every: 4,
             history_ticks: 300,
             share_points: 10,
             fuse_min_belief: 0.9,
@@ -175,6 +183,8 @@ struct PeerLoc {
     next_solve: Option<u64>,
     /// Current re-solve interval (ticks).
     solve_interval: u64,
+    /// Solves since the last full DGORL search (see [`LocalizerConfig::search_every`]).
+    since_search: u64,
 }
 
 /// Counters of what the localization did (for logs and tests).
@@ -183,6 +193,8 @@ pub struct LocalizerStats {
     pub corrections: u64,
     pub edges: u64,
     pub solves: u64,
+    /// Solves of them that only tracked the hypotheses ([`LocalizerConfig::search_every`]).
+    pub tracked_solves: u64,
     pub matches_tried: u64,
     pub matches_accepted: u64,
     pub matches_rejected_by_rssi: u64,
@@ -314,6 +326,7 @@ impl Localizer {
             applied: None,
             next_solve: None,
             solve_interval: 0,
+            since_search: 0,
         })
     }
 

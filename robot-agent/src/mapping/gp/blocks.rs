@@ -106,7 +106,7 @@ impl GpMap {
                 continue;
             }
             let pl = (cfg.signal_var / var) as f32;
-            let mut p = self.prec[i] + (pl - 1.0);
+            let mut p = self.prec_at(i) + (pl - 1.0);
             let mut e = self.eta[i] + mu as f32 * pl;
             if p > cfg.max_precision_ratio {
                 let s = cfg.max_precision_ratio / p;

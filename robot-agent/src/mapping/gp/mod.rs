@@ -65,6 +65,9 @@ use ipc_types::tiles::{
 };
 
 use super::logodds::{ScanStats, DEFAULT_EXTENT_M};
+
+/// Bits of the prior precision 1.0 (a stored 0 reads as 1.0).
+const PRIOR_PREC_BITS: u32 = 0x3f80_0000;
 use super::CellRect;
 use training::Scratch;
 
@@ -182,7 +185,9 @@ pub struct GpMap {
     tiles_side: usize,
     min_t: i32,
     /// Per GP cell: precision in units of the prior precision (1 = prior) and η = p·μ.
-    prec: Vec<f32>,
+    /// Stored as bits XOR [`PRIOR_PREC_BITS`] (exact both ways), so the prior is all-zero
+    /// memory and the pages of never observed cells stay unbacked (issue 15: RSS).
+    prec: Vec<u32>,
     eta: Vec<f32>,
     /// i8 view per map cell.
     view: Vec<i8>,
@@ -230,7 +235,7 @@ impl GpMap {
             min_gg: -(gside as i64 / 2),
             tiles_side,
             min_t: -(tiles_side as i32 / 2),
-            prec: vec![1.0; gside * gside],
+            prec: vec![0; gside * gside],
             eta: vec![0.0; gside * gside],
             view: vec![0; side * side],
             hits: vec![0; (side * side).div_ceil(64)],
@@ -302,10 +307,16 @@ impl GpMap {
         self.index(gx, gy).map_or(0, |i| self.view[i])
     }
 
+    /// Precision (units of the prior precision) of the GP cell at dense GP index `i`.
+    #[inline]
+    pub(crate) fn prec_at(&self, i: usize) -> f32 {
+        f32::from_bits(self.prec[i] ^ PRIOR_PREC_BITS)
+    }
+
     /// `(μ, σ²/σ²_prior)` of the GP cell at dense GP index `i`.
     #[inline]
     pub(crate) fn gp_value_at_index(&self, i: usize) -> (f32, f32) {
-        let p = self.prec[i];
+        let p = self.prec_at(i);
         (self.eta[i] / p, 1.0 / p)
     }
 
@@ -361,7 +372,7 @@ impl GpMap {
     /// Sets a GP cell (dense index) and refreshes its view cells, counters and dirty flags.
     fn store_gp(&mut self, i: usize, prec: f32, eta: f32) {
         let (om, ov) = self.gp_value_at_index(i);
-        self.prec[i] = prec;
+        self.prec[i] = prec.to_bits() ^ PRIOR_PREC_BITS;
         self.eta[i] = eta;
         let (m, v) = self.gp_value_at_index(i);
         let lx = i % self.gside;

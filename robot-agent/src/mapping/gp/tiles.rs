@@ -61,7 +61,7 @@ impl GpMap {
             let (lx, ly) = (slot % self.tiles_side, slot / self.tiles_side);
             let any = (0..GP_TILE_CELLS).any(|cy| {
                 let i = (ly * GP_TILE_CELLS + cy) * self.gside + lx * GP_TILE_CELLS;
-                self.prec[i..i + GP_TILE_CELLS].iter().any(|&p| p != 1.0)
+                self.prec[i..i + GP_TILE_CELLS].iter().any(|&p| p != 0)
             });
             if any {
                 let (tx, ty) = self.slot_tile(slot);

@@ -28,10 +28,9 @@ impl TeamMap {
             };
             for i in 0..g.mu.len() {
                 let (m, v) = own.gp_value_at_index(i);
-                g.mu[i] = m;
-                g.var[i] = v;
+                g.set(i, m, v);
             }
-            self.fused.copy_from_slice(own.raw());
+            super::copy_changed(&mut self.fused, own.raw());
             self.fused_observed = own.observed_cells();
             self.fused_bbox = own.observed_bbox();
             for nb in self.neighbours.values() {
@@ -61,11 +60,16 @@ impl TeamMap {
                 }
             }
         }
+        self.refresh_gp_tiles(tiles);
+        self.rebox_if_needed();
+    }
+
+    /// Re-fuses the given own tiles (GP branch).
+    pub(super) fn refresh_gp_tiles(&mut self, tiles: impl IntoIterator<Item = (i32, i32)>) {
         let mut scratch = FuseScratch::default();
         for (tx, ty) in tiles {
             self.recompute_gp_tile(tx, ty, &mut scratch);
         }
-        self.rebox_if_needed();
     }
 
     /// Fuses one own-frame tile from the own GP map and every placed neighbour (Eq. 7).
@@ -166,8 +170,7 @@ impl TeamMap {
         };
         for (k, (i, cells)) in views.into_iter().enumerate() {
             let (m, v) = sc.out[k];
-            g.mu[i] = m;
-            g.var[i] = v;
+            g.set(i, m, v);
             let (lx, ly) = (i % gside, i / gside);
             for (d, &q) in cells.iter().enumerate() {
                 let (dx, dy) = (d % GP_CELL_FACTOR, d / GP_CELL_FACTOR);

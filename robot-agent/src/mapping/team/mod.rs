@@ -86,11 +86,39 @@ impl Default for FusionConfig {
 
 /// The fused GP grid: per own GP cell, mean and variance ratio σ'²/σ²_prior (may exceed 1
 /// where sources disagree).
+///
+/// Memory (issue 15): the grid is dense over the whole extent, but only cells some source
+/// observed are ever written, so its pages stay unbacked (zero pages) elsewhere. For that
+/// the prior must be all-zero bits: the variance is kept as its bits XOR the bits of 1.0
+/// ([`PRIOR_VAR_BITS`]), exact both ways, and the full recompute writes only cells that
+/// change.
 #[derive(Debug, Clone)]
 struct GpFused {
     mu: Vec<f32>,
-    var: Vec<f32>,
+    var_bits: Vec<u32>,
     theta: f32,
+}
+
+/// Bits of the prior variance ratio 1.0: a stored 0 reads as 1.0.
+const PRIOR_VAR_BITS: u32 = 0x3f80_0000;
+
+impl GpFused {
+    #[inline]
+    fn var(&self, i: usize) -> f32 {
+        f32::from_bits(self.var_bits[i] ^ PRIOR_VAR_BITS)
+    }
+
+    /// Stores `(μ, σ²)` at `i`, writing only what changes.
+    #[inline]
+    fn set(&mut self, i: usize, mu: f32, var: f32) {
+        if self.mu[i].to_bits() != mu.to_bits() {
+            self.mu[i] = mu;
+        }
+        let v = var.to_bits() ^ PRIOR_VAR_BITS;
+        if self.var_bits[i] != v {
+            self.var_bits[i] = v;
+        }
+    }
 }
 
 /// Own map + neighbours' tiles, fused into one grid in the own `odom` frame.
@@ -131,7 +159,7 @@ impl TeamMap {
             let (gside, _) = g.gp_geometry();
             GpFused {
                 mu: vec![0.0; gside * gside],
-                var: vec![1.0; gside * gside],
+                var_bits: vec![0; gside * gside],
                 theta: g.config().theta,
             }
         });
@@ -256,7 +284,7 @@ impl TeamMap {
     pub fn fused_gp_cell(&self, ggx: i64, ggy: i64) -> Option<(f32, f32)> {
         let g = self.gp.as_ref()?;
         let i = self.own.as_gp()?.gp_index(ggx, ggy)?;
-        Some((g.mu[i], g.var[i]))
+        Some((g.mu[i], g.var(i)))
     }
 
     /// Fused GP values at a metric point of the own frame (see [`Self::fused_gp_cell`]).
@@ -312,6 +340,48 @@ impl TeamMap {
     /// The grid's covered rectangle (same as the own map's).
     pub fn bounds(&self) -> CellRect {
         self.own.bounds()
+    }
+
+    /// The cheap per-tick part of [`Self::refresh`] (issue 15): re-fuses now only the own
+    /// tiles dirtied by scans that no placed neighbour covers (there the fused tile is the
+    /// own tile, a copy); every other piece of work — own tiles other sources share, newly
+    /// arrived neighbour tiles, re-placements — waits for the next [`Self::refresh`]. A tile
+    /// in lidar range is dirtied by nearly every scan and a neighbour's tiles arrive every
+    /// share period, so waiting merges many re-fusions of the same tile into one, and each
+    /// multi-source re-fusion costs one EM mixture over all its sources. A full refresh
+    /// gives exactly what refreshing every tick would have given (fusion is a function of
+    /// the current sources per tile), so planning, which refreshes first, sees the same map.
+    pub fn refresh_local(&mut self) {
+        if self.full {
+            return;
+        }
+        let mut now = Vec::new();
+        for t in self.own.take_fuse_dirty() {
+            if self.covered_by_neighbour(t) {
+                self.pending_tiles.insert(t);
+            } else {
+                now.push(t);
+            }
+        }
+        if self.gp.is_some() {
+            self.refresh_gp_tiles(now);
+        } else {
+            for (tx, ty) in now {
+                self.recompute(tile_rect(tx, ty));
+            }
+        }
+    }
+
+    /// Whether some placed neighbour's tiles land in own tile `t`.
+    fn covered_by_neighbour(&self, t: (i32, i32)) -> bool {
+        self.neighbours
+            .values()
+            .any(|n| n.inverse.is_some() && n.covers.contains(&t))
+    }
+
+    /// Work waiting for the next [`Self::refresh`]: own tiles and neighbour-tile regions.
+    pub fn pending_work(&self) -> (usize, usize) {
+        (self.pending_tiles.len(), self.pending.len())
     }
 
     /// Brings the fused grid up to date (incremental; see the module docs).
@@ -376,7 +446,7 @@ impl TeamMap {
         self.pending.clear();
         self.pending_tiles.clear();
         self.own.take_fuse_dirty();
-        self.fused.copy_from_slice(self.own.raw());
+        copy_changed(&mut self.fused, self.own.raw());
         self.fused_observed = self.own.observed_cells();
         self.fused_bbox = self.own.observed_bbox();
         let mut rects = Vec::new();
@@ -446,6 +516,15 @@ impl TeamMap {
                     }
                 }
             }
+        }
+    }
+}
+
+/// `dst = src`, writing only the cells that differ (untouched pages stay unbacked).
+fn copy_changed(dst: &mut [i8], src: &[i8]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        if *d != s {
+            *d = s;
         }
     }
 }

@@ -268,10 +268,13 @@ fn gp_own_only_and_incremental_equals_full() {
     b.full = true;
     b.refresh();
     let (ga, gb) = (a.gp.as_ref().unwrap(), b.gp.as_ref().unwrap());
-    if let Some(i) = (0..ga.mu.len()).find(|&i| ga.mu[i] != gb.mu[i] || ga.var[i] != gb.var[i]) {
+    if let Some(i) = (0..ga.mu.len()).find(|&i| ga.mu[i] != gb.mu[i] || ga.var(i) != gb.var(i)) {
         panic!(
             "cell {i}: incremental ({}, {}) full ({}, {})",
-            ga.mu[i], ga.var[i], gb.mu[i], gb.var[i]
+            ga.mu[i],
+            ga.var(i),
+            gb.mu[i],
+            gb.var(i)
         );
     }
     assert!(a.fused == b.fused);
@@ -287,7 +290,7 @@ fn assert_equals_full(a: &TeamMap, what: &str) {
     b.full = true;
     b.refresh();
     if let (Some(ga), Some(gb)) = (a.gp.as_ref(), b.gp.as_ref()) {
-        let diff = (0..ga.mu.len()).find(|&i| ga.mu[i] != gb.mu[i] || ga.var[i] != gb.var[i]);
+        let diff = (0..ga.mu.len()).find(|&i| ga.mu[i] != gb.mu[i] || ga.var(i) != gb.var(i));
         assert!(diff.is_none(), "{what}: GP cell {diff:?} differs");
     }
     assert!(a.fused == b.fused, "{what}: fused views differ");
@@ -333,5 +336,61 @@ fn replacing_a_neighbour_is_incremental_and_equals_full() {
         a.refresh();
         assert_equals_full(&a, "forgotten");
         assert_eq!(a.explored_cells(), a.own().observed_cells());
+    }
+}
+
+/// `refresh_local` re-fuses at once only own tiles no neighbour covers (there the fused map
+/// is the own map) and leaves the rest for the next `refresh`, after which the map equals
+/// one refreshed after every change.
+#[test]
+fn local_refresh_defers_shared_tiles_and_catches_up_exactly() {
+    for gp in [false, true] {
+        let mut a = if gp {
+            gp_team()
+        } else {
+            TeamMap::new(LogOddsMap::new(20.0))
+        };
+        let tile = |tx: i32, k: usize| {
+            if gp {
+                gp_tile(tx, 0, -0.6 + 0.2 * k as f32, 0.2, 1 + k as u64)
+            } else {
+                uniform_tile(tx, 0, -20 + 9 * k as i8, 1 + k as u64)
+            }
+        };
+        // The neighbour covers the tiles right of the origin only.
+        a.set_neighbour_transform(2, Pose2::new(1.6, 0.0, 0.0));
+        a.insert_neighbour_tile(2, &tile(0, 0));
+        a.refresh();
+        let mut every_tick = a.clone();
+        for k in 0..4 {
+            let pose = Pose2::new(0.1 * k as f64, 0.05, std::f64::consts::PI * (k % 2) as f64);
+            let s = scan(&[2.5; 361]);
+            a.integrate_scan(pose, &s);
+            every_tick.integrate_scan(pose, &s);
+            a.insert_neighbour_tile(2, &tile(k as i32 % 2, k + 1));
+            every_tick.insert_neighbour_tile(2, &tile(k as i32 % 2, k + 1));
+            a.refresh_local();
+            every_tick.refresh();
+            // Left of the neighbour's cover the local refresh is already exact.
+            for gy in -40..40 {
+                for gx in -60..-2 {
+                    assert_eq!(
+                        a.fused_cell(gx, gy),
+                        every_tick.fused_cell(gx, gy),
+                        "gp {gp}"
+                    );
+                }
+            }
+        }
+        let (tiles, regions) = a.pending_work();
+        assert!(
+            tiles > 0 && regions > 0,
+            "shared work waits: {tiles} {regions}"
+        );
+        a.refresh();
+        assert_eq!(a.pending_work(), (0, 0));
+        assert!(a.fused == every_tick.fused, "gp {gp}: caught up");
+        assert_eq!(a.explored_cells(), every_tick.explored_cells());
+        assert_equals_full(&a, "after local refreshes");
     }
 }
