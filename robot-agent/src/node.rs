@@ -191,8 +191,26 @@ impl Sensors {
     }
 }
 
+/// Large transient buffers (costmaps, distance fields, frontier and hull grids of a replan)
+/// go straight to `mmap` and back to the system when freed (issue 15: RSS). glibc's default
+/// raises its mmap threshold to the size of every freed mapping (up to 32 MiB), after which
+/// such buffers come from the heap and stay resident after the replan; a fixed threshold
+/// turns that off, and a 1 MiB trim threshold returns a heap top left free.
+fn fix_malloc_thresholds() {
+    // SAFETY: mallopt only sets allocator parameters; called before the agent's threads
+    // and allocations of note exist.
+    let ok = unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 * 1024) == 1
+            && libc::mallopt(libc::M_TRIM_THRESHOLD, 1024 * 1024) == 1
+    };
+    if !ok {
+        warn!("mallopt refused the malloc thresholds; transient buffers may stay resident");
+    }
+}
+
 /// Runs one agent until the world is gone or termination is requested.
 pub fn run(args: AgentArgs) -> Result<()> {
+    fix_malloc_thresholds();
     let me = args.robot_id;
     let ports = Ports::open(&args.bus, me, args.robots)?;
     let mut agent = Agent::new(args.agent_config());
