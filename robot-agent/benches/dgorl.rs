@@ -99,6 +99,14 @@ fn solve(c: &mut Criterion) {
             BatchSize::SmallInput,
         )
     });
+    // Issue 15: the re-solve of a map-supported frame only tracks its hypotheses.
+    c.bench_function("dgorl_track_warm_walls_300_edges", |b| {
+        b.iter_batched(
+            || walled.clone(),
+            |mut d| black_box(d.track(&[], Some(&wall))),
+            BatchSize::SmallInput,
+        )
+    });
 }
 
 criterion_group!(benches, solve);
