@@ -5,7 +5,8 @@ use std::collections::BTreeSet;
 
 use ipc_types::frames::Pose2;
 use ipc_types::tiles::{
-    gp_view, hits_view_of, TileStore, GP_CELL_FACTOR, GP_CELL_M, GP_TILE_CELLS,
+    gp_dequantize_mean, gp_dequantize_var_ratio, gp_view, hits_view_of, TileStore, GP_CELL_FACTOR,
+    GP_CELL_M, GP_TILE_AREA, GP_TILE_CELLS,
 };
 
 use super::{placed_tile_rect, FusionConfig, TeamMap};
@@ -91,6 +92,7 @@ impl TeamMap {
             .filter(|(s, _, _)| !s.gp.is_empty())
             .collect();
         let s = 1 + placed.len();
+        let mut samplers: Vec<GpSampler> = placed.iter().map(|p| GpSampler::new(p.0)).collect();
         let t = GP_TILE_CELLS as i64;
         let (g0x, g0y) = (tx as i64 * t, ty as i64 * t);
         sc.cells.clear();
@@ -107,9 +109,10 @@ impl TeamMap {
                     (ggx as f64 + 0.5) * GP_CELL_M,
                     (ggy as f64 + 0.5) * GP_CELL_M,
                 );
-                for (store, inv, _) in &placed {
+                for (k, (_, inv, _)) in placed.iter().enumerate() {
                     let (xj, yj) = inv.transform_point(x, y);
-                    sc.vals.push(store.gp_at(xj, yj).unwrap_or((0.0, 1.0)));
+                    sc.vals
+                        .push(samplers[k].gp_at(xj, yj).unwrap_or((0.0, 1.0)));
                 }
             }
         }
@@ -194,6 +197,46 @@ impl TeamMap {
                 }
             }
         }
+    }
+}
+
+/// Point lookups of GP values in one neighbour's tiles, remembering the last tile: the
+/// cells of one own tile fall into a few of the neighbour's tiles, so most lookups skip the
+/// map search (issue 15: it was the largest single cost of fusion at 12 robots). Returns
+/// exactly what [`TileStore::gp_at`] returns.
+pub(super) struct GpSampler<'a> {
+    store: &'a TileStore,
+    last: Option<((i32, i32), Option<&'a [u8]>)>,
+}
+
+impl<'a> GpSampler<'a> {
+    pub(super) fn new(store: &'a TileStore) -> Self {
+        Self { store, last: None }
+    }
+
+    /// As [`TileStore::gp_at`].
+    pub(super) fn gp_at(&mut self, x_m: f64, y_m: f64) -> Option<(f32, f32)> {
+        let gx = (x_m / GP_CELL_M).floor();
+        let gy = (y_m / GP_CELL_M).floor();
+        if !(gx.is_finite() && gy.is_finite() && gx.abs() < 1e12 && gy.abs() < 1e12) {
+            return None;
+        }
+        let (gx, gy) = (gx as i64, gy as i64);
+        let t = GP_TILE_CELLS as i64;
+        let key = (gx.div_euclid(t) as i32, gy.div_euclid(t) as i32);
+        let data = match self.last {
+            Some((k, d)) if k == key => d,
+            _ => {
+                let d = self.store.gp.get(&key).map(Vec::as_slice);
+                self.last = Some((key, d));
+                d
+            }
+        }?;
+        let i = gy.rem_euclid(t) as usize * GP_TILE_CELLS + gx.rem_euclid(t) as usize;
+        Some((
+            gp_dequantize_mean(*data.get(i)?),
+            gp_dequantize_var_ratio(*data.get(GP_TILE_AREA + i)?),
+        ))
     }
 }
 

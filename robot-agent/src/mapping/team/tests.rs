@@ -394,3 +394,32 @@ fn local_refresh_defers_shared_tiles_and_catches_up_exactly() {
         assert_equals_full(&a, "after local refreshes");
     }
 }
+
+/// The fusion's cached lookup returns exactly what `TileStore::gp_at` returns, inside,
+/// between and outside stored tiles and for absurd coordinates.
+#[test]
+fn gp_sampler_equals_store_lookup() {
+    let mut store = TileStore::default();
+    for (k, (tx, ty)) in [(0, 0), (1, 0), (-1, -2), (3, 3)].into_iter().enumerate() {
+        assert!(store.insert(&gp_tile(
+            tx,
+            ty,
+            -0.7 + 0.4 * k as f32,
+            0.1 + 0.2 * k as f32,
+            1
+        )));
+    }
+    let mut sampler = mixture::GpSampler::new(&store);
+    let mut n = 0;
+    for i in -90..90 {
+        for j in -90..90 {
+            let (x, y) = (i as f64 * 0.0731 + 0.013, j as f64 * 0.0587 - 0.007);
+            assert_eq!(sampler.gp_at(x, y), store.gp_at(x, y), "at ({x}, {y})");
+            n += store.gp_at(x, y).is_some() as usize;
+        }
+    }
+    assert!(n > 1000, "{n} points inside tiles");
+    for (x, y) in [(f64::NAN, 0.0), (1e300, 0.0), (0.0, -f64::INFINITY)] {
+        assert_eq!(sampler.gp_at(x, y), None);
+    }
+}
