@@ -200,13 +200,16 @@ impl TeamMap {
     }
 }
 
+type LastTile<'a> = ((i32, i32), Option<&'a [u8]>);
+
 /// Point lookups of GP values in one neighbour's tiles, remembering the last tile: the
 /// cells of one own tile fall into a few of the neighbour's tiles, so most lookups skip the
 /// map search (issue 15: it was the largest single cost of fusion at 12 robots). Returns
 /// exactly what [`TileStore::gp_at`] returns.
 pub(super) struct GpSampler<'a> {
     store: &'a TileStore,
-    last: Option<((i32, i32), Option<&'a [u8]>)>,
+    /// The last tile looked up and its data (`None`: not stored).
+    last: Option<LastTile<'a>>,
 }
 
 impl<'a> GpSampler<'a> {
