@@ -3,7 +3,9 @@
 //!
 //! Each line is one JSON object `{"robot", "sim_time_s", "tick", "event", …}` with `event`
 //! one of `goal` (with `source` frontier | region | market | fallback and `kept`: the same
-//! goal area as before), `drop` (with `reason`), `done`, `resumed`, `recovery`. A restarted agent
+//! goal area as before), `drop` (with `reason`), `done`, `resumed`, `recovery`,
+//! `loop-closure` (with `accepted` and the two key frames' `odom` positions
+//! `old_x_m, old_y_m, new_x_m, new_y_m`, drawn on the trajectory plot). A restarted agent
 //! appends to the same file. Reading is forgiving: a line that is not such an object (a
 //! truncated last line of a killed agent, an unknown event, a goal without a known source or
 //! `kept`) is skipped and counted; empty lines are ignored.
@@ -25,7 +27,21 @@ pub struct DecisionTally {
     pub resumed: u64,
     /// "recovery" events (stuck body: barrier window or safety-stop back-off).
     pub recoveries: u64,
+    pub closures_accepted: u64,
+    pub closures_rejected: u64,
+    /// Accepted closures as lines between their key frames (own `odom` frame, m).
+    pub closure_lines: Vec<ClosureLine>,
     pub malformed: u64,
+}
+
+/// An accepted loop closure: the old and the new key frame's positions in the agent's own
+/// `odom` frame.
+pub type ClosureLine = ((f64, f64), (f64, f64));
+
+/// The closure line of a `loop-closure` event, `None` when a position is missing.
+fn closure_line(obj: &serde_json::Map<String, serde_json::Value>) -> Option<ClosureLine> {
+    let f = |k: &str| obj.get(k).and_then(|v| v.as_f64()).filter(|v| v.is_finite());
+    Some(((f("old_x_m")?, f("old_y_m")?), (f("new_x_m")?, f("new_y_m")?)))
 }
 
 impl DecisionTally {
@@ -63,6 +79,17 @@ impl DecisionTally {
             Some("done") => self.done += 1,
             Some("resumed") => self.resumed += 1,
             Some("recovery") => self.recoveries += 1,
+            Some("loop-closure") => match obj.get("accepted").and_then(|a| a.as_bool()) {
+                Some(true) => {
+                    let Some(line) = closure_line(&obj) else {
+                        return false;
+                    };
+                    self.closures_accepted += 1;
+                    self.closure_lines.push(line);
+                }
+                Some(false) => self.closures_rejected += 1,
+                None => return false,
+            },
             _ => return false,
         }
         true
@@ -92,6 +119,8 @@ impl DecisionTally {
         self.done += other.done;
         self.resumed += other.resumed;
         self.recoveries += other.recoveries;
+        self.closures_accepted += other.closures_accepted;
+        self.closures_rejected += other.closures_rejected;
         self.malformed += other.malformed;
     }
 
@@ -104,6 +133,8 @@ impl DecisionTally {
             done_declarations: Some(self.done),
             resumptions: Some(self.resumed),
             recoveries: Some(self.recoveries),
+            loop_closures_accepted: Some(self.closures_accepted),
+            loop_closures_rejected: Some(self.closures_rejected),
             decision_log_malformed_lines: Some(self.malformed),
         }
     }
@@ -168,6 +199,9 @@ mod tests {
 {"event":"goal","source":"market","tick":43}
 {"event":"drop","tick":44}
 {"event":"nap","tick":45}
+{"event":"loop-closure","tick":50,"accepted":true,"reason":null,"old_keyframe":3,"new_keyframe":40,"old_x_m":1.0,"old_y_m":2.0,"new_x_m":1.2,"new_y_m":2.1}
+{"event":"loop-closure","tick":60,"accepted":false,"reason":"too few inliers","old_keyframe":4,"new_keyframe":44,"old_x_m":1.0,"old_y_m":2.0,"new_x_m":1.2,"new_y_m":2.1}
+{"event":"loop-closure","tick":61,"accepted":true,"old_x_m":1.0}
 [1, 2]
 {"event":"goal","kept":false,"sour"#;
 
@@ -188,9 +222,11 @@ mod tests {
         assert_eq!(t.drops.get("predicted-occupied"), Some(&2));
         assert_eq!(t.done, 1);
         assert_eq!(t.resumed, 1);
+        assert_eq!((t.closures_accepted, t.closures_rejected), (1, 1));
+        assert_eq!(t.closure_lines, vec![((1.0, 2.0), (1.2, 2.1))]);
         // Unknown source, missing kept, drop without reason, unknown event, not an
-        // object, truncated.
-        assert_eq!(t.malformed, 6);
+        // object, accepted closure without its positions, truncated.
+        assert_eq!(t.malformed, 7);
         assert_eq!(DecisionTally::parse(""), DecisionTally::default());
     }
 
@@ -208,7 +244,9 @@ mod tests {
         let a0 = &report.agents[0].decisions;
         assert_eq!(a0.goal_sources.unwrap().total(), 3);
         assert_eq!(a0.done_declarations, Some(1));
-        assert_eq!(a0.decision_log_malformed_lines, Some(6));
+        assert_eq!(a0.decision_log_malformed_lines, Some(7));
+        assert_eq!(a0.loop_closures_accepted, Some(1));
+        assert_eq!(a0.loop_closures_rejected, Some(1));
         assert_eq!(report.agents[1].decisions, DecisionCounts::default());
         assert_eq!(report.team.decisions.goals_total, Some(4));
         assert!((report.team.region_goal_share.unwrap() - 2.0 / 3.0).abs() < 1e-12);
@@ -217,6 +255,8 @@ mod tests {
         assert_eq!(v["agents"][0]["drops"]["predicted-occupied"], 2);
         assert!(v["agents"][1]["goal_sources"].is_null());
         assert_eq!(v["team"]["done_declarations"], 1);
+        assert_eq!(v["agents"][0]["loop_closures_accepted"], 1);
+        assert_eq!(v["team"]["loop_closures_rejected"], 1);
         // No log at all: every field null.
         fill(&mut report, &[None, None]);
         assert_eq!(report.team.decisions, DecisionCounts::default());

@@ -9,7 +9,8 @@ use ipc_types::raster::GreyImage;
 use ipc_types::Pose2;
 use world_server::world::World;
 
-use crate::evaluation::figures::{self, AgentPaths, LinePlot, Series};
+use crate::evaluation::decisions;
+use crate::evaluation::figures::{self, AgentPaths, ClosureSegment, LinePlot, Series};
 use crate::evaluation::maps::render_ground_truth;
 use crate::evaluation::record::{ProgressSample, RunRecord};
 use crate::evaluation::report::csv::{read_progress, ProgressRow};
@@ -111,14 +112,37 @@ pub fn write_run_plots(dir: &Path, record: &RunRecord, world: &World) -> Result<
             )
         })
         .collect();
-    figures::write_trajectory_plot(
+    let closures = closure_segments(dir, record);
+    let what = if closures.is_empty() {
+        String::new()
+    } else {
+        ", loop closures (magenta)".to_string()
+    };
+    figures::write_trajectory_plot_with_closures(
         &plots.join("trajectories.png"),
-        &format!("True (solid) and estimated (dashed) paths — {title}"),
+        &format!("True (solid) and estimated (dashed) paths{what} — {title}"),
         &render_ground_truth(world),
         world_to_pixel(world),
         &paths,
+        &closures,
     )?;
     Ok(())
+}
+
+/// The accepted loop closures of every agent's decision log (`logs/decisions-<i>.jsonl`),
+/// placed in `world` by the agent's true start pose as its estimated path is.
+fn closure_segments(dir: &Path, record: &RunRecord) -> Vec<ClosureSegment> {
+    let ids: Vec<usize> = record.agents.iter().map(|a| a.id).collect();
+    let tallies = decisions::read_logs(&dir.join("logs"), ids.iter().copied());
+    let mut out = Vec::new();
+    for (id, tally) in ids.iter().zip(tallies) {
+        let start = record.starts.get(*id).copied().unwrap_or(Pose2::IDENTITY);
+        let place = |(x, y): (f64, f64)| start.transform_point(x, y);
+        for (a, b) in tally.map(|t| t.closure_lines).unwrap_or_default() {
+            out.push((place(a), place(b)));
+        }
+    }
+    out
 }
 
 /// One series per agent of an optional per-agent progress column over simulated time.
@@ -427,6 +451,44 @@ mod tests {
         let team = GreyImage::read_pgm(&dir.path().join("maps/gp-belief-team.pgm")).unwrap();
         assert!(team.get(5, world.height - 1 - 5).unwrap() > 245);
         assert_eq!(team.get(35, world.height - 1 - 35), Some(0));
+    }
+
+    /// The run's trajectory plot draws the accepted closures of the decision logs, placed
+    /// by the agent's true start: magenta pixels with a closure logged, none without.
+    #[test]
+    fn run_trajectory_plot_draws_logged_closures() {
+        let world = boxed_world(60, 60, 0.0, 0.0);
+        let mut record = sample_record(&world);
+        record.agents.truncate(1);
+        record.starts = vec![Pose2::new(1.0, 1.0, 0.0)];
+        let dir = tempfile::tempdir().unwrap();
+        let magenta = |dir: &Path| {
+            let f = std::fs::File::open(dir.join("plots/trajectories.png")).unwrap();
+            let mut r = png::Decoder::new(std::io::BufReader::new(f))
+                .read_info()
+                .unwrap();
+            let mut buf = vec![0; r.output_buffer_size()];
+            let info = r.next_frame(&mut buf).unwrap();
+            let ch = info.color_type.samples();
+            buf[..info.buffer_size()]
+                .chunks(ch)
+                .filter(|p| p[..3] == figures::CLOSURE_COLOUR)
+                .count()
+        };
+        write_run_plots(dir.path(), &record, &world).unwrap();
+        assert_eq!(magenta(dir.path()), 0);
+        std::fs::create_dir_all(dir.path().join("logs")).unwrap();
+        std::fs::write(
+            dir.path().join("logs/decisions-0.jsonl"),
+            "{\"event\":\"loop-closure\",\"tick\":9,\"accepted\":true,\"old_x_m\":0.0,\
+             \"old_y_m\":0.0,\"new_x_m\":1.5,\"new_y_m\":1.0}\n\
+             {\"event\":\"loop-closure\",\"tick\":9,\"accepted\":false,\"old_x_m\":0.0,\
+             \"old_y_m\":1.5,\"new_x_m\":1.5,\"new_y_m\":1.5}\n",
+        )
+        .unwrap();
+        write_run_plots(dir.path(), &record, &world).unwrap();
+        let n = magenta(dir.path());
+        assert!(n > 100, "{n} closure pixels");
     }
 
     #[test]

@@ -209,6 +209,13 @@ pub struct DecisionCounts {
     /// off along its trail and turned (`kind` back-off).
     #[serde(default)]
     pub recoveries: Option<u64>,
+    /// "loop-closure" events accepted by the own pose graph (issue 13.3) …
+    #[serde(default)]
+    pub loop_closures_accepted: Option<u64>,
+    /// … and refused (a match gate or the χ² test after optimization). Both 0 when the
+    /// agent logged but its pose graph did not run or found no candidate.
+    #[serde(default)]
+    pub loop_closures_rejected: Option<u64>,
     /// Lines of the log that were skipped (not a JSON object of a known event).
     #[serde(default)]
     pub decision_log_malformed_lines: Option<u64>,

@@ -383,9 +383,17 @@ impl Agent {
             envelope,
             checkpoint,
             picture,
-            events: self.brain.take_events(),
+            events: self.take_events(),
             viz,
         })
+    }
+
+    /// The decision log of this tick: the brain's, then the loop closures.
+    fn take_events(&mut self) -> Vec<BrainEvent> {
+        let mut events = self.brain.take_events();
+        let closures = self.loc.take_closure_events();
+        events.extend(closures.into_iter().map(BrainEvent::LoopClosure));
+        events
     }
 
     /// The scan of this tick, if its header is usable (a bad one is counted and logged

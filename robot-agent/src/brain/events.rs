@@ -2,13 +2,15 @@
 //! one JSON object a line): every goal it picks with its source and utility terms and the
 //! reason of the replan, every goal or frontier it drops with the reason and position, and
 //! the moment it declares exploration done with what frontiers were left and why they did
-//! not count. Positions are in the agent's own `odom` frame.
+//! not count; and every loop closure of the own pose graph, accepted or refused, with its
+//! key frames, score and correction. Positions are in the agent's own `odom` frame.
 
 use serde::Serialize;
 
 pub use crate::exploration::strategy::DropReason;
 use crate::exploration::strategy::GoalTerms;
 use crate::exploration::GoalSource;
+pub use crate::localization::graph::ClosureEvent;
 
 /// Why a replan ran.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -90,4 +92,8 @@ pub enum BrainEvent {
         ticks: u32,
         attempt: u32,
     },
+    /// A loop-closure attempt of the own pose graph that found a candidate: accepted (with
+    /// its correction) or refused (with the gate or χ² test that refused it). Written by
+    /// the localization, logged here so every decision of the agent is in one file.
+    LoopClosure(ClosureEvent),
 }

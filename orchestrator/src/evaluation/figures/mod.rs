@@ -32,7 +32,10 @@ pub use grid::{
 };
 pub use line_plot::{write_line_plot, LinePlot, Series};
 pub use replay_frame::{write_replay_frame, ReplayFrame, ReplayLink, ReplayRobot};
-pub use trajectory::{write_trajectory_plot, AgentPaths};
+pub use trajectory::{
+    write_trajectory_plot, write_trajectory_plot_with_closures, AgentPaths, ClosureSegment,
+    CLOSURE_COLOUR,
+};
 
 /// Width of a line plot, in pixels.
 pub const PLOT_WIDTH: u32 = 900;
@@ -437,6 +440,30 @@ mod tests {
         write_trajectory_plot(&p, "big", &big, |x, y| (x, y), &[]).unwrap();
         let d = decode(&p);
         assert!(d.width < 1000, "{}", d.width);
+    }
+
+    /// Accepted loop closures are drawn (and only then): the closure colour appears on the
+    /// plot with closures, nowhere without them, and a closure half outside is clipped.
+    #[test]
+    fn trajectory_plot_draws_loop_closures() {
+        let dir = tempfile::tempdir().unwrap();
+        let bg = map_image(100, 80, 3);
+        let to_px = |x: f64, y: f64| (x / 0.05, 80.0 - y / 0.05);
+        let truth: Vec<(f64, f64)> = (0..50).map(|i| (0.5 + i as f64 * 0.05, 1.0)).collect();
+        let paths = vec![("robot 0".to_string(), truth.clone(), truth)];
+        let p = dir.path().join("traj.png");
+        write_trajectory_plot(&p, "no closures", &bg, to_px, &paths).unwrap();
+        assert_eq!(count_colour(&decode(&p), CLOSURE_COLOUR), 0);
+        let closures = [((1.0, 1.0), (3.0, 3.0)), ((4.0, 3.0), (40.0, 3.0))];
+        write_trajectory_plot_with_closures(&p, "closures", &bg, to_px, &paths, &closures[..1])
+            .unwrap();
+        let one = count_colour(&decode(&p), CLOSURE_COLOUR);
+        // A 2.8 m line at 8 px per 0.05 m cell: ≥ 400 px long, 1.5 px wide.
+        assert!(one > 400, "{one} closure pixels");
+        write_trajectory_plot_with_closures(&p, "closures", &bg, to_px, &paths, &closures)
+            .unwrap();
+        let two = count_colour(&decode(&p), CLOSURE_COLOUR);
+        assert!(two > one + 10, "{two} vs {one}");
     }
 
     #[test]

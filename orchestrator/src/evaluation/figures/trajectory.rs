@@ -14,6 +14,14 @@ use super::{series_colour, BLACK, TITLE_SIZE};
 /// positions in metres.
 pub type AgentPaths = (String, Vec<(f64, f64)>, Vec<(f64, f64)>);
 
+/// One accepted loop closure of an agent's pose graph: its two key frames' world positions
+/// (m), drawn as a line between them.
+pub type ClosureSegment = ((f64, f64), (f64, f64));
+
+/// Colour of the loop-closure lines (not in the series palette, so it reads as its own
+/// layer over every agent's paths).
+pub const CLOSURE_COLOUR: [u8; 3] = [0xff, 0x00, 0xff];
+
 /// Largest background drawn by [`write_trajectory_plot`], in pixels.
 const TRAJ_MAX_W: f64 = 860.0;
 const TRAJ_MAX_H: f64 = 680.0;
@@ -32,6 +40,20 @@ pub fn write_trajectory_plot(
     world_to_pixel: impl Fn(f64, f64) -> (f64, f64),
     paths: &[AgentPaths],
 ) -> anyhow::Result<()> {
+    write_trajectory_plot_with_closures(path, title, background, world_to_pixel, paths, &[])
+}
+
+/// [`write_trajectory_plot`] with the agents' accepted loop closures drawn over the paths:
+/// a [`CLOSURE_COLOUR`] line between the two key frames of each, dots at both ends, and a
+/// legend entry with their number.
+pub fn write_trajectory_plot_with_closures(
+    path: &Path,
+    title: &str,
+    background: &GreyImage,
+    world_to_pixel: impl Fn(f64, f64) -> (f64, f64),
+    paths: &[AgentPaths],
+    closures: &[ClosureSegment],
+) -> anyhow::Result<()> {
     if background.width() == 0 || background.height() == 0 {
         bail!(
             "trajectory background image is empty ({}×{})",
@@ -46,7 +68,15 @@ pub fn write_trajectory_plot(
     let ih = ((bh * s).round() as usize).max(1);
     let (sx, sy) = (iw as f64 / bw, ih as f64 / bh);
 
-    let entries = path_legend(paths);
+    let mut entries = path_legend(paths);
+    if !closures.is_empty() {
+        entries.push(LegendEntry {
+            label: format!("loop closures ({})", closures.len()),
+            colour: CLOSURE_COLOUR,
+            width: 1.5,
+            dash: None,
+        });
+    }
     let pad = 16usize;
     let probe = Canvas::new(1, 1)?;
     let legend_w = legend_width(&probe, &entries).ceil() as usize;
@@ -87,7 +117,8 @@ pub fn write_trajectory_plot(
         let q = (ox as f64 + u * sx, oy as f64 + v * sy);
         good_point(q).then_some(q)
     };
-    draw_paths(&mut c, paths, rect, to_canvas);
+    draw_paths(&mut c, paths, rect, &to_canvas);
+    draw_closures(&mut c, closures, rect, &to_canvas);
     draw_legend(&mut c, (ox + iw + pad) as f32, oy as f32, &entries);
     c.save(path)
 }
@@ -121,6 +152,27 @@ fn path_legend(paths: &[AgentPaths]) -> Vec<LegendEntry> {
         });
     }
     entries
+}
+
+/// The closures' lines (clipped to `rect`) and their end dots.
+fn draw_closures(
+    c: &mut Canvas,
+    closures: &[ClosureSegment],
+    rect: (f64, f64, f64, f64),
+    to_canvas: impl Fn((f64, f64)) -> Option<(f64, f64)>,
+) {
+    for &(a, b) in closures {
+        let (lines, singles) = clip_polylines([to_canvas(a), to_canvas(b)], rect);
+        for l in &lines {
+            c.polyline(l, CLOSURE_COLOUR, 1.5, None);
+            for p in [l.first(), l.last()].into_iter().flatten() {
+                c.circle(p.0, p.1, 2.5, CLOSURE_COLOUR, None);
+            }
+        }
+        for p in singles {
+            c.circle(p.0, p.1, 2.5, CLOSURE_COLOUR, None);
+        }
+    }
 }
 
 /// Each agent's estimated (dashed) then true (solid) path, clipped to `rect`, and a dot on

@@ -322,9 +322,11 @@ fn drops_cell(drops: Option<&std::collections::BTreeMap<String, u64>>) -> String
 fn decisions_section(md: &mut String, report: &Report) {
     md.push_str(
         "\n## Decisions (logs/decisions-<i>.jsonl)\n\nNew goals by source (a kept goal is not \
-         new), every goal event, drops by reason, \"done\" declarations.\n\n\
+         new), every goal event, drops by reason, \"done\" declarations, loop closures of the own \
+         pose graph (accepted / refused).\n\n\
          | id | frontier | region | market | fallback | goal events | drops | done | resumed | \
-         stuck recoveries | malformed lines |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+         stuck recoveries | loop closures | malformed lines |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows: Vec<(String, &crate::evaluation::schema::DecisionCounts)> = report
         .agents
@@ -336,7 +338,7 @@ fn decisions_section(md: &mut String, report: &Report) {
         let g = d.goal_sources;
         put_line!(
             md,
-            "| {id} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {id} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} / {} | {} |",
             opt_u64(g.map(|g| g.frontier)),
             opt_u64(g.map(|g| g.region)),
             opt_u64(g.map(|g| g.market)),
@@ -346,6 +348,8 @@ fn decisions_section(md: &mut String, report: &Report) {
             opt_u64(d.done_declarations),
             opt_u64(d.resumptions),
             opt_u64(d.recoveries),
+            opt_u64(d.loop_closures_accepted),
+            opt_u64(d.loop_closures_rejected),
             opt_u64(d.decision_log_malformed_lines),
         );
     }

@@ -192,6 +192,8 @@ mod tests {
             "done_declarations",
             "resumptions",
             "recoveries",
+            "loop_closures_accepted",
+            "loop_closures_rejected",
             "decision_log_malformed_lines",
             "region_goal_share",
         ] {

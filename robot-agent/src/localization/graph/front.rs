@@ -12,8 +12,9 @@
 //! mostly ahead of the robot's next observations (the next scans of the same place
 //! overwrite it).
 
-use ipc_types::frames::Pose2;
+use ipc_types::frames::{normalize_angle, Pose2};
 use ipc_types::scan::{OwnedScan, Scan};
+use serde::Serialize;
 use tracing::info;
 
 use super::closure::{self, ClosureConfig, ClosureOutcome};
@@ -30,6 +31,45 @@ pub struct ClosureStats {
     /// Edges the optimization dropped (χ²).
     pub rejected: u64,
     pub map_rebuilds: u64,
+}
+
+/// One closure attempt that found a candidate, for the decision log (`loop-closure`
+/// events in `logs/decisions-<i>.jsonl`): which key frames, what the match scored, and
+/// either the correction it made or why it was refused. Positions are the two key frames'
+/// in the own `odom` frame after the attempt (optimized when accepted), so a plot can draw
+/// the closure as a line between them.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClosureEvent {
+    pub tick: u64,
+    pub accepted: bool,
+    /// Why it was refused (a gate of [`closure::detect`] or the χ² test after
+    /// optimization); `None` when accepted.
+    pub reason: Option<&'static str>,
+    /// Key-frame indices (old, new) and their ticks.
+    pub old_keyframe: usize,
+    pub new_keyframe: usize,
+    pub old_tick: u64,
+    pub old_x_m: f64,
+    pub old_y_m: f64,
+    pub new_x_m: f64,
+    pub new_y_m: f64,
+    /// Path travelled between the two key frames (m).
+    pub travel_m: f64,
+    /// Share of the local map's points near a submap wall, overlapping points, RMS
+    /// residual after refinement (NaN → null when the match did not get that far).
+    pub inliers: f64,
+    pub overlap: usize,
+    pub rms_m: Option<f64>,
+    /// χ² of the loop edge after optimization (accepted or rejected by it; null for gates).
+    pub chi2: Option<f64>,
+    /// The newest key frame's correction (after − before) and the largest shift of any key
+    /// frame (accepted only; 0 otherwise).
+    pub dx_m: f64,
+    pub dy_m: f64,
+    pub dyaw_deg: f64,
+    pub max_node_shift_m: f64,
+    /// The filter's scan map was rebuilt from the key frames at their optimized poses.
+    pub map_rebuilt: bool,
 }
 
 /// A correction to apply to the own-pose filter.
@@ -51,6 +91,8 @@ pub struct LoopCloser {
     cooldown: usize,
     stats: ClosureStats,
     full_logged: bool,
+    /// Attempts since the last [`LoopCloser::take_events`].
+    events: Vec<ClosureEvent>,
     /// Largest key-frame shift of a solve below which the scan map is kept (0.02 m).
     pub rebuild_min_shift_m: f64,
 }
@@ -64,6 +106,7 @@ impl LoopCloser {
             cooldown: 0,
             stats: ClosureStats::default(),
             full_logged: false,
+            events: Vec::new(),
             rebuild_min_shift_m: 0.02,
         }
     }
@@ -74,6 +117,40 @@ impl LoopCloser {
 
     pub fn graph(&self) -> &PoseGraph {
         &self.graph
+    }
+
+    /// The closure attempts since the last call, oldest first.
+    pub fn take_events(&mut self) -> Vec<ClosureEvent> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// The event of an attempt between key frames `old` and `new` (positions as they are
+    /// now), to be completed by the caller.
+    fn event(&self, tick: u64, old: usize, new: usize, inliers: f64, overlap: usize) -> ClosureEvent {
+        let nodes = self.graph.nodes();
+        let (o, n) = (&nodes[old], &nodes[new]);
+        ClosureEvent {
+            tick,
+            accepted: false,
+            reason: None,
+            old_keyframe: old,
+            new_keyframe: new,
+            old_tick: o.tick,
+            old_x_m: o.pose.x_m,
+            old_y_m: o.pose.y_m,
+            new_x_m: n.pose.x_m,
+            new_y_m: n.pose.y_m,
+            travel_m: n.path_m - o.path_m,
+            inliers,
+            overlap,
+            rms_m: None,
+            chi2: None,
+            dx_m: 0.0,
+            dy_m: 0.0,
+            dyaw_deg: 0.0,
+            max_node_shift_m: 0.0,
+            map_rebuilt: false,
+        }
     }
 
     /// The key frames' scans at their optimized poses, oldest first.
@@ -139,6 +216,10 @@ impl LoopCloser {
                     tick,
                     old, new, reason, inliers, overlap, rms_m, "loop closure rejected: gate"
                 );
+                let mut ev = self.event(tick, old, new, inliers, overlap);
+                ev.reason = Some(reason);
+                ev.rms_m = rms_m.is_finite().then_some(rms_m);
+                self.events.push(ev);
                 return None;
             }
             ClosureOutcome::Found(c) => c,
@@ -158,7 +239,12 @@ impl LoopCloser {
                 "loop closure rejected: χ² after optimization"
             );
         }
-        if out.rejected.iter().any(|r| r.0 == edge) {
+        let mut ev = self.event(tick, c.old, c.new, c.inliers, c.overlap);
+        ev.rms_m = Some(c.rms_m);
+        if let Some(&(_, chi2)) = out.rejected.iter().find(|r| r.0 == edge) {
+            ev.reason = Some("χ² after optimization");
+            ev.chi2 = Some(chi2);
+            self.events.push(ev);
             return None;
         }
         self.stats.accepted += 1;
@@ -170,6 +256,14 @@ impl LoopCloser {
             self.stats.map_rebuilds += 1;
         }
         self.last_front = Some(after);
+        ev.accepted = true;
+        ev.chi2 = Some(self.graph.edge_chi2(edge));
+        ev.dx_m = after.x_m - before.x_m;
+        ev.dy_m = after.y_m - before.y_m;
+        ev.dyaw_deg = normalize_angle(after.yaw_rad - before.yaw_rad).to_degrees();
+        ev.max_node_shift_m = out.max_shift_m;
+        ev.map_rebuilt = rebuild_map;
+        self.events.push(ev);
         info!(
             tick,
             old = c.old,
@@ -178,8 +272,7 @@ impl LoopCloser {
             overlap = c.overlap,
             rms_m = c.rms_m,
             shift_m = before.distance_to(&after),
-            dyaw_deg =
-                ipc_types::frames::normalize_angle(after.yaw_rad - before.yaw_rad).to_degrees(),
+            dyaw_deg = normalize_angle(after.yaw_rad - before.yaw_rad).to_degrees(),
             max_node_shift_m = out.max_shift_m,
             gn_iterations = out.stats.iterations,
             cg_iterations = out.stats.cg_iterations,

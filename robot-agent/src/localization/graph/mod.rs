@@ -34,7 +34,7 @@ use ipc_types::frames::{normalize_angle, Pose2};
 use nalgebra::Matrix3;
 
 pub use closure::{ClosureConfig, ClosureOutcome};
-pub use front::{ClosureStats, LoopCloser, PoseCorrection};
+pub use front::{ClosureEvent, ClosureStats, LoopCloser, PoseCorrection};
 pub use solve::SolveStats;
 
 /// Parameters of the pose graph.

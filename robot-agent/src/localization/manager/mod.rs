@@ -21,7 +21,7 @@ use ipc_types::scan::Scan;
 use ipc_types::Pose2;
 
 use super::dgorl::{Dgorl, DgorlConfig, RadioModel};
-use super::graph::{ClosureConfig, ClosureStats, GraphConfig, LoopCloser};
+use super::graph::{ClosureConfig, ClosureEvent, ClosureStats, GraphConfig, LoopCloser};
 use super::mapmatch::MatchResult;
 use super::pf::{MapSource, ParticleFilter, PfConfig};
 use super::OccupancyView;
@@ -246,6 +246,11 @@ impl Localizer {
     /// What the loop closure did (`None` where it does not run).
     pub fn closure_stats(&self) -> Option<ClosureStats> {
         self.closer.as_ref().map(|c| c.stats())
+    }
+
+    /// The loop-closure attempts since the last call (for the decision log).
+    pub fn take_closure_events(&mut self) -> Vec<ClosureEvent> {
+        self.closer.as_mut().map(LoopCloser::take_events).unwrap_or_default()
     }
 
     pub fn mode(&self) -> Localization {
