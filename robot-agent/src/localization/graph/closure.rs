@@ -13,7 +13,9 @@
 //!    points' distance to the submap's walls, which also gives the edge's information (its
 //!    Hessian, divided by [`ClosureConfig::correlation`] because neighbouring points are not
 //!    independent measurements).
-//! 3. **Gates**: inlier share, overlap, RMS residual. An edge that passes enters the graph;
+//! 3. **Gates**: inlier share, overlap, RMS residual, how far the match would move the
+//!    newest key frame against the drift the travel since the old one allows
+//!    ([`ClosureConfig::max_jump_per_m`]), degeneracy. An edge that passes enters the graph;
 //!    the graph's robust kernel and χ² test may still drop it.
 
 use ipc_types::frames::{normalize_angle, Pose2};
@@ -73,6 +75,14 @@ pub struct ClosureConfig {
     pub max_sigma_yaw_rad: f64,
     /// After an accepted closure, this many key frames pass before the next attempt (3).
     pub cooldown_nodes: usize,
+    /// A match may move the newest key frame at most this far (0.06 m) …
+    pub max_jump_base_m: f64,
+    /// … plus this per metre travelled since the old key frame (0.01): the filter, which
+    /// localizes against the same old walls, drifts about a centimetre per metre, so a
+    /// match asking for more has most likely snapped onto a look-alike (measured on the
+    /// tuning world office seed 1006: every closure that moved a key frame by more than
+    /// this — 0.30 m after 6.9 m, 0.40 m after 16 m — put the robot off by as much).
+    pub max_jump_per_m: f64,
 }
 
 impl Default for ClosureConfig {
@@ -99,6 +109,8 @@ impl Default for ClosureConfig {
             max_sigma_xy_m: 0.03,
             max_sigma_yaw_rad: 0.3f64.to_radians(),
             cooldown_nodes: 3,
+            max_jump_base_m: 0.06,
+            max_jump_per_m: 0.01,
         }
     }
 }
@@ -182,6 +194,15 @@ pub fn detect(g: &PoseGraph, cfg: &ClosureConfig) -> ClosureOutcome {
     };
     if rms > cfg.max_rms_m {
         return gated("residual too large", m.inlier_fraction, m.overlap, rms);
+    }
+    let jump = nodes[new].pose.distance_to(&pose);
+    if jump > cfg.max_jump_base_m + cfg.max_jump_per_m * travel {
+        return gated(
+            "correction larger than the drift since the old key frame allows",
+            m.inlier_fraction,
+            m.overlap,
+            rms,
+        );
     }
     // The Hessian is over the world pose of the new key frame; the edge's error lives in
     // its own frame: Ω = Gᵀ H G with G = diag(R(yaw), 1).

@@ -291,3 +291,54 @@ fn a_revisit_is_detected_and_its_edge_recovers_the_drift() {
         "newest key frame {drift:.3} → {after:.3} m"
     );
 }
+
+/// The loop closer leaves one event per attempt that found a candidate: on the drifting
+/// tour above at least one accepted, with its two key frames' positions and correction,
+/// written to the decision log as a `loop-closure` line.
+#[test]
+fn the_loop_closer_logs_every_attempt() {
+    let world = building();
+    let truth_all = drive(
+        Pose2::new(1.0, 1.0, 0.0),
+        &[(5.5, 1.0), (5.5, 7.5), (1.0, 7.5), (1.0, 1.2), (3.5, 1.0)],
+    );
+    let mut lc = LoopCloser::new(GraphConfig::default(), ClosureConfig::default());
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let origin = truth_all[0];
+    let (mut est, mut prev) = (Pose2::IDENTITY, origin);
+    let mut events = Vec::new();
+    let mut corrections = 0;
+    for (tick, t) in truth_all.iter().enumerate() {
+        // Odometry drifting 0.003° per step (≈ 0.1° per key frame), corrected by whatever the closer hands back.
+        let d = prev.inverse().compose(t);
+        est = est.compose(&Pose2::new(d.x_m, d.y_m, d.yaw_rad + 0.003f64.to_radians()));
+        prev = *t;
+        let (h, r) = world.scan(*t, 1500, &mut rng);
+        let scan = ipc_types::scan::Scan::new(&h, &r).unwrap();
+        if let Some(c) = lc.on_estimate(tick as u64, est, &scan) {
+            est = c.world_from_old.compose(&est);
+            corrections += 1;
+        }
+        events.extend(lc.take_events());
+    }
+    let st = lc.stats();
+    assert_eq!(events.len() as u64, st.attempts, "{st:?}");
+    let accepted: Vec<&ClosureEvent> = events.iter().filter(|e| e.accepted).collect();
+    assert_eq!(accepted.len() as u64, st.accepted);
+    assert_eq!(accepted.len(), corrections);
+    let reasons: Vec<_> = events.iter().map(|e| e.reason).collect();
+    assert!(!accepted.is_empty(), "{st:?} {reasons:?}");
+    for e in &events {
+        assert!(e.old_keyframe < e.new_keyframe && e.travel_m > 0.0, "{e:?}");
+        assert_eq!(e.accepted, e.reason.is_none(), "{e:?}");
+    }
+    let a = accepted[0];
+    let (o, n) = (lc.graph().nodes()[a.old_keyframe].pose, Pose2::new(a.new_x_m, a.new_y_m, 0.0));
+    assert!(o.distance_to(&n) < 2.5, "closure spans {:.2} m", o.distance_to(&n));
+    assert!(a.chi2.is_some_and(|c| c.is_finite()) && a.rms_m.is_some());
+    let line = serde_json::to_value(crate::brain::BrainEvent::LoopClosure(a.clone())).unwrap();
+    assert_eq!(line["event"], "loop-closure");
+    assert_eq!(line["accepted"], true);
+    assert_eq!(line["new_keyframe"], a.new_keyframe);
+    assert!(line["old_x_m"].is_f64() && line["dyaw_deg"].is_f64());
+}
