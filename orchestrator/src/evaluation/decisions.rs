@@ -40,8 +40,15 @@ pub type ClosureLine = ((f64, f64), (f64, f64));
 
 /// The closure line of a `loop-closure` event, `None` when a position is missing.
 fn closure_line(obj: &serde_json::Map<String, serde_json::Value>) -> Option<ClosureLine> {
-    let f = |k: &str| obj.get(k).and_then(|v| v.as_f64()).filter(|v| v.is_finite());
-    Some(((f("old_x_m")?, f("old_y_m")?), (f("new_x_m")?, f("new_y_m")?)))
+    let f = |k: &str| {
+        obj.get(k)
+            .and_then(|v| v.as_f64())
+            .filter(|v| v.is_finite())
+    };
+    Some((
+        (f("old_x_m")?, f("old_y_m")?),
+        (f("new_x_m")?, f("new_y_m")?),
+    ))
 }
 
 impl DecisionTally {

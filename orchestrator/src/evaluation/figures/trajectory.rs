@@ -117,8 +117,8 @@ pub fn write_trajectory_plot_with_closures(
         let q = (ox as f64 + u * sx, oy as f64 + v * sy);
         good_point(q).then_some(q)
     };
-    draw_paths(&mut c, paths, rect, &to_canvas);
-    draw_closures(&mut c, closures, rect, &to_canvas);
+    draw_paths(&mut c, paths, rect, to_canvas);
+    draw_closures(&mut c, closures, rect, to_canvas);
     draw_legend(&mut c, (ox + iw + pad) as f32, oy as f32, &entries);
     c.save(path)
 }

@@ -126,7 +126,14 @@ impl LoopCloser {
 
     /// The event of an attempt between key frames `old` and `new` (positions as they are
     /// now), to be completed by the caller.
-    fn event(&self, tick: u64, old: usize, new: usize, inliers: f64, overlap: usize) -> ClosureEvent {
+    fn event(
+        &self,
+        tick: u64,
+        old: usize,
+        new: usize,
+        inliers: f64,
+        overlap: usize,
+    ) -> ClosureEvent {
         let nodes = self.graph.nodes();
         let (o, n) = (&nodes[old], &nodes[new]);
         ClosureEvent {

@@ -333,8 +333,15 @@ fn the_loop_closer_logs_every_attempt() {
         assert_eq!(e.accepted, e.reason.is_none(), "{e:?}");
     }
     let a = accepted[0];
-    let (o, n) = (lc.graph().nodes()[a.old_keyframe].pose, Pose2::new(a.new_x_m, a.new_y_m, 0.0));
-    assert!(o.distance_to(&n) < 2.5, "closure spans {:.2} m", o.distance_to(&n));
+    let (o, n) = (
+        lc.graph().nodes()[a.old_keyframe].pose,
+        Pose2::new(a.new_x_m, a.new_y_m, 0.0),
+    );
+    assert!(
+        o.distance_to(&n) < 2.5,
+        "closure spans {:.2} m",
+        o.distance_to(&n)
+    );
     assert!(a.chi2.is_some_and(|c| c.is_finite()) && a.rms_m.is_some());
     let line = serde_json::to_value(crate::brain::BrainEvent::LoopClosure(a.clone())).unwrap();
     assert_eq!(line["event"], "loop-closure");

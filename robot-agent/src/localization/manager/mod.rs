@@ -250,7 +250,10 @@ impl Localizer {
 
     /// The loop-closure attempts since the last call (for the decision log).
     pub fn take_closure_events(&mut self) -> Vec<ClosureEvent> {
-        self.closer.as_mut().map(LoopCloser::take_events).unwrap_or_default()
+        self.closer
+            .as_mut()
+            .map(LoopCloser::take_events)
+            .unwrap_or_default()
     }
 
     pub fn mode(&self) -> Localization {
