@@ -188,9 +188,10 @@ impl Agent {
             ..BrainConfig::default()
         }
         .with_control_period(dt);
-        // The pose graph is opt-in (`SEAL_TUNE=loop_closure=1`): on the bookstore, seeds
-        // 1–3, it left the mean ATE flat (0.0785 → 0.0771 m) and made seed 1 worse.
-        let mut loop_closure = false;
+        // The pose graph is on by default (`SEAL_TUNE=loop_closure=0` turns it off) since
+        // its matches are held to the drift the travel allows: office seed 1006 (tuning)
+        // ATE 0.332 → 0.183 m, bookstore seeds 1–3 flat (see the README).
+        let mut loop_closure = true;
         for (name, value) in &cfg.tuning {
             if name == "loop_closure" {
                 loop_closure = *value != 0.0;

@@ -94,8 +94,8 @@ pub struct LocalizerConfig {
     /// hypothesis' by more than this (the map found a look-alike place the radio rules out).
     pub rssi_slack: f64,
     /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
-    /// gp`). Off by default (it has not earned its place yet: see the README);
-    /// `SEAL_TUNE=loop_closure=1` turns it on.
+    /// gp`). On by default (see the README for the measurements);
+    /// `SEAL_TUNE=loop_closure=0` turns it off.
     pub loop_closure: bool,
 }
 
@@ -123,7 +123,7 @@ impl LocalizerConfig {
             match_points: 400,
             map_support_gain: 20.0,
             rssi_slack: 30.0,
-            loop_closure: false,
+            loop_closure: true,
         }
     }
 
