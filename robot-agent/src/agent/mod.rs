@@ -190,7 +190,7 @@ impl Agent {
         .with_control_period(dt);
         // The pose graph is on by default (`SEAL_TUNE=loop_closure=0` turns it off) since
         // its matches are held to the drift the travel allows: office seed 1006 (tuning)
-        // ATE 0.332 → 0.183 m, bookstore seeds 1–3 flat (see the README).
+        // ATE 0.332 → 0.183 m, bookstore seeds 1–3 0.078 → 0.070 m (see the README).
         let mut loop_closure = true;
         for (name, value) in &cfg.tuning {
             if name == "loop_closure" {
