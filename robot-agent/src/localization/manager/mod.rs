@@ -21,7 +21,7 @@ use ipc_types::scan::Scan;
 use ipc_types::Pose2;
 
 use super::dgorl::{Dgorl, DgorlConfig, RadioModel};
-use super::graph::{ClosureConfig, ClosureStats, GraphConfig, LoopCloser};
+use super::graph::{ClosureConfig, ClosureEvent, ClosureStats, GraphConfig, LoopCloser};
 use super::mapmatch::MatchResult;
 use super::pf::{MapSource, ParticleFilter, PfConfig};
 use super::OccupancyView;
@@ -101,8 +101,8 @@ pub struct LocalizerConfig {
     /// hypothesis' by more than this (the map found a look-alike place the radio rules out).
     pub rssi_slack: f64,
     /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
-    /// gp`). Off by default (it has not earned its place yet: see the README);
-    /// `SEAL_TUNE=loop_closure=1` turns it on.
+    /// gp`). On by default (see the README for the measurements);
+    /// `SEAL_TUNE=loop_closure=0` turns it off.
     pub loop_closure: bool,
 }
 
@@ -131,7 +131,7 @@ impl LocalizerConfig {
             match_points: 400,
             map_support_gain: 20.0,
             rssi_slack: 30.0,
-            loop_closure: false,
+            loop_closure: true,
         }
     }
 
@@ -258,6 +258,14 @@ impl Localizer {
     /// What the loop closure did (`None` where it does not run).
     pub fn closure_stats(&self) -> Option<ClosureStats> {
         self.closer.as_ref().map(|c| c.stats())
+    }
+
+    /// The loop-closure attempts since the last call (for the decision log).
+    pub fn take_closure_events(&mut self) -> Vec<ClosureEvent> {
+        self.closer
+            .as_mut()
+            .map(LoopCloser::take_events)
+            .unwrap_or_default()
     }
 
     pub fn mode(&self) -> Localization {
