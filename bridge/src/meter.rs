@@ -38,6 +38,14 @@ pub struct Snapshot {
     /// Frames refused by the decoder (or of a kind/size the receiver does not take).
     pub refused_frames: u64,
     pub latency: Latency,
+    /// Seconds from the first frame this bridge sent or received to the last (null: none
+    /// yet); the rates below are over this span, so the wait for a joining host and the
+    /// teardown do not dilute them.
+    pub active_s: Option<f64>,
+    /// Frames per second, sent and received together, over `active_s`.
+    pub frames_per_s: Option<f64>,
+    /// Bytes per second, sent and received together, over `active_s`.
+    pub bytes_per_s: Option<f64>,
 }
 
 #[derive(Debug)]
@@ -52,6 +60,8 @@ pub struct Meter {
     refused: u64,
     latency_us: Vec<f32>,
     last_received: Option<std::time::Instant>,
+    /// First and last frame in either direction.
+    span: Option<(std::time::Instant, std::time::Instant)>,
 }
 
 impl Meter {
@@ -66,10 +76,17 @@ impl Meter {
             refused: 0,
             latency_us: Vec::new(),
             last_received: None,
+            span: None,
         }
     }
 
+    fn touch(&mut self, now: std::time::Instant) {
+        let first = self.span.map_or(now, |(f, _)| f);
+        self.span = Some((first, now));
+    }
+
     pub fn sent(&mut self, kind: Kind, bytes: usize) {
+        self.touch(std::time::Instant::now());
         let c = &mut self.sent[kind.index()];
         c.frames += 1;
         c.bytes += bytes as u64;
@@ -77,7 +94,9 @@ impl Meter {
 
     /// A frame of `bytes` from the sender `from`, received at `now_ns`.
     pub fn received(&mut self, from: &str, h: &Header, bytes: usize, now_ns: u64) {
-        self.last_received = Some(std::time::Instant::now());
+        let at = std::time::Instant::now();
+        self.last_received = Some(at);
+        self.touch(at);
         let c = &mut self.received[h.kind.index()];
         c.frames += 1;
         c.bytes += bytes as u64;
@@ -116,11 +135,20 @@ impl Meter {
                 .map(|k| (k.name().to_string(), a[k.index()].clone()))
                 .collect()
         };
+        let (sent, received) = (sum(&self.sent), sum(&self.received));
+        let active_s = self
+            .span
+            .map(|(first, last)| last.duration_since(first).as_secs_f64());
+        // A span of one instant has no rate.
+        let rate = |n: u64| active_s.filter(|s| *s > 0.0).map(|s| n as f64 / s);
         Snapshot {
             name: self.name.clone(),
             wall_s: self.start.elapsed().as_secs_f64(),
-            sent: sum(&self.sent),
-            received: sum(&self.received),
+            frames_per_s: rate(sent.frames + received.frames),
+            bytes_per_s: rate(sent.bytes + received.bytes),
+            active_s,
+            sent,
+            received,
             sent_by_kind: by_kind(&self.sent),
             received_by_kind: by_kind(&self.received),
             lost_frames: self.lost,
@@ -170,5 +198,21 @@ mod tests {
         assert_eq!(s.latency.samples, 4);
         assert_eq!(s.latency.max_us, Some(1000.0));
         assert_eq!(s.latency.p50_us, Some(30.0));
+        let active = s.active_s.unwrap();
+        assert!(active >= 0.0);
+        if active > 0.0 {
+            assert_eq!(s.frames_per_s, Some(5.0 / active));
+            assert_eq!(s.bytes_per_s, Some(450.0 / active));
+        }
+    }
+
+    #[test]
+    fn a_meter_that_carried_nothing_has_no_rate() {
+        let s = Meter::new("idle").snapshot();
+        assert_eq!(
+            (s.active_s, s.frames_per_s, s.bytes_per_s),
+            (None, None, None)
+        );
+        assert_eq!(s.latency.p50_us, None);
     }
 }

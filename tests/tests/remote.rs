@@ -128,20 +128,36 @@ const FAST: [&str; 12] = [
     "900",
 ];
 
-#[test]
-fn agent_two_in_a_second_domain_gives_the_single_domain_numbers() {
-    if !remote_tests_enabled("agent_two_in_a_second_domain_gives_the_single_domain_numbers") {
-        return;
+/// SEAL's own default stack (seal / seal / gp), seed 5, the rest as [`FAST`].
+const SEAL_DEFAULT: [&str; 6] = ["--robots", "3", "--seed", "5", "--max-sim-time", "900"];
+
+/// The numbers of report.json two runs of one seed must share beyond [`outcome`]: the
+/// fused map's SSIM, localization error, the goals and the bytes the agents shared.
+fn more_numbers(r: &serde_json::Value) -> Vec<serde_json::Value> {
+    let mut v: Vec<serde_json::Value> = ["map_ssim", "ate_m", "ale_m", "goals_total"]
+        .iter()
+        .map(|k| r["team"][k].clone())
+        .collect();
+    for a in r["agents"].as_array().expect("agents") {
+        v.push(a["distance_m"].clone());
+        v.push(a["bytes_published"].clone());
     }
-    let single = finished_run(tempfile::tempdir().unwrap(), &FAST);
+    v
+}
+
+/// Runs `args` on one host, then again with agent 2 on a joined host (second iceoryx2
+/// domain, zenoh on loopback), and checks that both give the same numbers and that both
+/// domains are left clean.
+fn same_numbers_with_agent_two_joined(args: &[&str]) {
+    let single = finished_run(tempfile::tempdir().unwrap(), args);
     let port = free_port();
     let dir = tempfile::tempdir().unwrap();
     let state_dir = dir.path().join("state");
     let listen = format!("tcp/127.0.0.1:{port}");
-    let mut args = FAST.to_vec();
-    args.extend(["--remote", "2", "--zenoh-listen", listen.as_str()]);
+    let mut two = args.to_vec();
+    two.extend(["--remote", "2", "--zenoh-listen", listen.as_str()]);
     let mut joined = Joined::start(port, dir.path(), &state_dir);
-    let mut run = Run::start_with_registry(dir, &args, state_dir);
+    let mut run = Run::start_with_registry(dir, &two, state_dir);
     let code = run.wait(Duration::from_secs(600));
     assert_eq!(
         code,
@@ -162,21 +178,46 @@ fn agent_two_in_a_second_domain_gives_the_single_domain_numbers() {
         outcome(&b),
         "exploration differs across domains"
     );
-    // Agent 2 really ran in the second domain: its pid is one the join started.
+    // Its fused map came back, so map_ssim is computed as on one host.
+    assert_eq!(
+        more_numbers(&a),
+        more_numbers(&b),
+        "map, localization or sharing differs across domains"
+    );
+    // Agent 2 really ran in the second domain.
     let log = std::fs::read_to_string(joined.dir.join("logs/robot-agent-2.jsonl")).unwrap();
     assert!(
         log.contains("agent ready"),
         "agent 2 did not run on the joined host"
     );
     assert!(!b["agents"][2]["pids"].as_array().unwrap().is_empty());
-    // Its fused map came back, so map_ssim is computed as on one host.
-    assert_eq!(a["team"]["map_ssim"], b["team"]["map_ssim"]);
+    // The hop was metered: the main bridge sent and received frames.
+    let main = &b["remote"]["bridges"][0];
+    assert_eq!(main["name"], "main", "{:#}", b["remote"]);
+    assert!(main["sent"]["frames"].as_u64().unwrap() > 0);
+    assert!(main["received"]["frames"].as_u64().unwrap() > 0);
     assert_left_nothing(&run);
     assert!(
         shm_with_prefix(&joined.prefix).is_empty(),
         "joined domain's /dev/shm left"
     );
     assert!(processes_mentioning(&joined.prefix).is_empty());
+}
+
+#[test]
+fn agent_two_in_a_second_domain_gives_the_single_domain_numbers() {
+    if !remote_tests_enabled("agent_two_in_a_second_domain_gives_the_single_domain_numbers") {
+        return;
+    }
+    same_numbers_with_agent_two_joined(&FAST);
+}
+
+#[test]
+fn seal_default_stack_across_domains_gives_the_single_domain_numbers() {
+    if !remote_tests_enabled("seal_default_stack_across_domains_gives_the_single_domain_numbers") {
+        return;
+    }
+    same_numbers_with_agent_two_joined(&SEAL_DEFAULT);
 }
 
 #[test]
@@ -260,6 +301,109 @@ fn killing_the_remote_agent_restarts_it_through_join() {
             .any(|f| f.to_string().contains("agent-2")),
         "the kill is not among the faults: {:?}",
         fault_list(&r)
+    );
+    assert_left_nothing(&run);
+    assert!(
+        shm_with_prefix(&joined.prefix).is_empty(),
+        "joined domain's /dev/shm left"
+    );
+    assert!(processes_mentioning(&joined.prefix).is_empty());
+}
+
+/// The pid of the run's `orchestrator bridge` (its command line names the run's prefix).
+fn bridge_pid(prefix: &str) -> Option<u32> {
+    processes_mentioning(prefix).into_iter().find(|pid| {
+        std::fs::read(format!("/proc/{pid}/cmdline"))
+            .is_ok_and(|c| c.split(|b| *b == 0).nth(1) == Some(b"bridge".as_slice()))
+    })
+}
+
+/// Sim times of a TUM trajectory (`t x y z qx qy qz qw` a line).
+fn tum_times(path: &Path) -> Vec<f64> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| l.split_whitespace().next()?.parse().ok())
+        .collect()
+}
+
+#[test]
+fn killing_the_bridge_is_a_link_failure_and_the_run_recovers() {
+    if !remote_tests_enabled("killing_the_bridge_is_a_link_failure_and_the_run_recovers") {
+        return;
+    }
+    let port = free_port();
+    let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("state");
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let mut args = FAST.to_vec();
+    // Paced at 2× real time so there is time to kill the bridge mid-run.
+    args.extend([
+        "--real-time",
+        "2",
+        "--remote",
+        "2",
+        "--zenoh-listen",
+        &listen,
+    ]);
+    let mut joined = Joined::start(port, dir.path(), &state_dir);
+    let mut run = Run::start_with_registry(dir, &args, state_dir);
+    let status =
+        |run: &Run| parse_status(&String::from_utf8_lossy(&run.client(&["status"]).stdout));
+    wait_for(
+        Duration::from_secs(120),
+        "agent 2 exploring on the joined host",
+        || {
+            let rows = status(&run);
+            (rows.len() == 3 && rows[2].2 == "exploring").then_some(())
+        },
+    );
+    let prefix = run.prefix().expect("the run's prefix");
+    let old = bridge_pid(&prefix).expect("the bridge process");
+    // SAFETY: plain kill(2) of the bridge this run spawned (its command line names our prefix).
+    unsafe { libc::kill(old as i32, libc::SIGKILL) };
+    let new = wait_for(Duration::from_secs(30), "a new bridge", || {
+        bridge_pid(&prefix).filter(|p| *p != old)
+    });
+    assert_ne!(new, old);
+    let code = run.wait(Duration::from_secs(900));
+    assert_eq!(
+        code,
+        0,
+        "run failed:\n{}\njoin:\n{}",
+        run.stderr(),
+        joined.stderr()
+    );
+    assert_eq!(
+        joined.wait(Duration::from_secs(60)),
+        0,
+        "join:\n{}",
+        joined.stderr()
+    );
+    let r = run.report();
+    assert_eq!(r["run"]["finished"], true, "{:#}", r["run"]);
+    assert_eq!(r["remote"]["bridge_restarts"], 1, "{:#}", r["remote"]);
+    let faults = r["robustness"]["faults"].as_array().unwrap();
+    let link = faults
+        .iter()
+        .find(|f| f["target"] == "bridge")
+        .unwrap_or_else(|| panic!("no link failure among the faults: {faults:?}"));
+    assert!(
+        link["signal"].as_str().unwrap().starts_with("link failure"),
+        "{link}"
+    );
+    assert_eq!(link["pid"], old);
+    assert_eq!(link["restarted"], true);
+    // The agent kept its incarnation (the link failed, not the agent) ...
+    assert_eq!(r["agents"][2]["restarts"], 0);
+    // ... and its statuses crossed the new bridge: its estimate goes on after the failure.
+    let failed_at = link["sim_time_s"].as_f64().unwrap();
+    let times = tum_times(&run.out.join("trajectories/agent-2-estimate.tum"));
+    let last = times.last().copied().unwrap_or(0.0);
+    assert!(
+        last > failed_at + 10.0,
+        "agent 2's estimate ends at {last} s, the bridge failed at {failed_at} s"
     );
     assert_left_nothing(&run);
     assert!(

@@ -571,8 +571,8 @@ fn remote_section(md: &mut String, r: &crate::evaluation::record::RemoteRecord) 
         },
         r.bridge_restarts
     );
-    md.push_str("| bridge | frames sent | bytes sent | frames received | bytes received | lost | refused | latency p50 (µs) | p99 (µs) |\n");
-    md.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| bridge | frames sent | bytes sent | frames received | bytes received | frames/s | kB/s | lost | refused | latency p50 (µs) | p99 (µs) |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
     for b in &r.bridges {
         let n = |k: &str, f: &str| b[k][f].as_u64().map_or("—".to_string(), |v| v.to_string());
         let l = |f: &str| {
@@ -580,21 +580,27 @@ fn remote_section(md: &mut String, r: &crate::evaluation::record::RemoteRecord) 
                 .as_f64()
                 .map_or("—".to_string(), |v| format!("{v:.0}"))
         };
+        let rate = |k: &str, scale: f64| {
+            b[k].as_f64()
+                .map_or("—".to_string(), |v| format!("{:.0}", v / scale))
+        };
         put_line!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             b["name"].as_str().unwrap_or("?"),
             n("sent", "frames"),
             n("sent", "bytes"),
             n("received", "frames"),
             n("received", "bytes"),
+            rate("frames_per_s", 1.0),
+            rate("bytes_per_s", 1e3),
             b["lost_frames"].as_u64().unwrap_or(0),
             b["refused_frames"].as_u64().unwrap_or(0),
             l("p50_us"),
             l("p99_us")
         );
     }
-    md.push_str("\nLatency is one way, receiver's clock minus the sender's stamp: exact on one host, offset by the clocks' difference across hosts.\n");
+    md.push_str("\nRates are sent and received together, from the bridge's first frame to its last. Latency is one way, receiver's clock minus the sender's stamp: exact on one host, offset by the clocks' difference across hosts.\n");
 }
 
 #[cfg(test)]
@@ -663,5 +669,39 @@ mod tests {
         assert_eq!(human_bytes(999), "999 B");
         assert_eq!(human_bytes(1500), "1.5 kB");
         assert_eq!(human_bytes(2_500_000), "2.5 MB");
+    }
+
+    #[test]
+    fn remote_section_shows_each_bridge_with_its_rate_and_dashes_for_none() {
+        let r = crate::evaluation::record::RemoteRecord {
+            hosts: [("2".to_string(), "far".to_string())].into(),
+            bridge_restarts: 1,
+            bridges: vec![
+                serde_json::json!({
+                    "name": "main", "sent": {"frames": 10, "bytes": 2000},
+                    "received": {"frames": 5, "bytes": 1000}, "lost_frames": 0,
+                    "refused_frames": 0, "frames_per_s": 150.0, "bytes_per_s": 30000.0,
+                    "latency": {"p50_us": 80.4, "p99_us": 900.0}
+                }),
+                serde_json::json!({
+                    "name": "second", "sent": {"frames": 0, "bytes": 0},
+                    "received": {"frames": 0, "bytes": 0}, "lost_frames": 0,
+                    "refused_frames": 0, "frames_per_s": null, "bytes_per_s": null,
+                    "latency": {"p50_us": null, "p99_us": null}
+                }),
+            ],
+        };
+        let mut md = String::new();
+        remote_section(&mut md, &r);
+        assert!(md.contains("agent 2 on far"), "{md}");
+        assert!(md.contains("Bridge restarts (link failures): 1."), "{md}");
+        assert!(
+            md.contains("| main | 10 | 2000 | 5 | 1000 | 150 | 30 | 0 | 0 | 80 | 900 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| second | 0 | 0 | 0 | 0 | — | — | 0 | 0 | — | — |"),
+            "{md}"
+        );
     }
 }
