@@ -191,6 +191,11 @@ fn same_numbers_with_agent_two_joined(args: &[&str]) {
         "agent 2 did not run on the joined host"
     );
     assert!(!b["agents"][2]["pids"].as_array().unwrap().is_empty());
+    assert!(
+        b["remote"]["hosts"]["2"].is_string(),
+        "agent 2's host unknown: {:#}",
+        b["remote"]
+    );
     // The hop was metered: the main bridge sent and received frames.
     let main = &b["remote"]["bridges"][0];
     assert_eq!(main["name"], "main", "{:#}", b["remote"]);

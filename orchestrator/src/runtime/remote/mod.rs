@@ -203,6 +203,13 @@ impl RemoteTeam {
             } => {
                 let Some(i) = slot(agents, robot) else { return };
                 let a = &mut agents[i];
+                // The joined host repeats `Started` (a first one may be lost on the hop):
+                // a repeat, or one of an older incarnation, changes nothing.
+                if incarnation < a.incarnation
+                    || (incarnation == a.incarnation && a.pids.contains(&pid))
+                {
+                    return;
+                }
                 a.pid = Some(pid);
                 a.pids.push(pid);
                 a.restart_at = None;

@@ -23,6 +23,8 @@ use super::{host_name, JoinArgs};
 
 /// SIGTERM → SIGKILL grace when stopping the agents.
 const STOP_GRACE: Duration = Duration::from_secs(5);
+/// Every agent's `Started` is repeated this often (see [`Join::announce`]).
+const ANNOUNCE_EVERY: Duration = Duration::from_secs(2);
 /// Once the run has started, the main host silent this long ends the join.
 const MAIN_SILENT: Duration = Duration::from_secs(120);
 
@@ -275,6 +277,20 @@ impl Join {
             incarnation = a.incarnation,
             "agent started"
         );
+        self.announce(i, bridge);
+        Ok(())
+    }
+
+    /// Says agent `i`'s current incarnation runs here (`Started`). Sent at its start and
+    /// again every [`ANNOUNCE_EVERY`]: a frame put before zenoh has matched this host's
+    /// publisher with the main host's subscriber (the first agents' starts, seen with 6
+    /// agents on one host) or while the main bridge restarts is lost, and the main host
+    /// would never learn that agent's pid and host. The main host takes a repeat as one.
+    fn announce(&self, i: usize, bridge: &Bridge) {
+        let a = &self.agents[i];
+        let Some(pid) = a.pid else {
+            return;
+        };
         let c = Control::Started {
             robot: a.robot,
             pid,
@@ -282,7 +298,6 @@ impl Join {
             host: self.host.clone(),
         };
         self.send(bridge, &c, None);
-        Ok(())
     }
 
     /// Until `Stop`, SIGTERM, a silent main host or a failed bridge: reap, restart, meter.
@@ -292,6 +307,7 @@ impl Join {
         }
         let started = Instant::now();
         let mut last_meter = Instant::now();
+        let mut last_announce = Instant::now();
         loop {
             if transport::termination_requested() {
                 warn!("terminated; stopping this host's agents");
@@ -326,6 +342,12 @@ impl Join {
             if last_meter.elapsed() >= Duration::from_millis(500) {
                 self.meter(bridge, last_meter.elapsed());
                 last_meter = Instant::now();
+            }
+            if last_announce.elapsed() >= ANNOUNCE_EVERY {
+                for i in 0..self.agents.len() {
+                    self.announce(i, bridge);
+                }
+                last_announce = Instant::now();
             }
             std::thread::sleep(Duration::from_millis(20));
         }
