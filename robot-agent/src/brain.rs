@@ -34,11 +34,13 @@
 //! ahead (or a scan that is all garbage) cannot end the exploration.
 
 mod events;
+mod live;
 mod replan;
 mod stuck;
 mod wedge;
 
 pub use events::{BrainEvent, DropReason, RecoveryKind, ReplanReason};
+pub use live::{LiveConfig, LiveObstacles};
 
 use ipc_types::config::{Mapping, RobotConfig, Strategy};
 use ipc_types::frames::{normalize_angle, Pose2};
@@ -93,6 +95,14 @@ pub struct BrainConfig {
     /// fraction of a percent of area (seeds 1–4: mapping time 301–467 s with 12 against
     /// 364–571 s with 5, explored 95.8–98.9 %).
     pub min_frontier_cells: usize,
+    /// The cluster of the goal being pursued stays eligible down to this size (cells), so
+    /// a frontier that shrinks as the robot comes near is finished, not abandoned for a
+    /// far one (see `committed_or_large` in `brain/replan.rs`). Default 3: not tuned, the
+    /// smallest cluster that still has a direction.
+    pub commit_min_cells: usize,
+    /// A cluster counts as the goal's when a member lies within this of the goal (m).
+    /// Default 0.5 (the hysteresis radius).
+    pub commit_radius_m: f64,
     /// Distance at which a goal counts as reached (m). Default 0.25.
     pub goal_reached_m: f64,
     /// Weight of the cluster size term (m per √cell·cell). Default 1.0.
@@ -101,6 +111,9 @@ pub struct BrainConfig {
     pub neighbour_radius_m: f64,
     /// The penalty (m of path). Default 3.0.
     pub neighbour_penalty_m: f64,
+    /// A failed goal takes the cells of its frontier within this distance along into the
+    /// blacklist (m). Default 1.0 (not tuned: the width of a doorway and its frame).
+    pub failure_spread_m: f64,
     /// Bonus for keeping the current goal (m of path). Default 0.5.
     pub hysteresis_m: f64,
     /// A goal with no progress for this many ticks is blacklisted. Default 50 (10 s).
@@ -153,6 +166,8 @@ pub struct BrainConfig {
     pub unstick: UnstickConfig,
     /// When a frontier cell looked at from close range counts as unobservable.
     pub looks: LookConfig,
+    /// The live obstacle layer: the own lidar's recent returns are walls in the costmap.
+    pub live: LiveConfig,
 }
 
 impl Default for BrainConfig {
@@ -170,11 +185,14 @@ impl Default for BrainConfig {
             rrt: crate::exploration::rrt::RrtConfig::default(),
             unknown_cost: 4.0,
             min_frontier_cells: 12,
+            commit_min_cells: 3,
+            commit_radius_m: 0.5,
             goal_reached_m: 0.25,
             gain_weight: 1.0,
             neighbour_radius_m: 1.5,
             neighbour_penalty_m: 3.0,
             hysteresis_m: 0.5,
+            failure_spread_m: 1.0,
             no_progress_ticks: 50,
             blacklist_ticks: 300,
             blacklist_radius_m: 0.4,
@@ -195,6 +213,7 @@ impl Default for BrainConfig {
             stuck: StuckConfig::default(),
             unstick: UnstickConfig::default(),
             looks: LookConfig::default(),
+            live: LiveConfig::default(),
         }
     }
 }
@@ -224,6 +243,10 @@ impl BrainConfig {
             looks: LookConfig {
                 min_interval_ticks: rescale_ticks(self.looks.min_interval_ticks, period_s),
                 ..self.looks
+            },
+            live: LiveConfig {
+                memory_ticks: rescale_ticks(self.live.memory_ticks, period_s),
+                ..self.live
             },
             ..self
         }
@@ -274,6 +297,8 @@ struct GoalState {
     /// Yaw to face once there (towards the unknown side of the frontier).
     look_yaw: f64,
     best_dist: f64,
+    /// Shortest path length still ahead seen for this goal (m).
+    best_path_m: f64,
     last_progress_tick: u64,
     source: GoalSource,
 }
@@ -298,8 +323,13 @@ pub struct Brain {
     safety: SafetyFilter,
     strategy: Box<dyn GoalStrategy>,
     goal: Option<GoalState>,
+    /// Frontier cells around the goal (thinned to the blacklist's spacing), struck with it
+    /// when it fails.
+    goal_area: Vec<(f64, f64)>,
     blacklist: Blacklist,
     looks: LookCounter,
+    /// The own lidar's recent returns near the robot (see `brain/live.rs`).
+    live: LiveObstacles,
     last_replan: Option<u64>,
     replan_now: bool,
     /// The last replan could not plan at all (robot off the grid or boxed in by lethal
@@ -353,8 +383,10 @@ impl Brain {
             strategy,
             blacklist: Blacklist::new(cfg.blacklist_radius_m, cfg.blacklist_ticks as u64),
             looks: LookCounter::default(),
+            live: LiveObstacles::default(),
             cfg,
             goal: None,
+            goal_area: Vec::new(),
             last_replan: None,
             replan_now: true,
             plan_failed: false,
@@ -482,6 +514,17 @@ impl Brain {
             self.spun_rad += normalize_angle(pose_odom.yaw_rad - y).abs();
         }
         self.last_yaw = Some(pose_odom.yaw_rad);
+        if let Some(s) = scan {
+            let others: Vec<(f64, f64)> = neighbours
+                .recent
+                .iter()
+                .filter_map(|n| n.pose)
+                .filter(|p| p.is_finite())
+                .map(|p| (p.x_m, p.y_m))
+                .collect();
+            self.live
+                .update(&self.cfg.live, tick, pose_odom, s, &others);
+        }
         self.check_progress(tick, pose_odom);
         if let Some(reason) = self.replan_reason(tick) {
             self.replan(tick, pose_odom, neighbours, reason);
@@ -536,14 +579,22 @@ impl Brain {
         }
     }
 
-    /// Progress bookkeeping and the no-progress rule.
+    /// Progress bookkeeping and the no-progress rule. Progress is getting closer to the
+    /// goal in a straight line *or* along the path: a goal behind a wall is first driven
+    /// away from (generated world 2031, seed 101, before: goals 20–30 m along the path were
+    /// dropped as no-progress every 10 s, one after the other, while the robot drove).
     fn check_progress(&mut self, tick: u64, pose: Pose2) {
+        let remaining = self.follower.remaining_m(pose);
         let Some(g) = &mut self.goal else {
             return;
         };
         let d = (g.point.0 - pose.x_m).hypot(g.point.1 - pose.y_m);
         if d < g.best_dist - 0.05 {
             g.best_dist = d;
+            g.last_progress_tick = tick;
+        }
+        if let Some(r) = remaining.filter(|r| *r < g.best_path_m - 0.05) {
+            g.best_path_m = r;
             g.last_progress_tick = tick;
         }
         if tick.saturating_sub(g.last_progress_tick) > self.cfg.no_progress_ticks as u64 {
@@ -571,9 +622,22 @@ impl Brain {
         }
     }
 
-    /// Blacklists a goal point, logs why and clears the goal.
+    /// Blacklists a goal point, logs why and clears the goal. A goal that failed (no
+    /// progress, wedged, no path) takes the frontier around it along (`goal_area`, within
+    /// `failure_spread_m`) as one strike: the next cell of the same frontier lies behind the
+    /// same obstacle, and striking the cells one by one walked a robot along a long frontier
+    /// 0.4 m per failure (generated world 2031, seed 101, before: five goals 0.4 m apart,
+    /// each dropped after 10 s).
     fn drop_goal(&mut self, tick: u64, p: (f64, f64), reason: DropReason) {
-        let strikes = self.blacklist.add(p, tick);
+        let failed = matches!(
+            reason,
+            DropReason::NoProgress | DropReason::Wedged | DropReason::NoPath
+        );
+        let mut area = vec![p];
+        if failed && self.goal.is_some_and(|g| g.point == p) {
+            area.extend(self.goal_area.iter().copied());
+        }
+        let strikes = self.blacklist.add_area(&area, tick);
         if reason != DropReason::Reached {
             self.stats.blacklisted += 1;
         }
@@ -585,6 +649,7 @@ impl Brain {
             count: strikes as usize,
         });
         self.goal = None;
+        self.goal_area.clear();
     }
 
     /// Why this tick replans, if it does: no goal, the previous replan could not plan, a

@@ -3,7 +3,7 @@
 //! plan the path.
 
 use ipc_types::frames::Pose2;
-use ipc_types::tiles::CELL_M;
+use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
 
 use super::{Brain, BrainEvent, DropReason, GoalState, NeighbourView, ReplanReason, Views};
 use crate::exploration::frontier::all_frontier_clusters;
@@ -135,10 +135,34 @@ impl Brain {
         field: Field,
         neighbours: &[NeighbourView],
     ) -> (Field, Vec<FrontierCluster>, Vec<Candidate>) {
-        let clusters = find_frontiers(&field.1, &field.2, self.cfg.min_frontier_cells);
-        let clusters = self.drop_unobservable(tick, pose, &field.1, clusters);
+        let floor = self.cfg.commit_min_cells.min(self.cfg.min_frontier_cells);
+        let clusters = find_frontiers(&field.1, &field.2, floor);
+        let clusters = self.drop_unobservable(tick, pose, &field.1, clusters, floor);
+        let clusters = self.committed_or_large(clusters);
         let candidates = self.candidates(tick, &clusters, neighbours);
         (field, clusters, candidates)
+    }
+
+    /// The clusters of at least `min_frontier_cells`, and the one the current goal lies on
+    /// down to `commit_min_cells`: a frontier that shrinks below the size threshold as the
+    /// robot comes near (it sees part of it on the way) is finished — reached, looked at and
+    /// blacklisted — rather than left for another one 10–20 m away, to come back to when it
+    /// grows again in a neighbour's map (the hop-and-return and the done/resumed flicker of
+    /// nearest-frontier on 25 m worlds).
+    fn committed_or_large(&self, clusters: Vec<FrontierCluster>) -> Vec<FrontierCluster> {
+        let goal = self.goal.map(|g| g.point);
+        let on_goal = |c: &FrontierCluster| {
+            goal.is_some_and(|g| {
+                c.members.iter().any(|&(m, _)| {
+                    let p = cell_center(m.0, m.1);
+                    (p.0 - g.0).hypot(p.1 - g.1) <= self.cfg.commit_radius_m
+                })
+            })
+        };
+        clusters
+            .into_iter()
+            .filter(|c| c.size() >= self.cfg.min_frontier_cells || on_goal(c))
+            .collect()
     }
 
     /// Counts this replan's close looks at the frontier cells, logs the cells that became
@@ -149,6 +173,7 @@ impl Brain {
         pose: Pose2,
         cm: &Costmap,
         clusters: Vec<FrontierCluster>,
+        min_cells: usize,
     ) -> Vec<FrontierCluster> {
         let cfg = self.cfg.looks;
         if let Some(me) = cell_of(pose.x_m, pose.y_m) {
@@ -178,8 +203,7 @@ impl Brain {
                 });
             }
         }
-        self.looks
-            .filter(clusters, self.cfg.min_frontier_cells, &cfg)
+        self.looks.filter(clusters, min_cells, &cfg)
     }
 
     /// Every frontier left on the map, with the reason it is not eligible.
@@ -265,8 +289,16 @@ impl Brain {
             .filter(|p| p.is_finite())
             .map(|p| (p.x_m, p.y_m, body))
             .collect();
-        let map = &self.map;
-        let cm = Costmap::build(rect, costmap, |x, y| map.fused_cell(x, y), &discs);
+        let (map, live) = (&self.map, &self.live);
+        // The own lidar's recent returns are walls, whatever the fused map says there.
+        let q = |x, y| {
+            if !live.is_empty() && live.contains((x, y)) {
+                LOGODDS_OCCUPIED_Q
+            } else {
+                map.fused_cell(x, y)
+            }
+        };
+        let cm = Costmap::build(rect, costmap, q, &discs);
         let df = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells)?;
         Some((rect, cm, df))
     }
@@ -365,11 +397,41 @@ impl Brain {
             point,
             look_yaw,
             best_dist: keep.map_or(dist, |g| g.best_dist.min(dist)),
+            best_path_m: keep.map_or(f64::INFINITY, |g| g.best_path_m),
             last_progress_tick: keep.map_or(tick, |g| g.last_progress_tick),
             source: choice.source,
         });
         self.follower
             .set_path(path.into_iter().map(|(x, y)| cell_center(x, y)).collect());
+        self.goal_area = clusters
+            .iter()
+            .find(|c| c.members.iter().any(|&(m, _)| m == choice.cell))
+            .map_or_else(Vec::new, |c| {
+                spread_points(c, point, self.cfg.failure_spread_m, self.blacklist.radius_m())
+            });
         true
     }
+}
+
+/// The members of `c` within `radius_m` of `goal`, thinned so that every one of them lies
+/// within `spacing_m` (less a margin) of a returned point.
+fn spread_points(
+    c: &FrontierCluster,
+    goal: (f64, f64),
+    radius_m: f64,
+    spacing_m: f64,
+) -> Vec<(f64, f64)> {
+    let step = (spacing_m - CELL_M).max(CELL_M);
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for &(m, _) in &c.members {
+        let p = cell_center(m.0, m.1);
+        if (p.0 - goal.0).hypot(p.1 - goal.1) > radius_m
+            || (p.0 - goal.0).hypot(p.1 - goal.1) <= step
+            || out.iter().any(|q| (q.0 - p.0).hypot(q.1 - p.1) <= step)
+        {
+            continue;
+        }
+        out.push(p);
+    }
+    out
 }

@@ -103,6 +103,18 @@ impl PathFollower {
         self.idx
     }
 
+    /// Length of the path still ahead of `pose` (m): to the closest point found so far,
+    /// then along the path to its end; `None` without a path.
+    pub fn remaining_m(&self, pose: Pose2) -> Option<f64> {
+        let i = self.idx.min(self.path.len().checked_sub(1)?);
+        let p = self.path[i];
+        let along: f64 = self.path[i..]
+            .windows(2)
+            .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1))
+            .sum();
+        Some((p.0 - pose.x_m).hypot(p.1 - pose.y_m) + along)
+    }
+
     /// Computes the command for the current pose.
     pub fn step(&mut self, pose: Pose2, robot: &RobotConfig) -> FollowerOutput {
         let stop = |reached| FollowerOutput {

@@ -37,25 +37,51 @@ impl Blacklist {
 
     /// Excludes the neighbourhood of `point` from `tick` on; returns the strike count.
     pub fn add(&mut self, point: (f64, f64), tick: u64) -> u32 {
+        self.add_area(&[point], tick)
+    }
+
+    /// Excludes the neighbourhoods of all `points` from `tick` on as one strike: the area
+    /// gets one more strike than the most struck entry near any of its points (so a spot
+    /// struck before is excluded longer, but the points of one area do not strike each
+    /// other). Returns the strike count (0 for no points).
+    pub fn add_area(&mut self, points: &[(f64, f64)], tick: u64) -> u32 {
         let r = self.radius_m;
+        let points: Vec<(f64, f64)> = points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        if points.is_empty() {
+            return 0;
+        }
         let strikes = 1 + self
             .entries
             .iter()
-            .filter(|b| (b.point.0 - point.0).hypot(b.point.1 - point.1) <= r)
+            .filter(|b| {
+                points
+                    .iter()
+                    .any(|p| (b.point.0 - p.0).hypot(b.point.1 - p.1) <= r)
+            })
             .map(|b| b.strikes)
             .max()
-            .unwrap_or(0);
+            .unwrap_or(0)
+            .min(PERMANENT_STRIKES - 1);
         let until_tick = if strikes >= PERMANENT_STRIKES {
             u64::MAX
         } else {
             tick.saturating_add(self.base_ticks << (2 * (strikes - 1)))
         };
-        self.entries.push(Entry {
+        self.entries.extend(points.into_iter().map(|point| Entry {
             point,
             until_tick,
             strikes,
-        });
+        }));
         strikes
+    }
+
+    /// Radius of an entry (m).
+    pub fn radius_m(&self) -> f64 {
+        self.radius_m
     }
 
     /// Whether `p` is excluded at tick `now`.
@@ -115,5 +141,19 @@ mod tests {
         assert_eq!(b.add((1.0, 1.1), 500), 3);
         assert!(b.contains((1.0, 1.0), u64::MAX - 1));
         assert_eq!(b.len(), 3);
+    }
+
+    #[test]
+    fn an_area_is_one_strike_and_remembers_the_strikes_of_any_of_its_points() {
+        let mut b = Blacklist::new(0.4, 100);
+        let area = [(0.0, 0.0), (0.35, 0.0), (0.7, 0.0)];
+        assert_eq!(b.add_area(&area, 0), 1, "its points do not strike each other");
+        assert!(b.contains((1.0, 0.0), 50) && !b.contains((1.2, 0.0), 50));
+        assert!(!b.contains((0.7, 0.0), 100));
+        // A later failure next to one of them is the second strike of the whole area.
+        assert_eq!(b.add_area(&[(1.0, 0.0), (1.35, 0.0)], 200), 2);
+        assert!(b.contains((1.35, 0.0), 599) && !b.contains((1.35, 0.0), 600));
+        assert_eq!(b.add_area(&[], 0), 0);
+        assert_eq!(b.add_area(&[(f64::NAN, 0.0)], 0), 0);
     }
 }
