@@ -147,6 +147,9 @@ pub struct BrainConfig {
     /// The tight attempt plans through teammates' bodies (a teammate in a doorway must not
     /// make the room behind it look unreachable). Default true.
     pub tight_ignores_neighbours: bool,
+    /// A done robot resumes only when this many re-checks in a row (one replan period
+    /// apart) found a goal in the same area. Default 2 (not tuned; 1 resumes at once).
+    pub resume_confirmations: u32,
     /// While done, re-check for frontiers only every replan period (a done robot otherwise
     /// replans every tick). Default true.
     pub done_recheck_periodic: bool,
@@ -205,6 +208,7 @@ impl Default for BrainConfig {
             tight_lethal_margin_m: 0.0,
             tight_ignores_neighbours: true,
             done_recheck_periodic: true,
+            resume_confirmations: 2,
             follower: FollowerConfig::default(),
             safety: SafetyConfig::default(),
             hull: crate::exploration::hull::HullConfig::default(),
@@ -346,6 +350,9 @@ pub struct Brain {
     events: Vec<BrainEvent>,
     /// Exploration was declared done (and not resumed since).
     done: bool,
+    /// While done: the goal found at the last re-check and how many re-checks in a row
+    /// found it (see `resume_confirmed` in `brain/replan.rs`).
+    resume_pending: Option<(u32, (f64, f64))>,
     /// Frontiers left when the last replan found none eligible: (cells, position, reason).
     leftovers: Vec<(usize, (f64, f64), DropReason)>,
     /// Eligible frontier clusters of the last replan: (centroid, cells), for the viz.
@@ -399,6 +406,7 @@ impl Brain {
             stats: BrainStats::default(),
             events: Vec::new(),
             done: false,
+            resume_pending: None,
             leftovers: Vec::new(),
             last_frontiers: Vec::new(),
         }

@@ -177,7 +177,10 @@ mod tests {
         let scan = Scan::new(&h, &ranges).unwrap();
         live.update(&cfg, 1, Pose2::IDENTITY, &scan, &[]);
         let ahead = cell_of(0.51, 0.0).unwrap();
-        assert!(live.contains(ahead), "the wall 0.5 m ahead is a live obstacle");
+        assert!(
+            live.contains(ahead),
+            "the wall 0.5 m ahead is a live obstacle"
+        );
         assert!(!live.contains(cell_of(0.2, 0.0).unwrap()));
         // Returns near a teammate are not kept.
         let mut with_mate = LiveObstacles::default();
@@ -195,7 +198,10 @@ mod tests {
         let none = vec![f32::NAN; 361];
         let blind = Scan::new(&h, &none).unwrap();
         l2.update(&cfg, 50, away, &blind, &[]);
-        assert!(l2.contains(ahead), "behind the robot: not seen through, kept");
+        assert!(
+            l2.contains(ahead),
+            "behind the robot: not seen through, kept"
+        );
         l2.update(&cfg, 1 + cfg.memory_ticks + 1, away, &blind, &[]);
         assert!(l2.is_empty(), "aged out");
     }
@@ -207,7 +213,10 @@ mod tests {
         let scan = Scan::new(&h, &ranges).unwrap();
         let mut live = LiveObstacles::default();
         live.update(&LiveConfig::default(), 1, Pose2::IDENTITY, &scan, &[]);
-        assert!(!live.contains(cell_of(2.51, 0.0).unwrap()), "beyond range_m");
+        assert!(
+            !live.contains(cell_of(2.51, 0.0).unwrap()),
+            "beyond range_m"
+        );
         let off = LiveConfig {
             enabled: false,
             ..LiveConfig::default()

@@ -61,14 +61,50 @@ impl Brain {
                 break;
             };
             if let Some((choice, clusters, df)) = self.attempt(tick, pose, views, f) {
-                if self.set_goal(tick, pose, &choice, &clusters, &df) {
+                if self.resume_confirmed(tick, &choice)
+                    && self.set_goal(tick, pose, &choice, &clusters, &df)
+                {
                     self.log_goal(tick, &choice, reason, tight);
                 }
                 return;
             }
         }
+        self.resume_pending = None;
         self.goal = None;
         self.follower.clear();
+    }
+
+    /// Whether a goal found while done may end "done": only when the same goal area
+    /// (within `commit_radius_m` × 2) was found at the previous re-check too. A frontier that
+    /// is eligible at one replan and not at the next — its size at the threshold, its
+    /// predicted gain at `min_gain_m2` — otherwise ends and resumes "done" every few seconds
+    /// (generated warehouse 2002, seal, before: 34 declarations, 33 resumptions, never
+    /// finished). A goal waiting for its confirmation is logged as a `resume-pending` drop.
+    fn resume_confirmed(&mut self, tick: u64, choice: &GoalChoice) -> bool {
+        if !self.done || self.cfg.resume_confirmations < 2 {
+            return true;
+        }
+        let p = cell_center(choice.cell.0, choice.cell.1);
+        let r = 2.0 * self.cfg.commit_radius_m;
+        let (count, _) = match self.resume_pending {
+            Some((n, q)) if (q.0 - p.0).hypot(q.1 - p.1) <= r => (n + 1, q),
+            _ => (1, p),
+        };
+        if count >= self.cfg.resume_confirmations {
+            self.resume_pending = None;
+            return true;
+        }
+        self.resume_pending = Some((count, p));
+        self.events.push(BrainEvent::Drop {
+            tick,
+            x_m: p.0,
+            y_m: p.1,
+            reason: DropReason::ResumePending,
+            count: count as usize,
+        });
+        self.goal = None;
+        self.follower.clear();
+        false
     }
 
     /// Frontiers, candidates and the strategy's choice on one costmap; `None` (with
@@ -290,9 +326,13 @@ impl Brain {
             .map(|p| (p.x_m, p.y_m, body))
             .collect();
         let (map, live) = (&self.map, &self.live);
-        // The own lidar's recent returns are walls, whatever the fused map says there.
+        // The own lidar's recent returns, and the own map's walls, are walls whatever the
+        // neighbours' maps fused over them say (a neighbour placed metres off paints free
+        // cells across walls: generated world 2031, seed 101).
         let q = |x, y| {
-            if !live.is_empty() && live.contains((x, y)) {
+            if (!live.is_empty() && live.contains((x, y)))
+                || map.own().cell(x, y) >= LOGODDS_OCCUPIED_Q
+            {
                 LOGODDS_OCCUPIED_Q
             } else {
                 map.fused_cell(x, y)
@@ -407,7 +447,12 @@ impl Brain {
             .iter()
             .find(|c| c.members.iter().any(|&(m, _)| m == choice.cell))
             .map_or_else(Vec::new, |c| {
-                spread_points(c, point, self.cfg.failure_spread_m, self.blacklist.radius_m())
+                spread_points(
+                    c,
+                    point,
+                    self.cfg.failure_spread_m,
+                    self.blacklist.radius_m(),
+                )
             });
         true
     }

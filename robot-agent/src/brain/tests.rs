@@ -543,3 +543,167 @@ fn neighbour_goals_spread_choice() {
     let g = d.goal.unwrap();
     assert!(g.0 < 0.0, "neighbour takes +x, so go -x: {g:?}");
 }
+
+/// A 1.1 m wide corridor along x from −2 m to +2 m (cells walled at |gy| ≥ 11), open
+/// (unknown) at both ends; the +x end narrowed to `east_open` cells of opening.
+fn corridor(brain: &mut Brain, east_open: i64) {
+    for gx in -40..=40 {
+        for gy in -12i64..=12 {
+            let wall = gy.abs() >= 11 || (gx == 40 && gy.abs() > east_open / 2);
+            brain
+                .map_mut()
+                .own_mut()
+                .set_cell(gx, gy, if wall { 60 } else { -60 });
+        }
+    }
+}
+
+/// Ranges of the default lidar at `p` (odom frame) seeing a wall across the corridor at
+/// x = `wall_x` and the corridor's side walls at y = ±0.55 m.
+fn corridor_scan(p: Pose2, wall_x: f64, h: &ScanHeader) -> Vec<f32> {
+    (0..h.beams)
+        .map(|i| {
+            let a = p.yaw_rad + (h.angle_min_rad + h.angle_increment_rad * i as f32) as f64;
+            let (s, c) = a.sin_cos();
+            let to_wall = if c > 1e-9 {
+                (wall_x - p.x_m) / c
+            } else {
+                f64::INFINITY
+            };
+            let to_side = if s.abs() > 1e-9 {
+                (0.55 * s.signum() - p.y_m) / s
+            } else {
+                f64::INFINITY
+            };
+            to_wall.min(to_side).min(h.range_max_m as f64 + 1.0) as f32
+        })
+        .collect()
+}
+
+#[test]
+fn a_wall_the_lidar_sees_but_the_map_lacks_is_not_planned_through() {
+    // The map says the corridor is open to +x; the lidar sees a wall across it 0.5 m ahead
+    // (a neighbour's misplaced tiles, a smoothed-away obstacle). Without the live layer the
+    // robot plans into that wall (the nearest frontier is +x) and the safety stop holds it.
+    let h = header();
+    let me = Pose2::new(0.3, 0.0, 0.0);
+    let ranges = corridor_scan(me, 0.8, &h);
+    let goal_with = |live: bool| {
+        let mut brain = Brain::new(BrainConfig {
+            live: LiveConfig {
+                enabled: live,
+                ..LiveConfig::default()
+            },
+            ..nf_config()
+        });
+        corridor(&mut brain, 20);
+        brain.spun_rad = std::f64::consts::TAU;
+        let d = brain.decide(0, me, view(&h, &ranges).as_ref(), &[]);
+        let path_beyond = brain.path().iter().any(|p| p.0 > 0.8);
+        (d.goal.expect("a goal"), path_beyond)
+    };
+    let (g, through) = goal_with(false);
+    assert!(
+        g.0 > 0.0 && through,
+        "without the layer: +x through the wall {g:?}"
+    );
+    let (g, through) = goal_with(true);
+    assert!(
+        g.0 < 0.0 && !through,
+        "the wall seen ahead closes +x: {g:?}"
+    );
+}
+
+#[test]
+fn the_frontier_being_pursued_stays_a_goal_when_it_shrinks_below_the_size_threshold() {
+    // +x end: an opening of 9 cells (below the 12-cell threshold), 1.7 m away; −x end:
+    // the full 21-cell opening, 2.3 m away.
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(0.3, 0.0, 0.0);
+    let first_goal = |commit: bool| {
+        let mut brain = Brain::new(BrainConfig {
+            commit_min_cells: if commit { 3 } else { 12 },
+            live: LiveConfig {
+                enabled: false,
+                ..LiveConfig::default()
+            },
+            ..nf_config()
+        });
+        corridor(&mut brain, 8);
+        brain.spun_rad = std::f64::consts::TAU;
+        // The robot was heading for the +x frontier when it was larger.
+        brain.goal = Some(GoalState {
+            point: (2.025, 0.025),
+            look_yaw: 0.0,
+            best_dist: 1.7,
+            best_path_m: 1.7,
+            last_progress_tick: 0,
+            source: GoalSource::Frontier,
+        });
+        let d = brain.decide(0, me, view(&h, &none).as_ref(), &[]);
+        d.goal.expect("a goal")
+    };
+    assert!(
+        first_goal(false).0 < 0.0,
+        "without commitment it turns round"
+    );
+    let g = first_goal(true);
+    assert!(g.0 > 1.5, "committed: it finishes the +x frontier {g:?}");
+}
+
+#[test]
+fn a_done_robot_resumes_only_when_two_rechecks_in_a_row_find_the_goal() {
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(0.3, 0.0, 0.0);
+    let mut brain = Brain::new(BrainConfig {
+        live: LiveConfig {
+            enabled: false,
+            ..LiveConfig::default()
+        },
+        ..nf_config()
+    });
+    // A closed corridor: nothing to explore.
+    corridor(&mut brain, 0);
+    for gy in -12i64..=12 {
+        brain.map_mut().own_mut().set_cell(-40, gy, 60);
+    }
+    brain.spun_rad = std::f64::consts::TAU;
+    let d = brain.decide(0, me, view(&h, &none).as_ref(), &[]);
+    assert!(d.done, "{d:?}");
+    // The east end opens (a neighbour's map, say).
+    corridor(&mut brain, 20);
+    for gy in -12i64..=12 {
+        brain.map_mut().own_mut().set_cell(-40, gy, 60);
+    }
+    let period = brain.config().replan_period_ticks as u64;
+    let mut resumed_at = None;
+    let mut pending = 0;
+    for tick in 1..=3 * period {
+        let d = brain.decide(tick, me, view(&h, &none).as_ref(), &[]);
+        pending += brain
+            .take_events()
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    BrainEvent::Drop {
+                        reason: DropReason::ResumePending,
+                        ..
+                    }
+                )
+            })
+            .count();
+        if !d.done {
+            resumed_at = Some(tick);
+            break;
+        }
+    }
+    assert_eq!(pending, 1, "one re-check waits for its confirmation");
+    assert_eq!(
+        resumed_at,
+        Some(2 * period),
+        "resumed at the second re-check"
+    );
+}

@@ -248,4 +248,13 @@ mod tests {
         let o = f.step(Pose2::new(f64::NAN, 0.0, 0.0), &robot);
         assert_eq!((o.v_mps, o.omega_rps, o.reached), (0.0, 0.0, false));
     }
+
+    #[test]
+    fn remaining_length_runs_from_the_closest_point_to_the_end() {
+        let mut f = PathFollower::new(FollowerConfig::default());
+        assert_eq!(f.remaining_m(Pose2::IDENTITY), None);
+        f.set_path(vec![(0.0, 0.0), (1.0, 0.0), (1.0, 2.0)]);
+        let r = f.remaining_m(Pose2::new(0.0, 0.5, 0.0)).unwrap();
+        assert!((r - 3.5).abs() < 1e-9, "{r}");
+    }
 }

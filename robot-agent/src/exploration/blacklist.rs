@@ -147,7 +147,11 @@ mod tests {
     fn an_area_is_one_strike_and_remembers_the_strikes_of_any_of_its_points() {
         let mut b = Blacklist::new(0.4, 100);
         let area = [(0.0, 0.0), (0.35, 0.0), (0.7, 0.0)];
-        assert_eq!(b.add_area(&area, 0), 1, "its points do not strike each other");
+        assert_eq!(
+            b.add_area(&area, 0),
+            1,
+            "its points do not strike each other"
+        );
         assert!(b.contains((1.0, 0.0), 50) && !b.contains((1.2, 0.0), 50));
         assert!(!b.contains((0.7, 0.0), 100));
         // A later failure next to one of them is the second strike of the whole area.

@@ -131,6 +131,9 @@ pub enum DropReason {
     /// several times without them clearing (under or between shelves, seen through a
     /// gap): they cannot be observed and no longer count.
     Unobservable,
+    /// Found while done, not yet resumed for: a done robot resumes only when consecutive
+    /// re-checks find the same goal area (`count`: re-checks so far).
+    ResumePending,
 }
 
 /// A strategy's answer at one replan: the goal, and the candidates it refused and why.
