@@ -330,6 +330,9 @@ pub struct Brain {
     /// Frontier cells around the goal (thinned to the blacklist's spacing), struck with it
     /// when it fails.
     goal_area: Vec<(f64, f64)>,
+    /// Goals left for another one lately, with the tick they were left (their progress
+    /// clocks keep running; see `remember_goal` in `brain/replan.rs`).
+    recent_goals: Vec<(GoalState, u64)>,
     blacklist: Blacklist,
     looks: LookCounter,
     /// The own lidar's recent returns near the robot (see `brain/live.rs`).
@@ -394,6 +397,7 @@ impl Brain {
             cfg,
             goal: None,
             goal_area: Vec::new(),
+            recent_goals: Vec::new(),
             last_replan: None,
             replan_now: true,
             plan_failed: false,

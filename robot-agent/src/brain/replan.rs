@@ -430,9 +430,14 @@ impl Brain {
             }
         };
         let dist = (point.0 - pose.x_m).hypot(point.1 - pose.y_m);
+        let near = |g: &GoalState| (g.point.0 - point.0).hypot(g.point.1 - point.1) <= 0.5;
         let keep = self
             .goal
-            .filter(|g| (g.point.0 - point.0).hypot(g.point.1 - point.1) <= 0.5);
+            .filter(near)
+            .or_else(|| self.recall_goal(tick, point));
+        if let Some(old) = self.goal.filter(|g| !near(g)) {
+            self.remember_goal(tick, old);
+        }
         self.goal = Some(GoalState {
             point,
             look_yaw,
@@ -455,6 +460,32 @@ impl Brain {
                 )
             });
         true
+    }
+}
+
+impl Brain {
+    /// A goal left for another one keeps its progress clock for `no_progress_ticks`: a
+    /// robot that alternates between two goals it cannot get closer to (each replan picks
+    /// the other) would otherwise restart the clock at every switch and never give either
+    /// up (generated world 2031, seed 101: one robot alternated between two goals 22 m and
+    /// 69 m away for 1000 s with a single drop).
+    fn remember_goal(&mut self, tick: u64, g: GoalState) {
+        let window = self.cfg.no_progress_ticks as u64;
+        self.recent_goals
+            .retain(|(_, left)| tick.saturating_sub(*left) <= window);
+        self.recent_goals.push((g, tick));
+        if self.recent_goals.len() > 16 {
+            self.recent_goals.remove(0);
+        }
+    }
+
+    /// The progress state of a goal left within the last `no_progress_ticks` near `p`.
+    fn recall_goal(&mut self, tick: u64, p: (f64, f64)) -> Option<GoalState> {
+        let window = self.cfg.no_progress_ticks as u64;
+        let i = self.recent_goals.iter().position(|(g, left)| {
+            tick.saturating_sub(*left) <= window && (g.point.0 - p.0).hypot(g.point.1 - p.1) <= 0.5
+        })?;
+        Some(self.recent_goals.remove(i).0)
     }
 }
 
