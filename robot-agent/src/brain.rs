@@ -31,7 +31,15 @@
 //!
 //! `done` is reported when no eligible reachable frontier cluster remains — but never before
 //! the robot has turned through a full circle, so a first scan that sees only the half-plane
-//! ahead (or a scan that is all garbage) cannot end the exploration.
+//! ahead (or a scan that is all garbage) cannot end the exploration. A done robot resumes
+//! only when two re-checks in a row find a goal in the same area (`resume_confirmations`).
+//!
+//! What keeps a robot from chasing a goal forever (issue 12): the costmap's walls include
+//! the own map's walls and the own lidar's recent returns (`brain/live.rs`), so a neighbour's
+//! misplaced free cells cannot route it through a wall; progress counts along the path too;
+//! a goal left for another keeps its no-progress clock (`remember_goal`); a failed goal
+//! strikes the frontier cells within `failure_spread_m` with it; and the goal's own cluster
+//! stays eligible down to `commit_min_cells`, so it is finished rather than abandoned.
 
 mod events;
 mod live;
