@@ -451,6 +451,11 @@ impl Brain {
         self.strategy.hull()
     }
 
+    /// Exploration is declared done (and not resumed since).
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
     /// The current goal, if any.
     pub fn goal(&self) -> Option<(f64, f64)> {
         self.goal.map(|g| g.point)

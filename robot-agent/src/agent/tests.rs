@@ -253,14 +253,21 @@ fn a_restarted_agent_resumes_from_its_checkpoint_and_is_done_at_once() {
     team.agents[0] = fresh;
     // Without the restore it would first turn a full circle (8 s = 40 ticks); restored, it
     // is done (or exploring what little its lost neighbour map hid) within a few seconds.
-    let mut done_again = None;
+    // The neighbour re-syncs with the new incarnation and may find (and finish) a few small
+    // frontiers in its re-fused map; the restarted agent itself must be done at once.
+    let (mut done_again, mut restarted_done) = (None, None);
     for k in 0..400 {
-        if team.tick() {
+        let all = team.tick();
+        if restarted_done.is_none() && team.agents[0].brain().is_done() {
+            restarted_done = Some(k);
+        }
+        if all {
             done_again = Some(k);
             break;
         }
     }
-    let k = done_again.expect("the restarted team never finished");
+    assert!(done_again.is_some(), "the restarted team never finished");
+    let k = restarted_done.expect("the restarted agent never finished");
     assert!(k < 40, "restarted agent took {k} ticks");
     // A checkpoint of another robot is refused.
     let other = team.agents[1].checkpoint(0);
