@@ -3,7 +3,7 @@
 //! plan the path.
 
 use ipc_types::frames::Pose2;
-use ipc_types::tiles::CELL_M;
+use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
 
 use super::{Brain, BrainEvent, DropReason, GoalState, NeighbourView, ReplanReason, Views};
 use crate::exploration::frontier::all_frontier_clusters;
@@ -61,14 +61,50 @@ impl Brain {
                 break;
             };
             if let Some((choice, clusters, df)) = self.attempt(tick, pose, views, f) {
-                if self.set_goal(tick, pose, &choice, &clusters, &df) {
+                if self.resume_confirmed(tick, &choice)
+                    && self.set_goal(tick, pose, &choice, &clusters, &df)
+                {
                     self.log_goal(tick, &choice, reason, tight);
                 }
                 return;
             }
         }
+        self.resume_pending = None;
         self.goal = None;
         self.follower.clear();
+    }
+
+    /// Whether a goal found while done may end "done": only when the same goal area
+    /// (within `commit_radius_m` × 2) was found at the previous re-check too. A frontier that
+    /// is eligible at one replan and not at the next — its size at the threshold, its
+    /// predicted gain at `min_gain_m2` — otherwise ends and resumes "done" every few seconds
+    /// (generated warehouse 2002, seal, before: 34 declarations, 33 resumptions, never
+    /// finished). A goal waiting for its confirmation is logged as a `resume-pending` drop.
+    fn resume_confirmed(&mut self, tick: u64, choice: &GoalChoice) -> bool {
+        if !self.done || self.cfg.resume_confirmations < 2 {
+            return true;
+        }
+        let p = cell_center(choice.cell.0, choice.cell.1);
+        let r = 2.0 * self.cfg.commit_radius_m;
+        let (count, _) = match self.resume_pending {
+            Some((n, q)) if (q.0 - p.0).hypot(q.1 - p.1) <= r => (n + 1, q),
+            _ => (1, p),
+        };
+        if count >= self.cfg.resume_confirmations {
+            self.resume_pending = None;
+            return true;
+        }
+        self.resume_pending = Some((count, p));
+        self.events.push(BrainEvent::Drop {
+            tick,
+            x_m: p.0,
+            y_m: p.1,
+            reason: DropReason::ResumePending,
+            count: count as usize,
+        });
+        self.goal = None;
+        self.follower.clear();
+        false
     }
 
     /// Frontiers, candidates and the strategy's choice on one costmap; `None` (with
@@ -135,10 +171,34 @@ impl Brain {
         field: Field,
         neighbours: &[NeighbourView],
     ) -> (Field, Vec<FrontierCluster>, Vec<Candidate>) {
-        let clusters = find_frontiers(&field.1, &field.2, self.cfg.min_frontier_cells);
-        let clusters = self.drop_unobservable(tick, pose, &field.1, clusters);
+        let floor = self.cfg.commit_min_cells.min(self.cfg.min_frontier_cells);
+        let clusters = find_frontiers(&field.1, &field.2, floor);
+        let clusters = self.drop_unobservable(tick, pose, &field.1, clusters, floor);
+        let clusters = self.committed_or_large(clusters);
         let candidates = self.candidates(tick, &clusters, neighbours);
         (field, clusters, candidates)
+    }
+
+    /// The clusters of at least `min_frontier_cells`, and the one the current goal lies on
+    /// down to `commit_min_cells`: a frontier that shrinks below the size threshold as the
+    /// robot comes near (it sees part of it on the way) is finished — reached, looked at and
+    /// blacklisted — rather than left for another one 10–20 m away, to come back to when it
+    /// grows again in a neighbour's map (the hop-and-return and the done/resumed flicker of
+    /// nearest-frontier on 25 m worlds).
+    fn committed_or_large(&self, clusters: Vec<FrontierCluster>) -> Vec<FrontierCluster> {
+        let goal = self.goal.map(|g| g.point);
+        let on_goal = |c: &FrontierCluster| {
+            goal.is_some_and(|g| {
+                c.members.iter().any(|&(m, _)| {
+                    let p = cell_center(m.0, m.1);
+                    (p.0 - g.0).hypot(p.1 - g.1) <= self.cfg.commit_radius_m
+                })
+            })
+        };
+        clusters
+            .into_iter()
+            .filter(|c| c.size() >= self.cfg.min_frontier_cells || on_goal(c))
+            .collect()
     }
 
     /// Counts this replan's close looks at the frontier cells, logs the cells that became
@@ -149,6 +209,7 @@ impl Brain {
         pose: Pose2,
         cm: &Costmap,
         clusters: Vec<FrontierCluster>,
+        min_cells: usize,
     ) -> Vec<FrontierCluster> {
         let cfg = self.cfg.looks;
         if let Some(me) = cell_of(pose.x_m, pose.y_m) {
@@ -178,8 +239,7 @@ impl Brain {
                 });
             }
         }
-        self.looks
-            .filter(clusters, self.cfg.min_frontier_cells, &cfg)
+        self.looks.filter(clusters, min_cells, &cfg)
     }
 
     /// Every frontier left on the map, with the reason it is not eligible.
@@ -265,8 +325,20 @@ impl Brain {
             .filter(|p| p.is_finite())
             .map(|p| (p.x_m, p.y_m, body))
             .collect();
-        let map = &self.map;
-        let cm = Costmap::build(rect, costmap, |x, y| map.fused_cell(x, y), &discs);
+        let (map, live) = (&self.map, &self.live);
+        // The own lidar's recent returns, and the own map's walls, are walls whatever the
+        // neighbours' maps fused over them say (a neighbour placed metres off paints free
+        // cells across walls: generated world 2031, seed 101).
+        let q = |x, y| {
+            if (!live.is_empty() && live.contains((x, y)))
+                || map.own().cell(x, y) >= LOGODDS_OCCUPIED_Q
+            {
+                LOGODDS_OCCUPIED_Q
+            } else {
+                map.fused_cell(x, y)
+            }
+        };
+        let cm = Costmap::build(rect, costmap, q, &discs);
         let df = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells)?;
         Some((rect, cm, df))
     }
@@ -358,18 +430,84 @@ impl Brain {
             }
         };
         let dist = (point.0 - pose.x_m).hypot(point.1 - pose.y_m);
+        let near = |g: &GoalState| (g.point.0 - point.0).hypot(g.point.1 - point.1) <= 0.5;
         let keep = self
             .goal
-            .filter(|g| (g.point.0 - point.0).hypot(g.point.1 - point.1) <= 0.5);
+            .filter(near)
+            .or_else(|| self.recall_goal(tick, point));
+        if let Some(old) = self.goal.filter(|g| !near(g)) {
+            self.remember_goal(tick, old);
+        }
         self.goal = Some(GoalState {
             point,
             look_yaw,
             best_dist: keep.map_or(dist, |g| g.best_dist.min(dist)),
+            best_path_m: keep.map_or(f64::INFINITY, |g| g.best_path_m),
             last_progress_tick: keep.map_or(tick, |g| g.last_progress_tick),
             source: choice.source,
         });
         self.follower
             .set_path(path.into_iter().map(|(x, y)| cell_center(x, y)).collect());
+        self.goal_area = clusters
+            .iter()
+            .find(|c| c.members.iter().any(|&(m, _)| m == choice.cell))
+            .map_or_else(Vec::new, |c| {
+                spread_points(
+                    c,
+                    point,
+                    self.cfg.failure_spread_m,
+                    self.blacklist.radius_m(),
+                )
+            });
         true
     }
+}
+
+impl Brain {
+    /// A goal left for another one keeps its progress clock for `no_progress_ticks`: a
+    /// robot that alternates between two goals it cannot get closer to (each replan picks
+    /// the other) would otherwise restart the clock at every switch and never give either
+    /// up (generated world 2031, seed 101: one robot alternated between two goals 22 m and
+    /// 69 m away for 1000 s with a single drop).
+    fn remember_goal(&mut self, tick: u64, g: GoalState) {
+        let window = self.cfg.no_progress_ticks as u64;
+        self.recent_goals
+            .retain(|(_, left)| tick.saturating_sub(*left) <= window);
+        self.recent_goals.push((g, tick));
+        if self.recent_goals.len() > 16 {
+            self.recent_goals.remove(0);
+        }
+    }
+
+    /// The progress state of a goal left within the last `no_progress_ticks` near `p`.
+    fn recall_goal(&mut self, tick: u64, p: (f64, f64)) -> Option<GoalState> {
+        let window = self.cfg.no_progress_ticks as u64;
+        let i = self.recent_goals.iter().position(|(g, left)| {
+            tick.saturating_sub(*left) <= window && (g.point.0 - p.0).hypot(g.point.1 - p.1) <= 0.5
+        })?;
+        Some(self.recent_goals.remove(i).0)
+    }
+}
+
+/// The members of `c` within `radius_m` of `goal`, thinned so that every one of them lies
+/// within `spacing_m` (less a margin) of a returned point.
+fn spread_points(
+    c: &FrontierCluster,
+    goal: (f64, f64),
+    radius_m: f64,
+    spacing_m: f64,
+) -> Vec<(f64, f64)> {
+    let step = (spacing_m - CELL_M).max(CELL_M);
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for &(m, _) in &c.members {
+        let p = cell_center(m.0, m.1);
+        if (p.0 - goal.0).hypot(p.1 - goal.1) > radius_m
+            || (p.0 - goal.0).hypot(p.1 - goal.1) <= step
+            || out.iter().any(|q| (q.0 - p.0).hypot(q.1 - p.1) <= step)
+        {
+            continue;
+        }
+        out.push(p);
+    }
+    out
 }

@@ -103,6 +103,18 @@ impl PathFollower {
         self.idx
     }
 
+    /// Length of the path still ahead of `pose` (m): to the closest point found so far,
+    /// then along the path to its end; `None` without a path.
+    pub fn remaining_m(&self, pose: Pose2) -> Option<f64> {
+        let i = self.idx.min(self.path.len().checked_sub(1)?);
+        let p = self.path[i];
+        let along: f64 = self.path[i..]
+            .windows(2)
+            .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1))
+            .sum();
+        Some((p.0 - pose.x_m).hypot(p.1 - pose.y_m) + along)
+    }
+
     /// Computes the command for the current pose.
     pub fn step(&mut self, pose: Pose2, robot: &RobotConfig) -> FollowerOutput {
         let stop = |reached| FollowerOutput {
@@ -235,5 +247,14 @@ mod tests {
         assert_eq!(f.path().len(), 1);
         let o = f.step(Pose2::new(f64::NAN, 0.0, 0.0), &robot);
         assert_eq!((o.v_mps, o.omega_rps, o.reached), (0.0, 0.0, false));
+    }
+
+    #[test]
+    fn remaining_length_runs_from_the_closest_point_to_the_end() {
+        let mut f = PathFollower::new(FollowerConfig::default());
+        assert_eq!(f.remaining_m(Pose2::IDENTITY), None);
+        f.set_path(vec![(0.0, 0.0), (1.0, 0.0), (1.0, 2.0)]);
+        let r = f.remaining_m(Pose2::new(0.0, 0.5, 0.0)).unwrap();
+        assert!((r - 3.5).abs() < 1e-9, "{r}");
     }
 }
