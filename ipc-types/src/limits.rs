@@ -8,3 +8,6 @@ pub const MAX_ROBOTS: usize = 64;
 pub const MAX_BEAMS: usize = 4096;
 /// Hard bound on one share envelope, header included.
 pub const MAX_ENVELOPE_BYTES: usize = 256 * 1024;
+/// Hard bound on one control message between the orchestrator and its bridge (a joined
+/// host's report or an order; JSON of a few hundred bytes, a bridge meter a few kB).
+pub const MAX_CONTROL_BYTES: usize = 64 * 1024;

@@ -14,7 +14,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::limits::{MAX_BEAMS, MAX_ENVELOPE_BYTES};
+use crate::limits::{MAX_BEAMS, MAX_CONTROL_BYTES, MAX_ENVELOPE_BYTES};
 use crate::msg::ScanHeader;
 
 pub type Ipc = ipc::Service;
@@ -115,6 +115,19 @@ pub fn broadcast(robots: usize) -> Caps {
         publishers: 2,
         subscribers: robots + 2,
         buffer: 4,
+    }
+}
+
+/// A control channel between the orchestrator and its bridge (joined hosts' reports, the
+/// orders for them): one writer, one reader, with room for a burst from every robot. A
+/// joined host announces all its agents at once (a `Started` and a meter each, every
+/// 2 s); with a buffer of 4 the oldest two of six `Started` were overwritten before the
+/// orchestrator read them, every time, and that agent was never seen as running.
+pub fn control_channel(robots: usize) -> Caps {
+    Caps {
+        publishers: 2,
+        subscribers: 2,
+        buffer: 8 + 4 * robots,
     }
 }
 
@@ -246,6 +259,32 @@ pub fn bytes_subscriber(
     pubsub_factory!(spec, node, name, broadcast(spec.robots), [u8])
         .subscriber_builder()
         .buffer_size(broadcast(spec.robots).buffer)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+/// Control-channel publisher ([`control_channel`]): slices up to [`MAX_CONTROL_BYTES`].
+pub fn control_publisher(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<BytesPub, TransportError> {
+    pubsub_factory!(spec, node, name, control_channel(spec.robots), [u8])
+        .publisher_builder()
+        .initial_max_slice_len(MAX_CONTROL_BYTES)
+        .allocation_strategy(AllocationStrategy::Static)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+pub fn control_subscriber(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+) -> Result<BytesSub, TransportError> {
+    pubsub_factory!(spec, node, name, control_channel(spec.robots), [u8])
+        .subscriber_builder()
+        .buffer_size(control_channel(spec.robots).buffer)
         .create()
         .map_err(|e| port_err(name, e))
 }

@@ -99,8 +99,8 @@ impl RemoteTeam {
         std::fs::write(&placement_path, serde_json::to_vec_pretty(&placement)?)
             .with_context(|| format!("cannot write {}", placement_path.display()))?;
         let node = plan.bus.node("orchestrator-remote")?;
-        let report = transport::bytes_subscriber(&plan.bus, &node, names::REMOTE_REPORT)?;
-        let order = transport::bytes_publisher(&plan.bus, &node, names::REMOTE_ORDER)?;
+        let report = transport::control_subscriber(&plan.bus, &node, names::REMOTE_REPORT)?;
+        let order = transport::control_publisher(&plan.bus, &node, names::REMOTE_ORDER)?;
         let mut team = RemoteTeam {
             robots: args.remote.clone(),
             bridge_pid: None,

@@ -66,8 +66,8 @@ pub fn run(args: &BridgeArgs) -> Result<i32> {
         .wait()
         .map_err(|e| anyhow::anyhow!("zenoh subscriber: {e}"))?;
     let node = bus.node("bridge-ctl-main")?;
-    let report = transport::bytes_publisher(&bus, &node, names::REMOTE_REPORT)?;
-    let orders = transport::bytes_subscriber(&bus, &node, names::REMOTE_ORDER)?;
+    let report = transport::control_publisher(&bus, &node, names::REMOTE_REPORT)?;
+    let orders = transport::control_subscriber(&bus, &node, names::REMOTE_ORDER)?;
     info!(listen = args.zenoh_listen, remote = ?args.remote, "bridge up");
     let mut last_meter = Instant::now();
     while !transport::termination_requested() && !bridge.failed() {
@@ -170,7 +170,11 @@ fn publish(report: &BytesPub, payload: &[u8]) {
         .loan_slice_uninit(payload.len())
         .map(|s| s.write_from_slice(payload).send());
     if !matches!(sent, Ok(Ok(_))) {
-        warn!("cannot hand a remote report to the orchestrator");
+        warn!(
+            bytes = payload.len(),
+            limit = ipc_types::limits::MAX_CONTROL_BYTES,
+            "cannot hand a remote report to the orchestrator; dropped"
+        );
     }
 }
 
