@@ -68,7 +68,15 @@ pub enum Control {
     /// the JSON; the main bridge writes it into the run directory.
     File { robot: usize, name: String },
     /// Joined host → main: agent `robot` has stopped for good; its files were sent.
-    Stopped { robot: usize },
+    /// `cpu_s` / `peak_rss_mb`: the last incarnation's, read when it was stopped (earlier
+    /// incarnations came with their `Exited`).
+    Stopped {
+        robot: usize,
+        #[serde(default)]
+        cpu_s: f64,
+        #[serde(default)]
+        peak_rss_mb: f64,
+    },
     /// Joined host → main: its bridge meter (sent at the end of the run).
     BridgeMeter { snapshot: serde_json::Value },
 }
@@ -121,5 +129,27 @@ mod tests {
         assert!(safe_file_name("decisions-2.jsonl"));
         assert!(!safe_file_name("../etc/passwd"));
         assert!(!safe_file_name("a/b"));
+    }
+
+    #[test]
+    fn stopped_carries_the_last_incarnations_cpu_and_reads_without_it() {
+        let c = Control::Stopped {
+            robot: 7,
+            cpu_s: 12.5,
+            peak_rss_mb: 27.1,
+        };
+        assert_eq!(decode(&encode(&c, None)).unwrap().0, c);
+        // A joined host of the previous release sends only the robot.
+        let old = encode(&c, None);
+        let text = String::from_utf8_lossy(&old).replace(r#","cpu_s":12.5,"peak_rss_mb":27.1"#, "");
+        let (back, _) = decode(text.as_bytes()).unwrap();
+        assert_eq!(
+            back,
+            Control::Stopped {
+                robot: 7,
+                cpu_s: 0.0,
+                peak_rss_mb: 0.0
+            }
+        );
     }
 }

@@ -191,6 +191,12 @@ fn same_numbers_with_agent_two_joined(args: &[&str]) {
         "agent 2 did not run on the joined host"
     );
     assert!(!b["agents"][2]["pids"].as_array().unwrap().is_empty());
+    // Metered on its host like a local agent: its CPU came back with its `Stopped`.
+    let cpu = b["agents"][2]["cpu_percent_realtime"]
+        .as_f64()
+        .unwrap_or(0.0);
+    assert!(cpu > 0.0, "agent 2's CPU not metered: {:#}", b["agents"][2]);
+    assert!(b["agents"][2]["peak_rss_mb"].as_f64().unwrap_or(0.0) > 0.0);
     assert!(
         b["remote"]["hosts"]["2"].is_string(),
         "agent 2's host unknown: {:#}",
@@ -223,6 +229,63 @@ fn seal_default_stack_across_domains_gives_the_single_domain_numbers() {
         return;
     }
     same_numbers_with_agent_two_joined(&SEAL_DEFAULT);
+}
+
+/// Five of six agents on the joined host: each one is seen running (its `Started` arrives
+/// although the host announces all five at once), ends "done" and is metered. With a
+/// 4-report buffer between bridge and orchestrator, one of six remote agents was never
+/// seen, and the run could not end (12 robots, 6 + 6).
+#[test]
+fn every_agent_of_a_larger_joined_team_is_seen_done_and_metered() {
+    if !remote_tests_enabled("every_agent_of_a_larger_joined_team_is_seen_done_and_metered") {
+        return;
+    }
+    let port = free_port();
+    let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("state");
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let mut args = FAST.to_vec();
+    args[1] = "6";
+    args.extend(["--remote", "1,2,3,4,5", "--zenoh-listen", listen.as_str()]);
+    let mut joined = Joined::start(port, dir.path(), &state_dir);
+    let mut run = Run::start_with_registry(dir, &args, state_dir);
+    let code = run.wait(Duration::from_secs(600));
+    assert_eq!(
+        code,
+        0,
+        "run failed:\n{}\njoin:\n{}",
+        run.stderr(),
+        joined.stderr()
+    );
+    assert_eq!(
+        joined.wait(Duration::from_secs(60)),
+        0,
+        "join:\n{}",
+        joined.stderr()
+    );
+    let r = run.report();
+    assert_eq!(r["run"]["finished"], true, "{:#}", r["run"]);
+    for i in 1..6 {
+        let a = &r["agents"][i];
+        assert!(
+            !a["pids"].as_array().unwrap().is_empty(),
+            "agent {i} never seen: {a:#}"
+        );
+        assert_eq!(a["final_state"], "done", "agent {i}");
+        assert!(
+            a["cpu_percent_realtime"].as_f64().unwrap_or(0.0) > 0.0,
+            "agent {i}: {a:#}"
+        );
+        assert!(
+            r["remote"]["hosts"][i.to_string()].is_string(),
+            "agent {i}'s host"
+        );
+    }
+    assert_left_nothing(&run);
+    assert!(
+        shm_with_prefix(&joined.prefix).is_empty(),
+        "joined domain's /dev/shm left"
+    );
 }
 
 #[test]

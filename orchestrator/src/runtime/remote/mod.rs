@@ -262,8 +262,19 @@ impl RemoteTeam {
                 a.live_sample.rss_mb = rss_mb;
                 a.peak_rss_mb = a.peak_rss_mb.max(rss_mb);
             }
-            Control::Stopped { robot } => {
-                self.stopped.insert(robot);
+            Control::Stopped {
+                robot,
+                cpu_s,
+                peak_rss_mb,
+            } => {
+                // Once per robot: a repeated `Stopped` must not count its CPU twice.
+                if self.stopped.insert(robot) {
+                    if let Some(i) = slot(agents, robot) {
+                        let a = &mut agents[i];
+                        a.done_cpu_s += cpu_s.max(0.0);
+                        a.peak_rss_mb = a.peak_rss_mb.max(peak_rss_mb);
+                    }
+                }
             }
             _ => {}
         }

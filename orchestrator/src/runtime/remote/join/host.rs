@@ -427,11 +427,15 @@ impl Join {
     /// Stops the agents, sends their files back, and says each has stopped.
     fn finish(&mut self, bridge: &Bridge) {
         let pids: Vec<u32> = self.agents.iter().filter_map(|a| a.pid).collect();
+        // (cpu_s, peak RSS) of each agent's last incarnation, for its `Stopped`.
+        let mut last = vec![(0.0, 0.0); self.agents.len()];
         for e in procs::stop_all(&pids, STOP_GRACE) {
-            if let Some(a) = self.agents.iter_mut().find(|a| a.pid == Some(e.pid)) {
+            if let Some(i) = self.agents.iter().position(|a| a.pid == Some(e.pid)) {
+                let a = &mut self.agents[i];
                 a.pid = None;
                 a.cpu_s += e.cpu_s;
                 a.peak_rss_mb = a.peak_rss_mb.max(e.peak_rss_mb);
+                last[i] = (e.cpu_s, e.peak_rss_mb);
             }
         }
         for a in &self.agents {
@@ -466,8 +470,13 @@ impl Join {
             let snapshot = serde_json::to_value(&snapshot).unwrap_or_default();
             self.send(bridge, &Control::BridgeMeter { snapshot }, None);
         }
-        for a in &self.agents {
-            self.send(bridge, &Control::Stopped { robot: a.robot }, None);
+        for (a, &(cpu_s, peak_rss_mb)) in self.agents.iter().zip(&last) {
+            let c = Control::Stopped {
+                robot: a.robot,
+                cpu_s,
+                peak_rss_mb,
+            };
+            self.send(bridge, &c, None);
         }
         info!(domain = self.domain, "agents stopped, files sent");
     }
