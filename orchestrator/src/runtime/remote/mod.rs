@@ -268,12 +268,11 @@ impl RemoteTeam {
                 peak_rss_mb,
             } => {
                 // Once per robot: a repeated `Stopped` must not count its CPU twice.
-                if self.stopped.insert(robot) {
-                    if let Some(i) = slot(agents, robot) {
-                        let a = &mut agents[i];
-                        a.done_cpu_s += cpu_s.max(0.0);
-                        a.peak_rss_mb = a.peak_rss_mb.max(peak_rss_mb);
-                    }
+                let first = self.stopped.insert(robot);
+                if let Some(i) = slot(agents, robot).filter(|_| first) {
+                    let a = &mut agents[i];
+                    a.done_cpu_s += cpu_s.max(0.0);
+                    a.peak_rss_mb = a.peak_rss_mb.max(peak_rss_mb);
                 }
             }
             _ => {}
