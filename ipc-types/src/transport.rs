@@ -237,18 +237,43 @@ pub fn scan_subscriber(
         .map_err(|e| port_err(name, e))
 }
 
+/// A publisher of byte slices up to `max_len` on a service with capacities `caps`.
+fn slice_publisher(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+    caps: Caps,
+    max_len: usize,
+) -> Result<BytesPub, TransportError> {
+    pubsub_factory!(spec, node, name, caps, [u8])
+        .publisher_builder()
+        .initial_max_slice_len(max_len)
+        .allocation_strategy(AllocationStrategy::Static)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+/// A subscriber of byte slices on a service with capacities `caps`.
+fn slice_subscriber(
+    spec: &BusSpec,
+    node: &IpcNode,
+    name: &str,
+    caps: Caps,
+) -> Result<BytesSub, TransportError> {
+    pubsub_factory!(spec, node, name, caps, [u8])
+        .subscriber_builder()
+        .buffer_size(caps.buffer)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
 /// Share-envelope publisher: slices bounded by [`MAX_ENVELOPE_BYTES`].
 pub fn bytes_publisher(
     spec: &BusSpec,
     node: &IpcNode,
     name: &str,
 ) -> Result<BytesPub, TransportError> {
-    pubsub_factory!(spec, node, name, broadcast(spec.robots), [u8])
-        .publisher_builder()
-        .initial_max_slice_len(MAX_ENVELOPE_BYTES)
-        .allocation_strategy(AllocationStrategy::Static)
-        .create()
-        .map_err(|e| port_err(name, e))
+    slice_publisher(spec, node, name, broadcast(spec.robots), MAX_ENVELOPE_BYTES)
 }
 
 pub fn bytes_subscriber(
@@ -256,11 +281,7 @@ pub fn bytes_subscriber(
     node: &IpcNode,
     name: &str,
 ) -> Result<BytesSub, TransportError> {
-    pubsub_factory!(spec, node, name, broadcast(spec.robots), [u8])
-        .subscriber_builder()
-        .buffer_size(broadcast(spec.robots).buffer)
-        .create()
-        .map_err(|e| port_err(name, e))
+    slice_subscriber(spec, node, name, broadcast(spec.robots))
 }
 
 /// Control-channel publisher ([`control_channel`]): slices up to [`MAX_CONTROL_BYTES`].
@@ -269,12 +290,13 @@ pub fn control_publisher(
     node: &IpcNode,
     name: &str,
 ) -> Result<BytesPub, TransportError> {
-    pubsub_factory!(spec, node, name, control_channel(spec.robots), [u8])
-        .publisher_builder()
-        .initial_max_slice_len(MAX_CONTROL_BYTES)
-        .allocation_strategy(AllocationStrategy::Static)
-        .create()
-        .map_err(|e| port_err(name, e))
+    slice_publisher(
+        spec,
+        node,
+        name,
+        control_channel(spec.robots),
+        MAX_CONTROL_BYTES,
+    )
 }
 
 pub fn control_subscriber(
@@ -282,11 +304,7 @@ pub fn control_subscriber(
     node: &IpcNode,
     name: &str,
 ) -> Result<BytesSub, TransportError> {
-    pubsub_factory!(spec, node, name, control_channel(spec.robots), [u8])
-        .subscriber_builder()
-        .buffer_size(control_channel(spec.robots).buffer)
-        .create()
-        .map_err(|e| port_err(name, e))
+    slice_subscriber(spec, node, name, control_channel(spec.robots))
 }
 
 /// A viz service (agent → orchestrator, [`crate::viz`]): point to point, slices up to
@@ -296,12 +314,13 @@ pub fn viz_publisher(
     node: &IpcNode,
     name: &str,
 ) -> Result<BytesPub, TransportError> {
-    pubsub_factory!(spec, node, name, point_to_point(), [u8])
-        .publisher_builder()
-        .initial_max_slice_len(crate::viz::MAX_VIZ_BYTES)
-        .allocation_strategy(AllocationStrategy::Static)
-        .create()
-        .map_err(|e| port_err(name, e))
+    slice_publisher(
+        spec,
+        node,
+        name,
+        point_to_point(),
+        crate::viz::MAX_VIZ_BYTES,
+    )
 }
 
 /// The orchestrator's end of a viz service.
@@ -310,11 +329,7 @@ pub fn viz_subscriber(
     node: &IpcNode,
     name: &str,
 ) -> Result<BytesSub, TransportError> {
-    pubsub_factory!(spec, node, name, point_to_point(), [u8])
-        .subscriber_builder()
-        .buffer_size(point_to_point().buffer)
-        .create()
-        .map_err(|e| port_err(name, e))
+    slice_subscriber(spec, node, name, point_to_point())
 }
 
 fn event_service(

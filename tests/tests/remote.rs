@@ -145,17 +145,15 @@ fn more_numbers(r: &serde_json::Value) -> Vec<serde_json::Value> {
     v
 }
 
-/// Runs `args` on one host, then again with agent 2 on a joined host (second iceoryx2
-/// domain, zenoh on loopback), and checks that both give the same numbers and that both
-/// domains are left clean.
-fn same_numbers_with_agent_two_joined(args: &[&str]) {
-    let single = finished_run(tempfile::tempdir().unwrap(), args);
+/// Runs `args` with the robots `remote` on a joined host (second iceoryx2 domain, zenoh on
+/// loopback) until both `up` and `join` have exited 0.
+fn joined_run(args: &[&str], remote: &str) -> (Run, Joined) {
     let port = free_port();
     let dir = tempfile::tempdir().unwrap();
     let state_dir = dir.path().join("state");
     let listen = format!("tcp/127.0.0.1:{port}");
     let mut two = args.to_vec();
-    two.extend(["--remote", "2", "--zenoh-listen", listen.as_str()]);
+    two.extend(["--remote", remote, "--zenoh-listen", listen.as_str()]);
     let mut joined = Joined::start(port, dir.path(), &state_dir);
     let mut run = Run::start_with_registry(dir, &two, state_dir);
     let code = run.wait(Duration::from_secs(600));
@@ -172,6 +170,15 @@ fn same_numbers_with_agent_two_joined(args: &[&str]) {
         "join:\n{}",
         joined.stderr()
     );
+    (run, joined)
+}
+
+/// Runs `args` on one host, then again with agent 2 on a joined host (second iceoryx2
+/// domain, zenoh on loopback), and checks that both give the same numbers and that both
+/// domains are left clean.
+fn same_numbers_with_agent_two_joined(args: &[&str]) {
+    let single = finished_run(tempfile::tempdir().unwrap(), args);
+    let (run, joined) = joined_run(args, "2");
     let (a, b) = (single.report(), run.report());
     assert_eq!(
         outcome(&a),
@@ -240,29 +247,9 @@ fn every_agent_of_a_larger_joined_team_is_seen_done_and_metered() {
     if !remote_tests_enabled("every_agent_of_a_larger_joined_team_is_seen_done_and_metered") {
         return;
     }
-    let port = free_port();
-    let dir = tempfile::tempdir().unwrap();
-    let state_dir = dir.path().join("state");
-    let listen = format!("tcp/127.0.0.1:{port}");
     let mut args = FAST.to_vec();
     args[1] = "6";
-    args.extend(["--remote", "1,2,3,4,5", "--zenoh-listen", listen.as_str()]);
-    let mut joined = Joined::start(port, dir.path(), &state_dir);
-    let mut run = Run::start_with_registry(dir, &args, state_dir);
-    let code = run.wait(Duration::from_secs(600));
-    assert_eq!(
-        code,
-        0,
-        "run failed:\n{}\njoin:\n{}",
-        run.stderr(),
-        joined.stderr()
-    );
-    assert_eq!(
-        joined.wait(Duration::from_secs(60)),
-        0,
-        "join:\n{}",
-        joined.stderr()
-    );
+    let (run, joined) = joined_run(&args, "1,2,3,4,5");
     let r = run.report();
     assert_eq!(r["run"]["finished"], true, "{:#}", r["run"]);
     for i in 1..6 {
