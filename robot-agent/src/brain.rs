@@ -540,13 +540,8 @@ impl Brain {
         }
         self.last_yaw = Some(pose_odom.yaw_rad);
         if let Some(s) = scan {
-            let others: Vec<(f64, f64)> = neighbours
-                .recent
-                .iter()
-                .filter_map(|n| n.pose)
-                .filter(|p| p.is_finite())
-                .map(|p| (p.x_m, p.y_m))
-                .collect();
+            let others: Vec<(f64, f64)> =
+                crate::exploration::strategy::positions(neighbours.recent).collect();
             self.live
                 .update(&self.cfg.live, tick, pose_odom, s, &others);
         }
@@ -781,13 +776,10 @@ impl Brain {
         let mut cfg = self.cfg.cbf;
         cfg.v_max = self.cfg.robot.max_v_mps;
         cfg.omega_max = self.cfg.robot.max_omega_rps;
-        let others: Vec<Obstacle> = neighbours
-            .iter()
-            .filter_map(|n| n.pose)
-            .filter(|p| p.is_finite())
-            .map(|p| Obstacle {
-                x: p.x_m,
-                y: p.y_m,
+        let others: Vec<Obstacle> = crate::exploration::strategy::positions(neighbours)
+            .map(|(x, y)| Obstacle {
+                x,
+                y,
                 vx: 0.0,
                 vy: 0.0,
                 radius_m: self.cfg.robot.radius_m,

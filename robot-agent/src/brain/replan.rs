@@ -319,11 +319,8 @@ impl Brain {
             .expand(costmap.margin_cells.max(1))
             .intersect(&self.map.bounds())?;
         let body = 2.0 * self.cfg.robot.radius_m + costmap.lethal_margin_m;
-        let discs: Vec<(f64, f64, f64)> = neighbours
-            .iter()
-            .filter_map(|n| n.pose)
-            .filter(|p| p.is_finite())
-            .map(|p| (p.x_m, p.y_m, body))
+        let discs: Vec<(f64, f64, f64)> = crate::exploration::strategy::positions(neighbours)
+            .map(|(x, y)| (x, y, body))
             .collect();
         let (map, live) = (&self.map, &self.live);
         // The own lidar's recent returns, and the own map's walls, are walls whatever the

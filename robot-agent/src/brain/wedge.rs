@@ -52,13 +52,8 @@ impl Brain {
             return None;
         }
         let trail = self.unstick.trail.points().to_vec();
-        let others: Vec<(f64, f64)> = views
-            .recent
-            .iter()
-            .filter_map(|n| n.pose)
-            .filter(|p| p.is_finite())
-            .map(|p| (p.x_m, p.y_m))
-            .collect();
+        let others: Vec<(f64, f64)> =
+            crate::exploration::strategy::positions(views.recent).collect();
         let map = &self.map;
         let occupied_near =
             |p: (f64, f64), r: f64| occupied_within(p, r, |x, y| map.fused_cell(x, y));

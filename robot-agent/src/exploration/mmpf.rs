@@ -137,12 +137,8 @@ impl Mmpf {
     ) -> ((i64, i64), bool, Option<usize>) {
         let cm = ctx.costmap;
         let rect: CellRect = cm.rect();
-        let robots: Vec<(i64, i64)> = ctx
-            .neighbours
-            .iter()
-            .filter_map(|n| n.pose)
-            .filter(|p| p.is_finite())
-            .filter_map(|p| crate::mapping::cell_of(p.x_m, p.y_m))
+        let robots: Vec<(i64, i64)> = super::strategy::positions(ctx.neighbours)
+            .filter_map(|(x, y)| crate::mapping::cell_of(x, y))
             .collect();
         let mut visits = vec![0u32; rect.width() * rect.height()];
         let mut cur = ctx.dist.start();

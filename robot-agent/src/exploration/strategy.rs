@@ -31,6 +31,15 @@ pub struct NeighbourView {
     pub age_ticks: u64,
 }
 
+/// The known, finite positions `(x, y)` of `neighbours` (MY odom frame), in order.
+pub fn positions(neighbours: &[NeighbourView]) -> impl Iterator<Item = (f64, f64)> + '_ {
+    neighbours
+        .iter()
+        .filter_map(|n| n.pose)
+        .filter(|p| p.is_finite())
+        .map(|p| (p.x_m, p.y_m))
+}
+
 /// One eligible frontier cluster: its goal cell (the nearest reachable, non-blacklisted
 /// member) and its nearest-frontier score (lower is better).
 #[derive(Debug, Clone, Copy, PartialEq)]
