@@ -40,9 +40,16 @@
 //! a goal left for another keeps its no-progress clock (`remember_goal`); a failed goal
 //! strikes the frontier cells within `failure_spread_m` with it; and the goal's own cluster
 //! stays eligible down to `commit_min_cells`, so it is finished rather than abandoned.
+//! What keeps frontiers honest: a cell once known stays known for the frontier rule
+//! (`brain/known.rs`), so clusters do not flicker as the fused view does; a frontier onto
+//! an enclosed unknown pocket smaller than `pocket_min_cells` (an obstacle's interior, a
+//! wall's depth) does not count (`enclosed`); and looks are counted on every tick, not
+//! only at replans (`brain/looks.rs`).
 
 mod events;
+mod known;
 mod live;
+mod looks;
 mod replan;
 mod stuck;
 mod wedge;
@@ -103,6 +110,15 @@ pub struct BrainConfig {
     /// fraction of a percent of area (seeds 1–4: mapping time 301–467 s with 12 against
     /// 364–571 s with 5, explored 95.8–98.9 %).
     pub min_frontier_cells: usize,
+    /// A frontier counts only when the unknown behind it holds at least this many cells or
+    /// is unbounded ([`crate::exploration::frontier::opens_onto_unknown`]). Default 100
+    /// (0.25 m²: an enclosed pocket can hide no more floor than that, 0.05 % of a 25 m
+    /// building, and the pockets left at the end of a run are almost all obstacle
+    /// interiors); 0 turns the test off. Not tuned.
+    pub pocket_min_cells: usize,
+    /// Whether a cell once known stays known for the frontier rule (`brain/known.rs`).
+    /// Default on.
+    pub known_memory: bool,
     /// The cluster of the goal being pursued stays eligible down to this size (cells), so
     /// a frontier that shrinks as the robot comes near is finished, not abandoned for a
     /// far one (see `committed_or_large` in `brain/replan.rs`). Default 3: not tuned, the
@@ -124,6 +140,10 @@ pub struct BrainConfig {
     pub failure_spread_m: f64,
     /// Bonus for keeping the current goal (m of path). Default 0.5.
     pub hysteresis_m: f64,
+    /// ... or this fraction of the current goal's path, when more: a robot 20 m from its
+    /// goal leaves it only for one 4 m nearer, not for one 0.5 m nearer that the next
+    /// replan may reverse.
+    pub hysteresis_frac: f64,
     /// A goal with no progress for this many ticks is blacklisted. Default 50 (10 s).
     pub no_progress_ticks: u32,
     /// How long a blacklisted goal stays excluded (ticks). Default 300 (60 s).
@@ -196,6 +216,8 @@ impl Default for BrainConfig {
             rrt: crate::exploration::rrt::RrtConfig::default(),
             unknown_cost: 4.0,
             min_frontier_cells: 12,
+            pocket_min_cells: 100,
+            known_memory: true,
             commit_min_cells: 3,
             commit_radius_m: 0.5,
             goal_reached_m: 0.25,
@@ -203,6 +225,7 @@ impl Default for BrainConfig {
             neighbour_radius_m: 1.5,
             neighbour_penalty_m: 3.0,
             hysteresis_m: 0.5,
+            hysteresis_frac: 0.0,
             failure_spread_m: 1.0,
             no_progress_ticks: 50,
             blacklist_ticks: 300,
@@ -343,6 +366,11 @@ pub struct Brain {
     recent_goals: Vec<(GoalState, u64)>,
     blacklist: Blacklist,
     looks: LookCounter,
+    /// The frontier cells of the last replan, whose looks are counted on the ticks between
+    /// replans (`brain/looks.rs`).
+    look_cells: Vec<(i64, i64)>,
+    /// Cells known at some replan (`brain/known.rs`).
+    known: known::KnownCells,
     /// The own lidar's recent returns near the robot (see `brain/live.rs`).
     live: LiveObstacles,
     last_replan: Option<u64>,
@@ -401,6 +429,8 @@ impl Brain {
             strategy,
             blacklist: Blacklist::new(cfg.blacklist_radius_m, cfg.blacklist_ticks as u64),
             looks: LookCounter::default(),
+            look_cells: Vec::new(),
+            known: known::KnownCells::default(),
             live: LiveObstacles::default(),
             cfg,
             goal: None,
@@ -548,6 +578,8 @@ impl Brain {
         self.check_progress(tick, pose_odom);
         if let Some(reason) = self.replan_reason(tick) {
             self.replan(tick, pose_odom, neighbours, reason);
+        } else {
+            self.count_looks(tick, pose_odom);
         }
         let _control = crate::profile::scope(crate::profile::Stage::Control);
         if let Some(d) = self.recovering(tick, pose_odom, scan, neighbours) {

@@ -454,6 +454,17 @@ pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
         "tight_lethal_margin_m" => cfg.tight_lethal_margin_m = v,
         "tight_ignores_neighbours" => cfg.tight_ignores_neighbours = v != 0.0,
         "replan_period_ticks" => cfg.replan_period_ticks = v.max(1.0) as u32,
+        "known_memory" => cfg.known_memory = v != 0.0,
+        "pocket_min_cells" => cfg.pocket_min_cells = v.max(0.0) as usize,
+        "hysteresis_m" => cfg.hysteresis_m = v,
+        "hysteresis_frac" => cfg.hysteresis_frac = v,
+        "commit_radius_m" => cfg.commit_radius_m = v,
+        "commit_min_cells" => cfg.commit_min_cells = v.max(1.0) as usize,
+        "neighbour_penalty_m" => cfg.neighbour_penalty_m = v,
+        "no_progress_ticks" => cfg.no_progress_ticks = v.max(1.0) as u32,
+        "looks.range_m" => cfg.looks.range_m = v,
+        "looks.looks" => cfg.looks.looks = v.clamp(1.0, 255.0) as u8,
+        "looks.min_interval_ticks" => cfg.looks.min_interval_ticks = v.max(0.0) as u64,
         _ => return false,
     }
     true

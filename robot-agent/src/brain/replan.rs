@@ -6,13 +6,11 @@ use ipc_types::frames::Pose2;
 use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
 
 use super::{Brain, BrainEvent, DropReason, GoalState, NeighbourView, ReplanReason, Views};
-use crate::exploration::frontier::all_frontier_clusters;
+use crate::exploration::frontier::{all_frontier_clusters, opens_onto_unknown};
 use crate::exploration::strategy::{Candidate, GoalChoice, LookAt, PlanContext};
-use crate::exploration::unobservable::clear_line;
 use crate::exploration::{find_frontiers, FrontierCluster};
-use crate::exploration::{LookCounter, N8};
 use crate::mapping::{cell_center, cell_of, CellRect};
-use crate::planning::{dijkstra, CellClass, Costmap, CostmapConfig, DistanceField};
+use crate::planning::{dijkstra, Costmap, CostmapConfig, DistanceField};
 use crate::profile::{self, Stage};
 
 /// The planning window, its costmap and the distance field from the robot.
@@ -43,6 +41,9 @@ impl Brain {
             return;
         };
         self.plan_failed = false;
+        if self.cfg.known_memory {
+            self.known.mark(&field.1, self.map.bounds());
+        }
         let tight_cfg = CostmapConfig {
             lethal_margin_m: self.cfg.tight_lethal_margin_m,
             ..self.cfg.costmap
@@ -172,8 +173,16 @@ impl Brain {
         neighbours: &[NeighbourView],
     ) -> (Field, Vec<FrontierCluster>, Vec<Candidate>) {
         let floor = self.cfg.commit_min_cells.min(self.cfg.min_frontier_cells);
-        let clusters = find_frontiers(&field.1, &field.2, floor);
+        let pocket = self.cfg.pocket_min_cells;
+        let clusters: Vec<FrontierCluster> = find_frontiers(&field.1, &field.2, floor)
+            .into_iter()
+            .filter(|c| opens_onto_unknown(&field.1, c.members.iter().map(|m| m.0), pocket))
+            .collect();
         let clusters = self.drop_unobservable(tick, pose, &field.1, clusters, floor);
+        self.look_cells = clusters
+            .iter()
+            .flat_map(|c| c.members.iter().map(|&(m, _)| m))
+            .collect();
         let clusters = self.committed_or_large(clusters);
         let candidates = self.candidates(tick, &clusters, neighbours);
         (field, clusters, candidates)
@@ -201,47 +210,6 @@ impl Brain {
             .collect()
     }
 
-    /// Counts this replan's close looks at the frontier cells, logs the cells that became
-    /// unobservable (one drop per cluster, at their centroid) and removes them.
-    fn drop_unobservable(
-        &mut self,
-        tick: u64,
-        pose: Pose2,
-        cm: &Costmap,
-        clusters: Vec<FrontierCluster>,
-        min_cells: usize,
-    ) -> Vec<FrontierCluster> {
-        let cfg = self.cfg.looks;
-        if let Some(me) = cell_of(pose.x_m, pose.y_m) {
-            let free = |x, y| cm.class(x, y) == CellClass::Free;
-            // An unknown neighbour in view, with free cells all the way to it.
-            let looked_at = |c: (i64, i64)| {
-                N8.iter().any(|(dx, dy)| {
-                    let u = (c.0 + dx, c.1 + dy);
-                    cm.class(u.0, u.1) == CellClass::Unknown
-                        && LookCounter::in_view(pose, u, &cfg)
-                        && clear_line(me, u, free)
-                })
-            };
-            for (_, cells) in self.looks.count(tick, pose, &clusters, looked_at, &cfg) {
-                let n = cells.len();
-                let (sx, sy) = cells.iter().fold((0.0, 0.0), |(x, y), c| {
-                    let p = cell_center(c.0, c.1);
-                    (x + p.0, y + p.1)
-                });
-                self.stats.unobservable_cells += n as u64;
-                self.events.push(BrainEvent::Drop {
-                    tick,
-                    x_m: sx / n as f64,
-                    y_m: sy / n as f64,
-                    reason: DropReason::Unobservable,
-                    count: n,
-                });
-            }
-        }
-        self.looks.filter(clusters, min_cells, &cfg)
-    }
-
     /// Every frontier left on the map, with the reason it is not eligible.
     fn leftovers_on(
         &self,
@@ -263,6 +231,8 @@ impl Brain {
                 .count();
             let reason = if reachable.is_empty() {
                 DropReason::Unreachable
+            } else if !opens_onto_unknown(cm, cells.iter().copied(), self.cfg.pocket_min_cells) {
+                DropReason::Enclosed
             } else if observable.is_empty() {
                 DropReason::Unobservable
             } else if open == 0 {
@@ -322,22 +292,28 @@ impl Brain {
         let discs: Vec<(f64, f64, f64)> = crate::exploration::strategy::positions(neighbours)
             .map(|(x, y)| (x, y, body))
             .collect();
-        let (map, live) = (&self.map, &self.live);
-        // The own lidar's recent returns, and the own map's walls, are walls whatever the
-        // neighbours' maps fused over them say (a neighbour placed metres off paints free
-        // cells across walls: generated world 2031, seed 101).
-        let q = |x, y| {
-            if (!live.is_empty() && live.contains((x, y)))
-                || map.own().cell(x, y) >= LOGODDS_OCCUPIED_Q
-            {
-                LOGODDS_OCCUPIED_Q
-            } else {
-                map.fused_cell(x, y)
-            }
-        };
-        let cm = Costmap::build(rect, costmap, q, &discs);
+        let cm = Costmap::build(rect, costmap, |x, y| self.planning_q(x, y), &discs);
         let df = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells)?;
         Some((rect, cm, df))
+    }
+
+    /// The value the costmap classifies a cell by: the fused map's, except that the own
+    /// lidar's recent returns and the own map's walls are walls whatever the neighbours'
+    /// maps fused over them say (a neighbour placed metres off paints free cells across
+    /// walls: generated world 2031, seed 101).
+    /// A cell known at an earlier replan and unknown now reads 1 ("uncertain",
+    /// `brain/known.rs`).
+    pub(super) fn planning_q(&self, x: i64, y: i64) -> i8 {
+        if (!self.live.is_empty() && self.live.contains((x, y)))
+            || self.map.own().cell(x, y) >= LOGODDS_OCCUPIED_Q
+        {
+            LOGODDS_OCCUPIED_Q
+        } else {
+            match self.map.fused_cell(x, y) {
+                0 if self.known.get(x, y) => 1,
+                v => v,
+            }
+        }
     }
 
     /// Every cluster with a reachable, non-blacklisted member, with its goal cell (nearest
@@ -380,9 +356,13 @@ impl Brain {
                 score += self.cfg.neighbour_penalty_m;
                 penalty_m += self.cfg.neighbour_penalty_m;
             }
-            if current.is_some_and(|g| (g.0 - p.0).hypot(g.1 - p.1) <= 0.5) {
-                score -= self.cfg.hysteresis_m;
-                penalty_m -= self.cfg.hysteresis_m;
+            if current.is_some_and(|g| (g.0 - p.0).hypot(g.1 - p.1) <= self.cfg.commit_radius_m) {
+                let h = self
+                    .cfg
+                    .hysteresis_m
+                    .max(self.cfg.hysteresis_frac * d as f64 * CELL_M);
+                score -= h;
+                penalty_m -= h;
             }
             out.push(Candidate {
                 cluster: ci,

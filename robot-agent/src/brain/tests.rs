@@ -707,3 +707,50 @@ fn a_done_robot_resumes_only_when_two_rechecks_in_a_row_find_the_goal() {
         "resumed at the second re-check"
     );
 }
+
+#[test]
+fn a_frontier_in_plain_view_that_never_clears_is_dropped_between_replans() {
+    // The corridor's east end (x = 2.0 m) is open onto unknown cells that never clear (no
+    // scan is integrated): the robot stands 0.5 m before it, facing it. Looks are counted
+    // on the ticks between replans too, so the cells are unobservable after three looks
+    // `min_interval_ticks` apart — before the next periodic replan.
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(1.5, 0.0, 0.0);
+    let mut brain = Brain::new(BrainConfig {
+        live: LiveConfig {
+            enabled: false,
+            ..LiveConfig::default()
+        },
+        ..nf_config()
+    });
+    corridor(&mut brain, 20);
+    brain.spun_rad = std::f64::consts::TAU;
+    let interval = brain.config().looks.min_interval_ticks;
+    let period = brain.config().replan_period_ticks as u64;
+    assert!(
+        2 * interval < period,
+        "the test needs looks between replans"
+    );
+    let mut dropped = 0;
+    for tick in 0..=2 * interval {
+        brain.decide(tick, me, view(&h, &none).as_ref(), &[]);
+        for e in brain.take_events() {
+            if let BrainEvent::Drop {
+                reason: DropReason::Unobservable,
+                count,
+                x_m,
+                ..
+            } = e
+            {
+                assert!(x_m > 1.8, "only the east end is in view: {x_m}");
+                dropped += count;
+            }
+        }
+    }
+    assert_eq!(brain.stats().replans, 1, "no replan after the first");
+    assert!(
+        dropped >= 10,
+        "the east end's cells in view are dropped: {dropped}"
+    );
+}

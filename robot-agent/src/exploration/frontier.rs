@@ -121,6 +121,52 @@ pub fn find_frontiers(cm: &Costmap, df: &DistanceField, min_cells: usize) -> Vec
     out
 }
 
+/// Whether the unknown space behind a frontier is open: the Unknown cells 4-connected to
+/// the members' unknown 8-neighbours number at least `min_cells`, or reach the costmap's
+/// edge (the map's unknown beyond it is unbounded). A frontier onto a smaller enclosed
+/// pocket faces the inside of an obstacle (a shelf's or a box's unseen interior, a wall's
+/// unseen depth, the band where the GP mean crosses zero between a wall and the free space
+/// before it): no floor the robot could reach hides there. On the final fused maps of
+/// generated tuning house 1000 about 130 of the 160–185 clusters of 12 cells or more
+/// faced pockets under 100 cells (0.25 m²). The search stops at `min_cells`, so an open
+/// frontier costs at most that many lookups.
+pub fn opens_onto_unknown(
+    cm: &Costmap,
+    members: impl Iterator<Item = (i64, i64)>,
+    min_cells: usize,
+) -> bool {
+    if min_cells == 0 {
+        return true;
+    }
+    let mut seen: std::collections::HashSet<(i64, i64)> = std::collections::HashSet::new();
+    let mut queue = std::collections::VecDeque::new();
+    let mut visit = |u: (i64, i64), queue: &mut std::collections::VecDeque<(i64, i64)>| {
+        if cm.class(u.0, u.1) != CellClass::Unknown || !seen.insert(u) {
+            return None;
+        }
+        if !cm.contains(u.0, u.1) || seen.len() >= min_cells {
+            return Some(true);
+        }
+        queue.push_back(u);
+        None
+    };
+    for (gx, gy) in members {
+        for (dx, dy) in N8 {
+            if visit((gx + dx, gy + dy), &mut queue).is_some() {
+                return true;
+            }
+        }
+    }
+    while let Some((x, y)) = queue.pop_front() {
+        for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+            if visit((x + dx, y + dy), &mut queue).is_some() {
+                return true;
+            }
+        }
+    }
+    false
+}
+
 /// Every frontier of the costmap, reachable or not, as 8-connected clusters of cells (in
 /// scan order of their first cell): what is left on the map when no cluster is eligible,
 /// for the decision log.
@@ -191,6 +237,50 @@ mod tests {
             unknown_cost: 4.0,
             margin_cells: 0,
         }
+    }
+
+    /// A 40 × 40 known-free square with an unknown pocket of `side` × `side` cells at
+    /// (10, 10), walled or not, and an opening to the unknown outside at x = 39.
+    fn pocket_map(side: i64, walled: bool) -> Costmap {
+        let rect = CellRect {
+            min_gx: 0,
+            min_gy: 0,
+            max_gx: 39,
+            max_gy: 39,
+        };
+        let q = move |x: i64, y: i64| -> i8 {
+            let inside = (10..10 + side).contains(&x) && (10..10 + side).contains(&y);
+            let ring = (9..=10 + side).contains(&x) && (9..=10 + side).contains(&y);
+            if inside || (x == 39 && (15..25).contains(&y)) {
+                0
+            } else if walled && ring && (x, y) != (9, 10) {
+                100
+            } else {
+                -40
+            }
+        };
+        Costmap::build(rect, &no_inflation(), q, &[])
+    }
+
+    #[test]
+    fn a_frontier_onto_a_small_enclosed_pocket_is_not_open() {
+        // The ring of free cells round a 4-cell pocket, and the door cell of a walled one.
+        let small = pocket_map(2, false);
+        let ring: Vec<(i64, i64)> = (9..=12)
+            .flat_map(|x| (9..=12).map(move |y| (x, y)))
+            .filter(|&(x, y)| small.class(x, y) == CellClass::Free)
+            .collect();
+        assert!(!opens_onto_unknown(&small, ring.iter().copied(), 100));
+        assert!(opens_onto_unknown(&small, ring.iter().copied(), 4));
+        assert!(opens_onto_unknown(&small, ring.iter().copied(), 0));
+        // A 10 × 10 pocket behind a wall with a one-cell gap at (9, 10): 100 cells is enough.
+        let big = pocket_map(10, true);
+        assert!(opens_onto_unknown(&big, [(9, 10)].into_iter(), 100));
+        assert!(!opens_onto_unknown(&big, [(9, 10)].into_iter(), 101));
+        // The opening at x = 39 leads off the costmap: unbounded, whatever the threshold.
+        assert!(opens_onto_unknown(&big, [(38, 20)].into_iter(), 1_000_000));
+        // A cell with no unknown neighbour opens onto nothing.
+        assert!(!opens_onto_unknown(&big, [(30, 30)].into_iter(), 1));
     }
 
     #[test]

@@ -128,6 +128,10 @@ pub enum DropReason {
     TooSmall,
     /// A frontier no path reaches, even with the body's bare radius as clearance.
     Unreachable,
+    /// The unknown behind the frontier is an enclosed pocket smaller than
+    /// `pocket_min_cells` (the inside of an obstacle, a wall's unseen depth): see
+    /// [`super::frontier::opens_onto_unknown`].
+    Enclosed,
     /// Every reachable cell of the frontier is blacklisted.
     Blacklisted,
     /// The strategy predicts nothing worth seeing behind it (`seal`: the unknown side is

@@ -27,7 +27,7 @@ pub struct LookConfig {
     pub half_fov_rad: f64,
     /// Looks after which a cell that is still a frontier is unobservable. Default 3.
     pub looks: u8,
-    /// Ticks between two counted looks at one cell. Default 10 (2 s).
+    /// Ticks between two counted looks at one cell. Default 5 (1 s).
     pub min_interval_ticks: u64,
 }
 
@@ -37,7 +37,7 @@ impl Default for LookConfig {
             range_m: 1.5,
             half_fov_rad: 1.3,
             looks: 3,
-            min_interval_ticks: 10,
+            min_interval_ticks: 5,
         }
     }
 }
@@ -86,31 +86,53 @@ impl LookCounter {
         cfg: &LookConfig,
     ) -> Vec<(usize, Vec<(i64, i64)>)> {
         let mut out = Vec::new();
-        if !pose.is_finite() {
-            return out;
-        }
         for (ci, c) in clusters.iter().enumerate() {
-            let mut newly = Vec::new();
-            for &(cell, _) in &c.members {
-                if !Self::in_view(pose, cell, cfg) || !looked_at(cell) {
-                    continue;
-                }
-                let e = self.cells.entry(cell).or_insert((0, 0));
-                if e.0 >= cfg.looks.max(1)
-                    || (e.0 > 0 && tick.saturating_sub(e.1) < cfg.min_interval_ticks)
-                {
-                    continue;
-                }
-                *e = (e.0 + 1, tick);
-                if e.0 >= cfg.looks.max(1) {
-                    newly.push(cell);
-                }
-            }
+            let cells = c.members.iter().map(|&(cell, _)| cell);
+            let newly = self.count_cells(tick, pose, cells, &looked_at, cfg);
             if !newly.is_empty() {
                 out.push((ci, newly));
             }
         }
         out
+    }
+
+    /// Counts looks at `cells` from `pose` (see [`Self::count`]); returns the cells that
+    /// became unobservable now. The brain calls it at replans with the fresh clusters and
+    /// on the ticks between with the last replan's frontier cells, so a robot that stands
+    /// at a frontier for a few seconds — reaching it, turning to face it — counts its looks
+    /// there, not only the one or two of the replans that happen to fall in that time.
+    pub fn count_cells(
+        &mut self,
+        tick: u64,
+        pose: Pose2,
+        cells: impl Iterator<Item = (i64, i64)>,
+        looked_at: impl Fn((i64, i64)) -> bool,
+        cfg: &LookConfig,
+    ) -> Vec<(i64, i64)> {
+        let mut newly = Vec::new();
+        if !pose.is_finite() {
+            return newly;
+        }
+        let looks = cfg.looks.max(1);
+        for cell in cells {
+            if !Self::in_view(pose, cell, cfg) {
+                continue;
+            }
+            if let Some(&(n, last)) = self.cells.get(&cell) {
+                if n >= looks || (n > 0 && tick.saturating_sub(last) < cfg.min_interval_ticks) {
+                    continue;
+                }
+            }
+            if !looked_at(cell) {
+                continue;
+            }
+            let e = self.cells.entry(cell).or_insert((0, 0));
+            *e = (e.0 + 1, tick);
+            if e.0 >= looks {
+                newly.push(cell);
+            }
+        }
+        newly
     }
 
     /// The clusters without their unobservable cells; a cluster left with fewer than

@@ -70,6 +70,22 @@ pub enum CellClass {
     Occupied = 3,
 }
 
+impl CellClass {
+    /// The class of a fused quantised value (the rule [`Costmap::build`] applies).
+    #[inline]
+    pub fn of(v: i8) -> CellClass {
+        if v >= LOGODDS_OCCUPIED_Q {
+            CellClass::Occupied
+        } else if v < 0 {
+            CellClass::Free
+        } else if v > 0 {
+            CellClass::Uncertain
+        } else {
+            CellClass::Unknown
+        }
+    }
+}
+
 /// Costs over an inclusive rectangle of global cells.
 #[derive(Debug, Clone)]
 pub struct Costmap {
@@ -96,16 +112,7 @@ impl Costmap {
         for (ly, row) in class.chunks_mut(width.max(1)).enumerate() {
             let gy = rect.min_gy + ly as i64;
             for (lx, c) in row.iter_mut().enumerate() {
-                let v = q(rect.min_gx + lx as i64, gy);
-                *c = if v >= LOGODDS_OCCUPIED_Q {
-                    CellClass::Occupied
-                } else if v < 0 {
-                    CellClass::Free
-                } else if v > 0 {
-                    CellClass::Uncertain
-                } else {
-                    CellClass::Unknown
-                };
+                *c = CellClass::of(q(rect.min_gx + lx as i64, gy));
             }
         }
         let unknown_cost = if cfg.unknown_cost.is_finite() {
@@ -255,6 +262,12 @@ impl Costmap {
     #[inline]
     pub fn is_lethal(&self, gx: i64, gy: i64) -> bool {
         self.cost(gx, gy).is_infinite()
+    }
+
+    /// Whether a global cell lies inside the costmap's rectangle.
+    #[inline]
+    pub fn contains(&self, gx: i64, gy: i64) -> bool {
+        self.rect.contains(gx, gy)
     }
 
     /// Class of a cell (`Unknown` outside).
