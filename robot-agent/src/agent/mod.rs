@@ -454,6 +454,7 @@ pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
         "tight_lethal_margin_m" => cfg.tight_lethal_margin_m = v,
         "tight_ignores_neighbours" => cfg.tight_ignores_neighbours = v != 0.0,
         "replan_period_ticks" => cfg.replan_period_ticks = v.max(1.0) as u32,
+        "unknown_reach_m" => cfg.costmap.unknown_reach_m = v,
         "known_memory" => cfg.known_memory = v != 0.0,
         "pocket_min_cells" => cfg.pocket_min_cells = v.max(0.0) as usize,
         "hysteresis_m" => cfg.hysteresis_m = v,

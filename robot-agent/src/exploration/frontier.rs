@@ -236,6 +236,7 @@ mod tests {
             soft_max_cost: 0.0,
             unknown_cost: 4.0,
             margin_cells: 0,
+            unknown_reach_m: f64::INFINITY,
         }
     }
 

@@ -6,7 +6,13 @@
 //!   quadratically so paths keep off walls;
 //! * free: `q < 0` (negative evidence) — base cost 1;
 //! * unknown (`q == 0`) or weakly positive (`0 < q < LOGODDS_OCCUPIED_Q`) — traversable at
-//!   `unknown_cost`, so the planner may route through unseen space towards frontiers.
+//!   `unknown_cost` within `unknown_reach_m` of a free cell, so the planner may bridge a
+//!   gap the map has not seen yet (a door's cells, a sliver under a table); deeper ones are
+//!   impassable. Without the bound a frontier painted outside the building (a wall's gap
+//!   in the map, a neighbour's misplaced tiles) was "reachable" through tens of metres of
+//!   unknown, and robots drove 60–170 m paths at it until the no-progress clock gave up,
+//!   one goal after another (generated tuning warehouse 1002, seal: 600 s of one robot's
+//!   run).
 //!
 //! The costmap covers a rectangle (the observed bounding box plus a margin, clipped to the
 //! grid); everything outside it is impassable.
@@ -34,6 +40,9 @@ pub struct CostmapConfig {
     pub unknown_cost: f64,
     /// Cells added around the observed bounding box. Default 20 (1 m).
     pub margin_cells: i64,
+    /// Unknown and uncertain cells farther than this from every free cell are impassable
+    /// (m). Default 0.5: gaps up to 1 m are bridged. Infinite: no bound.
+    pub unknown_reach_m: f64,
 }
 
 impl Default for CostmapConfig {
@@ -45,6 +54,7 @@ impl Default for CostmapConfig {
             soft_max_cost: 8.0,
             unknown_cost: 4.0,
             margin_cells: 20,
+            unknown_reach_m: 0.5,
         }
     }
 }
@@ -93,6 +103,47 @@ pub struct Costmap {
     width: usize,
     cost: Vec<f32>,
     class: Vec<CellClass>,
+}
+
+/// Per cell: unknown or uncertain, and more than `reach` steps (8-connected) from every
+/// free cell.
+fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
+    let n = class.len();
+    let height = if width == 0 { 0 } else { n / width };
+    let open = |c: CellClass| matches!(c, CellClass::Unknown | CellClass::Uncertain);
+    let mut depth = vec![u32::MAX; n];
+    let mut queue = std::collections::VecDeque::new();
+    for (i, c) in class.iter().enumerate() {
+        if *c == CellClass::Free {
+            depth[i] = 0;
+            queue.push_back(i);
+        }
+    }
+    while let Some(i) = queue.pop_front() {
+        let d = depth[i];
+        if d >= reach {
+            continue;
+        }
+        let (x, y) = ((i % width) as i64, (i / width) as i64);
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                let (nx, ny) = (x + dx, y + dy);
+                if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
+                    continue;
+                }
+                let j = ny as usize * width + nx as usize;
+                if depth[j] == u32::MAX && open(class[j]) {
+                    depth[j] = d + 1;
+                    queue.push_back(j);
+                }
+            }
+        }
+    }
+    class
+        .iter()
+        .zip(&depth)
+        .map(|(c, &d)| open(*c) && d == u32::MAX)
+        .collect()
 }
 
 impl Costmap {
@@ -206,6 +257,14 @@ impl Costmap {
         for (c, p) in cost.iter_mut().zip(&penalty) {
             *c += *p;
         }
+        if cfg.unknown_reach_m.is_finite() {
+            let reach = (cfg.unknown_reach_m.max(0.0) / CELL_M).round() as u32;
+            for (c, deep) in cost.iter_mut().zip(deep_unknown(&class, width, reach)) {
+                if deep {
+                    *c = LETHAL;
+                }
+            }
+        }
         Costmap {
             rect,
             width,
@@ -312,6 +371,35 @@ mod tests {
         assert!(cm.is_lethal(-1, 0), "outside is impassable");
         assert_eq!(cm.class(15, 15), CellClass::Occupied);
         assert_eq!(cm.class(0, 0), CellClass::Free);
+    }
+
+    #[test]
+    fn unknown_far_from_free_space_is_impassable() {
+        // Free for x < 10, unknown beyond: with the default 0.5 m reach the unknown is
+        // passable out to x = 19 (10 steps) and lethal from x = 20; without a bound it is
+        // passable everywhere.
+        let rect = CellRect {
+            min_gx: 0,
+            min_gy: 0,
+            max_gx: 39,
+            max_gy: 9,
+        };
+        let q = |x: i64, _y: i64| if x < 10 { -50 } else { 0 };
+        let cfg = CostmapConfig::default();
+        let cm = Costmap::build(rect, &cfg, q, &[]);
+        assert_eq!(cm.cost(19, 5), cfg.unknown_cost as f32);
+        assert!(cm.is_lethal(20, 5) && cm.is_lethal(39, 5));
+        assert_eq!(
+            cm.class(30, 5),
+            CellClass::Unknown,
+            "still unknown for frontiers"
+        );
+        let unbounded = CostmapConfig {
+            unknown_reach_m: f64::INFINITY,
+            ..cfg
+        };
+        let cm = Costmap::build(rect, &unbounded, q, &[]);
+        assert!(!cm.is_lethal(39, 5));
     }
 
     #[test]

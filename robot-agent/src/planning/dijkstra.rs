@@ -261,6 +261,7 @@ mod tests {
             soft_max_cost: 0.0,
             unknown_cost,
             margin_cells: 0,
+            unknown_reach_m: f64::INFINITY,
         };
         let rows: Vec<Vec<u8>> = rows.iter().map(|r| r.bytes().collect()).collect();
         Costmap::build(
