@@ -109,7 +109,7 @@ pub struct Costmap {
 /// free cell.
 fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
     let n = class.len();
-    let height = if width == 0 { 0 } else { n / width };
+    let height = n.checked_div(width).unwrap_or(0);
     let open = |c: CellClass| matches!(c, CellClass::Unknown | CellClass::Uncertain);
     let mut depth = vec![u32::MAX; n];
     let mut queue = std::collections::VecDeque::new();
