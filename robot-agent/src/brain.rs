@@ -140,10 +140,6 @@ pub struct BrainConfig {
     pub failure_spread_m: f64,
     /// Bonus for keeping the current goal (m of path). Default 0.5.
     pub hysteresis_m: f64,
-    /// ... or this fraction of the current goal's path, when more: a robot 20 m from its
-    /// goal leaves it only for one 4 m nearer, not for one 0.5 m nearer that the next
-    /// replan may reverse.
-    pub hysteresis_frac: f64,
     /// A goal with no progress for this many ticks is blacklisted. Default 50 (10 s).
     pub no_progress_ticks: u32,
     /// How long a blacklisted goal stays excluded (ticks). Default 300 (60 s).
@@ -225,7 +221,6 @@ impl Default for BrainConfig {
             neighbour_radius_m: 1.5,
             neighbour_penalty_m: 3.0,
             hysteresis_m: 0.5,
-            hysteresis_frac: 0.0,
             failure_spread_m: 1.0,
             no_progress_ticks: 50,
             blacklist_ticks: 300,

@@ -458,7 +458,6 @@ pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
         "known_memory" => cfg.known_memory = v != 0.0,
         "pocket_min_cells" => cfg.pocket_min_cells = v.max(0.0) as usize,
         "hysteresis_m" => cfg.hysteresis_m = v,
-        "hysteresis_frac" => cfg.hysteresis_frac = v,
         "commit_radius_m" => cfg.commit_radius_m = v,
         "commit_min_cells" => cfg.commit_min_cells = v.max(1.0) as usize,
         "neighbour_penalty_m" => cfg.neighbour_penalty_m = v,

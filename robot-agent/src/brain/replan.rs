@@ -357,12 +357,8 @@ impl Brain {
                 penalty_m += self.cfg.neighbour_penalty_m;
             }
             if current.is_some_and(|g| (g.0 - p.0).hypot(g.1 - p.1) <= self.cfg.commit_radius_m) {
-                let h = self
-                    .cfg
-                    .hysteresis_m
-                    .max(self.cfg.hysteresis_frac * d as f64 * CELL_M);
-                score -= h;
-                penalty_m -= h;
+                score -= self.cfg.hysteresis_m;
+                penalty_m -= self.cfg.hysteresis_m;
             }
             out.push(Candidate {
                 cluster: ci,
