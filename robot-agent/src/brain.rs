@@ -135,6 +135,16 @@ pub struct BrainConfig {
     pub neighbour_radius_m: f64,
     /// The penalty (m of path). Default 3.0.
     pub neighbour_penalty_m: f64,
+    /// A teammate's body is impassable to the planner when it is within this distance
+    /// (m) or announces no goal (standing still: done, holding); a teammate farther away
+    /// that is on its way somewhere will have moved on by the time the robot gets there,
+    /// so its body only costs [`Self::moving_body_cost_m`] to cross. Default infinite
+    /// (every body impassable; 2 m was tried on three tuning worlds: one better, one worse,
+    /// one the same).
+    pub moving_body_lethal_within_m: f64,
+    /// The path cost of crossing a moving teammate's body (m). Default 10 (a detour
+    /// longer than that is worse than following the teammate down a corridor).
+    pub moving_body_cost_m: f64,
     /// A failed goal takes the cells of its frontier within this distance along into the
     /// blacklist (m). Default 1.0 (not tuned: the width of a doorway and its frame).
     pub failure_spread_m: f64,
@@ -220,6 +230,8 @@ impl Default for BrainConfig {
             gain_weight: 1.0,
             neighbour_radius_m: 1.5,
             neighbour_penalty_m: 3.0,
+            moving_body_lethal_within_m: f64::INFINITY,
+            moving_body_cost_m: 10.0,
             hysteresis_m: 0.5,
             failure_spread_m: 1.0,
             no_progress_ticks: 50,
@@ -389,6 +401,9 @@ pub struct Brain {
     resume_pending: Option<(u32, (f64, f64))>,
     /// Frontiers left when the last replan found none eligible: (cells, position, reason).
     leftovers: Vec<(usize, (f64, f64), DropReason)>,
+    /// The strategy holds the robot in place (teammates are on their way to every frontier
+    /// left): no goal, not done, periodic re-checks.
+    holding: bool,
     /// Eligible frontier clusters of the last replan: (centroid, cells), for the viz.
     last_frontiers: Vec<((f64, f64), usize)>,
 }
@@ -445,6 +460,7 @@ impl Brain {
             done: false,
             resume_pending: None,
             leftovers: Vec::new(),
+            holding: false,
             last_frontiers: Vec::new(),
         }
     }
@@ -708,7 +724,9 @@ impl Brain {
         if self.done && self.cfg.done_recheck_periodic {
             return self.replan_due(tick).then_some(ReplanReason::NoGoal);
         }
-        if self.goal.is_none() {
+        if self.goal.is_none() && self.holding {
+            self.replan_due(tick).then_some(ReplanReason::NoGoal)
+        } else if self.goal.is_none() {
             Some(ReplanReason::NoGoal)
         } else if self.plan_failed {
             Some(ReplanReason::NoPlan)
@@ -785,6 +803,7 @@ impl Brain {
                 // No goal yet (or no plan possible): look around, never declare done.
                 Some((0.0, self.cfg.robot.max_omega_rps.abs()))
             }
+            _ if self.holding => Some((0.0, 0.0)),
             _ => None,
         }
     }
@@ -828,5 +847,7 @@ impl Brain {
     }
 }
 
+#[cfg(test)]
+mod endgame_tests;
 #[cfg(test)]
 mod tests;

@@ -31,6 +31,7 @@ impl Brain {
         self.last_replan = Some(tick);
         self.replan_now = false;
         self.plan_failed = true;
+        let was_holding = std::mem::take(&mut self.holding);
         {
             let _s = profile::scope(Stage::Fusion);
             self.map.refresh();
@@ -54,9 +55,14 @@ impl Brain {
             // The tight attempt also plans through teammates' bodies: a teammate standing in
             // a doorway must not make the room behind it look unreachable (it moves on; the
             // barrier and safety filters keep the robots apart).
+            let bodies: &[NeighbourView] = if self.cfg.tight_ignores_neighbours {
+                &[]
+            } else {
+                views.fresh
+            };
             let Some(f) = field.take().or_else(|| {
                 tight
-                    .then(|| self.plan_field(pose, &[], &tight_cfg))
+                    .then(|| self.plan_field(pose, bodies, &tight_cfg))
                     .flatten()
             }) else {
                 break;
@@ -68,6 +74,29 @@ impl Brain {
                     self.log_goal(tick, &choice, reason, tight);
                 }
                 return;
+            }
+            if self.holding {
+                self.hold(tick, was_holding);
+                return;
+            }
+        }
+        self.resume_pending = None;
+        self.goal = None;
+        self.follower.clear();
+    }
+
+    /// No goal and not done: teammates are on their way to every frontier left. The
+    /// frontiers are logged (`taken`) when the hold begins.
+    fn hold(&mut self, tick: u64, was_holding: bool) {
+        if !was_holding {
+            for &(count, (x_m, y_m), reason) in &self.leftovers {
+                self.events.push(BrainEvent::Drop {
+                    tick,
+                    x_m,
+                    y_m,
+                    reason,
+                    count,
+                });
             }
         }
         self.resume_pending = None;
@@ -149,6 +178,7 @@ impl Brain {
             self.strategy.choose(&ctx)
         };
         let Some(choice) = answer.goal else {
+            self.holding = answer.hold;
             self.leftovers = answer
                 .dropped
                 .iter()
@@ -289,12 +319,44 @@ impl Brain {
             .expand(costmap.margin_cells.max(1))
             .intersect(&self.map.bounds())?;
         let body = 2.0 * self.cfg.robot.radius_m + costmap.lethal_margin_m;
-        let discs: Vec<(f64, f64, f64)> = crate::exploration::strategy::positions(neighbours)
-            .map(|(x, y)| (x, y, body))
-            .collect();
-        let cm = Costmap::build(rect, costmap, |x, y| self.planning_q(x, y), &discs);
+        let (lethal, moving) = self.teammate_bodies(pose, neighbours);
+        let discs: Vec<(f64, f64, f64)> = lethal.iter().map(|&(x, y)| (x, y, body)).collect();
+        let mut cm = Costmap::build(rect, costmap, |x, y| self.planning_q(x, y), &discs);
+        // Per cell, so that crossing the body's diameter costs `moving_body_cost_m`.
+        let extra = (self.cfg.moving_body_cost_m / (2.0 * body)).max(0.0) as f32;
+        for &(x, y) in &moving {
+            cm.add_disc_cost(x, y, body, extra);
+        }
         let df = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells)?;
         Some((rect, cm, df))
+    }
+
+    /// The teammates' positions split into impassable bodies (near, or announcing no goal)
+    /// and moving ones farther than `moving_body_lethal_within_m`.
+    fn teammate_bodies(
+        &self,
+        pose: Pose2,
+        neighbours: &[NeighbourView],
+    ) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+        let near = self.cfg.moving_body_lethal_within_m;
+        neighbours
+            .iter()
+            .filter_map(|n| {
+                let p = n.pose.filter(|p| p.is_finite())?;
+                let d = (p.x_m - pose.x_m).hypot(p.y_m - pose.y_m);
+                Some(((p.x_m, p.y_m), n.goal.is_none() || !(d > near)))
+            })
+            .fold(
+                (Vec::new(), Vec::new()),
+                |(mut l, mut m), (p, is_lethal)| {
+                    if is_lethal {
+                        l.push(p);
+                    } else {
+                        m.push(p);
+                    }
+                    (l, m)
+                },
+            )
     }
 
     /// The value the costmap classifies a cell by: the fused map's, except that the own

@@ -9,7 +9,7 @@ use crate::planning::{dijkstra, Costmap};
 
 /// The nearest-frontier, log-odds brain these tests were written for (the defaults are
 /// SEAL's).
-fn nf_config() -> BrainConfig {
+pub(super) fn nf_config() -> BrainConfig {
     BrainConfig {
         strategy: Strategy::NearestFrontier,
         mapping: Mapping::LogOdds,
@@ -18,7 +18,7 @@ fn nf_config() -> BrainConfig {
 }
 
 /// The validated view of a test scan, `None` for a garbage header.
-fn view<'a>(h: &ScanHeader, ranges: &'a [f32]) -> Option<Scan<'a>> {
+pub(super) fn view<'a>(h: &ScanHeader, ranges: &'a [f32]) -> Option<Scan<'a>> {
     Scan::new(h, ranges).ok()
 }
 
@@ -150,7 +150,7 @@ impl World {
 }
 
 /// The default lidar's header (1500 beams over 180°, 5 m).
-fn header() -> ScanHeader {
+pub(super) fn header() -> ScanHeader {
     ipc_types::config::LidarConfig::default().scan_header()
 }
 
@@ -546,7 +546,7 @@ fn neighbour_goals_spread_choice() {
 
 /// A 1.1 m wide corridor along x from −2 m to +2 m (cells walled at |gy| ≥ 11), open
 /// (unknown) at both ends; the +x end narrowed to `east_open` cells of opening.
-fn corridor(brain: &mut Brain, east_open: i64) {
+pub(super) fn corridor(brain: &mut Brain, east_open: i64) {
     for gx in -40..=40 {
         for gy in -12i64..=12 {
             let wall = gy.abs() >= 11 || (gx == 40 && gy.abs() > east_open / 2);
@@ -653,104 +653,48 @@ fn the_frontier_being_pursued_stays_a_goal_when_it_shrinks_below_the_size_thresh
 }
 
 #[test]
-fn a_done_robot_resumes_only_when_two_rechecks_in_a_row_find_the_goal() {
+fn a_moving_teammate_down_a_narrow_corridor_does_not_close_it_but_a_standing_one_does() {
+    // A 0.75 m corridor from x = −2 m to +1.5 m, closed at −x, opening into a room with
+    // unknown beyond; a teammate in the corridor 2.4 m ahead. Moving (it announces a goal) it will be gone by the time the robot gets
+    // there: the frontier beyond it stays the goal. Standing (no goal) it closes the corridor
+    // (with the tight retry — through teammates' bodies, at the bare radius — made the same
+    // as the first attempt, as it would open the corridor again).
     let h = header();
     let none = vec![f32::INFINITY; h.beams as usize];
-    let me = Pose2::new(0.3, 0.0, 0.0);
-    let mut brain = Brain::new(BrainConfig {
-        live: LiveConfig {
-            enabled: false,
-            ..LiveConfig::default()
-        },
-        ..nf_config()
-    });
-    // A closed corridor: nothing to explore.
-    corridor(&mut brain, 0);
-    for gy in -12i64..=12 {
-        brain.map_mut().own_mut().set_cell(-40, gy, 60);
-    }
-    brain.spun_rad = std::f64::consts::TAU;
-    let d = brain.decide(0, me, view(&h, &none).as_ref(), &[]);
-    assert!(d.done, "{d:?}");
-    // The east end opens (a neighbour's map, say).
-    corridor(&mut brain, 20);
-    for gy in -12i64..=12 {
-        brain.map_mut().own_mut().set_cell(-40, gy, 60);
-    }
-    let period = brain.config().replan_period_ticks as u64;
-    let mut resumed_at = None;
-    let mut pending = 0;
-    for tick in 1..=3 * period {
-        let d = brain.decide(tick, me, view(&h, &none).as_ref(), &[]);
-        pending += brain
-            .take_events()
-            .iter()
-            .filter(|e| {
-                matches!(
-                    e,
-                    BrainEvent::Drop {
-                        reason: DropReason::ResumePending,
-                        ..
-                    }
-                )
-            })
-            .count();
-        if !d.done {
-            resumed_at = Some(tick);
-            break;
-        }
-    }
-    assert_eq!(pending, 1, "one re-check waits for its confirmation");
-    assert_eq!(
-        resumed_at,
-        Some(2 * period),
-        "resumed at the second re-check"
-    );
-}
-
-#[test]
-fn a_frontier_in_plain_view_that_never_clears_is_dropped_between_replans() {
-    // The corridor's east end (x = 2.0 m) is open onto unknown cells that never clear (no
-    // scan is integrated): the robot stands 0.5 m before it, facing it. Looks are counted
-    // on the ticks between replans too, so the cells are unobservable after three looks
-    // `min_interval_ticks` apart — before the next periodic replan.
-    let h = header();
-    let none = vec![f32::INFINITY; h.beams as usize];
-    let me = Pose2::new(1.5, 0.0, 0.0);
-    let mut brain = Brain::new(BrainConfig {
-        live: LiveConfig {
-            enabled: false,
-            ..LiveConfig::default()
-        },
-        ..nf_config()
-    });
-    corridor(&mut brain, 20);
-    brain.spun_rad = std::f64::consts::TAU;
-    let interval = brain.config().looks.min_interval_ticks;
-    let period = brain.config().replan_period_ticks as u64;
-    assert!(
-        2 * interval < period,
-        "the test needs looks between replans"
-    );
-    let mut dropped = 0;
-    for tick in 0..=2 * interval {
-        brain.decide(tick, me, view(&h, &none).as_ref(), &[]);
-        for e in brain.take_events() {
-            if let BrainEvent::Drop {
-                reason: DropReason::Unobservable,
-                count,
-                x_m,
-                ..
-            } = e
-            {
-                assert!(x_m > 1.8, "only the east end is in view: {x_m}");
-                dropped += count;
+    let me = Pose2::new(-1.8, 0.0, 0.0);
+    let make = || {
+        let mut brain = Brain::new(BrainConfig {
+            live: LiveConfig {
+                enabled: false,
+                ..LiveConfig::default()
+            },
+            tight_ignores_neighbours: false,
+            tight_lethal_margin_m: CostmapConfig::default().lethal_margin_m,
+            moving_body_lethal_within_m: 2.0,
+            ..nf_config()
+        });
+        for gx in -40..=40 {
+            for gy in -12i64..=12 {
+                let wall = (gy.abs() >= 8 && gx < 30) || gx == -40;
+                brain
+                    .map_mut()
+                    .own_mut()
+                    .set_cell(gx, gy, if wall { 60 } else { -60 });
             }
         }
-    }
-    assert_eq!(brain.stats().replans, 1, "no replan after the first");
-    assert!(
-        dropped >= 10,
-        "the east end's cells in view are dropped: {dropped}"
-    );
+        brain.spun_rad = std::f64::consts::TAU;
+        brain
+    };
+    let mate = |goal: Option<(f64, f64)>| NeighbourView {
+        id: 7,
+        pose: Some(Pose2::new(0.6, 0.0, 0.0)),
+        goal,
+        age_ticks: 0,
+    };
+    let d = make().decide(0, me, view(&h, &none).as_ref(), &[]);
+    assert!(d.goal.is_some_and(|g| g.0 > 1.5), "alone: {d:?}");
+    let d = make().decide(0, me, view(&h, &none).as_ref(), &[mate(Some((9.0, 0.0)))]);
+    assert!(d.goal.is_some_and(|g| g.0 > 1.5), "moving: {d:?}");
+    let d = make().decide(0, me, view(&h, &none).as_ref(), &[mate(None)]);
+    assert!(d.goal.is_none_or(|g| g.0 < 0.6), "standing: {d:?}");
 }

@@ -147,6 +147,10 @@ pub enum DropReason {
     /// Found while done, not yet resumed for: a done robot resumes only when consecutive
     /// re-checks find the same goal area (`count`: re-checks so far).
     ResumePending,
+    /// Every frontier left is the announced goal of a teammate that wins it in this robot's
+    /// auction (`seal`): the robot holds its position — not done — instead of doubling the
+    /// teammate's trip, and goes again when a frontier is free.
+    Taken,
 }
 
 /// A strategy's answer at one replan: the goal, and the candidates it refused and why.
@@ -155,6 +159,9 @@ pub struct StrategyAnswer {
     pub goal: Option<GoalChoice>,
     /// (candidate index, reason) of candidates the strategy will not go to.
     pub dropped: Vec<(usize, DropReason)>,
+    /// With no goal: hold position and re-check at the periodic replans, not "done"
+    /// (teammates are on their way to every frontier left).
+    pub hold: bool,
 }
 
 impl From<Option<GoalChoice>> for StrategyAnswer {
@@ -162,6 +169,7 @@ impl From<Option<GoalChoice>> for StrategyAnswer {
         StrategyAnswer {
             goal,
             dropped: Vec::new(),
+            hold: false,
         }
     }
 }

@@ -305,6 +305,34 @@ impl Costmap {
         )
     }
 
+    /// Adds `extra` to the cost of every passable cell whose centre lies within `r_m` of
+    /// (`x_m`, `y_m`) (a teammate's body that will have moved on: passable at a price).
+    pub fn add_disc_cost(&mut self, x_m: f64, y_m: f64, r_m: f64, extra: f32) {
+        if !(x_m.is_finite() && y_m.is_finite() && r_m.is_finite() && extra.is_finite())
+            || r_m <= 0.0
+            || extra <= 0.0
+        {
+            return;
+        }
+        let Some((cx, cy)) = crate::mapping::cell_of(x_m, y_m) else {
+            return;
+        };
+        let rc = (r_m / CELL_M).ceil() as i64;
+        for gy in cy - rc..=cy + rc {
+            for gx in cx - rc..=cx + rc {
+                if !self.rect.contains(gx, gy) {
+                    continue;
+                }
+                let (px, py) = crate::mapping::cell_center(gx, gy);
+                let i = ((gy - self.rect.min_gy) as usize) * self.width
+                    + (gx - self.rect.min_gx) as usize;
+                if (px - x_m).hypot(py - y_m) <= r_m && self.cost[i] < LETHAL {
+                    self.cost[i] += extra;
+                }
+            }
+        }
+    }
+
     /// Cost of entering a cell ([`LETHAL`] when impassable or outside).
     #[inline]
     pub fn cost(&self, gx: i64, gy: i64) -> f32 {

@@ -10,7 +10,13 @@
 //! `sensor_range_m` of the won one shrink by the chance the winner sees them
 //! (`× d / range`, Burgard et al. 2005). The auction stops when this robot wins; if every
 //! frontier is taken first, it bids again on the taken ones (a team larger than the number
-//! of frontiers shares them).
+//! of frontiers shares them) — except, with `hold_when_announced`, those a teammate has
+//! announced: when only such frontiers are left the robot holds ([`Award::Hold`]) rather
+//! than drive after the teammate to the same last frontier.
+//!
+//! A frontier within `sweep_m` of a bidder's path gets `sweep_bonus_m` in that bidder's bid:
+//! small frontiers passed on the way are cleared then, not left behind as crumbs that cost
+//! long trips at the end of a run.
 
 use ipc_types::tiles::CELL_M;
 
@@ -36,6 +42,20 @@ pub struct AuctionConfig {
     /// A teammate's announced goal within this of a frontier's goal cell names it (m).
     /// Default 1.
     pub commit_radius_m: f64,
+    /// Frontiers whose path from a bidder is at most this (m) get [`Self::sweep_bonus_m`]
+    /// in that bidder's bid: a small frontier passed on the way is cleared now instead of
+    /// being left behind for a long trip at the end of the run. Default 0 (off). Tried at
+    /// 2.5 m (half the lidar's range): on the tuning worlds (generator seeds 1000–1005, run
+    /// seed 101) the six mapping times went from 5024 s to 4741 s in sum, but on the
+    /// evaluation worlds 2000–2009 the mean went from 794 s to 845 s, so it is not on.
+    pub sweep_m: f64,
+    /// The bonus of a frontier within [`Self::sweep_m`] (m). Default 5 (the gain of a
+    /// whole visit at the default gain weight: near frontiers come first, ranked among
+    /// themselves by gain and path).
+    pub sweep_bonus_m: f64,
+    /// When every frontier went to a teammate, share only those no teammate announced; hold
+    /// when none is left. Default false.
+    pub hold_when_announced: bool,
 }
 
 impl Default for AuctionConfig {
@@ -48,6 +68,9 @@ impl Default for AuctionConfig {
             hysteresis_m: 1.0,
             sensor_range_m: 3.0,
             commit_radius_m: 1.0,
+            sweep_m: 0.0,
+            sweep_bonus_m: 5.0,
+            hold_when_announced: false,
         }
     }
 }
@@ -134,13 +157,33 @@ pub fn bidders(
     out
 }
 
+/// What the auction gives this robot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Award {
+    /// A candidate and the bid that won it (or shared it, when every frontier went to a
+    /// teammate first).
+    Goal(usize, f64),
+    /// Every frontier left is a teammate's announced goal (`hold_when_announced`).
+    Hold,
+}
+
+impl Award {
+    /// The candidate awarded, if any.
+    pub fn goal(self) -> Option<usize> {
+        match self {
+            Award::Goal(c, _) => Some(c),
+            Award::Hold => None,
+        }
+    }
+}
+
 /// The greedy auction (see the module docs): the candidate this robot wins, with its bid.
 pub fn auction(
     bidders: &[Bidder],
     gains_m2: &[f64],
     goals: &[(f64, f64)],
     cfg: &AuctionConfig,
-) -> Option<(usize, f64)> {
+) -> Option<Award> {
     let n = gains_m2.len();
     let mut gain = gains_m2.to_vec();
     let mut taken = vec![false; n];
@@ -152,7 +195,12 @@ pub fn auction(
             (true, false) => cfg.commit_bonus_m,
             _ => 0.0,
         };
-        let v = cfg.gain_weight * gain[c] - cost + bonus;
+        let sweep = if cost <= cfg.sweep_m {
+            cfg.sweep_bonus_m
+        } else {
+            0.0
+        };
+        let v = cfg.gain_weight * gain[c] - cost + bonus + sweep;
         v.is_finite().then_some(v)
     };
     loop {
@@ -170,7 +218,7 @@ pub fn auction(
             break;
         };
         if bidders[active[k]].me {
-            return Some((c, v));
+            return Some(Award::Goal(c, v));
         }
         active.remove(k);
         taken[c] = true;
@@ -178,12 +226,22 @@ pub fn auction(
     }
     // Every frontier went to a teammate first: share, with the discounted gains.
     let me = bidders.iter().find(|b| b.me)?;
-    (0..n)
+    let announced = |c: usize| bidders.iter().any(|b| !b.me && b.favourite == Some(c));
+    let biddable: Vec<(usize, f64)> = (0..n)
         .filter_map(|c| bid(me, c, &gain).map(|v| (c, v)))
-        .fold(None, |best: Option<(usize, f64)>, (c, v)| match best {
+        .collect();
+    let shared = biddable
+        .iter()
+        .filter(|(c, _)| !(cfg.hold_when_announced && announced(*c)))
+        .fold(None, |best: Option<(usize, f64)>, &(c, v)| match best {
             Some(b) if b.1 >= v => Some(b),
             _ => Some((c, v)),
-        })
+        });
+    match shared {
+        Some((c, v)) => Some(Award::Goal(c, v)),
+        None if !biddable.is_empty() => Some(Award::Hold),
+        None => None,
+    }
 }
 
 /// Shrinks the gains near a won frontier by the chance its winner sees them.
@@ -221,11 +279,11 @@ mod tests {
         let me = bidder(true, &[3.0, 6.0]);
         let mate = bidder(false, &[1.0, 9.0]);
         assert_eq!(
-            auction(std::slice::from_ref(&me), &[0.0, 0.0], &goals, &cfg).map(|w| w.0),
+            auction(std::slice::from_ref(&me), &[0.0, 0.0], &goals, &cfg).and_then(Award::goal),
             Some(0)
         );
         assert_eq!(
-            auction(&[me, mate], &[0.0, 0.0], &goals, &cfg).map(|w| w.0),
+            auction(&[me, mate], &[0.0, 0.0], &goals, &cfg).and_then(Award::goal),
             Some(1)
         );
     }
@@ -238,19 +296,71 @@ mod tests {
         let mut mate = bidder(false, &[2.0, 9.0]);
         // Nearer to frontier 0 than the teammate: it is mine …
         assert_eq!(
-            auction(&[me.clone(), mate.clone()], &[0.0, 0.0], &goals, &cfg).map(|w| w.0),
+            auction(&[me.clone(), mate.clone()], &[0.0, 0.0], &goals, &cfg).and_then(Award::goal),
             Some(0)
         );
         // … unless the teammate announced it.
         mate.favourite = Some(0);
         assert_eq!(
-            auction(&[me.clone(), mate], &[0.0, 0.0], &goals, &cfg).map(|w| w.0),
+            auction(&[me.clone(), mate], &[0.0, 0.0], &goals, &cfg).and_then(Award::goal),
             Some(1)
         );
         // Alone, a large predicted region outweighs a little travel.
         assert_eq!(
-            auction(&[me], &[0.0, 20.0], &goals, &cfg).map(|w| w.0),
+            auction(&[me], &[0.0, 20.0], &goals, &cfg).and_then(Award::goal),
             Some(1)
+        );
+    }
+
+    #[test]
+    fn a_small_frontier_passed_on_the_way_is_cleared_first() {
+        // A crumb 1.5 m away (little gain) and a whole room 6 m away: by gain alone the room
+        // wins and the crumb is left for a long trip later; within the sweep radius the
+        // crumb comes first. Beyond the radius the gain decides again.
+        let goals = [(1.5, 0.0), (6.0, 0.0)];
+        let gains = [0.5, 20.0];
+        let mut cfg = AuctionConfig {
+            sweep_m: 0.0,
+            ..AuctionConfig::default()
+        };
+        let me = bidder(true, &[1.5, 6.0]);
+        assert_eq!(
+            auction(std::slice::from_ref(&me), &gains, &goals, &cfg).and_then(Award::goal),
+            Some(1)
+        );
+        cfg.sweep_m = 2.5;
+        assert_eq!(
+            auction(std::slice::from_ref(&me), &gains, &goals, &cfg).and_then(Award::goal),
+            Some(0)
+        );
+        let far = bidder(true, &[3.0, 6.0]);
+        assert_eq!(
+            auction(&[far], &gains, &goals, &cfg).and_then(Award::goal),
+            Some(1)
+        );
+    }
+
+    #[test]
+    fn the_last_frontier_a_teammate_announced_is_not_doubled_when_holding() {
+        // One frontier left, a nearer teammate going there: by default this robot shares it
+        // (drives after the teammate); with `hold_when_announced` it holds. A frontier the
+        // teammate has not announced is still shared.
+        let goals = [(0.0, 0.0)];
+        let mut cfg = AuctionConfig::default();
+        let me = bidder(true, &[8.0]);
+        let mut mate = bidder(false, &[2.0]);
+        mate.favourite = Some(0);
+        let both = [me.clone(), mate.clone()];
+        assert_eq!(
+            auction(&both, &[1.0], &goals, &cfg).and_then(Award::goal),
+            Some(0)
+        );
+        cfg.hold_when_announced = true;
+        assert_eq!(auction(&both, &[1.0], &goals, &cfg), Some(Award::Hold));
+        mate.favourite = None;
+        assert_eq!(
+            auction(&[me, mate], &[1.0], &goals, &cfg).and_then(Award::goal),
+            Some(0)
         );
     }
 
@@ -261,7 +371,7 @@ mod tests {
         let me = bidder(true, &[5.0]);
         let mate = bidder(false, &[1.0]);
         assert_eq!(
-            auction(&[me, mate], &[1.0], &goals, &cfg).map(|w| w.0),
+            auction(&[me, mate], &[1.0], &goals, &cfg).and_then(Award::goal),
             Some(0)
         );
         let blocked = Bidder {

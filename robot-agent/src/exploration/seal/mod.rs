@@ -44,6 +44,10 @@ pub struct SealConfig {
     /// A frontier opening onto a predicted-free component that reaches the hull's boundary
     /// counts as open (worth a visit) too. Default true.
     pub component_open: bool,
+    /// This robot bids only for the frontiers of its own Voronoi cell of the team (the
+    /// points nearer to it than to any teammate within [`super::voronoi::COMM_RANGE_M`])
+    /// while that cell has any it can reach; teammates' bids are unchanged. Default false.
+    pub own_cell_first: bool,
     pub auction: AuctionConfig,
 }
 
@@ -54,6 +58,7 @@ impl Default for SealConfig {
             min_gain_m2: 0.25,
             local_m: 1.0,
             component_open: true,
+            own_cell_first: false,
             auction: AuctionConfig::default(),
         }
     }
@@ -96,7 +101,10 @@ impl GoalStrategy for SealRegions {
             .filter(|&i| worthless(i))
             .map(|i| (i, DropReason::PredictedOccupied))
             .collect();
-        let bidders = assign::bidders(ctx, ctx.current_goal, &self.cfg.auction);
+        let mut bidders = assign::bidders(ctx, ctx.current_goal, &self.cfg.auction);
+        if self.cfg.own_cell_first {
+            own_cell_only(ctx, &mut bidders[0].cost_m, |i| !worthless(i));
+        }
         let goals: Vec<(f64, f64)> = ctx
             .candidates
             .iter()
@@ -112,7 +120,13 @@ impl GoalStrategy for SealRegions {
                 }
             })
             .collect();
-        let goal = assign::auction(&bidders, &g, &goals, &self.cfg.auction).map(|(i, bid)| {
+        let award = assign::auction(&bidders, &g, &goals, &self.cfg.auction);
+        let hold = award == Some(assign::Award::Hold);
+        let won = match award {
+            Some(assign::Award::Goal(i, bid)) => Some((i, bid)),
+            _ => None,
+        };
+        let goal = won.map(|(i, bid)| {
             let c = &ctx.candidates[i];
             let region = !gains[i].open && gains[i].predicted_cells > 0;
             GoalChoice {
@@ -131,7 +145,23 @@ impl GoalStrategy for SealRegions {
                 },
             }
         });
-        StrategyAnswer { goal, dropped }
+        let dropped = if hold {
+            // Everything eligible is a teammate's: say so for each candidate left.
+            let mut all = dropped;
+            all.extend(
+                (0..gains.len())
+                    .filter(|&i| !worthless(i))
+                    .map(|i| (i, DropReason::Taken)),
+            );
+            all
+        } else {
+            dropped
+        };
+        StrategyAnswer {
+            goal,
+            dropped,
+            hold,
+        }
     }
 
     fn barrier_filter(&self) -> bool {
@@ -144,5 +174,44 @@ impl GoalStrategy for SealRegions {
 
     fn clone_box(&self) -> Box<dyn GoalStrategy> {
         Box::new(self.clone())
+    }
+}
+
+/// Keeps this robot's path costs only for the candidates in its own Voronoi cell of the
+/// team, when at least one `eligible` candidate there is reachable (else leaves them all).
+fn own_cell_only(
+    ctx: &PlanContext<'_>,
+    cost_m: &mut [Option<f64>],
+    eligible: impl Fn(usize) -> bool,
+) {
+    let teammates: Vec<(u32, (f64, f64))> = ctx
+        .neighbours
+        .iter()
+        .filter_map(|n| {
+            n.pose
+                .filter(|p| p.is_finite())
+                .map(|p| (n.id, (p.x_m, p.y_m)))
+        })
+        .collect();
+    let me = (u32::MAX, (ctx.pose.x_m, ctx.pose.y_m));
+    let mine: Vec<bool> = ctx
+        .candidates
+        .iter()
+        .map(|c| {
+            super::voronoi::in_own_cell(
+                cell_center(c.cell.0, c.cell.1),
+                me,
+                &teammates,
+                super::voronoi::COMM_RANGE_M,
+            )
+        })
+        .collect();
+    let any = (0..cost_m.len()).any(|i| mine[i] && eligible(i) && cost_m[i].is_some());
+    if any {
+        for (i, c) in cost_m.iter_mut().enumerate() {
+            if !mine[i] {
+                *c = None;
+            }
+        }
     }
 }

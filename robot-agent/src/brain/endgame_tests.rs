@@ -1,0 +1,178 @@
+//! Brain tests of the end of exploration: done and resumed, frontiers that never clear,
+//! holding for a teammate (helpers from [`super::tests`]).
+use super::tests::{corridor, header, nf_config, view};
+use super::*;
+
+#[test]
+fn a_done_robot_resumes_only_when_two_rechecks_in_a_row_find_the_goal() {
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(0.3, 0.0, 0.0);
+    let mut brain = Brain::new(BrainConfig {
+        live: LiveConfig {
+            enabled: false,
+            ..LiveConfig::default()
+        },
+        ..nf_config()
+    });
+    // A closed corridor: nothing to explore.
+    corridor(&mut brain, 0);
+    for gy in -12i64..=12 {
+        brain.map_mut().own_mut().set_cell(-40, gy, 60);
+    }
+    brain.spun_rad = std::f64::consts::TAU;
+    let d = brain.decide(0, me, view(&h, &none).as_ref(), &[]);
+    assert!(d.done, "{d:?}");
+    // The east end opens (a neighbour's map, say).
+    corridor(&mut brain, 20);
+    for gy in -12i64..=12 {
+        brain.map_mut().own_mut().set_cell(-40, gy, 60);
+    }
+    let period = brain.config().replan_period_ticks as u64;
+    let mut resumed_at = None;
+    let mut pending = 0;
+    for tick in 1..=3 * period {
+        let d = brain.decide(tick, me, view(&h, &none).as_ref(), &[]);
+        pending += brain
+            .take_events()
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    BrainEvent::Drop {
+                        reason: DropReason::ResumePending,
+                        ..
+                    }
+                )
+            })
+            .count();
+        if !d.done {
+            resumed_at = Some(tick);
+            break;
+        }
+    }
+    assert_eq!(pending, 1, "one re-check waits for its confirmation");
+    assert_eq!(
+        resumed_at,
+        Some(2 * period),
+        "resumed at the second re-check"
+    );
+}
+
+#[test]
+fn a_frontier_in_plain_view_that_never_clears_is_dropped_between_replans() {
+    // The corridor's east end (x = 2.0 m) is open onto unknown cells that never clear (no
+    // scan is integrated): the robot stands 0.5 m before it, facing it. Looks are counted
+    // on the ticks between replans too, so the cells are unobservable after three looks
+    // `min_interval_ticks` apart — before the next periodic replan.
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(1.5, 0.0, 0.0);
+    let mut brain = Brain::new(BrainConfig {
+        live: LiveConfig {
+            enabled: false,
+            ..LiveConfig::default()
+        },
+        ..nf_config()
+    });
+    corridor(&mut brain, 20);
+    brain.spun_rad = std::f64::consts::TAU;
+    let interval = brain.config().looks.min_interval_ticks;
+    let period = brain.config().replan_period_ticks as u64;
+    assert!(
+        2 * interval < period,
+        "the test needs looks between replans"
+    );
+    let mut dropped = 0;
+    for tick in 0..=2 * interval {
+        brain.decide(tick, me, view(&h, &none).as_ref(), &[]);
+        for e in brain.take_events() {
+            if let BrainEvent::Drop {
+                reason: DropReason::Unobservable,
+                count,
+                x_m,
+                ..
+            } = e
+            {
+                assert!(x_m > 1.8, "only the east end is in view: {x_m}");
+                dropped += count;
+            }
+        }
+    }
+    assert_eq!(brain.stats().replans, 1, "no replan after the first");
+    assert!(
+        dropped >= 10,
+        "the east end's cells in view are dropped: {dropped}"
+    );
+}
+
+#[test]
+fn a_seal_robot_holds_instead_of_doubling_a_teammates_last_frontier() {
+    // A corridor closed at −x and open at +x: one frontier, which a teammate nearer to it
+    // has announced. With `hold_when_announced` the robot stands still without declaring
+    // done and logs the frontier as taken; without it, it drives after the teammate.
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(-1.5, 0.0, 0.0);
+    // Heard from 10 ticks ago: its goal counts, its body is not an obstacle.
+    let mate = [NeighbourView {
+        id: 7,
+        pose: Some(Pose2::new(1.0, 0.0, 0.0)),
+        goal: Some((1.9, 0.0)),
+        age_ticks: 10,
+    }];
+    let make = |hold: bool| {
+        let mut cfg = BrainConfig {
+            strategy: Strategy::Seal,
+            mapping: Mapping::LogOdds,
+            live: LiveConfig {
+                enabled: false,
+                ..LiveConfig::default()
+            },
+            ..BrainConfig::default()
+        };
+        cfg.seal.auction.hold_when_announced = hold;
+        let mut brain = Brain::new(cfg);
+        corridor(&mut brain, 20);
+        for gy in -12i64..=12 {
+            brain.map_mut().own_mut().set_cell(-40, gy, 60);
+        }
+        brain.spun_rad = std::f64::consts::TAU;
+        brain
+    };
+    let mut doubling = make(false);
+    let d = doubling.decide(0, me, view(&h, &none).as_ref(), &mate);
+    assert!(d.goal.is_some_and(|g| g.0 > 1.0), "{d:?}");
+    let mut holding = make(true);
+    let mut taken = 0;
+    for tick in 0..20 {
+        let d = holding.decide(tick, me, view(&h, &none).as_ref(), &mate);
+        assert!(!d.done && d.goal.is_none(), "tick {tick}: {d:?}");
+        assert_eq!((d.v_mps, d.omega_rps), (0.0, 0.0), "tick {tick}");
+        taken += holding
+            .take_events()
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    BrainEvent::Drop {
+                        reason: DropReason::Taken,
+                        ..
+                    }
+                )
+            })
+            .count();
+    }
+    assert_eq!(taken, 1, "the hold is logged once, when it begins");
+    // The teammate gives the frontier up: the robot goes.
+    let gone = [NeighbourView {
+        goal: None,
+        ..mate[0]
+    }];
+    let period = holding.config().replan_period_ticks as u64;
+    let moved = (20..20 + 3 * period).any(|tick| {
+        let d = holding.decide(tick, me, view(&h, &none).as_ref(), &gone);
+        d.goal.is_some_and(|g| g.0 > 1.0)
+    });
+    assert!(moved, "free again, the frontier is taken up");
+}
