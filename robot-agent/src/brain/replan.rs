@@ -16,6 +16,9 @@ use crate::profile::{self, Stage};
 /// The planning window, its costmap and the distance field from the robot.
 type Field = (CellRect, Costmap, DistanceField);
 
+/// Positions (m) in the own `odom` frame.
+type Points = Vec<(f64, f64)>;
+
 impl Brain {
     /// Refresh, costmap, Dijkstra, frontiers, goal choice, path. Leaves `self.goal = None`
     /// when nothing is eligible, even on the tight costmap (then `self.leftovers` says
@@ -333,30 +336,22 @@ impl Brain {
 
     /// The teammates' positions split into impassable bodies (near, or announcing no goal)
     /// and moving ones farther than `moving_body_lethal_within_m`.
-    fn teammate_bodies(
-        &self,
-        pose: Pose2,
-        neighbours: &[NeighbourView],
-    ) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    fn teammate_bodies(&self, pose: Pose2, neighbours: &[NeighbourView]) -> (Points, Points) {
         let near = self.cfg.moving_body_lethal_within_m;
-        neighbours
-            .iter()
-            .filter_map(|n| {
-                let p = n.pose.filter(|p| p.is_finite())?;
-                let d = (p.x_m - pose.x_m).hypot(p.y_m - pose.y_m);
-                Some(((p.x_m, p.y_m), n.goal.is_none() || !(d > near)))
-            })
-            .fold(
-                (Vec::new(), Vec::new()),
-                |(mut l, mut m), (p, is_lethal)| {
-                    if is_lethal {
-                        l.push(p);
-                    } else {
-                        m.push(p);
-                    }
-                    (l, m)
-                },
-            )
+        let mut lethal = Vec::new();
+        let mut moving = Vec::new();
+        for n in neighbours {
+            let Some(p) = n.pose.filter(|p| p.is_finite()) else {
+                continue;
+            };
+            let d = (p.x_m - pose.x_m).hypot(p.y_m - pose.y_m);
+            if n.goal.is_some() && d > near {
+                moving.push((p.x_m, p.y_m));
+            } else {
+                lethal.push((p.x_m, p.y_m));
+            }
+        }
+        (lethal, moving)
     }
 
     /// The value the costmap classifies a cell by: the fused map's, except that the own

@@ -46,7 +46,8 @@ pub struct SealConfig {
     pub component_open: bool,
     /// This robot bids only for the frontiers of its own Voronoi cell of the team (the
     /// points nearer to it than to any teammate within [`super::voronoi::COMM_RANGE_M`])
-    /// while that cell has any it can reach; teammates' bids are unchanged. Default false.
+    /// while that cell has any it can reach; teammates' bids are unchanged. Only teammates
+    /// with an announced goal partition. Default false.
     pub own_cell_first: bool,
     pub auction: AuctionConfig,
 }
@@ -179,6 +180,9 @@ impl GoalStrategy for SealRegions {
 
 /// Keeps this robot's path costs only for the candidates in its own Voronoi cell of the
 /// team, when at least one `eligible` candidate there is reachable (else leaves them all).
+/// Only teammates on their way somewhere (an announced goal) take part: a done teammate's
+/// cell would otherwise shift with this robot's position and make its goal flip between
+/// far frontiers (generated maze 1003).
 fn own_cell_only(
     ctx: &PlanContext<'_>,
     cost_m: &mut [Option<f64>],
@@ -187,6 +191,7 @@ fn own_cell_only(
     let teammates: Vec<(u32, (f64, f64))> = ctx
         .neighbours
         .iter()
+        .filter(|n| n.goal.is_some())
         .filter_map(|n| {
             n.pose
                 .filter(|p| p.is_finite())
