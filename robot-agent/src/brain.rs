@@ -737,12 +737,8 @@ impl Brain {
         }
     }
 
-    /// Logs the transition to "done" with the frontiers left and why each did not count.
-    fn declare_done(&mut self, tick: u64) {
-        if self.done {
-            return;
-        }
-        self.done = true;
+    /// Logs the frontiers left and why each did not count, one drop line each.
+    fn log_leftovers(&mut self, tick: u64) {
         for &(count, (x_m, y_m), reason) in &self.leftovers {
             self.events.push(BrainEvent::Drop {
                 tick,
@@ -752,6 +748,15 @@ impl Brain {
                 count,
             });
         }
+    }
+
+    /// Logs the transition to "done" with the frontiers left and why each did not count.
+    fn declare_done(&mut self, tick: u64) {
+        if self.done {
+            return;
+        }
+        self.done = true;
+        self.log_leftovers(tick);
         self.events.push(BrainEvent::Done {
             tick,
             frontiers_left: self.leftovers.len(),

@@ -92,15 +92,7 @@ impl Brain {
     /// frontiers are logged (`taken`) when the hold begins.
     fn hold(&mut self, tick: u64, was_holding: bool) {
         if !was_holding {
-            for &(count, (x_m, y_m), reason) in &self.leftovers {
-                self.events.push(BrainEvent::Drop {
-                    tick,
-                    x_m,
-                    y_m,
-                    reason,
-                    count,
-                });
-            }
+            self.log_leftovers(tick);
         }
         self.resume_pending = None;
         self.goal = None;

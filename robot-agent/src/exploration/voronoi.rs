@@ -6,7 +6,8 @@
 //! nearest-frontier baseline.
 
 use super::strategy::{
-    best_of, GoalChoice, GoalSource, GoalStrategy, LookAt, PlanContext, StrategyAnswer,
+    best_of, GoalChoice, GoalSource, GoalStrategy, LookAt, NeighbourView, PlanContext,
+    StrategyAnswer,
 };
 use crate::mapping::cell_center;
 
@@ -49,17 +50,23 @@ impl GoalStrategy for VoronoiCells {
     }
 }
 
+/// `(id, position)` of the teammates with a known, finite position.
+pub fn teammates<'a>(
+    neighbours: impl IntoIterator<Item = &'a NeighbourView>,
+) -> Vec<(u32, (f64, f64))> {
+    neighbours
+        .into_iter()
+        .filter_map(|n| {
+            n.pose
+                .filter(|p| p.is_finite())
+                .map(|p| (n.id, (p.x_m, p.y_m)))
+        })
+        .collect()
+}
+
 impl VoronoiCells {
     fn choose_goal(&mut self, ctx: &PlanContext<'_>) -> Option<GoalChoice> {
-        let teammates: Vec<(u32, (f64, f64))> = ctx
-            .neighbours
-            .iter()
-            .filter_map(|n| {
-                n.pose
-                    .filter(|p| p.is_finite())
-                    .map(|p| (n.id, (p.x_m, p.y_m)))
-            })
-            .collect();
+        let teammates = teammates(ctx.neighbours);
         let me = (u32::MAX, (ctx.pose.x_m, ctx.pose.y_m));
         let mine = ctx.candidates.iter().filter(|c| {
             in_own_cell(

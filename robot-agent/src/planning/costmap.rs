@@ -146,6 +146,29 @@ fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
         .collect()
 }
 
+/// Local indices (row-major over `rect`) of the cells whose centre lies within `r` (m) of
+/// (`x`, `y`); none for a non-finite or non-positive input.
+fn disc_indices(rect: &CellRect, x: f64, y: f64, r: f64) -> Vec<usize> {
+    if !(x.is_finite() && y.is_finite() && r.is_finite()) || r <= 0.0 {
+        return Vec::new();
+    }
+    let Some((cx, cy)) = crate::mapping::cell_of(x, y) else {
+        return Vec::new();
+    };
+    let rc = (r / CELL_M).ceil() as i64;
+    let w = rect.width() as i64;
+    let mut out = Vec::new();
+    for gy in cy - rc..=cy + rc {
+        for gx in cx - rc..=cx + rc {
+            let (px, py) = crate::mapping::cell_center(gx, gy);
+            if rect.contains(gx, gy) && (px - x).hypot(py - y) <= r {
+                out.push(((gy - rect.min_gy) * w + (gx - rect.min_gx)) as usize);
+            }
+        }
+    }
+    out
+}
+
 impl Costmap {
     /// Builds the costmap over `rect` from a cell lookup `q(gx, gy)` (fused quantised
     /// log-odds). `extra_lethal` are additional discs (x, y, radius in metres; e.g.
@@ -234,24 +257,8 @@ impl Costmap {
             }
         }
         for &(x, y, r) in extra_lethal {
-            if !(x.is_finite() && y.is_finite() && r.is_finite()) || r <= 0.0 {
-                continue;
-            }
-            let Some((cx, cy)) = crate::mapping::cell_of(x, y) else {
-                continue;
-            };
-            let rc = (r / CELL_M).ceil() as i64;
-            for gy in cy - rc..=cy + rc {
-                for gx in cx - rc..=cx + rc {
-                    if !rect.contains(gx, gy) {
-                        continue;
-                    }
-                    let (px, py) = crate::mapping::cell_center(gx, gy);
-                    if (px - x).hypot(py - y) <= r {
-                        let i = ((gy - rect.min_gy) * w + (gx - rect.min_gx)) as usize;
-                        penalty[i] = LETHAL;
-                    }
-                }
+            for i in disc_indices(&rect, x, y, r) {
+                penalty[i] = LETHAL;
             }
         }
         for (c, p) in cost.iter_mut().zip(&penalty) {
@@ -308,27 +315,12 @@ impl Costmap {
     /// Adds `extra` to the cost of every passable cell whose centre lies within `r_m` of
     /// (`x_m`, `y_m`) (a teammate's body that will have moved on: passable at a price).
     pub fn add_disc_cost(&mut self, x_m: f64, y_m: f64, r_m: f64, extra: f32) {
-        if !(x_m.is_finite() && y_m.is_finite() && r_m.is_finite() && extra.is_finite())
-            || r_m <= 0.0
-            || extra <= 0.0
-        {
+        if !(extra.is_finite() && extra > 0.0) {
             return;
         }
-        let Some((cx, cy)) = crate::mapping::cell_of(x_m, y_m) else {
-            return;
-        };
-        let rc = (r_m / CELL_M).ceil() as i64;
-        for gy in cy - rc..=cy + rc {
-            for gx in cx - rc..=cx + rc {
-                if !self.rect.contains(gx, gy) {
-                    continue;
-                }
-                let (px, py) = crate::mapping::cell_center(gx, gy);
-                let i = ((gy - self.rect.min_gy) as usize) * self.width
-                    + (gx - self.rect.min_gx) as usize;
-                if (px - x_m).hypot(py - y_m) <= r_m && self.cost[i] < LETHAL {
-                    self.cost[i] += extra;
-                }
+        for i in disc_indices(&self.rect, x_m, y_m, r_m) {
+            if self.cost[i] < LETHAL {
+                self.cost[i] += extra;
             }
         }
     }

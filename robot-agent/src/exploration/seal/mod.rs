@@ -188,16 +188,7 @@ fn own_cell_only(
     cost_m: &mut [Option<f64>],
     eligible: impl Fn(usize) -> bool,
 ) {
-    let teammates: Vec<(u32, (f64, f64))> = ctx
-        .neighbours
-        .iter()
-        .filter(|n| n.goal.is_some())
-        .filter_map(|n| {
-            n.pose
-                .filter(|p| p.is_finite())
-                .map(|p| (n.id, (p.x_m, p.y_m)))
-        })
-        .collect();
+    let teammates = super::voronoi::teammates(ctx.neighbours.iter().filter(|n| n.goal.is_some()));
     let me = (u32::MAX, (ctx.pose.x_m, ctx.pose.y_m));
     let mine: Vec<bool> = ctx
         .candidates
