@@ -200,9 +200,12 @@ impl Agent {
         // its matches are held to the drift the travel allows: office seed 1006 (tuning)
         // ATE 0.332 → 0.183 m, bookstore seeds 1–3 0.078 → 0.070 m (see the README).
         let mut loop_closure = true;
+        let mut tracking = false;
         for (name, value) in &cfg.tuning {
             if name == "loop_closure" {
                 loop_closure = *value != 0.0;
+            } else if name == "tracking" {
+                tracking = *value != 0.0;
             } else if !apply_tuning(&mut brain_cfg, name, *value) {
                 warn!("unknown tuning parameter {name:?} ignored");
             }
@@ -215,6 +218,7 @@ impl Agent {
                 odom_noise: cfg.odom_noise,
                 mapping: cfg.mapping,
                 loop_closure,
+                tracking,
                 ..LocalizerConfig::new(cfg.localization, me as u32)
             }
             .with_control_period(dt),

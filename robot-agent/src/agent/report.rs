@@ -174,6 +174,17 @@ impl Agent {
                 "loop closure summary"
             );
         }
+        if let Some(t) = self.loc.track_stats() {
+            info!(
+                attempts = t.attempts,
+                applied = t.applied,
+                too_few_inliers = t.too_few,
+                residual_too_large = t.residual,
+                correction_too_large = t.outside,
+                submaps = t.submaps,
+                "scan-to-key-frame tracking summary"
+            );
+        }
     }
 }
 

@@ -9,10 +9,11 @@
 //!    the newest key frame's frame) against the submap of the candidate and its
 //!    [`ClosureConfig::submap_half`] neighbours each side (at their graph poses) —
 //!    correlative search ([`crate::localization::mapmatch::match_map`]) in a window of
-//!    `search_base + search_per_m · (travel since the candidate)`, then Gauss–Newton on the
-//!    points' distance to the submap's walls, which also gives the edge's information (its
-//!    Hessian, divided by [`ClosureConfig::correlation`] because neighbouring points are not
-//!    independent measurements).
+//!    `search_base + search_per_m · (travel since the candidate)`, then point-to-line ICP
+//!    against the submap's raw scan points ([`super::icp`]: the hit-cell distance field is
+//!    quantised to 5 cm and biased the heading by up to a degree), which also gives the
+//!    edge's information (its Hessian, divided by [`ClosureConfig::correlation`] because
+//!    neighbouring points are not independent measurements).
 //! 3. **Gates**: inlier share, overlap, RMS residual, how far the match would move the
 //!    newest key frame against the drift the travel since the old one allows
 //!    ([`ClosureConfig::max_jump_per_m`]), degeneracy. An edge that passes enters the graph;
@@ -20,8 +21,9 @@
 
 use ipc_types::frames::{normalize_angle, Pose2};
 use ipc_types::tiles::CELL_M;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Matrix3;
 
+use super::icp::{self, IcpConfig, PointIndex};
 use super::PoseGraph;
 use crate::localization::field::LikelihoodField;
 use crate::localization::mapmatch::{self, MatchConfig, SearchWindow};
@@ -58,8 +60,8 @@ pub struct ClosureConfig {
     /// Maximum RMS distance of the inlier points to the submap walls after refinement
     /// (0.03 m).
     pub max_rms_m: f64,
-    /// Points farther than this from a wall are left out of the refinement (0.1 m).
-    pub refine_trim_m: f64,
+    /// The point-to-line refinement after the correlative match ([`icp`]).
+    pub icp: IcpConfig,
     /// σ of a point's distance to the wall (0.02 m: the 5 cm cells and the lidar noise).
     pub point_sigma_m: f64,
     /// Points per independent measurement (10): the information is the Hessian divided by
@@ -102,7 +104,7 @@ impl Default for ClosureConfig {
             min_inliers: 0.7,
             min_overlap: 80,
             max_rms_m: 0.03,
-            refine_trim_m: 0.1,
+            icp: IcpConfig::default(),
             point_sigma_m: 0.02,
             correlation: 10.0,
             max_points: 400,
@@ -184,7 +186,21 @@ pub fn detect(g: &PoseGraph, cfg: &ClosureConfig) -> ClosureOutcome {
     if m.inlier_fraction < cfg.min_inliers {
         return gated("too few inliers", m.inlier_fraction, m.overlap, f64::NAN);
     }
-    let Some((pose, h, rms)) = refine(&field, &local, m.transform, cfg) else {
+    let old_points = PointIndex::new(submap_points(g, old, new, cfg), &cfg.icp);
+    let refined = icp::refine(
+        &old_points,
+        &local,
+        m.transform,
+        cfg.min_overlap / 2,
+        &cfg.icp,
+    );
+    let Some(icp::IcpResult {
+        pose,
+        hessian: h,
+        rms_m: rms,
+        ..
+    }) = refined.filter(|r| r.pose.distance_to(&m.transform) <= 2.0 * CELL_M + 0.05)
+    else {
         return gated(
             "refinement lost the walls",
             m.inlier_fraction,
@@ -295,11 +311,8 @@ fn submap_field(
     cfg: &ClosureConfig,
 ) -> Option<LikelihoodField> {
     let nodes = g.nodes();
-    let last = new.saturating_sub(cfg.min_gap_nodes);
-    let lo = old.saturating_sub(cfg.submap_half);
-    let hi = (old + cfg.submap_half).min(last);
     let mut rays: Vec<((f64, f64), (i64, i64))> = Vec::new();
-    for kf in &nodes[lo..=hi] {
+    for kf in &nodes[submap_range(old, new, cfg)] {
         for &(x, y) in &kf.points {
             let (wx, wy) = kf.pose.transform_point(x as f64, y as f64);
             if let Some(c) = cell_of(wx, wy) {
@@ -345,55 +358,21 @@ fn submap_field(
     Some(LikelihoodField::build(&view, rect, 0.5))
 }
 
-/// Gauss–Newton on the points' distance to the submap walls from `start`: the refined
-/// pose, the Hessian `Σ JᵀJ` of the inliers and their RMS distance. Hit cells mark a
-/// wall half a cell behind the surface; the distance to a hit cell's centre is taken
-/// against that same convention on both sides, so no offset is applied.
-fn refine(
-    field: &LikelihoodField,
-    pts: &[(f64, f64)],
-    start: Pose2,
-    cfg: &ClosureConfig,
-) -> Option<(Pose2, Matrix3<f64>, f64)> {
-    let mut pose = start;
-    let mut out = None;
-    for _ in 0..10 {
-        let (s, c) = pose.yaw_rad.sin_cos();
-        let mut h = Matrix3::zeros();
-        let mut b = Vector3::zeros();
-        let (mut sum2, mut n) = (0.0, 0usize);
-        for &(px, py) in pts {
-            let (wx, wy) = (c * px - s * py + pose.x_m, s * px + c * py + pose.y_m);
-            let Some((d, gx, gy)) = field.interpolate(wx, wy) else {
-                continue;
-            };
-            if d > cfg.refine_trim_m {
-                continue;
-            }
-            let j = Vector3::new(gx, gy, gx * (-s * px - c * py) + gy * (c * px - s * py));
-            h += j * j.transpose();
-            b -= j * d;
-            sum2 += d * d;
-            n += 1;
-        }
-        if n < cfg.min_overlap / 2 {
-            return None;
-        }
-        let rms = (sum2 / n as f64).sqrt();
-        out = Some((pose, h, rms));
-        let damped = h + Matrix3::identity() * 1e-3 * (h.trace() / 3.0).max(1e-9);
-        let Some(dx) = damped.try_inverse().map(|m| m * b) else {
-            break;
-        };
-        if dx.norm() < 1e-5 {
-            break;
-        }
-        pose = Pose2::new(
-            pose.x_m + dx[0],
-            pose.y_m + dx[1],
-            normalize_angle(pose.yaw_rad + dx[2]),
-        );
-    }
-    // Stay within the coarse match's cell: a runaway refinement is not a match.
-    out.filter(|(p, _, _)| p.distance_to(&start) <= 2.0 * CELL_M + 0.05)
+/// The key frames of the submap around `old`: its neighbours each side, older than the
+/// gap to `new`.
+fn submap_range(old: usize, new: usize, cfg: &ClosureConfig) -> std::ops::RangeInclusive<usize> {
+    let last = new.saturating_sub(cfg.min_gap_nodes);
+    old.saturating_sub(cfg.submap_half)..=(old + cfg.submap_half).min(last)
+}
+
+/// The submap's scan endpoints at their key frames' poses (own `odom` frame).
+fn submap_points(g: &PoseGraph, old: usize, new: usize, cfg: &ClosureConfig) -> Vec<(f64, f64)> {
+    g.nodes()[submap_range(old, new, cfg)]
+        .iter()
+        .flat_map(|kf| {
+            kf.points
+                .iter()
+                .map(|&(x, y)| kf.pose.transform_point(x as f64, y as f64))
+        })
+        .collect()
 }

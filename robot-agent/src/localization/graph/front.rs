@@ -18,6 +18,7 @@ use serde::Serialize;
 use tracing::info;
 
 use super::closure::{self, ClosureConfig, ClosureOutcome};
+use super::track::Tracker;
 use super::{GraphConfig, PoseGraph};
 
 /// Counters of the loop closure.
@@ -95,6 +96,12 @@ pub struct LoopCloser {
     events: Vec<ClosureEvent>,
     /// Largest key-frame shift of a solve below which the scan map is kept (0.02 m).
     pub rebuild_min_shift_m: f64,
+    /// Scan-to-key-frame registration of every corrected scan ([`super::track`]); `None`
+    /// (the default) turns it off.
+    pub tracker: Option<Tracker>,
+    /// Bumped whenever a key frame is added or the graph is solved (the tracker's submap
+    /// is rebuilt then).
+    revision: u64,
 }
 
 impl LoopCloser {
@@ -108,7 +115,28 @@ impl LoopCloser {
             full_logged: false,
             events: Vec::new(),
             rebuild_min_shift_m: 0.02,
+            tracker: None,
+            revision: 0,
         }
+    }
+
+    /// The pose the filter's `estimate` (covariance `cov`) should move to for `scan` (taken
+    /// at odometry reading `odom`), from the registration against the key frames around the
+    /// robot ([`super::track`]).
+    pub fn track(
+        &mut self,
+        estimate: Pose2,
+        cov: nalgebra::Matrix3<f64>,
+        scan: &Scan,
+        odom: Pose2,
+    ) -> Option<Pose2> {
+        let tracker = self.tracker.as_mut()?;
+        let kept = scan.strided(self.graph.cfg.scan_stride.max(1));
+        let points: Vec<(f64, f64)> = endpoints(&kept)
+            .into_iter()
+            .map(|(x, y)| (x as f64, y as f64))
+            .collect();
+        tracker.track(&self.graph, self.revision, estimate, &cov, &points, odom)
     }
 
     pub fn stats(&self) -> ClosureStats {
@@ -197,6 +225,7 @@ impl LoopCloser {
         let new = self
             .graph
             .add_keyframe(tick, estimate, delta, points, Some(kept))?;
+        self.revision += 1;
         self.last_front = Some(estimate);
         self.stats.keyframes += 1;
         if self.cooldown > 0 {
@@ -235,6 +264,7 @@ impl LoopCloser {
         let before = self.graph.nodes()[new].pose;
         let edge = self.graph.add_loop(c.old, c.new, c.z, c.info)?;
         let out = self.graph.optimize();
+        self.revision += 1;
         self.stats.rejected += out.rejected.len() as u64;
         for &(e, chi2) in &out.rejected {
             let ed = self.graph.edges()[e];

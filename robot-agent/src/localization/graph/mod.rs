@@ -25,7 +25,9 @@
 
 pub mod closure;
 pub mod front;
+pub mod icp;
 mod solve;
+pub mod track;
 
 #[cfg(test)]
 mod tests;

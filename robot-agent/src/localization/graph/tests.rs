@@ -222,7 +222,7 @@ fn points_at(
 #[test]
 fn a_revisit_is_detected_and_its_edge_recovers_the_drift() {
     // A tour of the test building's left room coming back to its start, key frames at
-    // poses drifting by 0.1° per key frame; the scans are taken at the true poses.
+    // poses drifting by 0.06° per key frame; the scans are taken at the true poses.
     let world = building();
     let truth_all = drive(
         Pose2::new(1.0, 1.0, 0.0),
@@ -242,7 +242,7 @@ fn a_revisit_is_detected_and_its_edge_recovers_the_drift() {
         }
         let d = last_truth.map(|l| {
             let d = l.inverse().compose(t);
-            Pose2::new(d.x_m, d.y_m, d.yaw_rad + 0.1f64.to_radians())
+            Pose2::new(d.x_m, d.y_m, d.yaw_rad + 0.06f64.to_radians())
         });
         if let Some(d) = d {
             est = est.compose(&d);
@@ -275,11 +275,12 @@ fn a_revisit_is_detected_and_its_edge_recovers_the_drift() {
         normalize_angle(c.z.yaw_rad - true_z.yaw_rad).to_degrees(),
         c.old
     );
-    // (The submaps themselves carry the 0.1°-per-key-frame drift, so the edge is as good
-    // as their internal consistency, not exact.)
-    assert!(err < 0.08, "edge error {err:.3} m (drift {drift:.3} m)");
+    // (The submaps themselves carry the 0.06°-per-key-frame drift, so the edge is as good
+    // as their internal consistency, not exact: 4 mm and 0.09° with the point-to-line
+    // refinement; the hit-cell distance field it replaced gave 5.4 cm and 0.88° here.)
+    assert!(err < 0.015, "edge error {err:.3} m (drift {drift:.3} m)");
     assert!(
-        normalize_angle(c.z.yaw_rad - true_z.yaw_rad).abs() < 1f64.to_radians(),
+        normalize_angle(c.z.yaw_rad - true_z.yaw_rad).abs() < 0.2f64.to_radians(),
         "edge yaw error {:.3}°",
         normalize_angle(c.z.yaw_rad - true_z.yaw_rad).to_degrees()
     );

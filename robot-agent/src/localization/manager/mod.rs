@@ -104,6 +104,9 @@ pub struct LocalizerConfig {
     /// gp`). On by default (see the README for the measurements);
     /// `SEAL_TUNE=loop_closure=0` turns it off.
     pub loop_closure: bool,
+    /// Scan-to-key-frame tracking in the pose graph ([`super::graph::track`]); off by
+    /// default, `SEAL_TUNE=tracking=1` turns it on.
+    pub tracking: bool,
 }
 
 impl LocalizerConfig {
@@ -132,6 +135,7 @@ impl LocalizerConfig {
             map_support_gain: 20.0,
             rssi_slack: 30.0,
             loop_closure: true,
+            tracking: false,
         }
     }
 
@@ -250,9 +254,21 @@ impl Localizer {
             closer: (cfg.loop_closure
                 && cfg.mode == Localization::Seal
                 && cfg.mapping == Mapping::Gp)
-                .then(|| LoopCloser::new(GraphConfig::default(), ClosureConfig::default())),
+                .then(|| {
+                    let mut lc = LoopCloser::new(GraphConfig::default(), ClosureConfig::default());
+                    if cfg.tracking {
+                        lc.tracker = Some(super::graph::track::Tracker::default());
+                    }
+                    lc
+                }),
             cfg,
         }
+    }
+
+    /// Counters of the scan-to-key-frame tracking (`None` when it is off).
+    pub fn track_stats(&self) -> Option<super::graph::track::TrackStats> {
+        let lc = self.closer.as_ref()?;
+        lc.tracker.as_ref().map(|t| t.stats())
     }
 
     /// What the loop closure did (`None` where it does not run).
@@ -361,7 +377,11 @@ impl Localizer {
                 }
                 let mut corrected = None;
                 if let Some(scan) = scan.filter(|s| s.tick() == tick && !s.is_empty()) {
-                    if let super::pf::Correction::Updated { .. } = pf.correct(own_map, scan) {
+                    let closer = &mut self.closer;
+                    let polish = |est, cov| closer.as_mut()?.track(est, cov, scan, odom);
+                    if let super::pf::Correction::Updated { .. } =
+                        pf.correct_polished(own_map, scan, polish)
+                    {
                         self.stats.corrections += 1;
                         corrected = Some(scan);
                     }

@@ -268,7 +268,19 @@ pub(crate) fn run_on(
     cfg: PfConfig,
     ticks: Option<usize>,
     odom: (f64, f64, u64),
+    map: TestMap,
+) -> RunResult {
+    run_with(cfg, ticks, odom, map, None)
+}
+
+/// As [`run_on`], with the pose graph in the loop as the agent runs it: the
+/// scan-to-key-frame tracking polishes every correction, key frames and closures follow.
+pub(crate) fn run_with(
+    cfg: PfConfig,
+    ticks: Option<usize>,
+    odom: (f64, f64, u64),
     mut map: TestMap,
+    mut closer: Option<crate::localization::graph::LoopCloser>,
 ) -> RunResult {
     let world = building();
     let mut truth = drive(START, &TOUR);
@@ -309,8 +321,18 @@ pub(crate) fn run_on(
         }
         let (header, ranges) = world.scan(truth[k], 720, &mut rng);
         let t0 = std::time::Instant::now();
-        if pf.correct(&|gx, gy| map.cell(gx, gy), &view(&header, &ranges)) == Correction::Skipped {
+        let scan = view(&header, &ranges);
+        let polish = |e, c| closer.as_mut()?.track(e, c, &scan, odometry[k]);
+        let c = pf.correct_polished(&|gx, gy| map.cell(gx, gy), &scan, polish);
+        if c == Correction::Skipped {
             r.skipped += 1;
+        } else if let Some(lc) = closer.as_mut() {
+            if let Some(fix) = lc.on_estimate(k as u64, pf.estimate(), &scan) {
+                pf.shift(fix.world_from_old);
+                if fix.rebuild_map {
+                    pf.rebuild_scan_map(lc.keyframe_scans());
+                }
+            }
         }
         us += t0.elapsed().as_secs_f64() * 1e6;
         let est = pf.estimate();

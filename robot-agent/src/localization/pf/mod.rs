@@ -204,6 +204,18 @@ impl ParticleFilter {
     /// scan's ranges in metres; values above `range_max`, infinities, NaN and negative values
     /// are no returns and are skipped.
     pub fn correct<V: OccupancyView + ?Sized>(&mut self, map: &V, scan: &Scan) -> Correction {
+        self.correct_polished(map, scan, |_, _| None)
+    }
+
+    /// [`ParticleFilter::correct`] with a last step before the scan enters the own scan
+    /// map: `polish(estimate, covariance)` may return a better pose for this scan (the
+    /// scan-to-key-frame registration, [`crate::localization::graph::track`]), and the
+    /// whole belief is then moved rigidly onto it, so the scan is integrated there.
+    pub fn correct_polished<V, P>(&mut self, map: &V, scan: &Scan, polish: P) -> Correction
+    where
+        V: OccupancyView + ?Sized,
+        P: FnOnce(Pose2, nalgebra::Matrix3<f64>) -> Option<Pose2>,
+    {
         if self.since_trans_m < self.cfg.min_trans_m && self.since_rot_rad < self.cfg.min_rot_rad {
             return Correction::Skipped;
         }
@@ -242,6 +254,10 @@ impl ParticleFilter {
         let resampled = ess < self.cfg.resample_ess_fraction * n;
         if resampled {
             self.resample();
+        }
+        let est = self.estimate();
+        if let Some(better) = polish(est, self.covariance()).filter(Pose2::is_finite) {
+            self.move_rigidly(better.compose(&est.inverse()));
         }
         if self.scan_map.is_some() {
             self.integrate(self.estimate(), scan);

@@ -100,14 +100,23 @@ impl ParticleFilter {
     /// the newest key frame): every particle and the carried refined estimate; the
     /// likelihood table is rebuilt at the next correction.
     pub fn shift(&mut self, world_from_old: Pose2) {
+        if self.move_rigidly(world_from_old) {
+            self.reference = None;
+        }
+    }
+
+    /// Moves every particle and the carried refined estimate by `world_from_old`, keeping
+    /// the likelihood table (a nudge of a few millimetres, not a re-anchoring). False for a
+    /// non-finite move (ignored).
+    pub(super) fn move_rigidly(&mut self, world_from_old: Pose2) -> bool {
         if !world_from_old.is_finite() {
-            return;
+            return false;
         }
         for (p, _) in &mut self.particles {
             *p = world_from_old.compose(p);
         }
         self.refined = self.refined.map(|r| world_from_old.compose(&r));
-        self.reference = None;
+        true
     }
 
     /// Re-anchors the own scan map ([`MapSource::Own`]): a fresh map with `scans`

@@ -502,3 +502,30 @@ fn refinement_reaches_sub_cell_accuracy() {
         );
     }
 }
+
+#[test]
+fn the_pose_graph_in_the_loop_keeps_the_tour_on_its_walls() {
+    // The tour of `slam_beats_odometry` and the calibrated one, the filter alone and with
+    // the agent's pose graph (scan-to-key-frame tracking and loop closure) in the loop:
+    // 0.052 → 0.019, 0.043 → 0.018, 0.052 → 0.058 m RMS (the tracking is off by default:
+    // on the bookstore it was not reliably better, see `graph::track`).
+    use crate::localization::graph::{ClosureConfig, GraphConfig, LoopCloser};
+    for odom in [(2.0, 0.002, 99), (1.0, 0.0, 3), (1.0, 0.0, 4)] {
+        let alone = run(PfConfig::default(), None, odom);
+        let mut closer = LoopCloser::new(GraphConfig::default(), ClosureConfig::default());
+        closer.tracker = Some(crate::localization::graph::track::Tracker::default());
+        let with = super::fixtures::run_with(
+            PfConfig::default(),
+            None,
+            odom,
+            super::fixtures::TestMap::LogOdds(crate::mapping::LogOddsMap::new(40.0)),
+            Some(closer),
+        );
+        let msg = format!(
+            "odometry {odom:?}: filter alone rms {:.3} final {:.3}; with the graph rms {:.3} final {:.3}",
+            alone.pf_rms, alone.pf_final, with.pf_rms, with.pf_final
+        );
+        eprintln!("{msg}");
+        assert!(with.pf_rms < 0.07, "{msg}");
+    }
+}
