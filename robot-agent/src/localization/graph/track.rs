@@ -303,7 +303,7 @@ mod tests {
     fn a_strong_registration_moves_the_estimate_and_a_corridor_only_across_it() {
         let cfg = TrackConfig::default();
         let est = Pose2::new(1.0, 2.0, 0.5);
-        let reg = Pose2::new(1.02, 2.01, 0.5 + 0.01);
+        let reg = Pose2::new(1.02, 2.01, 0.5 + 0.005);
         // Well constrained in every direction: the fused pose is the registration.
         let strong = Matrix3::from_diagonal(&Vector3::new(1e3, 1e3, 1e3));
         let f = fuse(est, reg, &strong, &cfg).unwrap();
