@@ -19,11 +19,14 @@
 //! **Gates** (a skipped registration changes nothing and is counted): enough inliers, a
 //! small residual, a fused correction under a bound ([`TrackConfig::max_correction_m`]).
 //!
-//! **Off by default** (`SEAL_TUNE=tracking=1`): on the test tour it halves the filter's
-//! error on two odometry seeds of three, but on the bookstore it was not reliably better
-//! (see the README, "Loop closure"): along a corridor a registration free along it can
-//! walk the estimate down it (0.59 m in 4 s once), and gating by the filter's σ instead
-//! lets the filter's own jumps through (ATE 0.19 m). Kept as an option for that work.
+//! **Off by default** (`SEAL_TUNE=tracking=1`): on the filter's test tour it cuts the RMS
+//! error (0.052 → 0.038, 0.043 → 0.024, 0.052 → 0.047 m) and on the bookstore seeds 1–5
+//! the mean ATE (0.079 → 0.069 m), but on the generated evaluation worlds 2000–2009 it
+//! raised the mean ATE 0.270 → 0.418 m (mixed 2004: a registration locked onto a
+//! look-alike and walked one robot's heading 6° in 10 s). Tried and dropped: gating by the
+//! filter's 3 σ (the filter's own jumps got through, bookstore ATE 0.19 m), a Kalman gain
+//! against the filter's covariance (a partial pull along a corridor compounds: 0.59 m in
+//! 4 s), refusing corrections above 3 cm / 0.5° (evaluation ATE worse still).
 //!
 //! The submap is chosen, and its lines fitted, once per key frame or graph solve (the key
 //! frames within [`TrackConfig::reach_m`] of the newest, at most [`TrackConfig::max_keyframes`]

@@ -507,8 +507,8 @@ fn refinement_reaches_sub_cell_accuracy() {
 fn the_pose_graph_in_the_loop_keeps_the_tour_on_its_walls() {
     // The tour of `slam_beats_odometry` and the calibrated one, the filter alone and with
     // the agent's pose graph (scan-to-key-frame tracking and loop closure) in the loop:
-    // 0.052 → 0.019, 0.043 → 0.018, 0.052 → 0.058 m RMS (the tracking is off by default:
-    // on the bookstore it was not reliably better, see `graph::track`).
+    // 0.052 → 0.038, 0.043 → 0.024, 0.052 → 0.047 m RMS (the tracking is off by default:
+    // on the generated evaluation worlds it made the ATE worse, see `graph::track`).
     use crate::localization::graph::{ClosureConfig, GraphConfig, LoopCloser};
     for odom in [(2.0, 0.002, 99), (1.0, 0.0, 3), (1.0, 0.0, 4)] {
         let alone = run(PfConfig::default(), None, odom);
