@@ -291,13 +291,7 @@ fn local_points(g: &PoseGraph, new: usize, max: usize) -> Vec<(f64, f64)> {
                 .map(|&(x, y)| t.transform_point(x as f64, y as f64)),
         );
     }
-    let n = pts.len();
-    if n <= max || max == 0 {
-        return pts;
-    }
-    (0..max)
-        .map(|k| pts[((2 * k + 1) * n) / (2 * max)])
-        .collect()
+    icp::thin_evenly(pts, max)
 }
 
 /// The distance field of the submap around `old` (key frames older than the gap only):

@@ -179,6 +179,17 @@ impl PointIndex {
     }
 }
 
+/// `points` thinned evenly to at most `max` (all of them when `max` is 0).
+pub fn thin_evenly(points: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
+    let n = points.len();
+    if n <= max || max == 0 {
+        return points;
+    }
+    (0..max)
+        .map(|k| points[((2 * k + 1) * n) / (2 * max)])
+        .collect()
+}
+
 /// What the refinement found: the pose, the Hessian `Σ JᵀJ` of the inliers (unit
 /// weights: the geometry's information per unit point variance), their RMS distance to
 /// their lines and their number.

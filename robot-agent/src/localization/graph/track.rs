@@ -174,7 +174,7 @@ impl Tracker {
             self.stats.submaps += 1;
         }
         let old = self.submap.as_ref()?;
-        let local = thin(points, self.cfg.max_points);
+        let local = icp::thin_evenly(points.to_vec(), self.cfg.max_points);
         if local.is_empty() {
             return None;
         }
@@ -218,17 +218,6 @@ impl Tracker {
         }
         Some(fused)
     }
-}
-
-/// `points` thinned evenly to at most `max`.
-fn thin(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
-    let n = points.len();
-    if n <= max || max == 0 {
-        return points.to_vec();
-    }
-    (0..max)
-        .map(|k| points[((2 * k + 1) * n) / (2 * max)])
-        .collect()
 }
 
 /// The submap around the newest key frame (see the module docs).
