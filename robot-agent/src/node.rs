@@ -2,9 +2,12 @@
 //! [`crate::agent::Agent`].
 //!
 //! Each wake-up: drain the sensors and the neighbours' share envelopes (handed to the agent
-//! as they arrive); once odom, scan and radio of a new tick are all in, step the agent, then
-//! write its checkpoint, publish its envelope, status and command, and wake the world. On a
-//! termination request: final checkpoint, hull picture and fused map, then exit.
+//! as they arrive); once odom, scan and radio of a new tick are all in, step the agent,
+//! publish its envelope, status and command and wake the world; then, while the world steps
+//! on, write the decision log, checkpoint and picture and finish the tick
+//! ([`Agent::finish_tick`]: frame solves and map fusion, whose results first count at the
+//! next tick either way). On a termination request: final checkpoint, hull picture and fused
+//! map, then exit.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -279,12 +282,17 @@ pub fn run(args: AgentArgs) -> Result<()> {
         let Some(out) = agent.step(&input) else {
             continue;
         };
+        let tick = out.cmd.tick;
+        publish(&ports, &mut agent, &out, pid)?;
+        ports.wake_world(&mut wake_warned);
+        // The world steps on while this agent writes its files and finishes the tick
+        // (issue 15.3); nothing below changes what it sent.
         {
             let _s = profile::scope(Stage::Report);
             decisions.write(&out.events, args.control_period_s);
         }
-        publish(&ports, &mut agent, out, &args, ckpt_path.as_deref(), pid)?;
-        ports.wake_world(&mut wake_warned);
+        write_files(&out, &args, ckpt_path.as_deref());
+        agent.finish_tick(tick);
     }
 }
 
@@ -335,21 +343,22 @@ impl DecisionLog {
     }
 }
 
-/// Acts on one tick's output in the order the agent asks for.
-fn publish(
-    ports: &Ports,
-    agent: &mut Agent,
-    out: TickOutput,
-    args: &AgentArgs,
-    ckpt_path: Option<&Path>,
-    pid: u32,
-) -> Result<()> {
+/// Writes one tick's checkpoint and hull picture, if it has them.
+fn write_files(out: &TickOutput, args: &AgentArgs, ckpt_path: Option<&Path>) {
     if let (Some(ck), Some(path)) = (&out.checkpoint, ckpt_path) {
         let _s = profile::scope(Stage::Checkpoint);
         if let Err(e) = checkpoint::write(path, ck) {
             warn!("{e}");
         }
     }
+    if let (Some(dir), Some((stem, pic))) = (&args.debug_dir, &out.picture) {
+        write_picture(&dir.join(format!("{stem}.png")), pic);
+    }
+}
+
+/// Sends one tick's share envelope, viz frame, status and, last, its command (the world
+/// steps on once every command of the tick is in).
+fn publish(ports: &Ports, agent: &mut Agent, out: &TickOutput, pid: u32) -> Result<()> {
     if let Some(bytes) = &out.envelope {
         if let Err(e) = send_bytes(&ports.share, bytes) {
             warn!("share publish of {} bytes failed: {e}", bytes.len());
@@ -360,9 +369,6 @@ fn publish(
         if let Err(e) = send_bytes(&ports.viz, bytes) {
             warn!("viz publish failed: {e}");
         }
-    }
-    if let (Some(dir), Some((stem, pic))) = (&args.debug_dir, &out.picture) {
-        write_picture(&dir.join(format!("{stem}.png")), pic);
     }
     let status = StatusMsg { pid, ..out.status };
     if let Err(e) = ports.status.send_copy(status) {

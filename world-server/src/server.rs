@@ -394,7 +394,8 @@ impl Server {
         tick
     }
 
-    /// Step 1: sensors and truth of this tick, then the wake-ups.
+    /// Step 1: each robot's sensors of this tick and its wake-up, then the truth and the
+    /// observer's wake-up.
     fn publish_tick(&mut self) -> Result<()> {
         for (i, p) in self.ports.robots.iter().enumerate() {
             let header = self.sim.scan(i, &mut self.scan_buf);
@@ -410,14 +411,14 @@ impl Server {
                 .context("radio publish")?;
             // Odometry last: an agent takes the tick from it (and waits for the other two).
             p.odom.send_copy(self.sim.odom(i)).context("odom publish")?;
+            // Woken at once: this agent computes while the next robots' scans are cast
+            // (issue 15); what it reads of the tick is the same either way.
+            self.notify.check(p.wake.notify());
         }
         self.ports
             .truth
             .send_copy(self.sim.truth())
             .context("truth publish")?;
-        for p in &self.ports.robots {
-            self.notify.check(p.wake.notify());
-        }
         self.notify.check(self.ports.observer_wake.notify());
         Ok(())
     }

@@ -78,6 +78,33 @@ impl Coverage {
         seen as f64 / self.centers.len() as f64
     }
 
+    /// The team fraction and each map's own fraction (as [`Self::team_fraction`] and
+    /// [`Self::agent_fraction`] give them), with one lookup per map and cell instead of two.
+    pub fn fractions(&self, maps: &[(&TileStore, Pose2)]) -> (f64, Vec<f64>) {
+        if self.centers.is_empty() {
+            return (0.0, vec![0.0; maps.len()]);
+        }
+        let mut team = vec![false; self.centers.len()];
+        let mut own = Vec::with_capacity(maps.len());
+        for (m, p) in maps {
+            if m.tiles.is_empty() {
+                own.push(0.0);
+                continue;
+            }
+            let placed = PlacedMap::new(m, *p);
+            let mut seen = 0usize;
+            for (t, &(x, y)) in team.iter_mut().zip(&self.centers) {
+                if placed.at_world(x, y) != 0 {
+                    seen += 1;
+                    *t = true;
+                }
+            }
+            own.push(seen as f64 / self.centers.len() as f64);
+        }
+        let seen = team.iter().filter(|&&t| t).count();
+        (seen as f64 / self.centers.len() as f64, own)
+    }
+
     /// Share of reachable free cells that one map marks observed.
     pub fn agent_fraction(&self, map: &TileStore, world_from_odom: Pose2) -> f64 {
         self.team_fraction(&[(map, world_from_odom)])
@@ -607,6 +634,12 @@ mod tests {
         let f = explored_fraction(&world, &reachable, &[(&a, sa), (&b, sb)]);
         assert!((f - 3.0 / 64.0).abs() < 1e-12);
         assert!((agent_explored_fraction(&world, &reachable, &a, sa) - 2.0 / 64.0).abs() < 1e-12);
+        let cov = Coverage::new(&world, &reachable);
+        let (team, own) = cov.fractions(&[(&a, sa), (&b, sb)]);
+        assert!((team - 3.0 / 64.0).abs() < 1e-12);
+        assert_eq!(team, cov.team_fraction(&[(&a, sa), (&b, sb)]));
+        assert_eq!(own, vec![2.0 / 64.0, 2.0 / 64.0]);
+        assert_eq!(cov.fractions(&[]), (0.0, vec![]));
         assert_eq!(explored_fraction(&world, &reachable, &[]), 0.0);
         assert_eq!(explored_fraction(&world, &[], &[(&a, sa)]), 0.0);
         let bad = Pose2 {

@@ -102,11 +102,8 @@ impl Observer {
             .zip(starts)
             .map(|(a, s)| (&a.record.map, *s))
             .collect();
-        self.explored_now = self.coverage.team_fraction(&maps);
-        let per_agent: Vec<f64> = maps
-            .iter()
-            .map(|(m, s)| self.coverage.agent_fraction(m, *s))
-            .collect();
+        let (team, per_agent) = self.coverage.fractions(&maps);
+        self.explored_now = team;
         let errors: Vec<Option<f64>> = agents
             .iter()
             .zip(starts)

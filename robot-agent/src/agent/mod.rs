@@ -160,6 +160,8 @@ pub struct Agent {
     counters: Counters,
     rejects: exchange::RejectLog,
     last_tick: Option<u64>,
+    /// The last tick whose [`Agent::finish_tick`] ran.
+    finished_tick: Option<u64>,
     state: AgentState,
     decision_goal: Option<(f64, f64)>,
     done: bool,
@@ -242,6 +244,7 @@ impl Agent {
             counters: Counters::default(),
             rejects: exchange::RejectLog::default(),
             last_tick: None,
+            finished_tick: None,
             state: AgentState::Starting,
             decision_goal: None,
             done: false,
@@ -320,6 +323,11 @@ impl Agent {
         if !self.is_new_tick(tick) {
             return None;
         }
+        if let Some(prev) = self.last_tick {
+            // A caller that did not finish the previous tick (tests): finish it now, so the
+            // order of the work is the same either way.
+            self.finish_tick(prev);
+        }
         let _tick_scope = profile::scope(Stage::Tick);
         self.stepped += 1;
         self.last_tick = Some(tick);
@@ -372,15 +380,6 @@ impl Agent {
             let _s = profile::scope(Stage::Report);
             self.picture_due(tick)
         };
-        self.loc.update_frames(tick, self.brain.map_mut());
-        {
-            let _s = profile::scope(Stage::Fusion);
-            if (tick + self.cfg.robot_id as u64).is_multiple_of(self.fuse_period_ticks) {
-                self.brain.map_mut().refresh();
-            } else {
-                self.brain.map_mut().refresh_local();
-            }
-        }
         let _report = profile::scope(Stage::Report);
         let status = self.status(tick, pose, radio_now.as_ref());
         let viz = (self.cfg.viz_period_ticks > 0 && tick.is_multiple_of(self.cfg.viz_period_ticks))
@@ -404,6 +403,26 @@ impl Agent {
             events: self.take_events(),
             viz,
         })
+    }
+
+    /// The second half of tick `tick`, after its output is out (issue 15: the world and the
+    /// orchestrator step on meanwhile): the neighbours' frames and the fused map. Its
+    /// results first count at the next tick, as they did when it ran before the output was
+    /// built (the output never read them: shares and statuses carry the frames of the
+    /// previous tick's solve), so splitting the tick changes no decision.
+    pub fn finish_tick(&mut self, tick: u64) {
+        if self.last_tick != Some(tick) || self.finished_tick == Some(tick) {
+            return;
+        }
+        self.finished_tick = Some(tick);
+        let _tick_scope = profile::scope(Stage::Tick);
+        self.loc.update_frames(tick, self.brain.map_mut());
+        let _s = profile::scope(Stage::Fusion);
+        if (tick + self.cfg.robot_id as u64).is_multiple_of(self.fuse_period_ticks) {
+            self.brain.map_mut().refresh();
+        } else {
+            self.brain.map_mut().refresh_local();
+        }
     }
 
     /// The decision log of this tick: the brain's, then the loop closures.

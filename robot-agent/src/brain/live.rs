@@ -15,7 +15,7 @@
 //! while their pose is fresh, see `body_max_age_ticks`). The layer is not checkpointed: a
 //! restarted agent starts with the map only and rebuilds it within a turn.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use ipc_types::frames::{normalize_angle, Pose2};
 use ipc_types::scan::{BeamKind, Scan};

@@ -138,7 +138,7 @@ pub fn opens_onto_unknown(
     if min_cells == 0 {
         return true;
     }
-    let mut seen: std::collections::HashSet<(i64, i64)> = std::collections::HashSet::new();
+    let mut seen: rustc_hash::FxHashSet<(i64, i64)> = rustc_hash::FxHashSet::default();
     let mut queue = std::collections::VecDeque::new();
     let mut visit = |u: (i64, i64), queue: &mut std::collections::VecDeque<(i64, i64)>| {
         if cm.class(u.0, u.1) != CellClass::Unknown || !seen.insert(u) {

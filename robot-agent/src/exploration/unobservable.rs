@@ -11,7 +11,7 @@
 //! from its frontier clusters (and logs the drop with reason `unobservable`). The cell stays
 //! unknown in the map, so the report's unexplored reachable fraction still shows it.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use ipc_types::frames::{normalize_angle, Pose2};
 

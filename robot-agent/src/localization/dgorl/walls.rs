@@ -1,8 +1,8 @@
 //! The walls closure of one solve (map coupling of the RSSI model), memoised per edge and
 //! placed-neighbour cell.
 
+use rustc_hash::FxHashMap as HashMap;
 use std::cell::RefCell;
-use std::collections::HashMap;
 
 use nalgebra::Vector3;
 
@@ -30,7 +30,7 @@ impl<'a, 'f> WallOracle<'a, 'f> {
             } else {
                 0.0
             },
-            memo: RefCell::new(HashMap::new()),
+            memo: RefCell::new(HashMap::default()),
         }
     }
 

@@ -20,7 +20,7 @@
 //! [`IcpConfig::trim_m`]); re-associated every iteration until the step is below
 //! [`IcpConfig::converged_step`].
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use ipc_types::frames::{normalize_angle, Pose2};
 use nalgebra::{Matrix3, Vector3};
@@ -101,7 +101,7 @@ impl PointIndex {
             .into_iter()
             .filter(|p| p.0.is_finite() && p.1.is_finite())
             .collect();
-        let mut buckets: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+        let mut buckets: HashMap<(i64, i64), Vec<u32>> = HashMap::default();
         for (i, &(x, y)) in points.iter().enumerate() {
             buckets
                 .entry(Self::key(bucket_m, x, y))

@@ -21,7 +21,7 @@
 //! nothing), and what is shared is still the bit (wall or not), so tiles and checkpoints
 //! keep their format.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use ipc_types::tiles::{
     gp_view, hits_view_of, CELL_M, GP_CELL_FACTOR, LOGODDS_OCCUPIED_Q, TILE_CELLS,
