@@ -26,6 +26,9 @@ struct Team {
     agents: Vec<Agent>,
     starts: Vec<Pose2>,
     ranges: Vec<f32>,
+    /// Finish each tick right after its output, as the node does (otherwise the next
+    /// `step` finishes it).
+    finish_after_output: bool,
 }
 
 impl Team {
@@ -50,6 +53,7 @@ impl Team {
             agents,
             starts,
             ranges: vec![0.0; cfg.lidar.beams],
+            finish_after_output: false,
         }
     }
 
@@ -57,6 +61,11 @@ impl Team {
     /// agent (the radio of the next tick decides what is delivered), the world steps.
     /// Returns whether every agent reported done.
     fn tick(&mut self) -> bool {
+        self.tick_commands().1
+    }
+
+    /// One lockstep tick ([`Self::tick`]): every agent's command, and whether all are done.
+    fn tick_commands(&mut self) -> (Vec<Option<(f64, f64)>>, bool) {
         let n = self.agents.len();
         let mut cmds = Vec::with_capacity(n);
         let mut envelopes = Vec::new();
@@ -72,6 +81,12 @@ impl Team {
                 radio: Some(self.sim.radio(i)),
             };
             let out = self.agents[i].step(&input).expect("a new tick");
+            if self.finish_after_output {
+                self.agents[i].finish_tick(o.tick);
+                // Finishing again, or a tick that is not the last, does nothing.
+                self.agents[i].finish_tick(o.tick);
+                self.agents[i].finish_tick(o.tick + 1);
+            }
             all_done &= out.status.state == AgentState::Done as u32;
             cmds.push(Some((out.cmd.v_mps, out.cmd.omega_rps)));
             if let Some(bytes) = out.envelope {
@@ -86,7 +101,7 @@ impl Team {
             }
         }
         self.sim.step_control(&cmds);
-        all_done
+        (cmds, all_done)
     }
 
     /// Share of the world's free cells that some agent's fused map knows, placed by the
@@ -272,4 +287,28 @@ fn a_restarted_agent_resumes_from_its_checkpoint_and_is_done_at_once() {
     // A checkpoint of another robot is refused.
     let other = team.agents[1].checkpoint(0);
     assert!(team.agents[0].restore(&other).is_err());
+}
+
+#[test]
+fn finishing_a_tick_after_its_output_changes_no_command() {
+    let starts = vec![Pose2::new(1.0, 1.0, 0.0), Pose2::new(1.0, 4.0, 0.0)];
+    let mut lazy = Team::new(two_rooms(), starts.clone(), Strategy::Seal, Mapping::Gp);
+    let mut eager = Team::new(two_rooms(), starts, Strategy::Seal, Mapping::Gp);
+    eager.finish_after_output = true;
+    let mut moving = 0;
+    for k in 0..200 {
+        let (a, _) = lazy.tick_commands();
+        let (b, _) = eager.tick_commands();
+        assert_eq!(a, b, "tick {k}");
+        moving += a.iter().flatten().filter(|c| c.0 != 0.0).count();
+    }
+    assert!(
+        moving > 100,
+        "the robots hardly moved ({moving} moving commands)"
+    );
+    for (a, b) in lazy.agents.iter().zip(&eager.agents) {
+        assert!(a.counters().envelopes_received > 0, "no sharing happened");
+        assert_eq!(a.counters().bytes_sent, b.counters().bytes_sent);
+        assert_eq!(a.counters().bytes_received, b.counters().bytes_received);
+    }
 }
