@@ -59,27 +59,12 @@ impl Coverage {
     /// Share of reachable free cells that any of the maps marks observed; 0 when nothing is
     /// reachable. Each map comes with its `world_from_odom` (the agent's true start pose).
     pub fn team_fraction(&self, maps: &[(&TileStore, Pose2)]) -> f64 {
-        if self.centers.is_empty() {
-            return 0.0;
-        }
-        let placed: Vec<PlacedMap> = maps
-            .iter()
-            .filter(|(m, _)| !m.tiles.is_empty())
-            .map(|(m, p)| PlacedMap::new(m, *p))
-            .collect();
-        if placed.is_empty() {
-            return 0.0;
-        }
-        let seen = self
-            .centers
-            .iter()
-            .filter(|&&(x, y)| placed.iter().any(|m| m.at_world(x, y) != 0))
-            .count();
-        seen as f64 / self.centers.len() as f64
+        self.fractions(maps).0
     }
 
-    /// The team fraction and each map's own fraction (as [`Self::team_fraction`] and
-    /// [`Self::agent_fraction`] give them), with one lookup per map and cell instead of two.
+    /// The team fraction and each map's own share of reachable free cells observed: one
+    /// lookup per map and cell serves both ([`Self::team_fraction`] and
+    /// [`Self::agent_fraction`] are its parts).
     pub fn fractions(&self, maps: &[(&TileStore, Pose2)]) -> (f64, Vec<f64>) {
         if self.centers.is_empty() {
             return (0.0, vec![0.0; maps.len()]);
