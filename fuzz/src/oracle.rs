@@ -10,8 +10,18 @@ use ipc_types::envelope::{
 use ipc_types::tiles::{Tile, GP_TILE_AREA, HIT_BITS_LEN, TILE_AREA};
 use ipc_types::Pose2;
 
-/// A tile is valid when its encoding is known and its data has that encoding's length.
+/// A tile is valid when its encoding is known and its data has that encoding's length; a
+/// delta tile (high bit of the encoding set) carries 12 bytes (base sequence number and
+/// checksum) before data of the full encoding's length.
 pub fn tile_ok(t: &Tile) -> bool {
+    if t.encoding & 0x80 != 0 {
+        let full = Tile {
+            encoding: t.encoding & 0x7f,
+            data: t.data.get(12..).map(<[u8]>::to_vec).unwrap_or_default(),
+            ..t.clone()
+        };
+        return t.data.len() >= 12 && tile_ok(&full);
+    }
     match t.encoding {
         1 => t.data.len() == TILE_AREA,
         2 => t.data.len() == 2 * GP_TILE_AREA,

@@ -24,7 +24,9 @@ use crate::frames::Pose2;
 use crate::tiles::Tile;
 
 pub const MAGIC: [u8; 4] = *b"SEAL";
-pub const PROTOCOL_VERSION: u16 = 2;
+/// 3: tiles may be deltas against the sender's previous version of them
+/// ([`crate::tiledelta`]); 2 had full tiles only.
+pub const PROTOCOL_VERSION: u16 = 3;
 pub const HEADER_LEN: usize = 40;
 /// Upper bound on the decompressed body, so a hostile zstd frame cannot balloon memory.
 pub const MAX_BODY_DECOMPRESSED: usize = 8 * 1024 * 1024;
@@ -279,7 +281,11 @@ fn validate(body: &ShareBody) -> Result<(), EnvelopeError> {
         }
     }
     for t in &body.tiles {
-        t.validate().map_err(EnvelopeError::Invalid)?;
+        if crate::tiledelta::is_delta(t) {
+            crate::tiledelta::validate(t).map_err(EnvelopeError::Invalid)?;
+        } else {
+            t.validate().map_err(EnvelopeError::Invalid)?;
+        }
     }
     Ok(())
 }

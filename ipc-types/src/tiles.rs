@@ -38,9 +38,13 @@
 //!   where the lidar ended, while the GP's variance still says what is explored.
 //!
 //! Versioning: the `encoding` byte is the format version of the cell data; a receiver that
-//! does not know an encoding rejects the tile (never guesses).
+//! does not know an encoding rejects the tile (never guesses). With its high bit
+//! ([`crate::tiledelta::DELTA_FLAG`]) set, a tile is the difference to the version of itself
+//! the sender sent before ([`crate::tiledelta`]).
 
 use serde::{Deserialize, Serialize};
+
+use crate::tiledelta::{self, Inserted};
 
 /// Cells per tile side.
 pub const TILE_CELLS: usize = 32;
@@ -328,8 +332,11 @@ mod tests {
 /// Version under which a receiver stores a sender's tile: `epoch << 40 | seq`, so tiles of
 /// a newer incarnation of the sender always replace older ones.
 pub fn composite_version(epoch: u32, seq: u64) -> u64 {
-    ((epoch as u64) << 40) | (seq & ((1u64 << 40) - 1))
+    ((epoch as u64) << 40) | (seq & VERSION_SEQ_MASK)
 }
+
+/// The sequence-number bits of a [`composite_version`].
+pub const VERSION_SEQ_MASK: u64 = (1u64 << 40) - 1;
 
 /// A set of tiles received from one sender, newest version kept. Used by agents for their
 /// neighbours' maps and by the orchestrator to mirror every agent's own map.
@@ -350,14 +357,51 @@ pub struct TileStore {
 
 impl TileStore {
     /// Inserts a validated tile if it is newer than what is stored; returns whether it was.
+    /// See [`Self::insert_checked`].
     pub fn insert(&mut self, tile: &Tile) -> bool {
-        if let Some((v, _)) = self.tiles.get(&(tile.tx, tile.ty)) {
-            if *v >= tile.version {
-                return false;
-            }
+        self.insert_checked(tile) == Inserted::Stored
+    }
+
+    /// Inserts a tile (full, or a [`crate::tiledelta`] delta against the stored version) if
+    /// it is valid and newer than what is stored, and says what happened. A delta is applied
+    /// only when the stored version is its base (`tile.version`'s epoch with the delta's
+    /// base sequence number) and the result matches the sender's checksum.
+    pub fn insert_checked(&mut self, tile: &Tile) -> Inserted {
+        let stored = self.tiles.get(&(tile.tx, tile.ty)).map(|(v, _)| *v);
+        if stored.is_some_and(|v| v >= tile.version) {
+            return Inserted::Stale;
         }
+        if !tiledelta::is_delta(tile) {
+            return self.store_full(tile);
+        }
+        let Some((_, base_seq)) = tiledelta::parts(tile) else {
+            return Inserted::Invalid;
+        };
+        let epoch_bits = tile.version & !VERSION_SEQ_MASK;
+        if stored != Some(epoch_bits | (base_seq & VERSION_SEQ_MASK)) {
+            return Inserted::BaseMissing;
+        }
+        let full = self
+            .raw(tile.tx, tile.ty)
+            .and_then(|base| tiledelta::apply(tile, &base));
+        match full {
+            Some(t) => self.store_full(&t),
+            None => Inserted::BaseMissing,
+        }
+    }
+
+    /// The stored raw data of a tile as its sender encoded it.
+    fn raw(&self, tx: i32, ty: i32) -> Option<Vec<u8>> {
+        if let Some(d) = self.gp.get(&(tx, ty)) {
+            return Some(d.clone());
+        }
+        let (_, cells) = self.tiles.get(&(tx, ty))?;
+        Some(cells.iter().map(|&c| c as u8).collect())
+    }
+
+    fn store_full(&mut self, tile: &Tile) -> Inserted {
         let Ok(enc) = tile.validate() else {
-            return false;
+            return Inserted::Invalid;
         };
         let key = (tile.tx, tile.ty);
         let cells: Vec<i8> = match enc {
@@ -371,7 +415,7 @@ impl TileStore {
             }
         };
         self.tiles.insert(key, (tile.version, cells));
-        true
+        Inserted::Stored
     }
 
     /// Raw GP values `(mean, variance ratio σ²/σ²_prior)` of a global GP cell index (cells of

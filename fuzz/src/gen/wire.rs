@@ -229,7 +229,7 @@ pub fn header_edits(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
         match rng.gen_range(0..12) {
             0 if len >= 4 => bytes[rng.gen_range(0..4)] ^= 1 << rng.gen_range(0..8),
             1 if len >= 6 => {
-                let v = pick(rng, &[0u16, 1, 3, 255, 256, u16::MAX, PROTOCOL_VERSION + 1]);
+                let v = pick(rng, &[0u16, 1, 2, 255, 256, u16::MAX, PROTOCOL_VERSION + 1]);
                 bytes[4..6].copy_from_slice(&v.to_le_bytes());
             }
             2 if len >= 8 => {

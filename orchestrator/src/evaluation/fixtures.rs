@@ -95,6 +95,7 @@ pub(crate) fn sample_record(_world: &World) -> RunRecord {
         envelopes_rejected: 0,
         statuses_rejected: 0,
         share_messages_unparsed: 0,
+        map_tiles_unapplied: 0,
         truth: vec![stamped(0.0, 0.25, 0.25, 0.0), stamped(1.0, 0.28, 0.26, 0.0)],
         estimate_odom: vec![stamped(0.0, 0.0, 0.0, 0.0), stamped(1.0, 0.03, 0.01, 0.0)],
         relative: if id == 0 {

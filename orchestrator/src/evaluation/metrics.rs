@@ -390,6 +390,7 @@ pub fn evaluate_with_truth(
                 envelopes_rejected: a.envelopes_rejected,
                 statuses_rejected: a.statuses_rejected,
                 share_messages_unparsed: a.share_messages_unparsed,
+                map_tiles_unapplied: a.map_tiles_unapplied,
                 distance_m: finite_or_zero(a.distance_m),
                 collisions: a.collisions,
                 ate_m: start.and_then(|s| ate_m(&a.truth, &a.estimate_odom, s)),

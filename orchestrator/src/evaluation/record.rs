@@ -85,6 +85,9 @@ pub struct AgentRecord {
     pub statuses_rejected: u64,
     /// Messages on its share service whose header did not parse (dropped).
     pub share_messages_unparsed: u64,
+    /// The agent's delta tiles the orchestrator's mirror of its map could not apply (their
+    /// base was not there); the map evaluated misses their content until a full copy.
+    pub map_tiles_unapplied: u64,
     /// True trajectory in `world`.
     pub truth: Vec<Stamped>,
     /// The agent's own pose estimate in its `odom` frame, as reported in its status.

@@ -252,6 +252,10 @@ pub struct AgentReport {
     /// by the orchestrator (the receiving agents count their own rejections).
     #[serde(default)]
     pub share_messages_unparsed: u64,
+    /// Delta tiles of the agent the orchestrator's mirror of its map could not apply (no
+    /// base); 0 in reports from before delta tiles.
+    #[serde(default)]
+    pub map_tiles_unapplied: u64,
     #[serde(deserialize_with = "f64_or_nan")]
     pub distance_m: f64,
     #[serde(default)]

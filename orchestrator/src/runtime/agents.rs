@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use ipc_types::envelope;
 use ipc_types::msg::{AgentState, StatusMsg};
+use ipc_types::tiledelta::Inserted;
 use ipc_types::tiles::{composite_version, TileStore};
 use ipc_types::Pose2;
 use tracing::warn;
@@ -62,6 +63,8 @@ pub struct AgentSlot {
     pub statuses_rejected: (u64, Option<&'static str>),
     /// Messages on its share service whose envelope header did not parse, dropped.
     pub shares_unparsed: u64,
+    /// Delta tiles of this agent its map mirror could not apply (no base).
+    pub tiles_unapplied: u64,
     /// issue 17: runs on a joined host; its pids are that host's, its process is started,
     /// reaped and metered there (reported through the bridge).
     pub remote: bool,
@@ -107,6 +110,7 @@ impl AgentSlot {
             },
             statuses_rejected: (0, None),
             shares_unparsed: 0,
+            tiles_unapplied: 0,
             remote: false,
             host: None,
         }
@@ -259,7 +263,9 @@ impl AgentSlot {
                 if let Ok((h, body)) = envelope::decode(&bytes) {
                     for mut t in body.tiles {
                         t.version = composite_version(h.epoch, t.version);
-                        self.record.map.insert(&t);
+                        if self.record.map.insert_checked(&t) == Inserted::BaseMissing {
+                            self.tiles_unapplied += 1;
+                        }
                     }
                 }
             }
@@ -314,6 +320,7 @@ impl AgentSlot {
         r.envelopes_rejected = rejected;
         r.statuses_rejected = self.statuses_rejected.0;
         r.share_messages_unparsed = self.shares_unparsed;
+        r.map_tiles_unapplied = self.tiles_unapplied;
         r.final_state = state;
         r
     }

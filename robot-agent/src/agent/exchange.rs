@@ -11,6 +11,8 @@ use std::collections::BTreeMap;
 
 use ipc_types::envelope::{self, EnvelopeHeader, ShareBody};
 use ipc_types::msg::RadioMsg;
+use ipc_types::tiledelta::Inserted;
+use ipc_types::tiles::VERSION_SEQ_MASK;
 use ipc_types::Pose2;
 use tracing::warn;
 
@@ -50,6 +52,8 @@ pub struct Counters {
     pub envelopes_received: u64,
     pub envelopes_rejected: u64,
     pub max_envelope_bytes: u64,
+    /// Neighbours' delta tiles that found no base here (each asked a resync).
+    pub tiles_base_missing: u64,
 }
 
 /// Logs each distinct kind of bad envelope once (at most 64 kinds); every one is counted.
@@ -144,7 +148,12 @@ impl Agent {
                     }
                 }
                 for t in &acc.tiles {
-                    self.brain.map_mut().insert_neighbour_tile(acc.sender, t);
+                    let map = self.brain.map_mut();
+                    if map.insert_neighbour_tile_checked(acc.sender, t) == Inserted::BaseMissing {
+                        self.counters.tiles_base_missing += 1;
+                        self.inbox
+                            .base_missing(acc.sender, t.version & VERSION_SEQ_MASK);
+                    }
                 }
                 for (since_epoch, since_seq) in acc.requests_for_me {
                     self.outbox.request_from(acc.sender, since_epoch, since_seq);

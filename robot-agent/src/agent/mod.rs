@@ -203,11 +203,15 @@ impl Agent {
         // ATE 0.332 → 0.183 m, bookstore seeds 1–3 0.078 → 0.070 m (see the README).
         let mut loop_closure = true;
         let mut tracking = false;
+        // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
+        let mut share_delta = true;
         for (name, value) in &cfg.tuning {
             if name == "loop_closure" {
                 loop_closure = *value != 0.0;
             } else if name == "tracking" {
                 tracking = *value != 0.0;
+            } else if name == "share_delta" {
+                share_delta = *value != 0.0;
             } else if !apply_tuning(&mut brain_cfg, name, *value) {
                 warn!("unknown tuning parameter {name:?} ignored");
             }
@@ -235,8 +239,10 @@ impl Agent {
             .filter(|t| t.is_finite() && **t >= 0.0)
             .map(|t| (t / dt).round() as u64)
             .collect();
+        let mut outbox = Outbox::new(me as u32, cfg.incarnation);
+        outbox.delta = share_delta;
         Agent {
-            outbox: Outbox::new(me as u32, cfg.incarnation),
+            outbox,
             inbox: Inbox::new(me as u32, cfg.robots as u32),
             brain,
             loc,

@@ -163,6 +163,15 @@ impl Agent {
             scans_rejected = self.scans_rejected,
             "localization summary"
         );
+        let out = self.outbox.stats;
+        info!(
+            delta_tiles = out.delta_tiles,
+            full_tiles = out.full_tiles,
+            unchanged_skipped = self.outbox.unchanged_skipped(),
+            neighbour_tiles_base_missing = self.counters.tiles_base_missing,
+            bytes_sent = self.counters.bytes_sent,
+            "share summary"
+        );
         if let Some(c) = self.loc.closure_stats() {
             info!(
                 keyframes = c.keyframes,

@@ -12,6 +12,8 @@
 //! stored as `epoch << 40 | seq`, so a restarted sender's tiles replace its old ones.
 
 mod change;
+#[cfg(test)]
+mod delta_tests;
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -19,6 +21,7 @@ use ipc_types::envelope::{
     self, EnvelopeError, EnvelopeHeader, FrameEstimate, ResyncCover, ResyncRequest, ShareBody,
     TrajPoint,
 };
+use ipc_types::tiledelta;
 use ipc_types::tiles::Tile;
 use ipc_types::Pose2;
 
@@ -26,6 +29,14 @@ use ipc_types::Pose2;
 pub const RESYNC_RETRY_TICKS: u64 = 25;
 
 pub use ipc_types::tiles::composite_version;
+
+/// How the changed tiles went out ([`Outbox::delta`]); counted when put into an
+/// envelope, so a tile of an envelope split for size counts again when it goes out later.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct OutboxStats {
+    pub delta_tiles: u64,
+    pub full_tiles: u64,
+}
 
 /// What the sender says about itself besides tiles.
 #[derive(Debug, Clone, Default)]
@@ -54,7 +65,15 @@ pub struct Outbox {
     /// Each tile's content as last sent ([`change::significant`] compares with it; not
     /// checkpointed: a restarted agent sends its next changes in full).
     sent: BTreeMap<(i32, i32), Tile>,
+    /// Tiles whose version some receiver holds with other content than `sent` (a resync
+    /// answer carries the current content under the old version): their next change goes
+    /// out in full, not as a delta.
+    stale_base: BTreeSet<(i32, i32)>,
     unchanged_skipped: u64,
+    /// Send a changed tile as its difference to the content last sent ([`tiledelta`]);
+    /// default on. The receivers store the same tiles either way.
+    pub delta: bool,
+    pub stats: OutboxStats,
     /// A tile whose values only drifted ([`change::Change::Drift`]) is resent at most every
     /// this many envelopes (default 4: 4 s at the default share period; a class change goes
     /// out at once — holding those back too, at most every second envelope, cost the
@@ -73,7 +92,10 @@ impl Outbox {
             unsent: BTreeSet::new(),
             answers: BTreeMap::new(),
             sent: BTreeMap::new(),
+            stale_base: BTreeSet::new(),
             unchanged_skipped: 0,
+            delta: true,
+            stats: OutboxStats::default(),
             drift_min_envelopes: 4,
             // Level 9, not 3: 5 % fewer bytes on the bookstore (seed 1) for ≈ 0.1 ms per
             // envelope of a few kB.
@@ -139,11 +161,13 @@ impl Outbox {
         }
         let seq = self.next_seq()?;
         let mut tiles: BTreeMap<(i32, i32), Tile> = BTreeMap::new();
+        let answer_since = self.answers.values().copied().min();
         for (key, mut t) in changed.iter().cloned() {
             t.version = seq;
+            let t = self.as_delta(key, t, answer_since);
             tiles.insert(key, t);
         }
-        if let Some(since) = self.answers.values().copied().min() {
+        if let Some(since) = answer_since {
             let owed: Vec<((i32, i32), u64)> = self
                 .tile_seq
                 .iter()
@@ -152,6 +176,9 @@ impl Outbox {
                 .collect();
             for ((tx, ty), v) in owed {
                 if let Some(t) = tile_of(tx, ty, v) {
+                    if self.sent.get(&(tx, ty)).is_some_and(|s| s.data != t.data) {
+                        self.stale_base.insert((tx, ty));
+                    }
                     tiles.insert((tx, ty), t);
                 }
             }
@@ -271,12 +298,41 @@ impl Outbox {
         out
     }
 
+    /// `t` (a changed tile at the envelope's sequence number) as a delta against the content
+    /// last sent for it, when every receiver that holds that version holds that content and
+    /// none being answered (`answer_since`: the oldest sequence number a resync asks from)
+    /// lacks it; otherwise `t` itself.
+    fn as_delta(&mut self, key: (i32, i32), t: Tile, answer_since: Option<u64>) -> Tile {
+        let base = self.sent.get(&key).zip(self.tile_seq.get(&key));
+        let delta = match base {
+            Some((b, &base_seq))
+                if self.delta
+                    && !self.stale_base.contains(&key)
+                    && answer_since.is_none_or(|since| base_seq <= since) =>
+            {
+                tiledelta::encode(b, &t, base_seq)
+            }
+            _ => None,
+        };
+        match delta {
+            Some(d) => {
+                self.stats.delta_tiles += 1;
+                d
+            }
+            None => {
+                self.stats.full_tiles += 1;
+                t
+            }
+        }
+    }
+
     /// The changed tiles that went out in envelope `seq` now carry that sequence number.
     fn record_sent(&mut self, seq: u64, sent: &[Tile], changed: &[((i32, i32), Tile)]) {
         for (key, t) in changed {
             if sent.iter().any(|s| (s.tx, s.ty) == *key) {
                 self.tile_seq.insert(*key, seq);
                 self.sent.insert(*key, t.clone());
+                self.stale_base.remove(key);
             }
         }
     }
@@ -408,6 +464,21 @@ impl Inbox {
             frames: body.frames,
             pose_confidence: body.pose_confidence,
         })
+    }
+
+    /// A delta tile of `sender` at its sequence number `seq` found no base here (the envelope
+    /// that carried the base was lost): ask for everything from before `seq`, whose answer
+    /// carries the tile in full.
+    pub fn base_missing(&mut self, sender: u32, seq: u64) {
+        let Some(peer) = self.peers.get_mut(&sender) else {
+            return;
+        };
+        let before = seq.saturating_sub(1);
+        if !peer.needs_resync || peer.synced_upto > before {
+            peer.requested_at_tick = None;
+        }
+        peer.synced_upto = peer.synced_upto.min(before);
+        peer.needs_resync = true;
     }
 
     /// Resync requests to send now.

@@ -30,6 +30,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use ipc_types::frames::Pose2;
 use ipc_types::scan::Scan;
+use ipc_types::tiledelta::Inserted;
 use ipc_types::tiles::{Tile, TileStore, CELL_M, GP_CELL_M, TILE_CELLS};
 
 use super::{cell_center, CellRect, LogOddsMap, OwnMap};
@@ -205,15 +206,23 @@ impl TeamMap {
     /// map of the own extent can cover in the sender's frame (which bounds the memory a
     /// hostile sender can make us hold). Returns whether it was stored.
     pub fn insert_neighbour_tile(&mut self, robot: u32, tile: &Tile) -> bool {
+        self.insert_neighbour_tile_checked(robot, tile) == Inserted::Stored
+    }
+
+    /// [`Self::insert_neighbour_tile`], saying why a tile was not stored (a delta tile whose
+    /// base this map does not hold is [`Inserted::BaseMissing`]; outside the area,
+    /// [`Inserted::Invalid`]).
+    pub fn insert_neighbour_tile_checked(&mut self, robot: u32, tile: &Tile) -> Inserted {
         let b = self.own.bounds();
         let (t0, _) = LogOddsMap::tile_of(b.min_gx, b.min_gy);
         let (t1, _) = LogOddsMap::tile_of(b.max_gx, b.max_gy);
         if tile.tx < t0 || tile.tx > t1 || tile.ty < t0 || tile.ty > t1 {
-            return false;
+            return Inserted::Invalid;
         }
         let nb = self.neighbours.entry(robot).or_default();
-        if !nb.store.insert(tile) {
-            return false;
+        let inserted = nb.store.insert_checked(tile);
+        if inserted != Inserted::Stored {
+            return inserted;
         }
         if let Some(t) = nb.transform {
             if let Some(r) = placed_tile_rect(&t, tile.tx, tile.ty) {
@@ -221,7 +230,7 @@ impl TeamMap {
                 nb.covers.extend(rect_tiles(&r, &b));
             }
         }
-        true
+        Inserted::Stored
     }
 
     /// Sets `odom_self_from_odom_j` for a neighbour. A changed transform re-places all of that
