@@ -1,5 +1,5 @@
 //! Share-envelope encode + decode of the full bookstore map (every tile of the world as
-//! log-odds tiles), and the encoded size.
+//! log-odds tiles), and the encoded size; delta tiles built and applied.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test and bench code may unwrap
 
@@ -85,6 +85,36 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("envelope_decode_full_bookstore", |b| {
         b.iter(|| envelope::decode(&bytes).unwrap())
+    });
+    bench_delta(c);
+}
+
+/// Delta tiles (issue 15.2): a GP tile with a quarter of its cells changed, as a delta
+/// built and applied to its base (the bytes saved are measured on real runs: README).
+fn bench_delta(c: &mut Criterion) {
+    use ipc_types::tiledelta;
+    use ipc_types::tiles::{GP_TILE_AREA, HIT_BITS_LEN};
+    let tile = |seed: usize, changed: bool| {
+        let mut data = vec![0u8; 2 * GP_TILE_AREA + HIT_BITS_LEN];
+        for (k, d) in data.iter_mut().enumerate() {
+            let x = (k * 2_654_435_761 + seed * 40_503) >> 7;
+            *d = (x % 97) as u8 + if changed && k % 4 == 0 { 3 } else { 0 };
+        }
+        Tile {
+            tx: seed as i32,
+            ty: 0,
+            version: 2,
+            encoding: TileEncoding::GpMeanVarHitsU8 as u8,
+            data,
+        }
+    };
+    let (base, target) = (tile(0, false), tile(0, true));
+    let delta = tiledelta::encode(&base, &target, 1).unwrap();
+    c.bench_function("tile_delta_encode_gp", |b| {
+        b.iter(|| tiledelta::encode(&base, &target, 1).unwrap())
+    });
+    c.bench_function("tile_delta_apply_gp", |b| {
+        b.iter(|| tiledelta::apply(&delta, &base.data).unwrap())
     });
 }
 
