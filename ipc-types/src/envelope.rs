@@ -25,7 +25,8 @@ use crate::tiles::Tile;
 
 pub const MAGIC: [u8; 4] = *b"SEAL";
 /// 3: tiles may be deltas against the sender's previous version of them
-/// ([`crate::tiledelta`]); 2 had full tiles only.
+/// ([`crate::tiledelta`]) and the trajectory is packed ([`crate::trajwire`]); 2 had full
+/// tiles only and the trajectory point by point.
 pub const PROTOCOL_VERSION: u16 = 3;
 pub const HEADER_LEN: usize = 40;
 /// Upper bound on the decompressed body, so a hostile zstd frame cannot balloon memory.
@@ -92,7 +93,8 @@ pub struct ShareBody {
     pub resync_requests: Vec<ResyncRequest>,
     pub covers: Vec<ResyncCover>,
     /// The sender's recent own-pose estimates, oldest first (localization modes without
-    /// known start poses; empty otherwise).
+    /// known start poses; empty otherwise). On the wire packed by [`crate::trajwire`].
+    #[serde(with = "crate::trajwire")]
     pub trajectory: Vec<TrajPoint>,
     /// The sender's estimates of other robots' frames.
     pub frames: Vec<FrameEstimate>,

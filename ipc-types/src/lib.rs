@@ -22,6 +22,7 @@ pub mod scan;
 pub mod tiledelta;
 pub mod tilefile;
 pub mod tiles;
+pub mod trajwire;
 pub mod transport;
 pub mod viz;
 
