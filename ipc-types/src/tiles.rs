@@ -377,8 +377,8 @@ impl TileStore {
         let Some((_, base_seq)) = tiledelta::parts(tile) else {
             return Inserted::Invalid;
         };
-        let epoch_bits = tile.version & !VERSION_SEQ_MASK;
-        if stored != Some(epoch_bits | (base_seq & VERSION_SEQ_MASK)) {
+        let epoch = (tile.version >> 40) as u32;
+        if stored != Some(composite_version(epoch, base_seq)) {
             return Inserted::BaseMissing;
         }
         let full = self
