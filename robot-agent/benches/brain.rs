@@ -1,5 +1,5 @@
 //! Brain micro-benchmarks: one 1500-beam scan integration, one replan on a bookstore-sized
-//! (384 × 384 cells) map, and one SEAL Algorithm 2 prediction (hull, Hough lines, corners,
+//! (384 × 384 cells) map, one Dijkstra distance field on such a costmap, and one SEAL Algorithm 2 prediction (hull, Hough lines, corners,
 //! regions) on the same map. Needs `[[bench]] name = "brain", harness = false`.
 // Benchmarks unwrap their fixtures: a broken fixture should stop the bench loudly.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -14,6 +14,7 @@ use ipc_types::tiles::{Tile, TileEncoding, TILE_AREA, TILE_CELLS};
 use robot_agent::brain::{Brain, BrainConfig};
 use robot_agent::exploration::hull::{predict, HullConfig};
 use robot_agent::mapping::{CellRect, LogOddsMap};
+use robot_agent::planning::{dijkstra, Costmap, CostmapConfig};
 
 /// The default lidar's header (1500 beams over 180°, 5 m).
 fn header() -> ScanHeader {
@@ -114,18 +115,34 @@ fn bench(c: &mut Criterion) {
         })
     });
 
-    // The top-right quarter unknown: the observed area is an L, so the hull of the
-    // observations encloses unknown cells for Algorithm 2 to predict.
-    let mut store = TileStore::default();
-    for t in bookstore_tiles(|gx, gy| gy > 192 && gx > 192) {
-        store.insert(&t);
-    }
+    // One distance field on a bookstore-sized costmap (the own plan and every teammate's
+    // bid in a SEAL replan run one each).
     let rect = CellRect {
         min_gx: 0,
         min_gy: 0,
         max_gx: 383,
         max_gy: 383,
     };
+    let shelves = |gx: i64, gy: i64| -> i8 {
+        if gx < 2 || gy < 2 || gx > 381 || gy > 381 || (gx % 60 < 5 && gy > 20 && gy < 300) {
+            80
+        } else if gy > 340 {
+            0
+        } else {
+            -80
+        }
+    };
+    let cm = Costmap::build(rect, &CostmapConfig::default(), shelves, &[]);
+    c.bench_function("dijkstra_384x384", |b| {
+        b.iter(|| black_box(dijkstra(&cm, (30, 30), 8)))
+    });
+
+    // The top-right quarter unknown: the observed area is an L, so the hull of the
+    // observations encloses unknown cells for Algorithm 2 to predict.
+    let mut store = TileStore::default();
+    for t in bookstore_tiles(|gx, gy| gy > 192 && gx > 192) {
+        store.insert(&t);
+    }
     let cfg = HullConfig::default();
     // The scene must give the algorithm real work: walls to find and regions to predict.
     let p = predict(&store, rect, (1.0, 1.0), &cfg);

@@ -102,7 +102,22 @@ pub struct Profile {
     pub calls: [u64; 15],
     /// The longest single tick (CPU ns, everything inside [`Stage::Tick`]).
     pub max_tick_ns: u64,
+    /// Tick halves (one [`Stage::Tick`] scope each) by CPU time: under 1, 2, 4, …, 64 ms
+    /// and 64 ms or more ([`TICK_BUCKETS_MS`]). In lockstep the team waits for its slowest
+    /// agent, so the heavy tail costs wall time well beyond its CPU share.
+    pub tick_hist: [u64; 8],
+    /// Exclusive CPU ns per stage inside the tick halves of [`HEAVY_TICK_NS`] or more, and
+    /// how many there were: what makes a heavy tick heavy.
+    pub heavy_cpu_ns: [u64; 15],
+    pub heavy_ticks: u64,
 }
+
+/// Upper bounds (ms) of the first seven buckets of [`Profile::tick_hist`].
+pub const TICK_BUCKETS_MS: [u64; 7] = [1, 2, 4, 8, 16, 32, 64];
+
+/// A tick half of this much CPU or more counts as heavy (8 ms; a tick is 200 ms simulated,
+/// so at 40× real time the whole tick of every agent has 5 ms of wall time).
+pub const HEAVY_TICK_NS: u64 = 8_000_000;
 
 impl Profile {
     /// Total CPU nanoseconds over all stages.
@@ -140,6 +155,43 @@ impl Profile {
             "cpu_ms_per_sim_s": finite_or_null(if sim_s > 0.0 { total / 1e6 / sim_s } else { f64::NAN }),
             "max_tick_ms": self.max_tick_ns as f64 / 1e6,
             "stages": stages,
+            "tick_cpu_histogram": self.histogram_json(),
+            "heavy_ticks": self.heavy_json(sim_s),
+        })
+    }
+
+    /// `{"<1 ms": n, "1-2 ms": n, …, ">=64 ms": n}` of the tick halves.
+    fn histogram_json(&self) -> serde_json::Value {
+        let mut m = serde_json::Map::new();
+        let mut lo = 0;
+        for (k, n) in self.tick_hist.iter().enumerate() {
+            let key = match TICK_BUCKETS_MS.get(k) {
+                Some(&hi) if lo == 0 => format!("<{hi} ms"),
+                Some(&hi) => format!("{lo}-{hi} ms"),
+                None => format!(">={lo} ms"),
+            };
+            m.insert(key, serde_json::json!(n));
+            lo = TICK_BUCKETS_MS.get(k).copied().unwrap_or(lo);
+        }
+        serde_json::Value::Object(m)
+    }
+
+    /// The heavy tick halves: count, CPU and per stage the CPU ms per simulated second.
+    fn heavy_json(&self, sim_s: f64) -> serde_json::Value {
+        let stages: serde_json::Map<String, serde_json::Value> = Stage::ALL
+            .iter()
+            .filter(|s| self.heavy_cpu_ns[s.index()] > 0)
+            .map(|s| {
+                let ms = self.heavy_cpu_ns[s.index()] as f64 / 1e6;
+                let v = if sim_s > 0.0 { ms / sim_s } else { f64::NAN };
+                (s.name().to_string(), finite_or_null(v))
+            })
+            .collect();
+        serde_json::json!({
+            "threshold_ms": HEAVY_TICK_NS as f64 / 1e6,
+            "count": self.heavy_ticks,
+            "cpu_s": self.heavy_cpu_ns.iter().sum::<u64>() as f64 / 1e9,
+            "cpu_ms_per_sim_s": stages,
         })
     }
 }
@@ -157,6 +209,37 @@ struct State {
     profile: Profile,
     stack: Vec<(Stage, u64)>,
     last_ns: u64,
+    /// The per-stage CPU when the outermost [`Stage::Tick`] was entered.
+    tick_start: [u64; 15],
+}
+
+impl State {
+    /// Whether a [`Stage::Tick`] is on the stack (the loop's IPC stage encloses the tick).
+    fn in_tick(&self) -> bool {
+        self.stack.iter().any(|(st, _)| *st == Stage::Tick)
+    }
+
+    /// Books a finished outermost tick half of `whole` CPU ns.
+    fn end_tick(&mut self, whole: u64) {
+        let p = &mut self.profile;
+        p.max_tick_ns = p.max_tick_ns.max(whole);
+        let ms = whole / 1_000_000;
+        let k = TICK_BUCKETS_MS
+            .iter()
+            .position(|&hi| ms < hi)
+            .unwrap_or(TICK_BUCKETS_MS.len());
+        p.tick_hist[k] += 1;
+        if whole >= HEAVY_TICK_NS {
+            p.heavy_ticks += 1;
+            for (h, (now, then)) in p
+                .heavy_cpu_ns
+                .iter_mut()
+                .zip(p.cpu_ns.iter().zip(&self.tick_start))
+            {
+                *h += now.saturating_sub(*then);
+            }
+        }
+    }
 }
 
 thread_local! {
@@ -191,6 +274,9 @@ pub fn scope(stage: Stage) -> Scope {
             s.profile.cpu_ns[top.index()] += d;
         }
         s.profile.calls[stage.index()] += 1;
+        if stage == Stage::Tick && !s.in_tick() {
+            s.tick_start = s.profile.cpu_ns;
+        }
         s.stack.push((stage, now));
         s.last_ns = now;
     });
@@ -205,14 +291,33 @@ impl Drop for Scope {
             if let Some((top, entered)) = s.stack.pop() {
                 let d = now.saturating_sub(s.last_ns);
                 s.profile.cpu_ns[top.index()] += d;
-                if top == Stage::Tick {
+                if top == Stage::Tick && !s.in_tick() {
                     let whole = now.saturating_sub(entered);
-                    s.profile.max_tick_ns = s.profile.max_tick_ns.max(whole);
+                    s.end_tick(whole);
                 }
             }
             s.last_ns = now;
         });
     }
+}
+
+/// Runs `f` and returns its result with the CPU time (ns) it took on the calling thread: a
+/// worker thread's share of a stage, for [`charge`] on the thread that waits for it.
+pub fn timed<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    let t0 = thread_cpu_ns();
+    let r = f();
+    (r, thread_cpu_ns().saturating_sub(t0))
+}
+
+/// Charges `ns` of a worker thread's CPU to the stage the calling thread is in (dropped
+/// outside every stage), so the profile counts work done beside the stage too.
+pub fn charge(ns: u64) {
+    STATE.with(|s| {
+        let mut s = s.borrow_mut();
+        if let Some(&(top, _)) = s.stack.last() {
+            s.profile.cpu_ns[top.index()] += ns;
+        }
+    });
 }
 
 /// The calling thread's profile so far.
@@ -260,6 +365,42 @@ mod tests {
                 .as_f64()
                 .unwrap()
                 >= 6.0
+        );
+    }
+
+    #[test]
+    fn heavy_ticks_are_counted_and_attributed() {
+        let before = snapshot();
+        {
+            // The loop's IPC scope encloses the tick, as in the agent.
+            let _ipc = scope(Stage::Ipc);
+            {
+                let _t = scope(Stage::Tick);
+                spin(500_000);
+            }
+            let _t = scope(Stage::Tick);
+            let _g = scope(Stage::GoalChoice);
+            spin(9_000_000);
+        }
+        let p = snapshot();
+        let hist = |k: usize| p.tick_hist[k] - before.tick_hist[k];
+        assert_eq!(hist(0), 1, "the light tick is under 1 ms");
+        assert_eq!(hist(4), 1, "the heavy one is 8-16 ms");
+        assert_eq!(p.heavy_ticks - before.heavy_ticks, 1);
+        let heavy = |st: Stage| p.heavy_cpu_ns[st.index()] - before.heavy_cpu_ns[st.index()];
+        assert!(heavy(Stage::GoalChoice) >= 9_000_000);
+        assert_eq!(
+            heavy(Stage::Ipc),
+            0,
+            "the enclosing IPC stage is not the tick's"
+        );
+        let j = p.to_json(1.0);
+        assert!(j["tick_cpu_histogram"]["8-16 ms"].as_u64().unwrap() >= 1);
+        assert!(
+            j["heavy_ticks"]["cpu_ms_per_sim_s"]["goal_choice"]
+                .as_f64()
+                .unwrap()
+                >= 9.0
         );
     }
 }

@@ -84,7 +84,8 @@ pub fn dijkstra(
     recovery_radius_cells: i64,
 ) -> Option<DistanceField> {
     let n = cm.width() * cm.height();
-    if n == 0 || n >= NONE as usize {
+    // The search pads the grid by one cell on every side.
+    if n == 0 || (cm.width() + 2) * (cm.height() + 2) >= NONE as usize {
         return None;
     }
     let s = if cm.is_lethal(start.0, start.1) {
@@ -93,88 +94,198 @@ pub fn dijkstra(
         start
     };
     let si = cm.index(s.0, s.1)?;
-    let w = cm.width() as i64;
-    let h = cm.height() as i64;
-    // Dial's algorithm: edge costs quantised to 1/SCALE of a free cell, a circular array of
-    // buckets indexed by distance. Every edge weighs at least SCALE > 0, so a bucket never
-    // receives items while it is being processed. Several times faster than a binary heap
-    // on these maps, and just as deterministic (fixed neighbour order, FIFO buckets).
-    const SCALE: f32 = 16.0;
-    const LETHAL_Q: u32 = u32::MAX;
+    let (dist, parent) = search(cm, si, &[]).unpad();
+    Some(DistanceField {
+        rect: cm.rect(),
+        width: cm.width(),
+        dist,
+        parent,
+        start: s,
+        requested_start: start,
+    })
+}
+
+/// The distances from `start` to each of `targets` (cells; `None` unreachable or outside),
+/// exactly as [`dijkstra`] gives them, with the search stopped once every target is
+/// settled: a teammate's bid needs only the distances to the candidates, most of which lie
+/// nearer than the far end of the map. `None` as [`dijkstra`].
+pub fn distances_to(
+    cm: &Costmap,
+    start: (i64, i64),
+    recovery_radius_cells: i64,
+    targets: &[(i64, i64)],
+) -> Option<Vec<Option<f32>>> {
+    let n = cm.width() * cm.height();
+    if n == 0 || (cm.width() + 2) * (cm.height() + 2) >= NONE as usize {
+        return None;
+    }
+    let s = if cm.is_lethal(start.0, start.1) {
+        nearest_free(cm, start, recovery_radius_cells)?
+    } else {
+        start
+    };
+    let si = cm.index(s.0, s.1)?;
+    let idx: Vec<Option<usize>> = targets.iter().map(|&(x, y)| cm.index(x, y)).collect();
+    let wanted: Vec<usize> = idx.iter().flatten().copied().collect();
+    let found = search(cm, si, &wanted);
+    Some(
+        idx.iter()
+            .map(|i| i.and_then(|i| found.distance(i)))
+            .collect(),
+    )
+}
+
+/// A search's result on the padded grid.
+struct Padded {
+    w: usize,
+    h: usize,
+    dist: Vec<u32>,
+    parent: Vec<u32>,
+}
+
+impl Padded {
+    fn at(&self, i: usize) -> usize {
+        (i / self.w + 1) * (self.w + 2) + i % self.w + 1
+    }
+
+    /// Distance (cells) to costmap cell `i`, `None` unreached.
+    fn distance(&self, i: usize) -> Option<f32> {
+        let d = self.dist[self.at(i)];
+        (d != u32::MAX).then(|| d as f32 / SCALE)
+    }
+
+    /// Distances (`∞` unreached) and parents in the costmap's layout.
+    fn unpad(self) -> (Vec<f32>, Vec<u32>) {
+        let (w, pw) = (self.w, self.w + 2);
+        let unpad = |p: u32| -> u32 {
+            if p == NONE {
+                NONE
+            } else {
+                let p = p as usize;
+                ((p / pw - 1) * w + p % pw - 1) as u32
+            }
+        };
+        let mut out_d = Vec::with_capacity(w * self.h);
+        let mut out_p = Vec::with_capacity(w * self.h);
+        for y in 0..self.h {
+            for x in 0..w {
+                let p = (y + 1) * pw + x + 1;
+                let d = self.dist[p];
+                out_d.push(if d == u32::MAX {
+                    f32::INFINITY
+                } else {
+                    d as f32 / SCALE
+                });
+                out_p.push(unpad(self.parent[p]));
+            }
+        }
+        (out_d, out_p)
+    }
+}
+
+/// Edge costs are quantised to 1/`SCALE` of a free cell.
+const SCALE: f32 = 16.0;
+/// An impassable cell in the quantised grid.
+const LETHAL_Q: u32 = u32::MAX;
+
+/// Dial's algorithm from cell `si`: the distances (in cells, `∞` unreached) and parents of
+/// every costmap cell. Edge costs are quantised to 1/[`SCALE`] of a free cell and kept in a
+/// circular array of buckets indexed by distance; every edge weighs at least one unit, so a
+/// bucket never receives items while it is being processed. Several times faster than a
+/// binary heap on these maps, and just as deterministic (fixed neighbour order, FIFO
+/// buckets). The grid is padded with one lethal cell on every side, so a neighbour needs
+/// no bounds check. With `targets` (costmap indices) non-empty, the search stops once all
+/// of them are settled; the other cells' distances are then upper bounds or unreached.
+fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
+    let (w, h) = (cm.width(), cm.height());
+    let pw = w + 2;
+    let pad = |i: usize| (i / w + 1) * pw + i % w + 1;
     // Half of each cell's cost in 1/SCALE units; an edge weighs the sum of its two cells'
     // halves (× √2 ≈ 181/128 on diagonals).
-    let qc: Vec<u32> = (0..n)
-        .map(|i| {
-            let c = cm.cost_at(i);
-            if c.is_finite() {
-                ((c.min(1e4) * SCALE * 0.5).round() as u32).max(1)
-            } else {
-                LETHAL_Q
-            }
-        })
-        .collect();
-    let max_q = qc
-        .iter()
-        .copied()
-        .filter(|&q| q != LETHAL_Q)
-        .max()
-        .unwrap_or(1);
+    let mut qc = vec![LETHAL_Q; pw * (h + 2)];
+    let mut max_q = 1;
+    for i in 0..w * h {
+        let c = cm.cost_at(i);
+        if c.is_finite() {
+            let q = ((c.min(1e4) * SCALE * 0.5).round() as u32).max(1);
+            max_q = max_q.max(q);
+            qc[pad(i)] = q;
+        }
+    }
     let buckets_n = (((2 * max_q as usize) * 181) >> 7) + 2;
     let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); buckets_n];
-    let mut dist = vec![u32::MAX; n];
-    let mut parent = vec![NONE; n];
+    let mut dist = vec![u32::MAX; qc.len()];
+    let mut parent = vec![NONE; qc.len()];
+    let ps = pad(si);
+    let mut is_target = vec![false; if targets.is_empty() { 0 } else { qc.len() }];
+    let mut remaining = 0usize;
+    for &t in targets {
+        let t = pad(t);
+        if !is_target[t] {
+            is_target[t] = true;
+            remaining += 1;
+        }
+    }
     let mut queued = 1usize;
-    dist[si] = 0;
-    buckets[0].push(si as u32);
-    const NB: [(i64, i64, bool); 8] = [
-        (1, 0, false),
-        (-1, 0, false),
-        (0, 1, false),
-        (0, -1, false),
-        (1, 1, true),
-        (-1, 1, true),
-        (1, -1, true),
-        (-1, -1, true),
+    dist[ps] = 0;
+    buckets[0].push(ps as u32);
+    let row = pw as isize;
+    // (offset, diagonal's two side offsets or 0 for a straight move), in a fixed order.
+    let nb: [(isize, isize, isize); 8] = [
+        (1, 0, 0),
+        (-1, 0, 0),
+        (row, 0, 0),
+        (-row, 0, 0),
+        (row + 1, 1, row),
+        (row - 1, -1, row),
+        (1 - row, 1, -row),
+        (-1 - row, -1, -row),
     ];
-    let mut cur: u64 = 0;
+    let (mut cur, mut b) = (0u32, 0usize);
     while queued > 0 {
-        let b = (cur % buckets_n as u64) as usize;
         let items = std::mem::take(&mut buckets[b]);
         queued -= items.len();
         for &iu in &items {
             let i = iu as usize;
-            if dist[i] as u64 != cur {
+            if dist[i] != cur {
                 continue; // stale entry: reached more cheaply already
             }
-            let d = dist[i];
-            let x = i as i64 % w;
-            let y = i as i64 / w;
-            let qi = qc[i];
-            for &(dx, dy, diagonal) in &NB {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= w || ny >= h {
-                    continue;
+            if remaining > 0 && is_target[i] {
+                // Settled: a bucket is processed in increasing distance, so this is final.
+                is_target[i] = false;
+                remaining -= 1;
+                if remaining == 0 {
+                    queued = 0;
+                    break;
                 }
-                let j = (ny * w + nx) as usize;
+            }
+            let qi = qc[i];
+            for &(off, sa, sb) in &nb {
+                let j = i.wrapping_add_signed(off);
                 let qj = qc[j];
                 if qj == LETHAL_Q {
                     continue;
                 }
-                let step = if diagonal {
-                    let a = (y * w + nx) as usize;
-                    let b = (ny * w + x) as usize;
-                    if qc[a] == LETHAL_Q || qc[b] == LETHAL_Q {
+                let step = if sa != 0 {
+                    if qc[i.wrapping_add_signed(sa)] == LETHAL_Q
+                        || qc[i.wrapping_add_signed(sb)] == LETHAL_Q
+                    {
                         continue;
                     }
                     (((qi as u64 + qj as u64) * 181) >> 7) as u32
                 } else {
                     qi + qj
                 };
-                let nd = d.saturating_add(step.max(1));
+                let nd = cur.saturating_add(step.max(1));
                 if nd < dist[j] {
                     dist[j] = nd;
                     parent[j] = iu;
-                    buckets[(nd as u64 % buckets_n as u64) as usize].push(j as u32);
+                    // nd − cur < buckets_n: the bucket is b + (nd − cur), wrapped once.
+                    let mut k = b + (nd - cur) as usize;
+                    if k >= buckets_n {
+                        k -= buckets_n;
+                    }
+                    buckets[k].push(j as u32);
                     queued += 1;
                 }
             }
@@ -186,25 +297,9 @@ pub fn dijkstra(
             buckets[b] = items;
         }
         cur += 1;
+        b = if b + 1 == buckets_n { 0 } else { b + 1 };
     }
-    let dist: Vec<f32> = dist
-        .into_iter()
-        .map(|d| {
-            if d == u32::MAX {
-                f32::INFINITY
-            } else {
-                d as f32 / SCALE
-            }
-        })
-        .collect();
-    Some(DistanceField {
-        rect: cm.rect(),
-        width: cm.width(),
-        dist,
-        parent,
-        start: s,
-        requested_start: start,
-    })
+    Padded { w, h, dist, parent }
 }
 
 /// Nearest non-lethal cell to `c` within `radius` cells (Euclidean; ties in row-major order).
@@ -378,5 +473,43 @@ mod tests {
             "recovered onto its own side: {:?}",
             df.start()
         );
+    }
+
+    proptest::proptest! {
+        /// The target-bounded search gives exactly the full search's distances to its
+        /// targets (walls, unknown cells, inflation and all), however few or many.
+        #[test]
+        fn distances_to_agrees_with_the_full_search(
+            cells in proptest::collection::vec(0u8..10, 24 * 18),
+            start in (0i64..24, 0i64..18),
+            targets in proptest::collection::vec((-2i64..26, -2i64..20), 0..12),
+        ) {
+            let rect = CellRect { min_gx: 0, min_gy: 0, max_gx: 23, max_gy: 17 };
+            let q = |x: i64, y: i64| match cells[(y * 24 + x) as usize] {
+                0 => 100,
+                1 => 0,
+                _ => -50,
+            };
+            // A thin inflation and a soft cost ring, so edge costs vary.
+            let cfg = CostmapConfig {
+                robot_radius_m: 0.0,
+                lethal_margin_m: 0.0,
+                soft_radius_m: 0.1,
+                soft_max_cost: 3.0,
+                unknown_cost: 4.0,
+                margin_cells: 0,
+                unknown_reach_m: f64::INFINITY,
+                ..CostmapConfig::default()
+            };
+            let cm = Costmap::build(rect, &cfg, q, &[]);
+            let full = dijkstra(&cm, start, 3);
+            let some = distances_to(&cm, start, 3, &targets);
+            proptest::prop_assert_eq!(full.is_some(), some.is_some());
+            if let (Some(full), Some(some)) = (full, some) {
+                for (t, d) in targets.iter().zip(&some) {
+                    proptest::prop_assert_eq!(full.distance(t.0, t.1), *d, "target {:?}", t);
+                }
+            }
+        }
     }
 }

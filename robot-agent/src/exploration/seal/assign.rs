@@ -22,7 +22,7 @@ use ipc_types::tiles::CELL_M;
 
 use super::super::strategy::PlanContext;
 use crate::mapping::{cell_center, cell_of};
-use crate::planning::dijkstra;
+use crate::planning::dijkstra::distances_to;
 
 /// Auction parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,11 +84,70 @@ pub struct Bidder {
     pub favourite: Option<usize>,
 }
 
+/// A teammate as a bidder: its position and announced goal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mate {
+    pub at: (f64, f64),
+    pub goal: Option<(f64, f64)>,
+}
+
+/// The teammates with a known position, nearest first (the bidding order).
+pub fn mates(ctx: &PlanContext<'_>) -> Vec<Mate> {
+    let me = (ctx.pose.x_m, ctx.pose.y_m);
+    let mut mates: Vec<(f64, Mate)> = ctx
+        .team
+        .iter()
+        .filter_map(|n| n.pose.filter(|p| p.is_finite()).map(|p| (p, n.goal)))
+        .map(|(p, goal)| {
+            let at = (p.x_m, p.y_m);
+            ((at.0 - me.0).hypot(at.1 - me.1), Mate { at, goal })
+        })
+        .collect();
+    mates.sort_by(|a, b| a.0.total_cmp(&b.0));
+    mates.into_iter().map(|(_, m)| m).collect()
+}
+
+/// The path lengths (cells) from each of the nearest `max_searches` teammates to the
+/// candidate cells `cells`, on `costmap`; `None` where no search ran (farther teammates, a
+/// position off the costmap). A pure function of its inputs, so it may run beside the
+/// rest of the goal choice ([`super::SealRegions`] runs it on a second thread).
+pub fn mate_searches(
+    costmap: &crate::planning::Costmap,
+    mates: &[Mate],
+    cells: &[(i64, i64)],
+    cfg: &AuctionConfig,
+) -> Vec<Option<Vec<Option<f32>>>> {
+    mates
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            (k < cfg.max_searches)
+                .then(|| cell_of(m.at.0, m.at.1))
+                .flatten()
+                .and_then(|c| distances_to(costmap, c, 8, cells))
+        })
+        .collect()
+}
+
 /// The bidders: this robot first, then every teammate with a known position.
 pub fn bidders(
     ctx: &PlanContext<'_>,
     current_goal: Option<(f64, f64)>,
     cfg: &AuctionConfig,
+) -> Vec<Bidder> {
+    let mates = mates(ctx);
+    let cells: Vec<(i64, i64)> = ctx.candidates.iter().map(|c| c.cell).collect();
+    let searches = mate_searches(ctx.costmap, &mates, &cells, cfg);
+    bidders_with(ctx, current_goal, cfg, &mates, searches)
+}
+
+/// [`bidders`] with the teammates and their searches ([`mates`], [`mate_searches`]) given.
+pub fn bidders_with(
+    ctx: &PlanContext<'_>,
+    current_goal: Option<(f64, f64)>,
+    cfg: &AuctionConfig,
+    mates: &[Mate],
+    searches: Vec<Option<Vec<Option<f32>>>>,
 ) -> Vec<Bidder> {
     let goals: Vec<(f64, f64)> = ctx
         .candidates
@@ -122,36 +181,22 @@ pub fn bidders(
         cost_m: ctx.candidates.iter().map(|c| ctx.path_m(c.cell)).collect(),
         favourite: named(current_goal),
     }];
-    let me = (ctx.pose.x_m, ctx.pose.y_m);
-    // (distance from me, position, announced goal)
-    type Mate = (f64, (f64, f64), Option<(f64, f64)>);
-    let mut mates: Vec<Mate> = ctx
-        .team
-        .iter()
-        .filter_map(|n| n.pose.filter(|p| p.is_finite()).map(|p| (p, n.goal)))
-        .map(|(p, g)| ((p.x_m - me.0).hypot(p.y_m - me.1), (p.x_m, p.y_m), g))
-        .collect();
-    mates.sort_by(|a, b| a.0.total_cmp(&b.0));
-    for (k, (_, at, goal)) in mates.into_iter().enumerate() {
-        let field = (k < cfg.max_searches)
-            .then(|| cell_of(at.0, at.1))
-            .flatten()
-            .and_then(|c| dijkstra(ctx.costmap, c, 8));
-        let cost_m = match &field {
-            Some(f) => ctx
-                .candidates
-                .iter()
-                .map(|c| f.distance(c.cell.0, c.cell.1).map(|d| d as f64 * CELL_M))
+    let mut searches = searches.into_iter();
+    for m in mates {
+        let cost_m = match searches.next().flatten() {
+            Some(f) => f
+                .into_iter()
+                .map(|d| d.map(|d| d as f64 * CELL_M))
                 .collect(),
             None => goals
                 .iter()
-                .map(|g| Some((g.0 - at.0).hypot(g.1 - at.1) * cfg.detour_factor))
+                .map(|g| Some((g.0 - m.at.0).hypot(g.1 - m.at.1) * cfg.detour_factor))
                 .collect(),
         };
         out.push(Bidder {
             me: false,
             cost_m,
-            favourite: named(goal),
+            favourite: named(m.goal),
         });
     }
     out

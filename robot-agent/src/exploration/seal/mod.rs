@@ -88,7 +88,24 @@ impl GoalStrategy for SealRegions {
     fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
         let map = ctx.map;
         let view = |x: i64, y: i64| map.fused_cell(x, y);
-        let pred = predict(&view, ctx.rect, (ctx.pose.x_m, ctx.pose.y_m), &self.hull);
+        // The teammates' path searches need only the costmap: they run on a second thread
+        // while this one predicts the regions (the heaviest tick of an agent is a replan,
+        // and in lockstep the team waits for it). Same inputs, same results, either way.
+        let mates = assign::mates(ctx);
+        let cells: Vec<(i64, i64)> = ctx.candidates.iter().map(|c| c.cell).collect();
+        let auction = self.cfg.auction;
+        let costmap = ctx.costmap;
+        let (pred, searches) = std::thread::scope(|s| {
+            let worker = s.spawn(|| {
+                crate::profile::timed(|| assign::mate_searches(costmap, &mates, &cells, &auction))
+            });
+            let pred = predict(&view, ctx.rect, (ctx.pose.x_m, ctx.pose.y_m), &self.hull);
+            let (searches, ns) = worker
+                .join()
+                .unwrap_or_else(|e| std::panic::resume_unwind(e));
+            crate::profile::charge(ns);
+            (pred, searches)
+        });
         let gains =
             gain::frontier_gains(ctx, &pred, self.cfg.visit_cap_m2, self.cfg.component_open);
         self.last = Some(pred);
@@ -102,7 +119,8 @@ impl GoalStrategy for SealRegions {
             .filter(|&i| worthless(i))
             .map(|i| (i, DropReason::PredictedOccupied))
             .collect();
-        let mut bidders = assign::bidders(ctx, ctx.current_goal, &self.cfg.auction);
+        let mut bidders =
+            assign::bidders_with(ctx, ctx.current_goal, &self.cfg.auction, &mates, searches);
         if self.cfg.own_cell_first {
             own_cell_only(ctx, &mut bidders[0].cost_m, |i| !worthless(i));
         }
