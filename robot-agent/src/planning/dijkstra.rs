@@ -499,7 +499,6 @@ mod tests {
                 unknown_cost: 4.0,
                 margin_cells: 0,
                 unknown_reach_m: f64::INFINITY,
-                ..CostmapConfig::default()
             };
             let cm = Costmap::build(rect, &cfg, q, &[]);
             let full = dijkstra(&cm, start, 3);
