@@ -7,6 +7,8 @@ use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
 
 use super::{Brain, BrainEvent, DropReason, GoalState, NeighbourView, ReplanReason, Views};
 use crate::exploration::frontier::{all_frontier_clusters, opens_onto_unknown};
+use crate::exploration::hull::observe_window;
+use crate::exploration::pending::{PendingPrediction, PredictionSource};
 use crate::exploration::strategy::{Candidate, GoalChoice, LookAt, PlanContext};
 use crate::exploration::{find_frontiers, FrontierCluster};
 use crate::mapping::{cell_center, cell_of, CellRect};
@@ -40,6 +42,40 @@ impl Brain {
             self.map.refresh();
         }
         let _s = profile::scope(Stage::Planning);
+        // A strategy that predicts regions gets its prediction started beside the
+        // planning (`exploration::pending`), when the last replan had candidates to choose
+        // from (otherwise the choice is usually not made at all).
+        let hull = self.strategy.hull_config().filter(|_| self.frontiers > 0);
+        let window = hull.and_then(|cfg| Some((cfg, self.plan_rect(pose, &self.cfg.costmap)?)));
+        std::thread::scope(|scope| {
+            let pending = window.map(|(cfg, rect)| {
+                let robot_xy = (pose.x_m, pose.y_m);
+                let obs = {
+                    let _g = profile::scope(Stage::GoalChoice);
+                    let map = &self.map;
+                    observe_window(&|x: i64, y: i64| map.fused_cell(x, y), rect, robot_xy)
+                };
+                PendingPrediction::spawn(scope, obs, rect, robot_xy, cfg)
+            });
+            let source = pending.as_ref().map(|p| p as &dyn PredictionSource);
+            self.plan_and_choose(tick, pose, views, reason, was_holding, source);
+            if let Some(p) = &pending {
+                let _g = profile::scope(Stage::GoalChoice);
+                p.finish();
+            }
+        });
+    }
+
+    /// The rest of [`Self::replan`]: costmaps, frontiers, the strategy's choice, the path.
+    fn plan_and_choose(
+        &mut self,
+        tick: u64,
+        pose: Pose2,
+        views: &Views<'_>,
+        reason: ReplanReason,
+        was_holding: bool,
+        prediction: Option<&dyn PredictionSource>,
+    ) {
         let Some(field) = self.plan_field(pose, views.fresh, &self.cfg.costmap) else {
             self.goal = None;
             return;
@@ -70,7 +106,7 @@ impl Brain {
             }) else {
                 break;
             };
-            if let Some((choice, clusters, df)) = self.attempt(tick, pose, views, f) {
+            if let Some((choice, clusters, df)) = self.attempt(tick, pose, views, f, prediction) {
                 if self.resume_confirmed(tick, &choice)
                     && self.set_goal(tick, pose, &choice, &clusters, &df)
                 {
@@ -140,6 +176,7 @@ impl Brain {
         pose: Pose2,
         views: &Views<'_>,
         field: Field,
+        prediction: Option<&dyn PredictionSource>,
     ) -> Option<(GoalChoice, Vec<FrontierCluster>, DistanceField)> {
         let (field, clusters, candidates) = self.frontiers_on(tick, pose, field, views.recent);
         let (rect, cm, df) = field;
@@ -167,6 +204,7 @@ impl Brain {
             looks: &self.looks,
             look_cfg: &self.cfg.looks,
             current_goal: self.goal.map(|g| g.point),
+            prediction,
         };
         let answer = {
             let _s = profile::scope(Stage::GoalChoice);
@@ -306,13 +344,7 @@ impl Brain {
         costmap: &CostmapConfig,
     ) -> Option<Field> {
         let robot_cell = cell_of(pose.x_m, pose.y_m)?;
-        let mut rect = CellRect::point(robot_cell.0, robot_cell.1);
-        if let Some(b) = self.map.fused_bbox() {
-            rect = rect.union(&b);
-        }
-        let rect = rect
-            .expand(costmap.margin_cells.max(1))
-            .intersect(&self.map.bounds())?;
+        let rect = self.plan_rect(pose, costmap)?;
         let body = 2.0 * self.cfg.robot.radius_m + costmap.lethal_margin_m;
         let (lethal, moving) = self.teammate_bodies(pose, neighbours);
         let discs: Vec<(f64, f64, f64)> = lethal.iter().map(|&(x, y)| (x, y, body)).collect();
@@ -324,6 +356,18 @@ impl Brain {
         }
         let df = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells)?;
         Some((rect, cm, df))
+    }
+
+    /// The planning window: the fused map's bounding box and the robot's cell, grown by the
+    /// costmap's margin, within the grid.
+    fn plan_rect(&self, pose: Pose2, costmap: &CostmapConfig) -> Option<CellRect> {
+        let robot_cell = cell_of(pose.x_m, pose.y_m)?;
+        let mut rect = CellRect::point(robot_cell.0, robot_cell.1);
+        if let Some(b) = self.map.fused_bbox() {
+            rect = rect.union(&b);
+        }
+        rect.expand(costmap.margin_cells.max(1))
+            .intersect(&self.map.bounds())
     }
 
     /// The teammates' positions split into impassable bodies (near, or announcing no goal)

@@ -8,6 +8,7 @@ pub mod blacklist;
 pub mod frontier;
 pub mod hull;
 pub mod mmpf;
+pub mod pending;
 pub mod rrt;
 pub mod seal;
 pub mod strategy;

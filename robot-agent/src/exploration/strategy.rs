@@ -219,6 +219,9 @@ pub struct PlanContext<'a> {
     pub look_cfg: &'a LookConfig,
     /// The goal being pursued before this replan.
     pub current_goal: Option<(f64, f64)>,
+    /// SEAL's region prediction, when the replan computed it beside the planning
+    /// ([`super::pending`]; a strategy checks that it covers its window).
+    pub prediction: Option<&'a dyn super::pending::PredictionSource>,
 }
 
 impl PlanContext<'_> {
@@ -284,6 +287,12 @@ pub trait GoalStrategy: std::fmt::Debug + Send {
     /// Whether commands pass the barrier-certificate filter (SEAL's navigation, §6.7).
     fn barrier_filter(&self) -> bool {
         false
+    }
+
+    /// The prediction parameters, for a strategy that predicts regions (`seal`): the
+    /// replan then starts the prediction beside its planning ([`super::pending`]).
+    fn hull_config(&self) -> Option<super::hull::HullConfig> {
+        None
     }
 
     /// The last Algorithm 2 prediction, for debug pictures (`seal` only).

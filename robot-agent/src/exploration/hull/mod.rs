@@ -160,6 +160,20 @@ pub struct HullPrediction {
 }
 
 impl HullPrediction {
+    /// Nothing predicted on `rect`: every cell outside, no hull, lines or regions.
+    pub fn empty(rect: CellRect) -> Self {
+        HullPrediction {
+            observed_hull: Vec::new(),
+            contour_occupied: Vec::new(),
+            lines: Vec::new(),
+            corners: Vec::new(),
+            predicted_hull: Vec::new(),
+            rect,
+            predicted: vec![OUTSIDE; rect.width() * rect.height()],
+            regions: Vec::new(),
+        }
+    }
+
     /// Class of a global cell (`OUTSIDE` outside the window).
     pub fn class(&self, gx: i64, gy: i64) -> u8 {
         if !self.rect.contains(gx, gy) {
@@ -187,12 +201,49 @@ pub fn predict<V: OccupancyView + ?Sized>(
     robot_xy: (f64, f64),
     cfg: &HullConfig,
 ) -> HullPrediction {
+    predict_observed(observe_window(map, rect, robot_xy), robot_xy, cfg)
+}
+
+/// Step 1 of [`predict`], the only one that reads the map: the observed classes of the
+/// window around `robot_xy`. An owned value, so the rest ([`predict_observed`]) can run on
+/// another thread while the map changes or is borrowed elsewhere.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    win: Win,
+    observed: Observed,
+}
+
+impl Observation {
+    /// The window the prediction covers (`rect` clipped around the robot).
+    pub fn rect(&self) -> CellRect {
+        self.win.rect
+    }
+}
+
+/// Step 1 of [`predict`] on `rect` around `robot_xy`.
+pub fn observe_window<V: OccupancyView + ?Sized>(
+    map: &V,
+    rect: CellRect,
+    robot_xy: (f64, f64),
+) -> Observation {
     let rect = bound_rect(rect, robot_xy);
     let win = Win {
         rect,
         w: rect.width(),
         h: rect.height(),
     };
+    let observed = observe(map, &win);
+    Observation { win, observed }
+}
+
+/// Steps 2–7 of [`predict`] on an [`Observation`] of the same `robot_xy`.
+pub fn predict_observed(
+    obs: Observation,
+    robot_xy: (f64, f64),
+    cfg: &HullConfig,
+) -> HullPrediction {
+    let Observation { win, observed } = obs;
+    let rect = win.rect;
     let dflt = HullConfig::default();
 
     // 1. Observed classes and the observed hull (row extremes only).
@@ -200,7 +251,7 @@ pub fn predict<V: OccupancyView + ?Sized>(
         mut class,
         occupied,
         hull_pts,
-    } = observe(map, &win);
+    } = observed;
     let observed_hull = convex_hull(&hull_pts);
 
     // 2. Occupied cells on the hull contour.
@@ -320,6 +371,28 @@ mod tests {
         let other_seed = predict(&g, win, (5.0, 3.8), &HullConfig { seed: 7, ..cfg });
         // The walls found do not depend on the seed (the order may).
         assert_eq!(a.lines.len(), other_seed.lines.len());
+    }
+
+    #[test]
+    fn a_prediction_beside_the_planning_is_the_inline_one() {
+        use crate::exploration::pending::{PendingPrediction, PredictionSource};
+        let (g, win) = bookstore();
+        let cfg = HullConfig::default();
+        let robot = (5.0, 3.8);
+        let inline = predict(&g, win, robot, &cfg);
+        assert!(
+            !inline.regions.is_empty(),
+            "the fixture must predict regions"
+        );
+        std::thread::scope(|s| {
+            let obs = observe_window(&g, win, robot);
+            let pending = PendingPrediction::spawn(s, obs, win, robot, cfg);
+            assert!(pending.covers(win, robot));
+            assert!(!pending.covers(win, (5.0, 3.9)), "another robot position");
+            assert!(!pending.covers(rect(0, 0, 9, 9), robot), "another window");
+            assert_eq!(pending.get(), &inline);
+            assert_eq!(pending.get(), &inline, "asked twice, the same value");
+        });
     }
 
     #[test]

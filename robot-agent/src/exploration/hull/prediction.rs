@@ -30,7 +30,7 @@ const SEED_SEARCH_CELLS: i64 = 10;
 const N4: [(i64, i64); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
 
 /// Window geometry.
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy)]
 pub(super) struct Win {
     pub(super) rect: CellRect,
     pub(super) w: usize,
@@ -87,6 +87,7 @@ pub(super) fn bound_rect(rect: CellRect, robot_xy: (f64, f64)) -> CellRect {
 
 /// Step 1's pass over the window: the observed classes, the observed occupied cells and
 /// the hull's input points (the two extreme observed cells of each row).
+#[derive(Debug, Clone)]
 pub(super) struct Observed {
     /// Class per window cell ([`OUTSIDE`], [`OBSERVED_FREE`] or [`OBSERVED_OCC`]).
     pub(super) class: Vec<u8>,

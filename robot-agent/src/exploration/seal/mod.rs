@@ -84,28 +84,46 @@ impl SealRegions {
     }
 }
 
-impl GoalStrategy for SealRegions {
-    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
-        let map = ctx.map;
-        let view = |x: i64, y: i64| map.fused_cell(x, y);
-        // The teammates' path searches need only the costmap: they run on a second thread
-        // while this one predicts the regions (the heaviest tick of an agent is a replan,
-        // and in lockstep the team waits for it). Same inputs, same results, either way.
-        let mates = assign::mates(ctx);
+impl SealRegions {
+    /// The region prediction and the teammates' path searches of a choice. The two are
+    /// independent (the searches need only the costmap), so they run side by side: with a
+    /// prediction the replan started beside its planning, the searches run here and the
+    /// prediction is taken after them; otherwise the searches run on a second thread
+    /// while this one predicts. In lockstep the team waits for its slowest agent, and an
+    /// agent's heaviest tick is a replan. Same inputs, same results, either way.
+    fn predict_and_search(
+        &self,
+        ctx: &PlanContext<'_>,
+        mates: &[assign::Mate],
+    ) -> (HullPrediction, Vec<Option<Vec<Option<f32>>>>) {
+        let robot_xy = (ctx.pose.x_m, ctx.pose.y_m);
         let cells: Vec<(i64, i64)> = ctx.candidates.iter().map(|c| c.cell).collect();
         let auction = self.cfg.auction;
         let costmap = ctx.costmap;
-        let (pred, searches) = std::thread::scope(|s| {
+        if let Some(p) = ctx.prediction.filter(|p| p.covers(ctx.rect, robot_xy)) {
+            let searches = assign::mate_searches(costmap, mates, &cells, &auction);
+            return (p.get().clone(), searches);
+        }
+        let map = ctx.map;
+        let view = |x: i64, y: i64| map.fused_cell(x, y);
+        std::thread::scope(|s| {
             let worker = s.spawn(|| {
-                crate::profile::timed(|| assign::mate_searches(costmap, &mates, &cells, &auction))
+                crate::profile::timed(|| assign::mate_searches(costmap, mates, &cells, &auction))
             });
-            let pred = predict(&view, ctx.rect, (ctx.pose.x_m, ctx.pose.y_m), &self.hull);
+            let pred = predict(&view, ctx.rect, robot_xy, &self.hull);
             let (searches, ns) = worker
                 .join()
                 .unwrap_or_else(|e| std::panic::resume_unwind(e));
             crate::profile::charge(ns);
             (pred, searches)
-        });
+        })
+    }
+}
+
+impl GoalStrategy for SealRegions {
+    fn choose(&mut self, ctx: &PlanContext<'_>) -> StrategyAnswer {
+        let mates = assign::mates(ctx);
+        let (pred, searches) = self.predict_and_search(ctx, &mates);
         let gains =
             gain::frontier_gains(ctx, &pred, self.cfg.visit_cap_m2, self.cfg.component_open);
         self.last = Some(pred);
@@ -181,6 +199,10 @@ impl GoalStrategy for SealRegions {
             dropped,
             hold,
         }
+    }
+
+    fn hull_config(&self) -> Option<HullConfig> {
+        Some(self.hull)
     }
 
     fn barrier_filter(&self) -> bool {

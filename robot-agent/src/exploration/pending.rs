@@ -1,0 +1,84 @@
+//! SEAL's region prediction computed beside the replan (issue 15.3).
+//!
+//! In lockstep the team waits for its slowest agent, and an agent's heaviest tick is a
+//! replan: costmap, Dijkstra, frontiers, then the strategy's choice, whose Algorithm 2
+//! prediction ([`super::hull::predict`]) reads the fused map but nothing the planning
+//! computes. So the replan reads the prediction's window from the map first
+//! ([`super::hull::observe_window`], on the agent's thread) and runs the rest of the
+//! prediction on a second thread while it plans; the strategy takes the result when it
+//! needs it. The prediction's inputs are the ones the strategy would have used (the same
+//! window and robot position, checked), so every run is the same as with the prediction
+//! computed inline.
+
+use std::cell::{Cell, OnceCell};
+use std::thread::{Scope, ScopedJoinHandle};
+
+use super::hull::{predict_observed, HullConfig, HullPrediction, Observation};
+use crate::mapping::CellRect;
+
+/// A prediction a strategy may take instead of computing its own.
+pub trait PredictionSource {
+    /// Whether it was computed for the window `rect` and the robot at `robot_xy`.
+    fn covers(&self, rect: CellRect, robot_xy: (f64, f64)) -> bool;
+    /// The prediction (waits for it the first time).
+    fn get(&self) -> &HullPrediction;
+}
+
+impl std::fmt::Debug for dyn PredictionSource + '_ {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PredictionSource")
+    }
+}
+
+/// A prediction running on a scoped thread.
+pub struct PendingPrediction<'s> {
+    rect: CellRect,
+    robot_xy: (f64, f64),
+    handle: Cell<Option<ScopedJoinHandle<'s, (HullPrediction, u64)>>>,
+    value: OnceCell<HullPrediction>,
+}
+
+impl<'s> PendingPrediction<'s> {
+    /// Starts steps 2–7 of the prediction of `obs` (observed on `rect` around `robot_xy`).
+    pub fn spawn<'e>(
+        scope: &'s Scope<'s, 'e>,
+        obs: Observation,
+        rect: CellRect,
+        robot_xy: (f64, f64),
+        cfg: HullConfig,
+    ) -> Self {
+        let handle =
+            scope.spawn(move || crate::profile::timed(|| predict_observed(obs, robot_xy, &cfg)));
+        PendingPrediction {
+            rect,
+            robot_xy,
+            handle: Cell::new(Some(handle)),
+            value: OnceCell::new(),
+        }
+    }
+
+    /// Waits for the thread (if nobody has yet) and charges its CPU to the calling stage.
+    pub fn finish(&self) {
+        let _ = self.get();
+    }
+}
+
+impl PredictionSource for PendingPrediction<'_> {
+    fn covers(&self, rect: CellRect, robot_xy: (f64, f64)) -> bool {
+        self.rect == rect && self.robot_xy == robot_xy
+    }
+
+    fn get(&self) -> &HullPrediction {
+        self.value.get_or_init(|| {
+            let Some(handle) = self.handle.take() else {
+                // Unreachable: the value is set the first time the handle is taken.
+                return HullPrediction::empty(self.rect);
+            };
+            let (p, ns) = handle
+                .join()
+                .unwrap_or_else(|e| std::panic::resume_unwind(e));
+            crate::profile::charge(ns);
+            p
+        })
+    }
+}
