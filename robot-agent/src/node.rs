@@ -198,13 +198,17 @@ impl Sensors {
 /// go straight to `mmap` and back to the system when freed (issue 15: RSS). glibc's default
 /// raises its mmap threshold to the size of every freed mapping (up to 32 MiB), after which
 /// such buffers come from the heap and stay resident after the replan; a fixed threshold
-/// turns that off, and a 1 MiB trim threshold returns a heap top left free.
+/// turns that off, and a 1 MiB trim threshold returns a heap top left free. One arena: the
+/// replan's helper threads (`exploration::pending`, the seal auction's searches) would
+/// each get an arena of their own, resident after their first allocation, for work that
+/// allocates a few large buffers (which go to `mmap` anyway).
 fn fix_malloc_thresholds() {
     // SAFETY: mallopt only sets allocator parameters; called before the agent's threads
     // and allocations of note exist.
     let ok = unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 256 * 1024) == 1
             && libc::mallopt(libc::M_TRIM_THRESHOLD, 1024 * 1024) == 1
+            && libc::mallopt(libc::M_ARENA_MAX, 1) == 1
     };
     if !ok {
         warn!("mallopt refused the malloc thresholds; transient buffers may stay resident");
