@@ -1,6 +1,7 @@
 //! Brain micro-benchmarks: one 1500-beam scan integration, one replan on a bookstore-sized
-//! (384 × 384 cells) map, one Dijkstra distance field on such a costmap, and one SEAL Algorithm 2 prediction (hull, Hough lines, corners,
-//! regions) on the same map. Needs `[[bench]] name = "brain", harness = false`.
+//! (384 × 384 cells) map, one Dijkstra distance field on such a costmap, and one SEAL
+//! Algorithm 2 prediction (hull, Hough lines, corners, regions) on the same map. Needs
+//! `[[bench]] name = "brain", harness = false`.
 // Benchmarks unwrap their fixtures: a broken fixture should stop the bench loudly.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

@@ -211,7 +211,10 @@ fn fix_malloc_thresholds() {
             && libc::mallopt(libc::M_ARENA_MAX, 1) == 1
     };
     if !ok {
-        warn!("mallopt refused the malloc thresholds; transient buffers may stay resident");
+        warn!(
+            "mallopt refused the malloc thresholds or the arena limit; transient buffers \
+             may stay resident"
+        );
     }
 }
 

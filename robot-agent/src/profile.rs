@@ -4,9 +4,14 @@
 //! exclusively — time spent in an inner stage is not charged to the outer one — so the
 //! stages add up to the CPU time of everything measured. The clock is the thread's CPU
 //! time (`CLOCK_THREAD_CPUTIME_ID`): a process waiting for its turn on a loaded machine
-//! is not charged, so the breakdown reads the same under load. The agent is single
-//! threaded; the accumulator is thread-local, so unit tests that drive several agents on
-//! one thread get one mixed profile (harmless: only the binary reports it).
+//! is not charged, so the breakdown reads the same under load. The agent runs on one
+//! thread, but for the helper threads of a replan (`exploration::pending`, the seal
+//! auction's searches), whose CPU the waiting thread adds to its stage ([`timed`],
+//! [`charge`]); the tick figures ([`Profile::max_tick_ns`], the histogram, what makes a
+//! tick heavy) are the agent thread's own CPU — the part of a tick that holds the team
+//! up, less any wait for a helper. The accumulator is thread-local, so unit tests that
+//! drive several agents on one thread get one mixed profile (harmless: only the binary
+//! reports it).
 //!
 //! Nothing the agent decides depends on these numbers (lockstep runs stay deterministic).
 
@@ -100,15 +105,17 @@ pub struct Profile {
     pub cpu_ns: [u64; 15],
     /// Times each stage was entered.
     pub calls: [u64; 15],
-    /// The longest single tick (CPU ns, everything inside [`Stage::Tick`]).
+    /// The longest single tick half (the agent thread's CPU ns inside the outermost
+    /// [`Stage::Tick`]).
     pub max_tick_ns: u64,
     /// Tick halves (one [`Stage::Tick`] scope each) by CPU time: under 1, 2, 4, …, 64 ms
     /// and 64 ms or more ([`TICK_BUCKETS_MS`]). In lockstep the team waits for its slowest
     /// agent, so the heavy tail costs wall time well beyond its CPU share.
     pub tick_hist: [u64; 8],
-    /// Exclusive CPU ns per stage inside the tick halves of [`HEAVY_TICK_NS`] or more, and
-    /// how many there were: what makes a heavy tick heavy.
+    /// Exclusive CPU ns per stage inside the tick halves of [`HEAVY_TICK_NS`] or more
+    /// (helper threads' CPU included): what makes a heavy tick heavy.
     pub heavy_cpu_ns: [u64; 15],
+    /// How many tick halves were heavy.
     pub heavy_ticks: u64,
 }
 

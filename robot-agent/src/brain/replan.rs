@@ -43,12 +43,12 @@ impl Brain {
         }
         let _s = profile::scope(Stage::Planning);
         // A strategy that predicts regions gets its prediction started beside the
-        // planning (`exploration::pending`), when the last replan had candidates to choose
-        // from (otherwise the choice is usually not made at all).
+        // planning (`exploration::pending`), when the last replan's choice found a goal
+        // among candidates (otherwise this choice is often not made at all).
         let hull = self.strategy.hull_config().filter(|_| self.frontiers > 0);
         let window = hull.and_then(|cfg| Some((cfg, self.plan_rect(pose, &self.cfg.costmap)?)));
         std::thread::scope(|scope| {
-            let pending = window.map(|(cfg, rect)| {
+            let pending = window.and_then(|(cfg, rect)| {
                 let robot_xy = (pose.x_m, pose.y_m);
                 let obs = {
                     let _g = profile::scope(Stage::GoalChoice);

@@ -39,25 +39,34 @@ pub struct PendingPrediction<'s> {
 }
 
 impl<'s> PendingPrediction<'s> {
-    /// Starts steps 2–7 of the prediction of `obs` (observed on `rect` around `robot_xy`).
+    /// Starts the rest of the prediction of `obs` (observed on `rect` around `robot_xy`);
+    /// `None` when no thread can be started (the strategy then predicts inline).
     pub fn spawn<'e>(
         scope: &'s Scope<'s, 'e>,
         obs: Observation,
         rect: CellRect,
         robot_xy: (f64, f64),
         cfg: HullConfig,
-    ) -> Self {
-        let handle =
-            scope.spawn(move || crate::profile::timed(|| predict_observed(obs, robot_xy, &cfg)));
-        PendingPrediction {
+    ) -> Option<Self> {
+        let work = move || crate::profile::timed(|| predict_observed(obs, robot_xy, &cfg));
+        let handle = match std::thread::Builder::new().spawn_scoped(scope, work) {
+            Ok(h) => h,
+            Err(e) => {
+                tracing::warn!("no thread for the region prediction ({e}); predicting inline");
+                return None;
+            }
+        };
+        Some(PendingPrediction {
             rect,
             robot_xy,
             handle: Cell::new(Some(handle)),
             value: OnceCell::new(),
-        }
+        })
     }
 
-    /// Waits for the thread (if nobody has yet) and charges its CPU to the calling stage.
+    /// Waits for the thread (if nobody has yet) and charges its CPU to the calling stage. A
+    /// replan that ends without a choice waits too (the scope joins its threads), which is
+    /// why the replan starts a prediction only when the last one had candidates.
     pub fn finish(&self) {
         let _ = self.get();
     }

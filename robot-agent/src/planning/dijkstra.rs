@@ -127,6 +127,9 @@ pub fn distances_to(
     let si = cm.index(s.0, s.1)?;
     let idx: Vec<Option<usize>> = targets.iter().map(|&(x, y)| cm.index(x, y)).collect();
     let wanted: Vec<usize> = idx.iter().flatten().copied().collect();
+    if wanted.is_empty() {
+        return Some(vec![None; targets.len()]);
+    }
     let found = search(cm, si, &wanted);
     Some(
         idx.iter()
@@ -188,8 +191,9 @@ const SCALE: f32 = 16.0;
 /// An impassable cell in the quantised grid.
 const LETHAL_Q: u32 = u32::MAX;
 
-/// Dial's algorithm from cell `si`: the distances (in cells, `∞` unreached) and parents of
-/// every costmap cell. Edge costs are quantised to 1/[`SCALE`] of a free cell and kept in a
+/// Dial's algorithm from cell `si`: the quantised distances (1/[`SCALE`] cells, `u32::MAX`
+/// unreached) and parents of every cell, on the padded grid ([`Padded::unpad`] gives them in
+/// the costmap's layout). Edge costs are quantised to 1/[`SCALE`] of a free cell and kept in a
 /// circular array of buckets indexed by distance; every edge weighs at least one unit, so a
 /// bucket never receives items while it is being processed. Several times faster than a
 /// binary heap on these maps, and just as deterministic (fixed neighbour order, FIFO

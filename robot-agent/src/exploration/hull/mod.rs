@@ -204,8 +204,9 @@ pub fn predict<V: OccupancyView + ?Sized>(
     predict_observed(observe_window(map, rect, robot_xy), robot_xy, cfg)
 }
 
-/// Step 1 of [`predict`], the only one that reads the map: the observed classes of the
-/// window around `robot_xy`. An owned value, so the rest ([`predict_observed`]) can run on
+/// The part of step 1 of [`predict`] that reads the map — the observed classes of the
+/// window around `robot_xy` and the observed hull's input points — and the only part that
+/// does. An owned value, so the rest ([`predict_observed`]) can run on
 /// another thread while the map changes or is borrowed elsewhere.
 #[derive(Debug, Clone)]
 pub struct Observation {
@@ -386,7 +387,9 @@ mod tests {
         );
         std::thread::scope(|s| {
             let obs = observe_window(&g, win, robot);
-            let pending = PendingPrediction::spawn(s, obs, win, robot, cfg);
+            let Some(pending) = PendingPrediction::spawn(s, obs, win, robot, cfg) else {
+                panic!("no thread for the prediction");
+            };
             assert!(pending.covers(win, robot));
             assert!(!pending.covers(win, (5.0, 3.9)), "another robot position");
             assert!(!pending.covers(rect(0, 0, 9, 9), robot), "another window");

@@ -106,15 +106,21 @@ impl SealRegions {
         }
         let map = ctx.map;
         let view = |x: i64, y: i64| map.fused_cell(x, y);
+        let searches = || assign::mate_searches(costmap, mates, &cells, &auction);
         std::thread::scope(|s| {
-            let worker = s.spawn(|| {
-                crate::profile::timed(|| assign::mate_searches(costmap, mates, &cells, &auction))
-            });
+            let worker = std::thread::Builder::new()
+                .spawn_scoped(s, || crate::profile::timed(searches))
+                .map_err(|e| tracing::warn!("no thread for the auction's searches ({e})"))
+                .ok();
             let pred = predict(&view, ctx.rect, robot_xy, &self.hull);
-            let (searches, ns) = worker
-                .join()
-                .unwrap_or_else(|e| std::panic::resume_unwind(e));
-            crate::profile::charge(ns);
+            let searches = match worker {
+                Some(w) => {
+                    let (searches, ns) = w.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+                    crate::profile::charge(ns);
+                    searches
+                }
+                None => searches(),
+            };
             (pred, searches)
         })
     }
