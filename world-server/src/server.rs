@@ -397,24 +397,31 @@ impl Server {
     /// Step 1: each robot's sensors of this tick and its wake-up, then the truth and the
     /// observer's wake-up.
     fn publish_tick(&mut self) -> Result<()> {
-        for (i, p) in self.ports.robots.iter().enumerate() {
-            let header = self.sim.scan(i, &mut self.scan_buf);
+        let beams = self.scan_buf.len();
+        let (sim, ports, notify) = (&mut self.sim, &self.ports, &mut self.notify);
+        // The scans are cast on two threads (`sim::scans`); the radio and odometry messages
+        // read the tick's state, which casting does not change.
+        let radio: Vec<_> = (0..ports.robots.len()).map(|i| sim.radio(i)).collect();
+        let odom: Vec<_> = (0..ports.robots.len()).map(|i| sim.odom(i)).collect();
+        sim.scan_all(beams, |i, header, ranges| -> Result<()> {
+            let Some(p) = ports.robots.get(i) else {
+                return Ok(());
+            };
             let mut sample = p
                 .scan
-                .loan_slice_uninit(self.scan_buf.len())
+                .loan_slice_uninit(ranges.len())
                 .context("scan loan")?;
             *sample.user_header_mut() = header;
-            let sample = sample.write_from_slice(&self.scan_buf);
+            let sample = sample.write_from_slice(ranges);
             sample.send().context("scan publish")?;
-            p.radio
-                .send_copy(self.sim.radio(i))
-                .context("radio publish")?;
+            p.radio.send_copy(radio[i]).context("radio publish")?;
             // Odometry last: an agent takes the tick from it (and waits for the other two).
-            p.odom.send_copy(self.sim.odom(i)).context("odom publish")?;
+            p.odom.send_copy(odom[i]).context("odom publish")?;
             // Woken at once: this agent computes while the next robots' scans are cast
             // (issue 15); what it reads of the tick is the same either way.
-            self.notify.check(p.wake.notify());
-        }
+            notify.check(p.wake.notify());
+            Ok(())
+        })?;
         self.ports
             .truth
             .send_copy(self.sim.truth())

@@ -24,7 +24,6 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::lidar;
 use crate::odometry::Odometry;
 use crate::physics::{step_bodies, Body};
 use crate::radio::{LinkSample, Radio};
@@ -80,6 +79,20 @@ impl CellSet {
             count: 0,
         }
     }
+    /// Adds every cell of `other` in its words `words` (where `other` may have changed).
+    fn union_with(&mut self, other: &CellSet, words: std::ops::Range<usize>) {
+        let end = words.end.min(self.bits.len()).min(other.bits.len());
+        let start = words.start.min(end);
+        for (a, b) in self.bits[start..end]
+            .iter_mut()
+            .zip(&other.bits[start..end])
+        {
+            let new = b & !*a;
+            self.count += u64::from(new.count_ones());
+            *a |= new;
+        }
+    }
+
     #[inline]
     fn insert(&mut self, i: usize) -> bool {
         let (w, b) = (i / 64, 1u64 << (i % 64));
@@ -394,49 +407,12 @@ impl Sim {
     /// traversed as seen. Fills `min(out.len(), lidar beams)` beams (the header's `beams`);
     /// any rest of `out` is left untouched. Calling it twice in a tick gives the same ranges.
     pub fn scan(&mut self, robot: usize, out: &mut [f32]) -> ScanHeader {
-        let l = &self.cfg.lidar;
-        let mut h = ScanHeader {
-            robot_id: robot as u32,
-            beams: 0,
-            tick: self.tick,
-            sim_time_s: self.sim_time_s(),
-            ..l.scan_header()
+        let (caster, seen, team) = self.split_for_scans();
+        let Some(seen) = seen.get_mut(robot) else {
+            return caster.header(robot, 0);
         };
-        let Some(body) = self.bodies.get(robot) else {
-            return h;
-        };
-        let beams = out.len().min(l.beams);
-        h.beams = beams as u32;
-        let others: Vec<(f64, f64)> = self
-            .bodies
-            .iter()
-            .enumerate()
-            .filter(|&(j, _)| j != robot)
-            .map(|(_, b)| (b.pose.x_m, b.pose.y_m))
-            .collect();
-        let mut rng = rng_for(self.seed, robot, STREAM_LIDAR, self.tick);
-        let world = &self.world;
-        let seen = &mut self.seen[robot];
-        let team = &mut self.team_seen;
-        let reachable = &self.reachable;
-        let (w, hgt) = (world.width as u64, world.height as u64);
-        lidar::scan(
-            world,
-            body.pose,
-            l,
-            &others,
-            self.cfg.robot.radius_m,
-            &mut rng,
-            &mut out[..beams],
-            |cx, cy| {
-                if (cx as u64) < w && (cy as u64) < hgt {
-                    let i = cy as usize * w as usize + cx as usize;
-                    if reachable[i] && seen.insert(i) {
-                        team.insert(i);
-                    }
-                }
-            },
-        );
+        let (h, words) = caster.cast(robot, out, seen);
+        team.union_with(seen, words);
         h
     }
 
@@ -616,6 +592,8 @@ impl Sim {
         Ok(())
     }
 }
+
+mod scans;
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]

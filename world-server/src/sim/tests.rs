@@ -186,3 +186,67 @@ fn rejects_bad_starts_and_config() {
     cfg.clock.physics_dt_s = 0.0;
     assert!(Sim::new(w, vec![Pose2::new(0.5, 1.7, 0.0)], cfg, 0).is_err());
 }
+
+fn header_key(h: &ScanHeader) -> (u32, u32, u64, u64, u32, u32) {
+    (
+        h.robot_id,
+        h.beams,
+        h.tick,
+        h.sim_time_s.to_bits(),
+        h.angle_min_rad.to_bits(),
+        h.range_max_m.to_bits(),
+    )
+}
+
+#[test]
+fn scan_all_is_scan_robot_after_robot() {
+    // Five robots: the second thread casts two of them, and the last one is even.
+    for n in [1usize, 2, 5] {
+        let mut a = bookstore_sim(n, 9);
+        let mut b = bookstore_sim(n, 9);
+        for t in 0..25 {
+            let mut expect = Vec::new();
+            for r in 0..n {
+                let mut out = vec![0f32; 1500];
+                let h = a.scan(r, &mut out);
+                expect.push((r, header_key(&h), out));
+            }
+            let mut got = Vec::new();
+            b.scan_all(1500, |r, h, ranges| -> Result<(), ()> {
+                got.push((r, header_key(&h), ranges.to_vec()));
+                Ok(())
+            })
+            .unwrap();
+            assert_eq!(got, expect, "{n} robots, tick {t}");
+            for r in 0..n {
+                assert_eq!(a.seen_cells(r), b.seen_cells(r));
+            }
+            assert_eq!(a.team_seen_cells(), b.team_seen_cells());
+            assert_eq!(a.snapshot(), b.snapshot(), "seen sets and all");
+            a.step_control(&cmds(t, n));
+            b.step_control(&cmds(t, n));
+        }
+    }
+}
+
+#[test]
+fn scan_all_stops_publishing_at_the_first_error_but_casts_every_scan() {
+    let mut a = bookstore_sim(4, 3);
+    let mut b = bookstore_sim(4, 3);
+    let mut out = vec![0f32; 1500];
+    for r in 0..4 {
+        a.scan(r, &mut out);
+    }
+    let mut calls = Vec::new();
+    let r = b.scan_all(1500, |r, _, _| {
+        calls.push(r);
+        if r == 1 {
+            Err("full")
+        } else {
+            Ok(())
+        }
+    });
+    assert_eq!(r, Err("full"));
+    assert_eq!(calls, vec![0, 1]);
+    assert_eq!(a.snapshot(), b.snapshot());
+}
