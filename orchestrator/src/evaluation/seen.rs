@@ -30,62 +30,101 @@ pub fn sim_config_of(record: &RunRecord) -> SimConfig {
 }
 
 /// Per world cell (indexed like `world.occupied`): some beam of some robot ended in it.
-/// Only solid cells can be set.
+/// Only solid cells can be set. The agents' replays are independent (the set is their
+/// union), so they are split over two threads.
 pub fn seen_wall_cells(world: &World, record: &RunRecord) -> Vec<bool> {
     let cfg = sim_config_of(record);
+    let mut seen = vec![false; world.width * world.height];
+    if !(cfg.lidar.range_max_m.is_finite() && cfg.lidar.range_max_m > 0.0) {
+        return seen;
+    }
+    let n = record.agents.len();
+    let replay = |agents: &mut dyn Iterator<Item = usize>, seen: &mut [bool]| {
+        for a in agents {
+            replay_agent(world, record, &cfg, a, seen);
+        }
+    };
+    let other = std::thread::scope(|s| {
+        let worker = std::thread::Builder::new().spawn_scoped(s, || {
+            let mut part = vec![false; world.width * world.height];
+            replay(&mut (1..n).step_by(2), &mut part);
+            part
+        });
+        match worker {
+            Ok(w) => {
+                replay(&mut (0..n).step_by(2), &mut seen);
+                Some(w.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            }
+            Err(_) => {
+                replay(&mut (0..n), &mut seen);
+                None
+            }
+        }
+    });
+    if let Some(part) = other {
+        for (a, b) in seen.iter_mut().zip(part) {
+            *a |= b;
+        }
+    }
+    seen
+}
+
+/// Marks in `seen` the wall cells agent `a_idx`'s beams ended in over the run.
+fn replay_agent(
+    world: &World,
+    record: &RunRecord,
+    cfg: &SimConfig,
+    a_idx: usize,
+    seen: &mut [bool],
+) {
     let lidar_cfg = cfg.lidar;
     let radius_m = cfg.robot.radius_m;
     let beams = lidar_cfg.beams.min(MAX_BEAMS);
     let a_min = lidar_cfg.angle_min_rad();
     let inc = lidar_cfg.angle_increment_rad();
     let range = lidar_cfg.range_max_m;
-    let mut seen = vec![false; world.width * world.height];
-    if !(range.is_finite() && range > 0.0) {
-        return seen;
-    }
-    for (a_idx, agent) in record.agents.iter().enumerate() {
-        let mut last: Option<ipc_types::Pose2> = None;
-        for (k, s) in agent.truth.iter().enumerate() {
-            let p = s.pose;
-            if !p.is_finite() || last == Some(p) {
-                continue;
-            }
-            last = Some(p);
-            let others: Vec<(f64, f64)> = record
-                .agents
-                .iter()
-                .enumerate()
-                .filter(|&(b, _)| b != a_idx)
-                .filter_map(|(_, b)| b.truth.get(k))
-                .filter(|o| (o.sim_time_s - s.sim_time_s).abs() <= SAME_TICK_S)
-                .filter(|o| o.pose.is_finite())
-                .map(|o| (o.pose.x_m, o.pose.y_m))
-                .filter(|&(x, y)| (x - p.x_m).hypot(y - p.y_m) <= range + radius_m)
-                .collect();
-            for i in 0..beams {
-                let angle = p.yaw_rad + a_min + i as f64 * inc;
-                lidar::raycast(
-                    world,
-                    p.x_m,
-                    p.y_m,
-                    angle,
-                    range,
-                    &others,
-                    radius_m,
-                    |cx, cy| {
-                        // The traversal stops at the first solid cell: the one the beam
-                        // ends in.
-                        if world.is_occupied(cx, cy) {
-                            if let Some(j) = world.index(cx, cy) {
-                                seen[j] = true;
-                            }
+    let Some(agent) = record.agents.get(a_idx) else {
+        return;
+    };
+    let mut last: Option<ipc_types::Pose2> = None;
+    for (k, s) in agent.truth.iter().enumerate() {
+        let p = s.pose;
+        if !p.is_finite() || last == Some(p) {
+            continue;
+        }
+        last = Some(p);
+        let others: Vec<(f64, f64)> = record
+            .agents
+            .iter()
+            .enumerate()
+            .filter(|&(b, _)| b != a_idx)
+            .filter_map(|(_, b)| b.truth.get(k))
+            .filter(|o| (o.sim_time_s - s.sim_time_s).abs() <= SAME_TICK_S)
+            .filter(|o| o.pose.is_finite())
+            .map(|o| (o.pose.x_m, o.pose.y_m))
+            .filter(|&(x, y)| (x - p.x_m).hypot(y - p.y_m) <= range + radius_m)
+            .collect();
+        for i in 0..beams {
+            let angle = p.yaw_rad + a_min + i as f64 * inc;
+            lidar::raycast(
+                world,
+                p.x_m,
+                p.y_m,
+                angle,
+                range,
+                &others,
+                radius_m,
+                |cx, cy| {
+                    // The traversal stops at the first solid cell: the one the beam ends in.
+                    if world.is_occupied(cx, cy) {
+                        if let Some(j) = world.index(cx, cy) {
+                            seen[j] = true;
                         }
-                    },
-                );
-            }
+                    }
+                },
+            );
         }
     }
-    seen
 }
 
 #[cfg(test)]
@@ -137,5 +176,29 @@ mod tests {
             a.truth.clear();
         }
         assert!(seen_wall_cells(&world, &record).iter().all(|&s| !s));
+    }
+
+    #[test]
+    fn the_split_replay_is_the_sequential_one() {
+        let world = boxed_world(60, 60, 0.0, 0.0);
+        let mut record = sample_record(&world);
+        let template = record.agents[0].clone();
+        while record.agents.len() < 5 {
+            record.agents.push(template.clone());
+        }
+        for (a, agent) in record.agents.iter_mut().enumerate() {
+            let x = 0.4 + 0.5 * a as f64;
+            agent.truth = vec![
+                stamped(0.0, x, 1.5, a as f64),
+                stamped(0.2, x, 1.4, 1.0 + a as f64),
+            ];
+        }
+        let cfg = sim_config_of(&record);
+        let mut expect = vec![false; 60 * 60];
+        for a in 0..record.agents.len() {
+            replay_agent(&world, &record, &cfg, a, &mut expect);
+        }
+        assert!(expect.iter().filter(|&&s| s).count() > 100);
+        assert_eq!(seen_wall_cells(&world, &record), expect);
     }
 }
