@@ -83,17 +83,7 @@ pub fn dijkstra(
     start: (i64, i64),
     recovery_radius_cells: i64,
 ) -> Option<DistanceField> {
-    let n = cm.width() * cm.height();
-    // The search pads the grid by one cell on every side.
-    if n == 0 || (cm.width() + 2) * (cm.height() + 2) >= NONE as usize {
-        return None;
-    }
-    let s = if cm.is_lethal(start.0, start.1) {
-        nearest_free(cm, start, recovery_radius_cells)?
-    } else {
-        start
-    };
-    let si = cm.index(s.0, s.1)?;
+    let (s, si) = search_start(cm, start, recovery_radius_cells)?;
     let (dist, parent) = search(cm, si, &[]).unpad();
     Some(DistanceField {
         rect: cm.rect(),
@@ -115,16 +105,7 @@ pub fn distances_to(
     recovery_radius_cells: i64,
     targets: &[(i64, i64)],
 ) -> Option<Vec<Option<f32>>> {
-    let n = cm.width() * cm.height();
-    if n == 0 || (cm.width() + 2) * (cm.height() + 2) >= NONE as usize {
-        return None;
-    }
-    let s = if cm.is_lethal(start.0, start.1) {
-        nearest_free(cm, start, recovery_radius_cells)?
-    } else {
-        start
-    };
-    let si = cm.index(s.0, s.1)?;
+    let (_, si) = search_start(cm, start, recovery_radius_cells)?;
     let idx: Vec<Option<usize>> = targets.iter().map(|&(x, y)| cm.index(x, y)).collect();
     let wanted: Vec<usize> = idx.iter().flatten().copied().collect();
     if wanted.is_empty() {
@@ -136,6 +117,23 @@ pub fn distances_to(
             .map(|i| i.and_then(|i| found.distance(i)))
             .collect(),
     )
+}
+
+/// The cell a search starts from and its index: `start`, or the nearest non-lethal cell
+/// when it is lethal ([`dijkstra`]); `None` for an empty costmap, one too large for the
+/// padded grid's `u32` indices, or no start.
+fn search_start(cm: &Costmap, start: (i64, i64), radius: i64) -> Option<((i64, i64), usize)> {
+    let n = cm.width() * cm.height();
+    // The search pads the grid by one cell on every side.
+    if n == 0 || (cm.width() + 2) * (cm.height() + 2) >= NONE as usize {
+        return None;
+    }
+    let s = if cm.is_lethal(start.0, start.1) {
+        nearest_free(cm, start, radius)?
+    } else {
+        start
+    };
+    Some((s, cm.index(s.0, s.1)?))
 }
 
 /// A search's result on the padded grid.
