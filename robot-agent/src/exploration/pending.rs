@@ -10,7 +10,7 @@
 //! window and robot position, checked), so every run is the same as with the prediction
 //! computed inline.
 
-use std::cell::{Cell, OnceCell};
+use std::cell::Cell;
 use std::thread::{Scope, ScopedJoinHandle};
 
 use super::hull::{predict_observed, HullConfig, HullPrediction, Observation};
@@ -20,8 +20,10 @@ use crate::mapping::CellRect;
 pub trait PredictionSource {
     /// Whether it was computed for the window `rect` and the robot at `robot_xy`.
     fn covers(&self, rect: CellRect, robot_xy: (f64, f64)) -> bool;
-    /// The prediction (waits for it the first time).
-    fn get(&self) -> &HullPrediction;
+    /// The prediction, moved out (waits for it); `None` once taken, and the strategy
+    /// predicts inline again (a replan's second, tight attempt: the same inputs, the same
+    /// prediction). Moved, not copied: on a 40 m world it is a megabyte.
+    fn take(&self) -> Option<HullPrediction>;
 }
 
 impl std::fmt::Debug for dyn PredictionSource + '_ {
@@ -35,7 +37,6 @@ pub struct PendingPrediction<'s> {
     rect: CellRect,
     robot_xy: (f64, f64),
     handle: Cell<Option<ScopedJoinHandle<'s, (HullPrediction, u64)>>>,
-    value: OnceCell<HullPrediction>,
 }
 
 impl<'s> PendingPrediction<'s> {
@@ -60,7 +61,6 @@ impl<'s> PendingPrediction<'s> {
             rect,
             robot_xy,
             handle: Cell::new(Some(handle)),
-            value: OnceCell::new(),
         })
     }
 
@@ -68,7 +68,7 @@ impl<'s> PendingPrediction<'s> {
     /// replan that ends without a choice waits too (the scope joins its threads), which is
     /// why the replan starts a prediction only when the last one had candidates.
     pub fn finish(&self) {
-        let _ = self.get();
+        drop(self.take());
     }
 }
 
@@ -77,17 +77,13 @@ impl PredictionSource for PendingPrediction<'_> {
         self.rect == rect && self.robot_xy == robot_xy
     }
 
-    fn get(&self) -> &HullPrediction {
-        self.value.get_or_init(|| {
-            let Some(handle) = self.handle.take() else {
-                // Unreachable: the value is set the first time the handle is taken.
-                return HullPrediction::empty(self.rect);
-            };
-            let (p, ns) = handle
-                .join()
-                .unwrap_or_else(|e| std::panic::resume_unwind(e));
-            crate::profile::charge(ns);
-            p
-        })
+    fn take(&self) -> Option<HullPrediction> {
+        let (p, ns) = self
+            .handle
+            .take()?
+            .join()
+            .unwrap_or_else(|e| std::panic::resume_unwind(e));
+        crate::profile::charge(ns);
+        Some(p)
     }
 }

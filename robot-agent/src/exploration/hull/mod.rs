@@ -160,20 +160,6 @@ pub struct HullPrediction {
 }
 
 impl HullPrediction {
-    /// Nothing predicted on `rect`: every cell outside, no hull, lines or regions.
-    pub fn empty(rect: CellRect) -> Self {
-        HullPrediction {
-            observed_hull: Vec::new(),
-            contour_occupied: Vec::new(),
-            lines: Vec::new(),
-            corners: Vec::new(),
-            predicted_hull: Vec::new(),
-            rect,
-            predicted: vec![OUTSIDE; rect.width() * rect.height()],
-            regions: Vec::new(),
-        }
-    }
-
     /// Class of a global cell (`OUTSIDE` outside the window).
     pub fn class(&self, gx: i64, gy: i64) -> u8 {
         if !self.rect.contains(gx, gy) {
@@ -393,8 +379,8 @@ mod tests {
             assert!(pending.covers(win, robot));
             assert!(!pending.covers(win, (5.0, 3.9)), "another robot position");
             assert!(!pending.covers(rect(0, 0, 9, 9), robot), "another window");
-            assert_eq!(pending.get(), &inline);
-            assert_eq!(pending.get(), &inline, "asked twice, the same value");
+            assert_eq!(pending.take().as_ref(), Some(&inline));
+            assert_eq!(pending.take(), None, "moved out once");
         });
     }
 

@@ -102,7 +102,12 @@ impl SealRegions {
         let costmap = ctx.costmap;
         if let Some(p) = ctx.prediction.filter(|p| p.covers(ctx.rect, robot_xy)) {
             let searches = assign::mate_searches(costmap, mates, &cells, &auction);
-            return (p.get().clone(), searches);
+            if let Some(pred) = p.take() {
+                return (pred, searches);
+            }
+            let map = ctx.map;
+            let view = |x: i64, y: i64| map.fused_cell(x, y);
+            return (predict(&view, ctx.rect, robot_xy, &self.hull), searches);
         }
         let map = ctx.map;
         let view = |x: i64, y: i64| map.fused_cell(x, y);
