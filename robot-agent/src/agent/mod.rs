@@ -205,8 +205,19 @@ impl Agent {
         let mut tracking = false;
         // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
         let mut share_delta = true;
+        let mut loc_cfg = LocalizerConfig::new(cfg.localization, me as u32);
         for (name, value) in &cfg.tuning {
-            if name == "loop_closure" {
+            if name == "match_gate" {
+                if *value != 0.0 {
+                    loc_cfg = loc_cfg.with_two_readings_gate();
+                }
+            } else if name == "match_min_inliers" {
+                loc_cfg.match_min_inliers = *value;
+            } else if name == "rssi_slack" {
+                loc_cfg.rssi_slack = *value;
+            } else if name == "radio_vetoes_to_drop" {
+                loc_cfg.radio_vetoes_to_drop = *value as u32;
+            } else if name == "loop_closure" {
                 loop_closure = *value != 0.0;
             } else if name == "tracking" {
                 tracking = *value != 0.0;
@@ -225,7 +236,7 @@ impl Agent {
                 mapping: cfg.mapping,
                 loop_closure,
                 tracking,
-                ..LocalizerConfig::new(cfg.localization, me as u32)
+                ..loc_cfg
             }
             .with_control_period(dt),
             known.clone(),

@@ -157,9 +157,13 @@ impl Agent {
             corrections = st.corrections,
             range_edges = st.edges,
             solves = st.solves,
+            tracked_solves = st.tracked_solves,
+            searches = st.searches,
+            searches_unsupported = st.searches_unsupported,
             matches_tried = st.matches_tried,
             matches_accepted = st.matches_accepted,
             matches_rejected_by_rssi = st.matches_rejected_by_rssi,
+            frames_dropped_by_rssi = st.frames_dropped_by_rssi,
             scans_rejected = self.scans_rejected,
             "localization summary"
         );

@@ -176,3 +176,81 @@ fn a_seal_robot_holds_instead_of_doubling_a_teammates_last_frontier() {
     });
     assert!(moved, "free again, the frontier is taken up");
 }
+
+#[test]
+fn a_done_robot_whose_recheck_cannot_plan_stays_done() {
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(0.3, 0.0, 0.0);
+    let mut brain = Brain::new(BrainConfig {
+        live: LiveConfig {
+            enabled: false,
+            ..LiveConfig::default()
+        },
+        ..nf_config()
+    });
+    corridor(&mut brain, 0);
+    for gy in -12i64..=12 {
+        brain.map_mut().own_mut().set_cell(-40, gy, 60);
+    }
+    brain.spun_rad = std::f64::consts::TAU;
+    let d = brain.decide(0, me, view(&h, &none).as_ref(), &[]);
+    assert!(d.done, "{d:?}");
+    // A neighbour's map placed a little off draws a wall over the robot, so no re-check
+    // can plan from the robot's cell.
+    let block = |brain: &mut Brain, q: i8| {
+        for gx in -2i64..=14 {
+            for gy in -8i64..=8 {
+                brain.map_mut().own_mut().set_cell(gx, gy, q);
+            }
+        }
+    };
+    block(&mut brain, 60);
+    let period = brain.config().replan_period_ticks as u64;
+    for tick in 1..=3 * period {
+        let d = brain.decide(tick, me, view(&h, &none).as_ref(), &[]);
+        assert!(d.done, "tick {tick}: {d:?}");
+        assert_eq!((d.v_mps, d.omega_rps), (0.0, 0.0), "tick {tick}");
+    }
+    assert!(brain.plan_failed, "the re-checks could not plan");
+    // The wall goes (the map re-placed) and the east end opens: the robot resumes.
+    corridor(&mut brain, 20);
+    for gy in -12i64..=12 {
+        brain.map_mut().own_mut().set_cell(-40, gy, 60);
+    }
+    let resumed = (3 * period + 1..=6 * period)
+        .any(|tick| !brain.decide(tick, me, view(&h, &none).as_ref(), &[]).done);
+    assert!(resumed, "a reachable frontier still ends done");
+}
+
+#[test]
+fn a_robot_whose_body_a_teammate_mapped_as_a_wall_still_plans() {
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(0.3, 0.0, 0.0);
+    let mut brain = Brain::new(BrainConfig {
+        live: LiveConfig {
+            enabled: false,
+            ..LiveConfig::default()
+        },
+        ..nf_config()
+    });
+    // The corridor's east end is open: a frontier to go to.
+    corridor(&mut brain, 20);
+    brain.spun_rad = std::f64::consts::TAU;
+    // The 0.2 m block a teammate's lidar saw of the robot's body, on the robot itself.
+    for gx in 4..=7 {
+        for gy in -2..=1 {
+            brain.map_mut().own_mut().set_cell(gx, gy, 60);
+        }
+    }
+    let d = brain.decide(0, me, view(&h, &none).as_ref(), &[]);
+    assert!(!brain.plan_failed, "the footprint is clear for planning");
+    let goal = d.goal.expect("a goal towards the open end");
+    assert!(goal.0 > 1.0, "{goal:?}");
+    // A wall next to the robot, outside its footprint, is still a wall.
+    let wall = ipc_types::tiles::LOGODDS_OCCUPIED_Q;
+    brain.map_mut().own_mut().set_cell(10, 0, 60);
+    assert!(brain.footprint_q(me, 10, 0) >= wall);
+    assert!(brain.footprint_q(me, 6, 0) < wall);
+}

@@ -35,7 +35,7 @@ impl Brain {
         self.stats.replans += 1;
         self.last_replan = Some(tick);
         self.replan_now = false;
-        self.plan_failed = true;
+        let failed_before = std::mem::replace(&mut self.plan_failed, true);
         let was_holding = std::mem::take(&mut self.holding);
         {
             let _s = profile::scope(Stage::Fusion);
@@ -64,6 +64,15 @@ impl Brain {
                 p.finish();
             }
         });
+        if self.done && self.plan_failed && !failed_before {
+            tracing::info!(
+                tick,
+                x_m = pose.x_m,
+                y_m = pose.y_m,
+                "re-check while done found no way out of the robot's cell on the costmap: \
+                 staying done, re-checking"
+            );
+        }
     }
 
     /// The rest of [`Self::replan`]: costmaps, frontiers, the strategy's choice, the path.
@@ -348,7 +357,7 @@ impl Brain {
         let body = 2.0 * self.cfg.robot.radius_m + costmap.lethal_margin_m;
         let (lethal, moving) = self.teammate_bodies(pose, neighbours);
         let discs: Vec<(f64, f64, f64)> = lethal.iter().map(|&(x, y)| (x, y, body)).collect();
-        let mut cm = Costmap::build(rect, costmap, |x, y| self.planning_q(x, y), &discs);
+        let mut cm = Costmap::build(rect, costmap, |x, y| self.footprint_q(pose, x, y), &discs);
         // Per cell, so that crossing the body's diameter costs `moving_body_cost_m`.
         let extra = (self.cfg.moving_body_cost_m / (2.0 * body)).max(0.0) as f32;
         for &(x, y) in &moving {
@@ -356,6 +365,27 @@ impl Brain {
         }
         let df = dijkstra(&cm, robot_cell, self.cfg.recovery_radius_cells)?;
         Some((rect, cm, df))
+    }
+
+    /// [`Self::planning_q`] with the robot's own footprint clear (ROS costmaps clear the
+    /// footprint too): nothing static can stand where the robot stands. Teammates' lidars
+    /// see the robot's body and their maps, fused, paint it as a 0.2 m block of wall on
+    /// the robot itself; a robot that has not moved since cannot plan out of it (small
+    /// house, 12 robots, seed 103: two robots turned on the spot from 5 s on, and their
+    /// team never finished).
+    pub(super) fn footprint_q(&self, pose: Pose2, x: i64, y: i64) -> i8 {
+        let q = self.planning_q(x, y);
+        if q < LOGODDS_OCCUPIED_Q {
+            return q;
+        }
+        let c = cell_center(x, y);
+        let under =
+            (c.0 - pose.x_m).hypot(c.1 - pose.y_m) <= self.cfg.robot.radius_m + 0.71 * CELL_M;
+        if under {
+            -1
+        } else {
+            q
+        }
     }
 
     /// The planning window: the fused map's bounding box and the robot's cell, grown by the

@@ -12,9 +12,9 @@ use super::super::mapmatch::{self, MatchConfig, MatchResult, SearchWindow};
 use crate::mapping::TeamMap;
 use crate::profile::{self, Stage};
 
-use super::{
-    count_walls, FrameState, Localizer, LocalizerConfig, LocalizerStats, PeerLoc, WallsFn,
-};
+use super::gate::MatchGate;
+
+use super::{count_walls, FrameState, Localizer, LocalizerConfig, WallsFn};
 
 impl Localizer {
     /// Re-solves the frames that are due this tick (at most `max_solves_per_tick`, most
@@ -124,6 +124,10 @@ impl Localizer {
         let search = !supported || p.since_search + 1 >= self.cfg.search_every.max(1);
         let n = if search {
             p.since_search = 0;
+            self.stats.searches += 1;
+            if !supported {
+                self.stats.searches_unsupported += 1;
+            }
             p.dgorl.solve(&extra, walls)
         } else {
             p.since_search += 1;
@@ -208,8 +212,15 @@ impl Localizer {
         if !hyps.is_empty() {
             p.dgorl.apply_log_likelihoods(&log_lik);
         }
+        let own = team.own();
+        let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
+        let gate = MatchGate {
+            cfg: &self.cfg,
+            peer: id,
+            walls: &walls_fn,
+        };
         match best {
-            Some((h, m)) => accept_match(&self.cfg, &mut self.stats, p, h, m, frame),
+            Some((h, m)) => gate.accept(&mut self.stats, p, h, m, frame),
             None => frame,
         }
     }
@@ -288,71 +299,8 @@ fn match_windows(
 
 /// How well a match is supported: its inlier fraction, scaled down while fewer than twice
 /// `match_min_overlap` points overlap.
-fn match_support(cfg: &LocalizerConfig, m: &MatchResult) -> f64 {
+pub(super) fn match_support(cfg: &LocalizerConfig, m: &MatchResult) -> f64 {
     m.inlier_fraction * (m.overlap as f64 / (2 * cfg.match_min_overlap) as f64).min(1.0)
-}
-
-/// Gates the best match `m` (from the window of hypothesis `h`, `None`: around the
-/// map-supported frame) by its inliers, overlap and RSSI cost; an accepted match refines the
-/// nearest hypothesis and becomes the map-supported frame. Counts the outcome and records
-/// the match on the peer.
-fn accept_match(
-    cfg: &LocalizerConfig,
-    stats: &mut LocalizerStats,
-    p: &mut PeerLoc,
-    h: Option<usize>,
-    m: MatchResult,
-    mut frame: Option<FrameState>,
-) -> Option<FrameState> {
-    let accepted = m.inlier_fraction >= cfg.match_min_inliers && m.overlap >= cfg.match_min_overlap;
-    let rssi_ok = match p.dgorl.best() {
-        Some(b) => p.dgorl.cost_of(m.transform) - b.cost <= cfg.rssi_slack,
-        None => true,
-    };
-    if accepted && !rssi_ok {
-        stats.matches_rejected_by_rssi += 1;
-    }
-    if accepted && rssi_ok {
-        stats.matches_accepted += 1;
-        if h.is_some() {
-            // The hypotheses were re-sorted by the re-weighting: refine the one nearest to
-            // the match.
-            if let Some(idx) = nearest_hypothesis(p.dgorl.hypotheses(), &m.transform) {
-                p.dgorl.refine(idx, m.transform, None);
-            }
-        }
-        let old = frame.filter(|f| f.map_supported).map(|f| f.transform);
-        let t = match old {
-            // Tiny changes are not worth re-placing the whole map.
-            Some(o)
-                if o.distance_to(&m.transform) < 0.01
-                    && ipc_types::frames::normalize_angle(o.yaw_rad - m.transform.yaw_rad)
-                        .abs()
-                        < 0.003 =>
-            {
-                o
-            }
-            _ => m.transform,
-        };
-        frame = Some(FrameState {
-            transform: t,
-            confidence: match_support(cfg, &m).clamp(0.0, 1.0),
-            sigma_m: 0.05,
-            map_supported: true,
-            used: true,
-        });
-    }
-    p.last_match = Some(m);
-    frame
-}
-
-fn nearest_hypothesis(hyps: &[Hypothesis], t: &Pose2) -> Option<usize> {
-    hyps.iter()
-        .enumerate()
-        .map(|(i, h)| (i, h.transform.distance_to(t)))
-        .filter(|(_, d)| *d < 1.0)
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
 }
 
 fn sigma_xy(cov: &Matrix3<f64>) -> f64 {

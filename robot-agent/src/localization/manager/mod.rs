@@ -29,6 +29,7 @@ use crate::checkpoint::LocalizationCheckpoint;
 
 mod exchange;
 mod frames;
+mod gate;
 mod walls;
 
 pub use walls::count_walls;
@@ -88,7 +89,8 @@ pub struct LocalizerConfig {
     /// … stayed within this distance (m) of the current one.
     pub stable_m: f64,
     /// A map match is accepted when at least this share of the neighbour's overlapping
-    /// occupied cells lie next to own occupied cells …
+    /// occupied cells lie next to own occupied cells (0.6; 0.8 with the two-readings gate,
+    /// see `gate::MatchGate`) …
     pub match_min_inliers: f64,
     /// … and at least this many of its points overlap the own known area.
     pub match_min_overlap: usize,
@@ -98,8 +100,20 @@ pub struct LocalizerConfig {
     /// the map belief scores the hypotheses).
     pub map_support_gain: f64,
     /// A map-refined frame is rejected when its robust RSSI cost exceeds the best
-    /// hypothesis' by more than this (the map found a look-alike place the radio rules out).
+    /// hypothesis' by more than this (the map found a look-alike place the radio rules
+    /// out; see `gate::MatchGate`).
     pub rssi_slack: f64,
+    /// The two-readings gate (`SEAL_TUNE=match_gate=1`; off by default, see
+    /// `gate::MatchGate` for why): the match's and the best hypothesis' costs are scored
+    /// alike, without walls and with the own map's, and the radio rules a place out only
+    /// when both readings do.
+    pub radio_two_readings: bool,
+    /// A map-supported frame loses its support when this many re-matches in a row around
+    /// it are ruled out by the radio (the map locked onto a look-alike before the radio
+    /// had the edges to tell; a correct frame's re-match is ruled out now and then, not
+    /// in a row). 0 (the default) keeps a frame whatever the radio says later; 3 with
+    /// `SEAL_TUNE=match_gate=1`.
+    pub radio_vetoes_to_drop: u32,
     /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
     /// gp`). On by default (see the README for the measurements);
     /// `SEAL_TUNE=loop_closure=0` turns it off.
@@ -110,6 +124,18 @@ pub struct LocalizerConfig {
 }
 
 impl LocalizerConfig {
+    /// The two-readings gate with its thresholds (`SEAL_TUNE=match_gate=1`): inliers ≥
+    /// 0.8, the radio read with and without the own map's walls, three vetoes in a row
+    /// drop a map-supported frame.
+    pub fn with_two_readings_gate(self) -> Self {
+        Self {
+            match_min_inliers: 0.8,
+            radio_two_readings: true,
+            radio_vetoes_to_drop: 3,
+            ..self
+        }
+    }
+
     pub fn new(mode: Localization, me: u32) -> Self {
         Self {
             mode,
@@ -134,6 +160,8 @@ impl LocalizerConfig {
             match_points: 400,
             map_support_gain: 20.0,
             rssi_slack: 30.0,
+            radio_two_readings: false,
+            radio_vetoes_to_drop: 0,
             loop_closure: true,
             tracking: false,
         }
@@ -177,6 +205,8 @@ struct PeerLoc {
     frames_of_peer: Vec<FrameEstimate>,
     new_edges: usize,
     last_match: Option<MatchResult>,
+    /// Re-matches of the map-supported frame in a row that the radio ruled out.
+    radio_vetoes: u32,
     /// Best DGORL transforms of the last solves (stability gate).
     recent: std::collections::VecDeque<Pose2>,
     /// The neighbour's own-pose confidence, from its last share.
@@ -199,9 +229,15 @@ pub struct LocalizerStats {
     pub solves: u64,
     /// Solves of them that only tracked the hypotheses ([`LocalizerConfig::search_every`]).
     pub tracked_solves: u64,
+    /// Solves of them that searched (multi-start and wall pattern search) …
+    pub searches: u64,
+    /// … of them for a frame without map support.
+    pub searches_unsupported: u64,
     pub matches_tried: u64,
     pub matches_accepted: u64,
     pub matches_rejected_by_rssi: u64,
+    /// Map-supported frames dropped by the radio ([`LocalizerConfig::radio_vetoes_to_drop`]).
+    pub frames_dropped_by_rssi: u64,
 }
 
 /// The localization of one agent.
@@ -345,6 +381,7 @@ impl Localizer {
             frames_of_peer: Vec::new(),
             new_edges: 0,
             last_match: None,
+            radio_vetoes: 0,
             recent: std::collections::VecDeque::new(),
             pose_confidence: 1.0,
             applied: None,

@@ -36,3 +36,158 @@ fn dead_reckoning_modes_follow_odometry_and_restore() {
     assert!((q.x_m - 2.5).abs() < 1e-9 && q.y_m.abs() < 1e-9, "{q:?}");
     assert_eq!(again.trajectory_to_share().len(), 1);
 }
+
+const T_TRUE: Pose2 = Pose2 {
+    x_m: 1.0,
+    y_m: -2.0,
+    yaw_rad: 0.4,
+};
+const WALLS_BETWEEN: f64 = 2.0;
+
+/// Fills neighbour 1 with edges measured through `WALLS_BETWEEN` walls the edges do not
+/// carry, and solves its DGORL with a walls closure that knows them (as seal's is).
+fn filled_peer(loc: &mut Localizer) {
+    let model = loc.model;
+    let p = loc.peer(1);
+    for k in 0..120u64 {
+        let s = k as f64 * 0.1;
+        let own = Pose2::new(s.cos() * 3.0, s.sin() * 2.0, s);
+        let peer = Pose2::new(4.0 - 0.05 * k as f64, 1.0 + (0.3 * s).sin(), 0.0);
+        let q = T_TRUE.transform_point(peer.x_m, peer.y_m);
+        let d = (own.x_m - q.0).hypot(own.y_m - q.1);
+        assert!(p.dgorl.add_edge(super::super::dgorl::RangeEdge {
+            tick: k,
+            own,
+            peer,
+            rssi_dbm: model.expected_rssi(d, WALLS_BETWEEN),
+            walls: 0.0,
+        }));
+    }
+    let walls = |_: (f64, f64), _: (f64, f64)| WALLS_BETWEEN;
+    assert!(p.dgorl.solve(&[T_TRUE], Some(&walls)) > 0);
+    let best = p.dgorl.best().unwrap().transform;
+    assert!(best.distance_to(&T_TRUE) < 0.05, "{best:?}");
+}
+
+fn match_at(t: Pose2, inliers: f64) -> MatchResult {
+    MatchResult {
+        transform: t,
+        score: inliers,
+        overlap: 300,
+        inlier_fraction: inliers,
+        evaluated: 1,
+    }
+}
+
+/// What the two-readings gate makes of a match at `t` with `inliers` from the window of
+/// the best hypothesis, with no frame yet.
+fn gate_outcome(t: Pose2, inliers: f64) -> (Option<FrameState>, LocalizerStats) {
+    gate_outcome_with(
+        LocalizerConfig::new(Localization::Seal, 0).with_two_readings_gate(),
+        t,
+        inliers,
+    )
+}
+
+fn gate_outcome_with(
+    cfg: LocalizerConfig,
+    t: Pose2,
+    inliers: f64,
+) -> (Option<FrameState>, LocalizerStats) {
+    use super::gate::MatchGate;
+    let mut loc = Localizer::new(cfg.clone(), BTreeMap::new());
+    filled_peer(&mut loc);
+    let walls = |_: (f64, f64), _: (f64, f64)| WALLS_BETWEEN;
+    let gate = MatchGate {
+        cfg: &cfg,
+        peer: 1,
+        walls: &walls,
+    };
+    let mut stats = LocalizerStats::default();
+    let frame = gate.accept(&mut stats, loc.peer(1), Some(0), match_at(t, inliers), None);
+    (frame, stats)
+}
+
+#[test]
+fn a_map_supported_frame_the_radio_keeps_ruling_out_loses_its_support() {
+    use super::gate::MatchGate;
+    let cfg = LocalizerConfig::new(Localization::Seal, 0).with_two_readings_gate();
+    let mut loc = Localizer::new(cfg.clone(), BTreeMap::new());
+    filled_peer(&mut loc);
+    let walls = |_: (f64, f64), _: (f64, f64)| WALLS_BETWEEN;
+    let gate = MatchGate {
+        cfg: &cfg,
+        peer: 1,
+        walls: &walls,
+    };
+    let wrong = Pose2::new(-1.0, -1.0, 0.0);
+    let mut frame = Some(FrameState {
+        transform: wrong,
+        confidence: 0.9,
+        sigma_m: 0.05,
+        map_supported: true,
+        used: true,
+    });
+    let mut stats = LocalizerStats::default();
+    // A correct re-match in between resets the count: one veto is not enough.
+    frame = gate.accept(&mut stats, loc.peer(1), None, match_at(wrong, 0.95), frame);
+    let right = gate.accept(&mut stats, loc.peer(1), None, match_at(T_TRUE, 0.95), frame);
+    assert!(right.is_some_and(|f| f.map_supported && f.transform == T_TRUE));
+    for k in 1..cfg.radio_vetoes_to_drop {
+        frame = gate.accept(&mut stats, loc.peer(1), None, match_at(wrong, 0.95), frame);
+        assert!(frame.is_some_and(|f| f.map_supported && f.used), "veto {k}");
+    }
+    assert_eq!(stats.frames_dropped_by_rssi, 0);
+    frame = gate.accept(&mut stats, loc.peer(1), None, match_at(wrong, 0.95), frame);
+    let f = frame.expect("a frame");
+    assert!(!f.map_supported && !f.used, "{f:?}");
+    assert_eq!(stats.frames_dropped_by_rssi, 1);
+    assert_eq!(
+        stats.matches_rejected_by_rssi,
+        1 + cfg.radio_vetoes_to_drop as u64
+    );
+}
+
+#[test]
+fn a_correct_match_through_walls_is_accepted() {
+    // The hypotheses were scored with the walls; the match is scored like the best
+    // hypothesis' transform, not without walls against a cost with them.
+    let (frame, stats) = gate_outcome(Pose2::new(1.0, -2.0, 0.4), 0.9);
+    let f = frame.expect("a frame");
+    assert!(f.map_supported && f.used, "{f:?}");
+    assert_eq!(
+        (stats.matches_accepted, stats.matches_rejected_by_rssi),
+        (1, 0)
+    );
+}
+
+#[test]
+fn a_look_alike_place_is_refused() {
+    // Few inliers: refused whatever the radio says.
+    let (frame, stats) = gate_outcome(Pose2::new(1.0, -2.0, 0.4), 0.7);
+    assert!(frame.is_none(), "{frame:?}");
+    assert_eq!(
+        (stats.matches_accepted, stats.matches_rejected_by_rssi),
+        (0, 0)
+    );
+    // Many inliers 4 m away from where the radio puts the neighbour: refused and counted.
+    let (frame, stats) = gate_outcome(Pose2::new(-1.0, -1.0, 0.0), 0.95);
+    assert!(frame.is_none(), "{frame:?}");
+    assert_eq!(
+        (stats.matches_accepted, stats.matches_rejected_by_rssi),
+        (0, 1)
+    );
+}
+
+#[test]
+fn the_default_gate_reads_the_match_without_the_walls_the_hypotheses_had() {
+    // The default's known flaw (see `gate::MatchGate`): the correct match between robots
+    // with walls between them is scored without walls against a cost with them.
+    let (frame, stats) =
+        gate_outcome_with(LocalizerConfig::new(Localization::Seal, 0), T_TRUE, 0.9);
+    assert!(frame.is_none(), "{frame:?}");
+    assert_eq!(
+        (stats.matches_accepted, stats.matches_rejected_by_rssi),
+        (0, 1)
+    );
+}
