@@ -205,12 +205,11 @@ impl Agent {
         let mut tracking = false;
         // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
         let mut share_delta = true;
-        let mut loc_cfg = LocalizerConfig::new(cfg.localization, me as u32);
+        let mut loc_cfg =
+            LocalizerConfig::new(cfg.localization, me as u32).with_gate_for_team(cfg.robots, None);
         for (name, value) in &cfg.tuning {
             if name == "match_gate" {
-                if *value != 0.0 {
-                    loc_cfg = loc_cfg.with_two_readings_gate();
-                }
+                loc_cfg = loc_cfg.with_gate_for_team(cfg.robots, Some(*value != 0.0));
             } else if name == "match_min_inliers" {
                 loc_cfg.match_min_inliers = *value;
             } else if name == "rssi_slack" {

@@ -20,21 +20,23 @@ use super::{FrameState, LocalizerConfig, LocalizerStats, PeerLoc, WallsFn};
 /// 2623 matches within 0.3 m of the true frame, 477 look-alikes) the default let only 1126
 /// correct ones through (and 30 look-alikes): the walls counted on the own map miss most
 /// walls in a large team, and DGORL's best hypothesis was within 0.5 m of the truth for
-/// only 947 of the correct matches. The two-readings gate (`radio_two_readings`,
-/// `SEAL_TUNE=match_gate=1`) scores both transforms alike under two readings of the walls
-/// — none, and the own map's — and rules a place out only when both say so, with inliers
+/// only 947 of the correct matches. The two-readings gate (`radio_two_readings`;
+/// `SEAL_TUNE=match_gate=0|1` forces it) scores both transforms alike under two readings
+/// of the walls — none, and the own map's — and rules a place out only when both say so,
+/// with inliers
 /// ≥ 0.8 (look-alikes matched with a median 0.65, correct ones 0.92): 2300 correct and 22
 /// look-alikes through. As a look-alike can still pass while the radio has few edges
 /// (generated house-s2000, 6 robots: one at 11 edges, 2 m off, held for the rest of the
 /// run), three re-matches in a row that the radio rules out take a map-supported frame's
-/// support away (`radio_vetoes_to_drop`). It is not the default: better in large teams
+/// support away (`radio_vetoes_to_drop`). It is the default from
+/// [`super::TWO_READINGS_MIN_ROBOTS`] robots on, off below: better in large teams
 /// (bookstore 12 robots seeds 101/102: mapping time 268.6 s / did not finish in 600 s →
 /// 208.6 / 183.0 s, ALE 1.20 / 1.41 → 0.66 / 0.69 m; office-s2017, 6 robots: ALE 4.22 →
 /// 0.26 m), worse with 3 robots (bookstore seeds 1–10: mean mapping time 141.7 → 149.5 s,
 /// wall F1 0.915 → 0.888, and on seeds 9 and 10 a look-alike held, ALE 0.11 / 0.06 →
-/// 0.70 / 0.39 m). The
-/// thresholds were chosen on bookstore 12 robots seed 101 and bookstore and small house
-/// with 3 robots seed 1; the rest were evaluation runs (README).
+/// 0.70 / 0.39 m); mixed at 6 robots. The thresholds were chosen on bookstore 12 robots
+/// seed 101 and bookstore and small house with 3 robots seed 1; the rest were evaluation
+/// runs (README).
 pub(super) struct MatchGate<'a> {
     pub(super) cfg: &'a LocalizerConfig,
     pub(super) peer: u32,

@@ -34,6 +34,12 @@ mod walls;
 
 pub use walls::count_walls;
 
+/// Teams of at least this many robots use the two-readings map-match gate by default:
+/// the line the solve back-off draws too (`backoff_min_neighbours` + 1), between the team
+/// sizes where the gate measured better (12 robots) and worse (3 robots); at 6 it was
+/// mixed (`gate::MatchGate`).
+pub const TWO_READINGS_MIN_ROBOTS: usize = 5;
+
 /// Walls between two points of the own frame (the map coupling of the RSSI model).
 type WallsFn<'a> = &'a dyn Fn((f64, f64), (f64, f64)) -> f64;
 
@@ -103,16 +109,16 @@ pub struct LocalizerConfig {
     /// hypothesis' by more than this (the map found a look-alike place the radio rules
     /// out; see `gate::MatchGate`).
     pub rssi_slack: f64,
-    /// The two-readings gate (`SEAL_TUNE=match_gate=1`; off by default, see
-    /// `gate::MatchGate` for why): the match's and the best hypothesis' costs are scored
-    /// alike, without walls and with the own map's, and the radio rules a place out only
-    /// when both readings do.
+    /// The two-readings gate (on in teams of [`TWO_READINGS_MIN_ROBOTS`] or more,
+    /// `SEAL_TUNE=match_gate=0|1` forces it; see `gate::MatchGate`): the match's and the
+    /// best hypothesis' costs are scored alike, without walls and with the own map's, and
+    /// the radio rules a place out only when both readings do.
     pub radio_two_readings: bool,
     /// A map-supported frame loses its support when this many re-matches in a row around
     /// it are ruled out by the radio (the map locked onto a look-alike before the radio
     /// had the edges to tell; a correct frame's re-match is ruled out now and then, not
-    /// in a row). 0 (the default) keeps a frame whatever the radio says later; 3 with
-    /// `SEAL_TUNE=match_gate=1`.
+    /// in a row). 0 keeps a frame whatever the radio says later (teams under
+    /// [`TWO_READINGS_MIN_ROBOTS`]); 3 with the two-readings gate.
     pub radio_vetoes_to_drop: u32,
     /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
     /// gp`). On by default (see the README for the measurements);
@@ -124,15 +130,31 @@ pub struct LocalizerConfig {
 }
 
 impl LocalizerConfig {
-    /// The two-readings gate with its thresholds (`SEAL_TUNE=match_gate=1`): inliers ≥
-    /// 0.8, the radio read with and without the own map's walls, three vetoes in a row
-    /// drop a map-supported frame.
+    /// The two-readings gate with its thresholds: inliers ≥ 0.8, the radio read with and
+    /// without the own map's walls, three vetoes in a row drop a map-supported frame.
     pub fn with_two_readings_gate(self) -> Self {
         Self {
             match_min_inliers: 0.8,
             radio_two_readings: true,
             radio_vetoes_to_drop: 3,
             ..self
+        }
+    }
+
+    /// The map-match gate for a team of `robots` (`SEAL_TUNE=match_gate=0|1` forces it):
+    /// the two-readings gate from [`TWO_READINGS_MIN_ROBOTS`] robots on, the single
+    /// reading below (see `gate::MatchGate` for the measurements behind the split).
+    pub fn with_gate_for_team(self, robots: usize, forced: Option<bool>) -> Self {
+        if forced.unwrap_or(robots >= TWO_READINGS_MIN_ROBOTS) {
+            self.with_two_readings_gate()
+        } else {
+            let d = Self::new(self.mode, self.me);
+            Self {
+                match_min_inliers: d.match_min_inliers,
+                radio_two_readings: d.radio_two_readings,
+                radio_vetoes_to_drop: d.radio_vetoes_to_drop,
+                ..self
+            }
         }
     }
 

@@ -191,3 +191,30 @@ fn the_default_gate_reads_the_match_without_the_walls_the_hypotheses_had() {
         (0, 1)
     );
 }
+
+#[test]
+fn large_teams_get_the_two_readings_gate_unless_forced() {
+    let base = LocalizerConfig::new(Localization::Seal, 0);
+    let gate = |c: &LocalizerConfig| {
+        (
+            c.radio_two_readings,
+            c.match_min_inliers,
+            c.radio_vetoes_to_drop,
+        )
+    };
+    let off = gate(&base);
+    let on = gate(&base.clone().with_two_readings_gate());
+    assert_ne!(off, on);
+    let team = |n: usize, forced: Option<bool>| gate(&base.clone().with_gate_for_team(n, forced));
+    assert_eq!(team(3, None), off);
+    assert_eq!(team(TWO_READINGS_MIN_ROBOTS - 1, None), off);
+    assert_eq!(team(TWO_READINGS_MIN_ROBOTS, None), on);
+    assert_eq!(team(12, None), on);
+    assert_eq!(team(12, Some(false)), off);
+    assert_eq!(team(3, Some(true)), on);
+    // Forcing it off restores the defaults after it was on.
+    let back = base
+        .with_two_readings_gate()
+        .with_gate_for_team(12, Some(false));
+    assert_eq!(gate(&back), off);
+}
