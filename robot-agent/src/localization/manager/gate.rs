@@ -33,7 +33,7 @@ use super::{FrameState, LocalizerConfig, LocalizerStats, PeerLoc, WallsFn};
 /// (bookstore 12 robots seeds 101/102: mapping time 268.6 s / did not finish in 600 s →
 /// 208.6 / 183.0 s, ALE 1.20 / 1.41 → 0.66 / 0.69 m; office-s2017, 6 robots: ALE 4.22 →
 /// 0.26 m), worse with 3 robots (bookstore seeds 1–10: mean mapping time 141.7 → 149.5 s,
-/// wall F1 0.915 → 0.888, and on seeds 9 and 10 a look-alike held, ALE 0.11 / 0.06 →
+/// wall F1 0.915 → 0.887, and on seeds 9 and 10 a look-alike held, ALE 0.11 / 0.06 →
 /// 0.70 / 0.39 m); mixed at 6 robots. The thresholds were chosen on bookstore 12 robots
 /// seed 101 and bookstore and small house with 3 robots seed 1; the rest were evaluation
 /// runs (README).
