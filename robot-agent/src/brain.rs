@@ -806,9 +806,9 @@ impl Brain {
             (Some(c), Some(_)) => Some(c),
             _ if !self.done && (self.spun_rad < std::f64::consts::TAU || self.plan_failed) => {
                 // No goal yet (or no plan possible): look around, never declare done. A
-                // robot already done stays done when a re-check cannot plan (its cell
-                // boxed in by a teammate parked next to it, say): a plan that cannot
-                // start shows no frontier, and the re-checks go on. Before, such a robot
+                // robot already done stays done when a re-check cannot plan (a wall a
+                // neighbour's map placed a little off drew over it, say): a plan that
+                // cannot start shows no frontier, and the re-checks go on. Before, such a robot
                 // turned on the spot, "exploring", and its team never finished (bookstore,
                 // 12 robots, seed 101: two robots from 80 s and 98 s to the 600 s cap).
                 Some((0.0, self.cfg.robot.max_omega_rps.abs()))

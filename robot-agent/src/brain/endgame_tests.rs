@@ -3,11 +3,9 @@
 use super::tests::{corridor, header, nf_config, view};
 use super::*;
 
-#[test]
-fn a_done_robot_resumes_only_when_two_rechecks_in_a_row_find_the_goal() {
-    let h = header();
-    let none = vec![f32::INFINITY; h.beams as usize];
-    let me = Pose2::new(0.3, 0.0, 0.0);
+/// A nearest-frontier brain (live layer off) that has looked around, in the test corridor
+/// with its west end walled off and its east end `east_open` cells open (0: closed).
+fn corridor_brain(east_open: i64) -> Brain {
     let mut brain = Brain::new(BrainConfig {
         live: LiveConfig {
             enabled: false,
@@ -15,19 +13,30 @@ fn a_done_robot_resumes_only_when_two_rechecks_in_a_row_find_the_goal() {
         },
         ..nf_config()
     });
-    // A closed corridor: nothing to explore.
-    corridor(&mut brain, 0);
+    walled_corridor(&mut brain, east_open);
+    brain.spun_rad = std::f64::consts::TAU;
+    brain
+}
+
+/// The test corridor with its west end walled off.
+fn walled_corridor(brain: &mut Brain, east_open: i64) {
+    corridor(brain, east_open);
     for gy in -12i64..=12 {
         brain.map_mut().own_mut().set_cell(-40, gy, 60);
     }
-    brain.spun_rad = std::f64::consts::TAU;
+}
+
+#[test]
+fn a_done_robot_resumes_only_when_two_rechecks_in_a_row_find_the_goal() {
+    let h = header();
+    let none = vec![f32::INFINITY; h.beams as usize];
+    let me = Pose2::new(0.3, 0.0, 0.0);
+    // A closed corridor: nothing to explore.
+    let mut brain = corridor_brain(0);
     let d = brain.decide(0, me, view(&h, &none).as_ref(), &[]);
     assert!(d.done, "{d:?}");
     // The east end opens (a neighbour's map, say).
-    corridor(&mut brain, 20);
-    for gy in -12i64..=12 {
-        brain.map_mut().own_mut().set_cell(-40, gy, 60);
-    }
+    walled_corridor(&mut brain, 20);
     let period = brain.config().replan_period_ticks as u64;
     let mut resumed_at = None;
     let mut pending = 0;
@@ -182,18 +191,7 @@ fn a_done_robot_whose_recheck_cannot_plan_stays_done() {
     let h = header();
     let none = vec![f32::INFINITY; h.beams as usize];
     let me = Pose2::new(0.3, 0.0, 0.0);
-    let mut brain = Brain::new(BrainConfig {
-        live: LiveConfig {
-            enabled: false,
-            ..LiveConfig::default()
-        },
-        ..nf_config()
-    });
-    corridor(&mut brain, 0);
-    for gy in -12i64..=12 {
-        brain.map_mut().own_mut().set_cell(-40, gy, 60);
-    }
-    brain.spun_rad = std::f64::consts::TAU;
+    let mut brain = corridor_brain(0);
     let d = brain.decide(0, me, view(&h, &none).as_ref(), &[]);
     assert!(d.done, "{d:?}");
     // A neighbour's map placed a little off draws a wall over the robot, so no re-check
@@ -214,10 +212,7 @@ fn a_done_robot_whose_recheck_cannot_plan_stays_done() {
     }
     assert!(brain.plan_failed, "the re-checks could not plan");
     // The wall goes (the map re-placed) and the east end opens: the robot resumes.
-    corridor(&mut brain, 20);
-    for gy in -12i64..=12 {
-        brain.map_mut().own_mut().set_cell(-40, gy, 60);
-    }
+    walled_corridor(&mut brain, 20);
     let resumed = (3 * period + 1..=6 * period)
         .any(|tick| !brain.decide(tick, me, view(&h, &none).as_ref(), &[]).done);
     assert!(resumed, "a reachable frontier still ends done");
@@ -228,16 +223,8 @@ fn a_robot_whose_body_a_teammate_mapped_as_a_wall_still_plans() {
     let h = header();
     let none = vec![f32::INFINITY; h.beams as usize];
     let me = Pose2::new(0.3, 0.0, 0.0);
-    let mut brain = Brain::new(BrainConfig {
-        live: LiveConfig {
-            enabled: false,
-            ..LiveConfig::default()
-        },
-        ..nf_config()
-    });
     // The corridor's east end is open: a frontier to go to.
-    corridor(&mut brain, 20);
-    brain.spun_rad = std::f64::consts::TAU;
+    let mut brain = corridor_brain(20);
     // The 0.2 m block a teammate's lidar saw of the robot's body, on the robot itself.
     for gx in 4..=7 {
         for gy in -2..=1 {

@@ -63,10 +63,29 @@ fn filled_peer(loc: &mut Localizer) {
             walls: 0.0,
         }));
     }
-    let walls = |_: (f64, f64), _: (f64, f64)| WALLS_BETWEEN;
-    assert!(p.dgorl.solve(&[T_TRUE], Some(&walls)) > 0);
+    assert!(p.dgorl.solve(&[T_TRUE], Some(&walls_between)) > 0);
     let best = p.dgorl.best().unwrap().transform;
     assert!(best.distance_to(&T_TRUE) < 0.05, "{best:?}");
+}
+
+/// The walls between any two points: `WALLS_BETWEEN` (what the own map counts).
+fn walls_between(_: (f64, f64), _: (f64, f64)) -> f64 {
+    WALLS_BETWEEN
+}
+
+/// A seal localizer with neighbour 1 filled ([`filled_peer`]).
+fn gated_localizer(cfg: &LocalizerConfig) -> Localizer {
+    let mut loc = Localizer::new(cfg.clone(), BTreeMap::new());
+    filled_peer(&mut loc);
+    loc
+}
+
+fn gate_of(cfg: &LocalizerConfig) -> super::gate::MatchGate<'_> {
+    super::gate::MatchGate {
+        cfg,
+        peer: 1,
+        walls: &walls_between,
+    }
 }
 
 fn match_at(t: Pose2, inliers: f64) -> MatchResult {
@@ -94,15 +113,8 @@ fn gate_outcome_with(
     t: Pose2,
     inliers: f64,
 ) -> (Option<FrameState>, LocalizerStats) {
-    use super::gate::MatchGate;
-    let mut loc = Localizer::new(cfg.clone(), BTreeMap::new());
-    filled_peer(&mut loc);
-    let walls = |_: (f64, f64), _: (f64, f64)| WALLS_BETWEEN;
-    let gate = MatchGate {
-        cfg: &cfg,
-        peer: 1,
-        walls: &walls,
-    };
+    let mut loc = gated_localizer(&cfg);
+    let gate = gate_of(&cfg);
     let mut stats = LocalizerStats::default();
     let frame = gate.accept(&mut stats, loc.peer(1), Some(0), match_at(t, inliers), None);
     (frame, stats)
@@ -110,16 +122,9 @@ fn gate_outcome_with(
 
 #[test]
 fn a_map_supported_frame_the_radio_keeps_ruling_out_loses_its_support() {
-    use super::gate::MatchGate;
     let cfg = LocalizerConfig::new(Localization::Seal, 0).with_two_readings_gate();
-    let mut loc = Localizer::new(cfg.clone(), BTreeMap::new());
-    filled_peer(&mut loc);
-    let walls = |_: (f64, f64), _: (f64, f64)| WALLS_BETWEEN;
-    let gate = MatchGate {
-        cfg: &cfg,
-        peer: 1,
-        walls: &walls,
-    };
+    let mut loc = gated_localizer(&cfg);
+    let gate = gate_of(&cfg);
     let wrong = Pose2::new(-1.0, -1.0, 0.0);
     let mut frame = Some(FrameState {
         transform: wrong,
@@ -152,7 +157,7 @@ fn a_map_supported_frame_the_radio_keeps_ruling_out_loses_its_support() {
 fn a_correct_match_through_walls_is_accepted() {
     // The hypotheses were scored with the walls; the match is scored like the best
     // hypothesis' transform, not without walls against a cost with them.
-    let (frame, stats) = gate_outcome(Pose2::new(1.0, -2.0, 0.4), 0.9);
+    let (frame, stats) = gate_outcome(T_TRUE, 0.9);
     let f = frame.expect("a frame");
     assert!(f.map_supported && f.used, "{f:?}");
     assert_eq!(
@@ -164,13 +169,14 @@ fn a_correct_match_through_walls_is_accepted() {
 #[test]
 fn a_look_alike_place_is_refused() {
     // Few inliers: refused whatever the radio says.
-    let (frame, stats) = gate_outcome(Pose2::new(1.0, -2.0, 0.4), 0.7);
+    let (frame, stats) = gate_outcome(T_TRUE, 0.7);
     assert!(frame.is_none(), "{frame:?}");
     assert_eq!(
         (stats.matches_accepted, stats.matches_rejected_by_rssi),
         (0, 0)
     );
-    // Many inliers 4 m away from where the radio puts the neighbour: refused and counted.
+    // Many inliers 2.2 m and 23° away from where the radio puts the neighbour (nearer to
+    // the own path than the RSSI allows under either reading): refused and counted.
     let (frame, stats) = gate_outcome(Pose2::new(-1.0, -1.0, 0.0), 0.95);
     assert!(frame.is_none(), "{frame:?}");
     assert_eq!(
