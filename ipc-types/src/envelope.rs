@@ -78,6 +78,8 @@ pub struct FrameEstimate {
     pub robot: u32,
     pub transform: Pose2,
     pub confidence: f32,
+    /// Confirmed by the sender's map matching (what a teammate may relay).
+    pub map_supported: bool,
 }
 
 /// The body of a share envelope.
@@ -332,6 +334,7 @@ mod tests {
                 robot: 2,
                 transform: Pose2::new(0.5, 0.8, -0.1),
                 confidence: 0.9,
+                map_supported: true,
             }],
             pose_confidence: 0.7,
         }

@@ -143,6 +143,7 @@ pub fn valid_body(rng: &mut impl Rng, ctx: &Ctx, header: &EnvelopeHeader) -> Sha
                 robot: rng.gen_range(0..ctx.robots),
                 transform: plausible_pose(rng),
                 confidence: rng.gen_range(0.0..=1.0),
+                map_supported: rng.gen_bool(0.5),
             })
             .collect(),
         pose_confidence: rng.gen_range(0.0..=1.0),
@@ -328,6 +329,7 @@ pub fn hostile_frames(rng: &mut impl Rng, ctx: &Ctx) -> (EnvelopeHeader, ShareBo
                 2 => 1.0 + f32::EPSILON,
                 _ => rng.gen_range(0.0..=1.0),
             },
+            map_supported: rng.gen_bool(0.5),
         })
         .collect();
     (header, body)

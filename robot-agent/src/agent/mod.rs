@@ -216,6 +216,12 @@ impl Agent {
                 loc_cfg.rssi_slack = *value;
             } else if name == "radio_vetoes_to_drop" {
                 loc_cfg.radio_vetoes_to_drop = *value as u32;
+            } else if name == "track_supported" {
+                loc_cfg.track_supported_in_large_teams = *value != 0.0;
+            } else if name == "relay_frames" {
+                loc_cfg.relay_frames = *value != 0.0;
+            } else if name == "quiet_backoff" {
+                loc_cfg.max_quiet_backoff = value.max(1.0) as u64;
             } else if name == "loop_closure" {
                 loop_closure = *value != 0.0;
             } else if name == "tracking" {

@@ -164,6 +164,9 @@ impl Agent {
             matches_accepted = st.matches_accepted,
             matches_rejected_by_rssi = st.matches_rejected_by_rssi,
             frames_dropped_by_rssi = st.frames_dropped_by_rssi,
+            frames_applied = st.frames_applied,
+            frames_reweighted = st.frames_reweighted,
+            relayed_frames = st.relayed_frames,
             scans_rejected = self.scans_rejected,
             "localization summary"
         );

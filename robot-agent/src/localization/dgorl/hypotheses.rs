@@ -24,11 +24,15 @@ pub(super) struct Cluster {
 impl Dgorl {
     /// Distance of the placed reference point if `a` and `b` are one hypothesis.
     pub(super) fn same(&self, a: &Vector3<f64>, b: &Vector3<f64>, refp: (f64, f64)) -> Option<f64> {
+        // The yaw test first: it is cheap, and most pairs fail it.
+        let dyaw = normalize_angle(a[2] - b[2]).abs();
+        if dyaw.is_nan() || dyaw > self.cfg.cluster_yaw_rad {
+            return None;
+        }
         let pa = place(a, refp);
         let pb = place(b, refp);
         let d = (pa.0 - pb.0).hypot(pa.1 - pb.1);
-        let dyaw = normalize_angle(a[2] - b[2]).abs();
-        (d <= self.cfg.cluster_radius_m && dyaw <= self.cfg.cluster_yaw_rad).then_some(d)
+        (d <= self.cfg.cluster_radius_m).then_some(d)
     }
 
     /// Greedy clustering, cheapest first (stable: equal costs keep the candidate order); each

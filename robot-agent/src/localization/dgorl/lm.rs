@@ -84,7 +84,10 @@ impl<'a> Residuals<'a> {
             let d2 = dx * dx + dy * dy;
             let r = b + self.ks * 0.5 * d2.max(MIN_RANGE_SQ).ln();
             let u = r * r / self.c2;
-            cost += self.c2 * u.ln_1p();
+            // ln(1 + u), not `ln_1p`: u ≥ 0, so the sum loses nothing that matters, and
+            // glibc's `log` is several times faster than its `log1p` (which was 17 % of an
+            // agent's CPU in a 16-robot team, issue 15).
+            cost += self.c2 * (1.0 + u).ln();
             let w = 1.0 / (1.0 + u);
             wr2 += w * r * r;
             if d2 > MIN_RANGE_SQ {

@@ -141,8 +141,8 @@ impl Dgorl {
         coarse_reps
     }
 
-    /// The refinement starts: the current hypotheses (with their index), the finite
-    /// `extra_inits`, then the coarse survivors no start covers yet.
+    /// The refinement starts: the current hypotheses (with their index), then the finite
+    /// `extra_inits` and the coarse survivors that no start covers yet.
     fn starts(
         &self,
         extra_inits: &[Pose2],
@@ -155,8 +155,14 @@ impl Dgorl {
                 starts.push((to_vec(&hyp.transform), Some(h)));
             }
         }
+        // An extra init inside a basin a start already covers would converge into the
+        // same cluster: in a large team most of them do (every neighbour relays its frame
+        // of this one), and each costs a full LM with wall rounds (issue 15).
         for t in extra_inits.iter().filter(|t| t.is_finite()) {
-            starts.push((to_vec(t), None));
+            let x = to_vec(t);
+            if !starts.iter().any(|(s, _)| self.same(s, &x, refp).is_some()) {
+                starts.push((x, None));
+            }
         }
         for x in coarse_reps {
             if !starts.iter().any(|(s, _)| self.same(s, &x, refp).is_some()) {

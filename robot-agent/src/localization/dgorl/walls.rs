@@ -7,7 +7,6 @@ use std::cell::RefCell;
 use nalgebra::Vector3;
 
 use super::edges::Obs;
-use super::lm::place;
 
 /// A walls closure: wall count between our position and the neighbour's placed position.
 pub(super) type WallsFn<'a> = dyn Fn((f64, f64), (f64, f64)) -> f64 + 'a;
@@ -48,10 +47,12 @@ impl<'a, 'f> WallOracle<'a, 'f> {
     pub(super) fn walls_at(&self, obs: &[Obs], x: &Vector3<f64>) -> Vec<f64> {
         let qm = self.quantum;
         let mut memo = self.memo.borrow_mut();
+        // `place` of every edge under the same `x`: one sin/cos for all of them.
+        let (s, c) = x[2].sin_cos();
         obs.iter()
             .enumerate()
             .map(|(i, o)| {
-                let q = place(x, (o.px, o.py));
+                let q = (x[0] + c * o.px - s * o.py, x[1] + s * o.px + c * o.py);
                 if qm == 0.0 {
                     return self.ask(o, q);
                 }

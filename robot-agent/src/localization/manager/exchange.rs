@@ -128,19 +128,22 @@ impl Localizer {
             .collect()
     }
 
-    /// The frames this agent uses, for the neighbours' triple consistency.
+    /// The frames this agent uses, for the neighbours' triple consistency and relays (not
+    /// the frames it relays itself).
     pub fn frames_to_share(&self) -> Vec<FrameEstimate> {
         if !self.estimates_frames() {
             return Vec::new();
         }
         self.peers
             .iter()
+            .filter(|(_, p)| p.relayed_via.is_none())
             .filter_map(|(&id, p)| {
                 let f = p.frame.filter(|f| f.used)?;
                 Some(FrameEstimate {
                     robot: id,
                     transform: f.transform,
                     confidence: f.confidence.clamp(0.0, 1.0) as f32,
+                    map_supported: f.map_supported,
                 })
             })
             .collect()

@@ -5,6 +5,7 @@ use ipc_types::config::Localization;
 use ipc_types::tiles::TileStore;
 use ipc_types::Pose2;
 use nalgebra::Matrix3;
+use tracing::{debug, info};
 
 use super::super::dgorl::Hypothesis;
 use super::super::field::LikelihoodField;
@@ -29,13 +30,7 @@ impl Localizer {
                 let _s = profile::scope(Stage::FrameSolve);
                 self.solve_peer(id, team, &mut own_field);
             }
-            let base = self.cfg.solve_period_ticks.max(1);
-            let backoff = if self.peers.len() >= self.cfg.backoff_min_neighbours {
-                self.cfg.max_solve_backoff.max(1)
-            } else {
-                1
-            };
-            let max_interval = base * backoff;
+            let large = self.peers.len() >= self.cfg.backoff_min_neighbours;
             let Some(p) = self.peers.get_mut(&id) else {
                 continue;
             };
@@ -54,13 +49,18 @@ impl Localizer {
                 _ => true,
             };
             let supported = p.frame.is_some_and(|f| f.map_supported && f.used);
-            p.solve_interval = if supported && !changed {
-                (p.solve_interval * 2).clamp(base, max_interval)
-            } else {
-                base
+            let settled = match (changed, supported, p.quiet) {
+                (false, true, _) => Settled::Supported,
+                (false, false, true) => Settled::Quiet,
+                _ => Settled::Moved,
             };
+            p.solve_interval = next_interval(&self.cfg, large, p.solve_interval, settled);
             p.next_solve = Some(tick + p.solve_interval);
             if changed {
+                self.stats.frames_applied += 1;
+                let same_place =
+                    matches!((want, p.applied), (Some((t, _)), Some((t0, _))) if t == t0);
+                self.stats.frames_reweighted += u64::from(same_place);
                 match want {
                     Some((t, c)) => {
                         team.set_neighbour_estimate(id, t, c);
@@ -109,6 +109,7 @@ impl Localizer {
         let mut extra = self.relayed_transforms(id);
         let own = team.own();
         let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
+        let large = self.peers.len() >= self.cfg.backoff_min_neighbours;
         let Some(p) = self.peers.get_mut(&id) else {
             return;
         };
@@ -121,7 +122,8 @@ impl Localizer {
         p.new_edges = 0;
         let walls: Option<WallsFn> = if seal { Some(&walls_fn) } else { None };
         let supported = p.frame.is_some_and(|f| f.map_supported);
-        let search = !supported || p.since_search + 1 >= self.cfg.search_every.max(1);
+        let search = wants_search(&self.cfg, large, supported, p.quiet, p.since_search);
+        let before = p.dgorl.best().map(|h| h.transform);
         let n = if search {
             p.since_search = 0;
             self.stats.searches += 1;
@@ -141,16 +143,58 @@ impl Localizer {
             frame = dgorl_frame(&self.cfg, &mut p.recent, &hyps[0], frame);
         }
         if seal {
-            if let Some(store) = team.neighbour_store(id) {
-                let _s = profile::scope(Stage::MapMatch);
-                frame = self.map_coupling(id, store, team, own_field, &hyps, frame);
+            let relay = (large && self.cfg.relay_frames)
+                .then(|| self.relayed_frame(id))
+                .flatten();
+            match team.neighbour_store(id) {
+                Some(store) => {
+                    let _s = profile::scope(Stage::MapMatch);
+                    frame = self.map_coupling(id, store, team, own_field, &hyps, frame, relay);
+                }
+                None => self.clear_relay(id),
             }
-            // Seal uses a frame before the maps confirm it only when DGORL alone is sure.
+            // Seal uses a frame before the maps confirm it only when DGORL alone is sure
+            // or (large teams) a teammate's map-supported frames place it.
         }
         let Some(p) = self.peers.get_mut(&id) else {
             return;
         };
+        let after = p.dgorl.best().map(|h| h.transform);
+        p.quiet = is_quiet(&self.cfg, before, after, frame);
         p.frame = frame;
+    }
+
+    /// The best frame of `id` through a third robot k (large teams, seal): our used,
+    /// map-supported frame of k composed with k's map-supported frame of `id`, `(T_sk ∘
+    /// T_kj, confidence = c_sk·c_kj, k)` with the highest confidence of at least
+    /// `relay_min_confidence` (ties: the lowest k). A relayed frame is not relayed on (k's
+    /// shared frames exclude its own relays), so errors do not travel around the team.
+    pub(super) fn relayed_frame(&self, id: u32) -> Option<(Pose2, f64, u32)> {
+        let mut best: Option<(Pose2, f64, u32)> = None;
+        for (&k, pk) in &self.peers {
+            if k == id || pk.relayed_via.is_some() {
+                continue;
+            }
+            let Some(f) = pk.frame.filter(|f| f.used && f.map_supported) else {
+                continue;
+            };
+            for fe in pk.frames_of_peer.iter().filter(|fe| fe.robot == id) {
+                let c = f.confidence * (fe.confidence as f64).clamp(0.0, 1.0);
+                let t = f.transform.compose(&fe.transform);
+                let better = best.is_none_or(|(_, b, _)| c > b);
+                if fe.map_supported && c >= self.cfg.relay_min_confidence && better && t.is_finite()
+                {
+                    best = Some((t, c, k));
+                }
+            }
+        }
+        best
+    }
+
+    fn clear_relay(&mut self, id: u32) {
+        if let Some(p) = self.peers.get_mut(&id) {
+            p.relayed_via = None;
+        }
     }
 
     /// Transforms through a third robot k: odom_self_from_odom_j = T_sk ∘ T_kj.
@@ -173,8 +217,10 @@ impl Localizer {
     }
 
     /// The map coupling of a solve (seal): matches the neighbour's map `store` against the
-    /// own map around the frame or the hypotheses, re-weights the hypotheses by the map
-    /// support and, if the best match is accepted, returns its map-supported frame.
+    /// own map around the frame, the relayed frame or the hypotheses, re-weights the
+    /// hypotheses by the map support and, if the best match is accepted, returns its
+    /// map-supported frame; else a relayed frame the radio does not rule out is used.
+    #[allow(clippy::too_many_arguments)]
     fn map_coupling(
         &mut self,
         id: u32,
@@ -183,13 +229,14 @@ impl Localizer {
         own_field: &mut Option<LikelihoodField>,
         hyps: &[Hypothesis],
         frame: Option<FrameState>,
+        relay: Option<(Pose2, f64, u32)>,
     ) -> Option<FrameState> {
         let points = mapmatch::occupied_points_of_store(store, self.cfg.match_points);
         if points.len() < self.cfg.match_min_overlap {
-            return frame;
+            return self.adopt_relay(id, team, frame, relay);
         }
         let field = own_field.get_or_insert_with(|| own_likelihood_field(team));
-        let windows = match_windows(frame, hyps);
+        let windows = match_windows(frame, hyps, relay.map(|r| r.0));
         let mcfg = MatchConfig::default();
         let mut best: Option<(Option<usize>, MatchResult)> = None;
         let mut log_lik = vec![0.0; hyps.len()];
@@ -219,10 +266,152 @@ impl Localizer {
             peer: id,
             walls: &walls_fn,
         };
-        match best {
+        let frame = match best {
             Some((h, m)) => gate.accept(&mut self.stats, p, h, m, frame),
             None => frame,
+        };
+        self.adopt_relay(id, team, frame, relay)
+    }
+
+    /// A frame the maps did not support, replaced by the relayed one unless the radio
+    /// rules that out (both readings of the two-readings gate); a relay that starts or
+    /// ends is logged.
+    fn adopt_relay(
+        &mut self,
+        id: u32,
+        team: &TeamMap,
+        frame: Option<FrameState>,
+        relay: Option<(Pose2, f64, u32)>,
+    ) -> Option<FrameState> {
+        let Some(p) = self.peers.get_mut(&id) else {
+            return frame;
+        };
+        let was = p.relayed_via;
+        let relay = relay.filter(|_| !frame.is_some_and(|f| f.map_supported));
+        let own = team.own();
+        let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
+        let gate = MatchGate {
+            cfg: &self.cfg,
+            peer: id,
+            walls: &walls_fn,
+        };
+        let allowed = relay.filter(|(t, _, _)| gate.radio_allows(p, t));
+        p.relayed_via = allowed.map(|r| r.2);
+        match (was, relay, allowed) {
+            (None, Some(_), Some((t, c, k))) => info!(
+                peer = id,
+                via = k,
+                x_m = t.x_m,
+                y_m = t.y_m,
+                yaw_rad = t.yaw_rad,
+                confidence = c,
+                "frame taken through a teammate: no map match of our own yet"
+            ),
+            (None, Some((t, _, k)), None) => debug!(
+                peer = id,
+                via = k,
+                x_m = t.x_m,
+                y_m = t.y_m,
+                "relayed frame refused: the radio rules the place out"
+            ),
+            (Some(k), _, None) => info!(
+                peer = id,
+                via = k,
+                "relayed frame no longer used: matched, refused by the radio or gone"
+            ),
+            _ => {}
         }
+        let Some((t, c, _)) = allowed else {
+            return frame;
+        };
+        self.stats.relayed_frames += u64::from(was.is_none());
+        // Small changes of the chain keep the transform: not worth re-placing the map.
+        let t = match frame {
+            Some(f)
+                if was.is_some()
+                    && f.transform.distance_to(&t) < 0.02
+                    && ipc_types::frames::normalize_angle(f.transform.yaw_rad - t.yaw_rad)
+                        .abs()
+                        < 0.005 =>
+            {
+                f.transform
+            }
+            _ => t,
+        };
+        Some(FrameState {
+            transform: t,
+            confidence: c,
+            sigma_m: 0.1,
+            map_supported: false,
+            used: true,
+        })
+    }
+}
+
+/// Whether a frame's solve searches (multi-start, wall pattern search) or only tracks its
+/// hypotheses: a frame without map support searches unless its last solve was quiet in a
+/// large team (`max_quiet_backoff`); a supported one every `search_every` solves, never
+/// in a large team (`track_supported_in_large_teams`); a quiet one too every
+/// `search_every` solves.
+pub(super) fn wants_search(
+    cfg: &LocalizerConfig,
+    large: bool,
+    supported: bool,
+    quiet: bool,
+    since_search: u64,
+) -> bool {
+    let due = since_search + 1 >= cfg.search_every.max(1);
+    if supported {
+        due && !(large && cfg.track_supported_in_large_teams)
+    } else {
+        due || !(large && cfg.max_quiet_backoff > 1 && quiet)
+    }
+}
+
+/// How a frame came out of its solve, for the interval to the next one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Settled {
+    /// What the team map uses changed, or the frame is neither supported nor quiet.
+    Moved,
+    /// Map-supported and used, unchanged.
+    Supported,
+    /// Without map support, quiet ([`is_quiet`]).
+    Quiet,
+}
+
+/// The interval (ticks) to a frame's next solve after one that left it `settled`: the base
+/// period after a change; doubled, up to `max_solve_backoff` periods for a supported frame
+/// and `max_quiet_backoff` periods for a quiet one, in teams with at least
+/// `backoff_min_neighbours` neighbours (`large`).
+pub(super) fn next_interval(
+    cfg: &LocalizerConfig,
+    large: bool,
+    prev: u64,
+    settled: Settled,
+) -> u64 {
+    let base = cfg.solve_period_ticks.max(1);
+    let cap = match settled {
+        Settled::Moved => 1,
+        _ if !large => 1,
+        Settled::Supported => cfg.max_solve_backoff.max(1),
+        Settled::Quiet => cfg.max_quiet_backoff.max(1),
+    };
+    (prev * 2).clamp(base, base * cap)
+}
+
+/// A solve was quiet when the frame stayed without map support and the best hypothesis,
+/// there before and after, moved by at most `stable_m`: re-solving it soon with a search
+/// would most likely find the same.
+pub(super) fn is_quiet(
+    cfg: &LocalizerConfig,
+    before: Option<Pose2>,
+    after: Option<Pose2>,
+    frame: Option<FrameState>,
+) -> bool {
+    let unsupported = frame.is_some_and(|f| !f.map_supported);
+    match (before, after) {
+        (Some(a), Some(b)) => unsupported && a.distance_to(&b) <= cfg.stable_m,
+        _ => false,
     }
 }
 
@@ -261,11 +450,13 @@ fn dgorl_frame(
 }
 
 /// The map-matching windows: a narrow one around a map-supported frame, else one around
-/// each of the first three hypotheses (beyond the best only those with some belief), sized
+/// the relayed frame (see `Localizer::relayed_frame`), else one around each of the first
+/// three hypotheses (beyond the best only those with some belief), sized
 /// by their covariance.
 fn match_windows(
     frame: Option<FrameState>,
     hyps: &[Hypothesis],
+    relay: Option<Pose2>,
 ) -> Vec<(Option<usize>, SearchWindow)> {
     let mut windows: Vec<(Option<usize>, SearchWindow)> = Vec::new();
     if let Some(f) = frame.filter(|f| f.map_supported) {
@@ -275,6 +466,16 @@ fn match_windows(
                 center: f.transform,
                 half_xy_m: 0.3,
                 half_yaw_rad: 4f64.to_radians(),
+            },
+        ));
+    } else if let Some(t) = relay {
+        // Two map-supported frames composed: a little wider than a re-match.
+        windows.push((
+            None,
+            SearchWindow {
+                center: t,
+                half_xy_m: 0.5,
+                half_yaw_rad: 6f64.to_radians(),
             },
         ));
     } else {

@@ -158,6 +158,11 @@ impl MatchGate<'_> {
         );
     }
 
+    /// Whether the radio allows the neighbour's frame at `t` (see [`Self::radio_excess`]).
+    pub(super) fn radio_allows(&self, p: &PeerLoc, t: &Pose2) -> bool {
+        self.radio_excess(p, t).is_none()
+    }
+
     /// `Some((no walls, own map's walls))`, the two cost excesses of `t` over the best
     /// hypothesis, when both exceed `rssi_slack`; `None` when the radio allows `t` (or
     /// there is no hypothesis). The walls are counted only when the first reading fails.

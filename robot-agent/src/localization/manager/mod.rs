@@ -69,6 +69,15 @@ pub struct LocalizerConfig {
     /// back-off made the restarted team take 120 ticks instead of < 40 to be done again —
     /// a cause not yet understood (issue 15 note).
     pub backoff_min_neighbours: usize,
+    /// In the same large teams, a frame without map support whose last solve was *quiet*
+    /// (its best hypothesis moved by at most `stable_m` and the maps confirmed nothing) is
+    /// re-solved at twice the previous interval too, up to this many times
+    /// `solve_period_ticks` (4: 20 s), and its next solve only tracks the hypotheses
+    /// unless `search_every` solves have passed since the last search. At 16 robots the
+    /// searches of such frames (pairs whose maps never overlap, robots that are done) were
+    /// most of an agent's frame-solve CPU (issue 15: solves by need). 1 turns this quiet
+    /// schedule off (`SEAL_TUNE=quiet_backoff=1`).
+    pub max_quiet_backoff: u64,
     /// At most this many neighbours' frames are solved in one tick; the others wait for
     /// the next ticks, most overdue first (bounds one tick's cost in a large team, where
     /// the lockstep clock would wait for it). Default 1.
@@ -80,6 +89,12 @@ pub struct LocalizerConfig {
     /// bookstore (3 robots, seed 101) the full search was 9.7 of 39 ms of an agent's CPU
     /// per simulated second (issue 15).
     pub search_every: u64,
+    /// In teams with at least `backoff_min_neighbours` neighbours a map-supported frame is
+    /// only tracked, never searched: the maps place it, the hypotheses only cross-check
+    /// it, and with 15 neighbours these searches were a third of an agent's DGORL CPU
+    /// (issue 15). `SEAL_TUNE=track_supported=0` searches them every `search_every`
+    /// solves as small teams do.
+    pub track_supported_in_large_teams: bool,
     /// Ticks of own-pose history (and of RSSI waiting for a neighbour's pose) kept: 300 =
     /// 60 s, far longer than a share round trip.
     pub history_ticks: u64,
@@ -120,6 +135,18 @@ pub struct LocalizerConfig {
     /// in a row). 0 keeps a frame whatever the radio says later (teams under
     /// [`TWO_READINGS_MIN_ROBOTS`]); 3 with the two-readings gate.
     pub radio_vetoes_to_drop: u32,
+    /// In teams with at least `backoff_min_neighbours` neighbours, a neighbour's frame
+    /// without map support of its own is taken through a teammate (`Localizer::relayed_frame`):
+    /// matched in a narrow window around the composed transform and, until a match
+    /// confirms it, used as it is unless the radio rules it out. In a large team most
+    /// pairs' own maps never overlap, so without it an agent fused only part of the
+    /// team's maps and kept chasing frontiers its teammates had explored (issue 15,
+    /// item 4). Off by default: it made the frames better (bookstore, 16 robots, seed
+    /// 101: ALE 1.27 → 0.41 m) but the runs longer (193.6 → 220.0 s; 12 robots: 193.6 →
+    /// 367.6 s); `SEAL_TUNE=relay_frames=1` turns it on (see the README).
+    pub relay_frames: bool,
+    /// A relayed frame needs at least this product of the two frames' confidences.
+    pub relay_min_confidence: f64,
     /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
     /// gp`). On by default (see the README for the measurements);
     /// `SEAL_TUNE=loop_closure=0` turns it off.
@@ -169,8 +196,10 @@ impl LocalizerConfig {
             solve_period_ticks: 25,
             max_solve_backoff: 8,
             backoff_min_neighbours: 4,
+            max_quiet_backoff: 4,
             max_solves_per_tick: 1,
             search_every: 4,
+            track_supported_in_large_teams: true,
             history_ticks: 300,
             share_points: 10,
             fuse_min_belief: 0.9,
@@ -184,6 +213,8 @@ impl LocalizerConfig {
             rssi_slack: 30.0,
             radio_two_readings: false,
             radio_vetoes_to_drop: 0,
+            relay_frames: false,
+            relay_min_confidence: 0.5,
             loop_closure: true,
             tracking: false,
         }
@@ -241,6 +272,11 @@ struct PeerLoc {
     solve_interval: u64,
     /// Solves since the last full DGORL search (see [`LocalizerConfig::search_every`]).
     since_search: u64,
+    /// The last solve left an unsupported frame where it was (see
+    /// [`LocalizerConfig::max_quiet_backoff`]).
+    quiet: bool,
+    /// The frame is relayed through this teammate ([`LocalizerConfig::relay_frames`]).
+    relayed_via: Option<u32>,
 }
 
 /// Counters of what the localization did (for logs and tests).
@@ -260,6 +296,12 @@ pub struct LocalizerStats {
     pub matches_rejected_by_rssi: u64,
     /// Map-supported frames dropped by the radio ([`LocalizerConfig::radio_vetoes_to_drop`]).
     pub frames_dropped_by_rssi: u64,
+    /// Frames set on (or taken off) the team map: each re-places that neighbour's tiles.
+    pub frames_applied: u64,
+    /// … of them with the same transform, only the fusion weight changed.
+    pub frames_reweighted: u64,
+    /// Times a neighbour's frame started to be taken through a teammate.
+    pub relayed_frames: u64,
 }
 
 /// The localization of one agent.
@@ -410,6 +452,8 @@ impl Localizer {
             next_solve: None,
             solve_interval: 0,
             since_search: 0,
+            quiet: false,
+            relayed_via: None,
         })
     }
 

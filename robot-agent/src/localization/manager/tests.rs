@@ -1,4 +1,7 @@
+use super::frames::{is_quiet, next_interval, wants_search, Settled};
 use super::*;
+use crate::mapping::TeamMap;
+use ipc_types::envelope::FrameEstimate;
 
 #[test]
 fn walls_are_counted_as_transitions() {
@@ -223,4 +226,173 @@ fn large_teams_get_the_two_readings_gate_unless_forced() {
         .with_two_readings_gate()
         .with_gate_for_team(12, Some(false));
     assert_eq!(gate(&back), off);
+}
+
+/// The ticks at which neighbour 1's frame is solved over `ticks` ticks of
+/// [`Localizer::update_frames`], with neighbours 2–4 present (a large team) or not.
+fn solve_ticks_of_peer_1(large: bool, ticks: u64) -> (Vec<u64>, LocalizerStats) {
+    let cfg = LocalizerConfig::new(Localization::Dgorl, 0);
+    let mut loc = Localizer::new(cfg, BTreeMap::new());
+    filled_peer(&mut loc);
+    if large {
+        for id in 2..=4 {
+            loc.peer(id);
+        }
+    }
+    let mut team = TeamMap::new(crate::mapping::LogOddsMap::new(20.0));
+    let mut at = Vec::new();
+    for tick in 0..ticks {
+        let before = loc.peers[&1].next_solve;
+        loc.update_frames(tick, &mut team);
+        if loc.peers[&1].next_solve != before && before.is_some() {
+            at.push(tick);
+        }
+    }
+    (at, loc.stats())
+}
+
+#[test]
+fn a_quiet_frame_in_a_large_team_is_solved_less_often_and_mostly_tracked() {
+    // Nothing new arrives: every solve of neighbour 1 leaves its best hypothesis in place.
+    let (small, small_stats) = solve_ticks_of_peer_1(false, 400);
+    let gaps = |t: &[u64]| t.windows(2).map(|w| w[1] - w[0]).collect::<Vec<_>>();
+    assert!(gaps(&small).iter().all(|&g| g == 25), "{small:?}");
+    assert_eq!(small_stats.tracked_solves, 0, "small teams always search");
+    let (large, large_stats) = solve_ticks_of_peer_1(true, 400);
+    let g = gaps(&large);
+    assert_eq!(&g[..3], &[25, 50, 100], "{large:?}");
+    assert!(large.len() < small.len() / 2, "{large:?} vs {small:?}");
+    // Neighbours 2–4 have no edges (never quiet): every tracked solve is neighbour 1's,
+    // and one in `search_every` of its solves still searches.
+    assert!(large_stats.tracked_solves >= 2, "{large_stats:?}");
+}
+
+#[test]
+fn a_frame_is_quiet_only_while_unsupported_and_in_place() {
+    let cfg = LocalizerConfig::new(Localization::Seal, 0);
+    let frame = |map_supported| {
+        Some(FrameState {
+            transform: T_TRUE,
+            confidence: 0.5,
+            sigma_m: 0.5,
+            map_supported,
+            used: false,
+        })
+    };
+    let near = Pose2::new(T_TRUE.x_m + 0.5 * cfg.stable_m, T_TRUE.y_m, T_TRUE.yaw_rad);
+    let far = Pose2::new(T_TRUE.x_m + 2.0 * cfg.stable_m, T_TRUE.y_m, T_TRUE.yaw_rad);
+    assert!(is_quiet(&cfg, Some(T_TRUE), Some(near), frame(false)));
+    assert!(!is_quiet(&cfg, Some(T_TRUE), Some(far), frame(false)));
+    assert!(!is_quiet(&cfg, Some(T_TRUE), Some(near), frame(true)));
+    assert!(!is_quiet(&cfg, None, Some(near), frame(false)));
+    assert!(!is_quiet(&cfg, Some(T_TRUE), Some(near), None));
+    // The interval: doubled up to the caps in large teams, the base period otherwise.
+    let base = cfg.solve_period_ticks;
+    let quiet_cap = base * cfg.max_quiet_backoff;
+    assert_eq!(next_interval(&cfg, true, 0, Settled::Quiet), base);
+    assert_eq!(next_interval(&cfg, true, base, Settled::Quiet), 2 * base);
+    assert_eq!(
+        next_interval(&cfg, true, quiet_cap, Settled::Quiet),
+        quiet_cap
+    );
+    assert_eq!(
+        next_interval(&cfg, true, quiet_cap, Settled::Supported),
+        2 * quiet_cap
+    );
+    assert_eq!(next_interval(&cfg, true, quiet_cap, Settled::Moved), base);
+    assert_eq!(next_interval(&cfg, false, base, Settled::Quiet), base);
+}
+
+fn supported(t: Pose2, confidence: f64) -> Option<FrameState> {
+    Some(FrameState {
+        transform: t,
+        confidence,
+        sigma_m: 0.05,
+        map_supported: true,
+        used: true,
+    })
+}
+
+fn shared(robot: u32, t: Pose2, confidence: f32, map_supported: bool) -> FrameEstimate {
+    FrameEstimate {
+        robot,
+        transform: t,
+        confidence,
+        map_supported,
+    }
+}
+
+#[test]
+fn a_frame_is_relayed_only_through_two_map_supported_frames() {
+    let mut loc = Localizer::new(LocalizerConfig::new(Localization::Seal, 0), BTreeMap::new());
+    let t_0k = Pose2::new(2.0, 1.0, 0.3);
+    let t_kj = Pose2::new(-1.0, 0.5, -0.2);
+    loc.peer(2).frame = supported(t_0k, 0.9);
+    loc.peer(2).frames_of_peer = vec![shared(1, t_kj, 0.9, true)];
+    loc.peer(1);
+    let (t, c, via) = loc.relayed_frame(1).expect("a relay through 2");
+    assert_eq!((t, via), (t_0k.compose(&t_kj), 2));
+    assert!((c - 0.81).abs() < 1e-6, "{c}");
+    // The more confident of two relays wins.
+    loc.peer(3).frame = supported(Pose2::IDENTITY, 0.95);
+    loc.peer(3).frames_of_peer = vec![shared(1, t_kj, 0.95, true)];
+    assert_eq!(loc.relayed_frame(1).map(|r| r.2), Some(3));
+    // k's frame of j must be map-supported, ours of k too, and not itself a relay.
+    loc.peer(3).frames_of_peer = vec![shared(1, t_kj, 0.95, false)];
+    assert_eq!(loc.relayed_frame(1).map(|r| r.2), Some(2));
+    loc.peer(2).frame.as_mut().unwrap().map_supported = false;
+    assert_eq!(loc.relayed_frame(1), None);
+    loc.peer(2).frame = supported(t_0k, 0.9);
+    loc.peer(2).relayed_via = Some(3);
+    assert_eq!(loc.relayed_frame(1), None);
+    // Too little confidence in the chain.
+    loc.peer(2).relayed_via = None;
+    loc.peer(2).frames_of_peer = vec![shared(1, t_kj, 0.5, true)];
+    assert_eq!(loc.relayed_frame(1), None);
+}
+
+#[test]
+fn relayed_frames_are_not_shared_on() {
+    let mut loc = Localizer::new(LocalizerConfig::new(Localization::Seal, 0), BTreeMap::new());
+    loc.peer(1).frame = supported(Pose2::new(1.0, 0.0, 0.0), 0.9);
+    loc.peer(2).frame = Some(FrameState {
+        map_supported: false,
+        ..supported(Pose2::new(2.0, 0.0, 0.0), 0.8).unwrap()
+    });
+    loc.peer(2).relayed_via = Some(1);
+    let shared = loc.frames_to_share();
+    assert_eq!(shared.len(), 1, "{shared:?}");
+    assert_eq!((shared[0].robot, shared[0].map_supported), (1, true));
+}
+
+#[test]
+fn large_teams_search_by_need() {
+    let cfg = LocalizerConfig::new(Localization::Seal, 0);
+    let due = cfg.search_every - 1;
+    // (large, supported, quiet, solves since the last search) → searches?
+    let cases = [
+        ((false, false, false, 0), true),
+        ((false, false, true, 0), true),
+        ((false, true, false, 0), false),
+        ((false, true, false, due), true),
+        ((true, false, false, 0), true),
+        ((true, false, true, 0), false),
+        ((true, false, true, due), true),
+        ((true, true, false, 0), false),
+        ((true, true, false, due), false),
+    ];
+    for ((large, supported, quiet, since), want) in cases {
+        let got = wants_search(&cfg, large, supported, quiet, since);
+        assert_eq!(
+            got, want,
+            "large {large} supported {supported} quiet {quiet} since {since}"
+        );
+    }
+    let small_like = LocalizerConfig {
+        track_supported_in_large_teams: false,
+        max_quiet_backoff: 1,
+        ..cfg
+    };
+    assert!(wants_search(&small_like, true, true, false, due));
+    assert!(wants_search(&small_like, true, false, true, 0));
 }
