@@ -15,7 +15,9 @@ use crate::profile::{self, Stage};
 
 use super::gate::MatchGate;
 
-use super::{count_walls, FrameState, Localizer, LocalizerConfig, WallsFn};
+use super::{
+    count_walls, FrameState, Localizer, LocalizerConfig, LocalizerStats, PeerLoc, WallsFn,
+};
 
 impl Localizer {
     /// Re-solves the frames that are due this tick (at most `max_solves_per_tick`, most
@@ -231,9 +233,19 @@ impl Localizer {
         frame: Option<FrameState>,
         relay: Option<(Pose2, f64, u32)>,
     ) -> Option<FrameState> {
+        let own = team.own();
+        let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
+        let gate = MatchGate {
+            cfg: &self.cfg,
+            peer: id,
+            walls: &walls_fn,
+        };
         let points = mapmatch::occupied_points_of_store(store, self.cfg.match_points);
         if points.len() < self.cfg.match_min_overlap {
-            return self.adopt_relay(id, team, frame, relay);
+            let Some(p) = self.peers.get_mut(&id) else {
+                return frame;
+            };
+            return adopt_relay(&gate, &mut self.stats, p, frame, relay);
         }
         let field = own_field.get_or_insert_with(|| own_likelihood_field(team));
         let windows = match_windows(frame, hyps, relay.map(|r| r.0));
@@ -259,93 +271,76 @@ impl Localizer {
         if !hyps.is_empty() {
             p.dgorl.apply_log_likelihoods(&log_lik);
         }
-        let own = team.own();
-        let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
-        let gate = MatchGate {
-            cfg: &self.cfg,
-            peer: id,
-            walls: &walls_fn,
-        };
         let frame = match best {
             Some((h, m)) => gate.accept(&mut self.stats, p, h, m, frame),
             None => frame,
         };
-        self.adopt_relay(id, team, frame, relay)
+        adopt_relay(&gate, &mut self.stats, p, frame, relay)
     }
+}
 
-    /// A frame the maps did not support, replaced by the relayed one unless the radio
-    /// rules that out (both readings of the two-readings gate); a relay that starts or
-    /// ends is logged.
-    fn adopt_relay(
-        &mut self,
-        id: u32,
-        team: &TeamMap,
-        frame: Option<FrameState>,
-        relay: Option<(Pose2, f64, u32)>,
-    ) -> Option<FrameState> {
-        let Some(p) = self.peers.get_mut(&id) else {
-            return frame;
-        };
-        let was = p.relayed_via;
-        let relay = relay.filter(|_| !frame.is_some_and(|f| f.map_supported));
-        let own = team.own();
-        let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
-        let gate = MatchGate {
-            cfg: &self.cfg,
-            peer: id,
-            walls: &walls_fn,
-        };
-        let allowed = relay.filter(|(t, _, _)| gate.radio_allows(p, t));
-        p.relayed_via = allowed.map(|r| r.2);
-        match (was, relay, allowed) {
-            (None, Some(_), Some((t, c, k))) => info!(
-                peer = id,
-                via = k,
-                x_m = t.x_m,
-                y_m = t.y_m,
-                yaw_rad = t.yaw_rad,
-                confidence = c,
-                "frame taken through a teammate: no map match of our own yet"
-            ),
-            (None, Some((t, _, k)), None) => debug!(
-                peer = id,
-                via = k,
-                x_m = t.x_m,
-                y_m = t.y_m,
-                "relayed frame refused: the radio rules the place out"
-            ),
-            (Some(k), _, None) => info!(
-                peer = id,
-                via = k,
-                "relayed frame no longer used: matched, refused by the radio or gone"
-            ),
-            _ => {}
-        }
-        let Some((t, c, _)) = allowed else {
-            return frame;
-        };
-        self.stats.relayed_frames += u64::from(was.is_none());
-        // Small changes of the chain keep the transform: not worth re-placing the map.
-        let t = match frame {
-            Some(f)
-                if was.is_some()
-                    && f.transform.distance_to(&t) < 0.02
-                    && ipc_types::frames::normalize_angle(f.transform.yaw_rad - t.yaw_rad)
-                        .abs()
-                        < 0.005 =>
-            {
-                f.transform
-            }
-            _ => t,
-        };
-        Some(FrameState {
-            transform: t,
-            confidence: c,
-            sigma_m: 0.1,
-            map_supported: false,
-            used: true,
-        })
+/// A frame the maps did not support, replaced by the relayed one unless the radio rules
+/// that out (both readings of the two-readings gate); a relay that starts or ends is
+/// logged.
+fn adopt_relay(
+    gate: &MatchGate<'_>,
+    stats: &mut LocalizerStats,
+    p: &mut PeerLoc,
+    frame: Option<FrameState>,
+    relay: Option<(Pose2, f64, u32)>,
+) -> Option<FrameState> {
+    let id = gate.peer;
+    let was = p.relayed_via;
+    let relay = relay.filter(|_| !frame.is_some_and(|f| f.map_supported));
+    let allowed = relay.filter(|(t, _, _)| gate.radio_allows(p, t));
+    p.relayed_via = allowed.map(|r| r.2);
+    match (was, relay, allowed) {
+        (None, Some(_), Some((t, c, k))) => info!(
+            peer = id,
+            via = k,
+            x_m = t.x_m,
+            y_m = t.y_m,
+            yaw_rad = t.yaw_rad,
+            confidence = c,
+            "frame taken through a teammate: no map match of our own yet"
+        ),
+        (None, Some((t, _, k)), None) => debug!(
+            peer = id,
+            via = k,
+            x_m = t.x_m,
+            y_m = t.y_m,
+            "relayed frame refused: the radio rules the place out"
+        ),
+        (Some(k), _, None) => info!(
+            peer = id,
+            via = k,
+            "relayed frame no longer used: matched, refused by the radio or gone"
+        ),
+        _ => {}
     }
+    let Some((t, c, _)) = allowed else {
+        return frame;
+    };
+    stats.relayed_frames += u64::from(was.is_none());
+    // Small changes of the chain keep the transform: not worth re-placing the map.
+    let t = match frame {
+        Some(f)
+            if was.is_some()
+                && f.transform.distance_to(&t) < 0.02
+                && ipc_types::frames::normalize_angle(f.transform.yaw_rad - t.yaw_rad).abs()
+                    < 0.005 =>
+        {
+            f.transform
+        }
+        _ => t,
+    };
+    Some(FrameState {
+        transform: t,
+        confidence: c,
+        sigma_m: 0.1,
+        map_supported: false,
+        used: true,
+    })
 }
 
 /// Whether a frame's solve searches (multi-start, wall pattern search) or only tracks its
