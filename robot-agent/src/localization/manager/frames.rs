@@ -156,7 +156,7 @@ impl Localizer {
                 None => self.clear_relay(id),
             }
             // Seal uses a frame before the maps confirm it only when DGORL alone is sure
-            // or (large teams) a teammate's map-supported frames place it.
+            // or (large teams, `relay_frames`) a teammate's map-supported frames place it.
         }
         let Some(p) = self.peers.get_mut(&id) else {
             return;
@@ -174,10 +174,8 @@ impl Localizer {
     pub(super) fn relayed_frame(&self, id: u32) -> Option<(Pose2, f64, u32)> {
         let mut best: Option<(Pose2, f64, u32)> = None;
         for (&k, pk) in &self.peers {
-            if k == id || pk.relayed_via.is_some() {
-                continue;
-            }
-            let Some(f) = pk.frame.filter(|f| f.used && f.map_supported) else {
+            // A relayed frame is never map-supported: relays do not chain.
+            let Some(f) = pk.frame.filter(|f| k != id && f.used && f.map_supported) else {
                 continue;
             };
             for fe in pk.frames_of_peer.iter().filter(|fe| fe.robot == id) {

@@ -337,16 +337,13 @@ fn a_frame_is_relayed_only_through_two_map_supported_frames() {
     loc.peer(3).frame = supported(Pose2::IDENTITY, 0.95);
     loc.peer(3).frames_of_peer = vec![shared(1, t_kj, 0.95, true)];
     assert_eq!(loc.relayed_frame(1).map(|r| r.2), Some(3));
-    // k's frame of j must be map-supported, ours of k too, and not itself a relay.
+    // k's frame of j must be map-supported, and ours of k too (a relay never is).
     loc.peer(3).frames_of_peer = vec![shared(1, t_kj, 0.95, false)];
     assert_eq!(loc.relayed_frame(1).map(|r| r.2), Some(2));
     loc.peer(2).frame.as_mut().unwrap().map_supported = false;
     assert_eq!(loc.relayed_frame(1), None);
-    loc.peer(2).frame = supported(t_0k, 0.9);
-    loc.peer(2).relayed_via = Some(3);
-    assert_eq!(loc.relayed_frame(1), None);
     // Too little confidence in the chain.
-    loc.peer(2).relayed_via = None;
+    loc.peer(2).frame = supported(t_0k, 0.9);
     loc.peer(2).frames_of_peer = vec![shared(1, t_kj, 0.5, true)];
     assert_eq!(loc.relayed_frame(1), None);
 }
