@@ -11,4 +11,5 @@ pub mod radio;
 pub mod server;
 pub mod sim;
 pub mod starts;
+pub mod timing;
 pub mod world;

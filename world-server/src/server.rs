@@ -33,6 +33,7 @@ use tracing::{info, warn};
 
 use crate::checkpoint::{self, SlotState, WorldCheckpoint};
 use crate::sim::Sim;
+use crate::timing::{LockstepTiming, Phase};
 use crate::world::World;
 
 /// Everything the server needs, resolved by `main`.
@@ -174,6 +175,10 @@ struct Server {
     notify: BestEffort,
     /// Waiting on `world/wake`; a failed wait only makes the loop poll.
     wait: BestEffort,
+    /// Where the wall time goes, logged at the end ([`crate::timing`]).
+    timing: LockstepTiming,
+    /// When each agent's answer to the tick in flight was read, after the publication.
+    answered_after: Vec<Option<Duration>>,
 }
 
 /// Runs the world until the supervisor or a signal stops it, or `max_ticks` pass.
@@ -197,8 +202,17 @@ pub fn run(args: ServerArgs) -> Result<()> {
         wall_start: Instant::now(),
         notify: BestEffort::new("notify the agents or the observer"),
         wait: BestEffort::new("wait on world/wake"),
+        timing: LockstepTiming::new(n),
+        answered_after: vec![None; n],
     };
     let result = server.run();
+    if server.timing.ticks() > 0 {
+        info!(
+            ticks = server.timing.ticks(),
+            "lockstep timing: {}",
+            server.timing.summary()
+        );
+    }
     server.notify.report();
     server.wait.report();
     result
@@ -220,7 +234,9 @@ impl Server {
             if let Answered::Stop = self.await_held_agents(tick) {
                 return Ok(());
             }
+            let t0 = Instant::now();
             self.publish_tick()?;
+            self.timing.add(Phase::Publish, t0.elapsed());
             match self.await_answers(tick)? {
                 Answered::Stop => return Ok(()),
                 Answered::Step => {}
@@ -229,7 +245,10 @@ impl Server {
                 info!(tick, "max ticks reached");
                 return Ok(());
             }
+            let t0 = Instant::now();
             self.step();
+            self.timing.add(Phase::Physics, t0.elapsed());
+            self.timing.end_tick(&self.answered_after);
         }
     }
 
@@ -438,23 +457,28 @@ impl Server {
         let observer_timeout = Duration::from_secs(60);
         let published = Instant::now();
         let mut observer_acked = !self.observer;
-        let mut checkpointed = false;
+        let mut checkpointed = None;
+        self.answered_after.fill(None);
         loop {
             // The supervisor first: its "agent restarting" precedes that agent's new hello.
             let shutdown = self.read_supervisor(tick, &mut observer_acked);
-            self.collect_commands(tick);
+            self.collect_commands(tick, published);
             let agents_answered = self.slots.iter().all(|s| !s.live || s.cmd.is_some());
             if shutdown {
                 info!(tick, "supervisor asked for shutdown");
                 return Ok(Answered::Stop);
             }
-            if agents_answered && !checkpointed {
+            if agents_answered && checkpointed.is_none() {
+                self.timing.add(Phase::Agents, published.elapsed());
                 // Before the observer's acknowledgement: the orchestrator waits for this
                 // checkpoint before it injects a fault at this tick.
+                let t0 = Instant::now();
                 self.write_checkpoint();
-                checkpointed = true;
+                self.timing.add(Phase::Checkpoint, t0.elapsed());
+                checkpointed = Some(Instant::now());
             }
-            if agents_answered && observer_acked {
+            if let (Some(since), true) = (checkpointed, observer_acked) {
+                self.timing.add(Phase::Observer, since.elapsed());
                 return Ok(Answered::Step);
             }
             if transport::termination_requested() {
@@ -475,7 +499,7 @@ impl Server {
     }
 
     /// Reads every agent's commands: hellos, answers to `tick`, late answers.
-    fn collect_commands(&mut self, tick: u64) {
+    fn collect_commands(&mut self, tick: u64, published: Instant) {
         for (i, p) in self.ports.robots.iter().enumerate() {
             while let Ok(Some(s)) = p.cmd.receive() {
                 let c = *s.payload();
@@ -487,6 +511,9 @@ impl Server {
                     info!(robot = i, pid = c.pid, "agent said hello");
                 } else if c.kind == CMD_CONTROL && c.tick == tick {
                     slot.cmd = Some((c.v_mps, c.omega_rps));
+                    if let Some(a) = self.answered_after.get_mut(i) {
+                        *a = Some(published.elapsed());
+                    }
                     if !slot.live {
                         slot.live = true;
                         info!(robot = i, "agent is answering again");

@@ -220,6 +220,8 @@ impl Agent {
                 loc_cfg.track_supported_in_large_teams = *value != 0.0;
             } else if name == "relay_frames" {
                 loc_cfg.relay_frames = *value != 0.0;
+            } else if name == "pf.scan_map_stride" {
+                loc_cfg.scan_map_beam_stride = value.max(1.0) as usize;
             } else if name == "quiet_backoff" {
                 loc_cfg.max_quiet_backoff = value.max(1.0) as u64;
             } else if name == "loop_closure" {
@@ -499,6 +501,7 @@ pub fn apply_tuning(cfg: &mut BrainConfig, name: &str, v: f64) -> bool {
         "seal.sweep_bonus_m" => s.auction.sweep_bonus_m = v,
         "seal.hold_when_announced" => s.auction.hold_when_announced = v != 0.0,
         "seal.max_searches" => s.auction.max_searches = v.max(0.0) as usize,
+        "gp.free_beam_stride" => cfg.gp.free_beam_stride = v.max(1.0) as usize,
         "min_frontier_cells" => cfg.min_frontier_cells = v.max(1.0) as usize,
         "tight_lethal_margin_m" => cfg.tight_lethal_margin_m = v,
         "tight_ignores_neighbours" => cfg.tight_ignores_neighbours = v != 0.0,

@@ -21,7 +21,7 @@ use ipc_types::frames::{normalize_angle, Pose2};
 use ipc_types::scan::{BeamKind, Scan};
 use ipc_types::tiles::CELL_M;
 
-use crate::mapping::{cell_center, cell_of};
+use crate::mapping::{cell_center, cell_of, CellRect};
 
 /// Parameters of the live obstacle layer.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,6 +62,19 @@ impl LiveObstacles {
     /// Whether `cell` is a live obstacle.
     pub fn contains(&self, cell: (i64, i64)) -> bool {
         self.cells.contains_key(&cell)
+    }
+
+    /// The held cells inside `rect` as a row-major mask over it (all false when none is):
+    /// the costmap reads one entry per cell instead of hashing every cell of the window.
+    pub fn mask(&self, rect: &CellRect) -> Vec<bool> {
+        let w = rect.width();
+        let mut m = vec![false; w * rect.height()];
+        for &(x, y) in self.cells.keys() {
+            if rect.contains(x, y) {
+                m[(y - rect.min_gy) as usize * w + (x - rect.min_gx) as usize] = true;
+            }
+        }
+        m
     }
 
     /// Cells held.

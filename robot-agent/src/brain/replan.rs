@@ -357,7 +357,16 @@ impl Brain {
         let body = 2.0 * self.cfg.robot.radius_m + costmap.lethal_margin_m;
         let (lethal, moving) = self.teammate_bodies(pose, neighbours);
         let discs: Vec<(f64, f64, f64)> = lethal.iter().map(|&(x, y)| (x, y, body)).collect();
-        let mut cm = Costmap::build(rect, costmap, |x, y| self.footprint_q(pose, x, y), &discs);
+        let live = self.live.mask(&rect);
+        let w = rect.width();
+        let is_live =
+            |x: i64, y: i64| live[(y - rect.min_gy) as usize * w + (x - rect.min_gx) as usize];
+        let mut cm = Costmap::build(
+            rect,
+            costmap,
+            |x, y| self.footprint_q_with(pose, x, y, is_live(x, y)),
+            &discs,
+        );
         // Per cell, so that crossing the body's diameter costs `moving_body_cost_m`.
         let extra = (self.cfg.moving_body_cost_m / (2.0 * body)).max(0.0) as f32;
         for &(x, y) in &moving {
@@ -373,8 +382,14 @@ impl Brain {
     /// the robot itself; a robot that has not moved since cannot plan out of it (small
     /// house, 12 robots, seed 103: two robots turned on the spot from 5 s on, and their
     /// team never finished).
+    #[cfg(test)]
     pub(super) fn footprint_q(&self, pose: Pose2, x: i64, y: i64) -> i8 {
-        let q = self.planning_q(x, y);
+        self.footprint_q_with(pose, x, y, self.is_live(x, y))
+    }
+
+    /// [`Self::footprint_q`] with the live-obstacle test done by the caller.
+    fn footprint_q_with(&self, pose: Pose2, x: i64, y: i64, live: bool) -> i8 {
+        let q = self.planning_q_with(x, y, live);
         if q < LOGODDS_OCCUPIED_Q {
             return q;
         }
@@ -427,9 +442,17 @@ impl Brain {
     /// A cell known at an earlier replan and unknown now reads 1 ("uncertain",
     /// `brain/known.rs`).
     pub(super) fn planning_q(&self, x: i64, y: i64) -> i8 {
-        if (!self.live.is_empty() && self.live.contains((x, y)))
-            || self.map.own().cell(x, y) >= LOGODDS_OCCUPIED_Q
-        {
+        self.planning_q_with(x, y, self.is_live(x, y))
+    }
+
+    /// Whether the own lidar hit `(x, y)` lately.
+    fn is_live(&self, x: i64, y: i64) -> bool {
+        !self.live.is_empty() && self.live.contains((x, y))
+    }
+
+    /// [`Self::planning_q`] with the live-obstacle test done by the caller.
+    fn planning_q_with(&self, x: i64, y: i64, live: bool) -> i8 {
+        if live || self.map.own().cell(x, y) >= LOGODDS_OCCUPIED_Q {
             LOGODDS_OCCUPIED_Q
         } else {
             match self.map.fused_cell(x, y) {

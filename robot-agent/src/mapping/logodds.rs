@@ -250,12 +250,18 @@ impl LogOddsMap {
         let oy = pose_odom.y_m / CELL_M - self.min_g as f64;
         let side = self.side as i64;
 
+        // Each beam's direction once for both passes (the same `sin_cos` of the same angle:
+        // the passes see the same numbers as when each computed its own).
+        let mut trig: Vec<Option<(f64, f64)>> = Vec::with_capacity(scan.len());
         // Pass 1: hits.
         for b in scan.beams() {
-            let BeamKind::Hit(r) = b.classify(rmax) else {
+            let kind = b.classify(rmax);
+            let sc = (!matches!(kind, BeamKind::Invalid))
+                .then(|| b.heading_rad(pose_odom.yaw_rad).sin_cos());
+            trig.push(sc);
+            let (BeamKind::Hit(r), Some((s, c))) = (kind, sc) else {
                 continue;
             };
-            let (s, c) = b.heading_rad(pose_odom.yaw_rad).sin_cos();
             let rh = r + HIT_NUDGE_M;
             let ex = (ox + c * rh / CELL_M).floor();
             let ey = (oy + s * rh / CELL_M).floor();
@@ -265,13 +271,15 @@ impl LogOddsMap {
             }
         }
         // Pass 2: misses along every beam.
-        for b in scan.beams() {
+        for (b, sc) in scan.beams().zip(&trig) {
             let (len, hit) = match b.classify(rmax) {
                 BeamKind::NoReturn => (rmax, false),
                 BeamKind::Hit(r) => (r + HIT_NUDGE_M, true),
                 BeamKind::Invalid => continue,
             };
-            let (s, c) = b.heading_rad(pose_odom.yaw_rad).sin_cos();
+            let Some((s, c)) = *sc else {
+                continue;
+            };
             let x1 = ox + c * len / CELL_M;
             let y1 = oy + s * len / CELL_M;
             self.trace_free(ox, oy, x1, y1, !hit);

@@ -105,18 +105,37 @@ pub struct Costmap {
     class: Vec<CellClass>,
 }
 
-/// Per cell: unknown or uncertain, and more than `reach` steps (8-connected) from every
-/// free cell.
+/// Per cell: unknown or uncertain, and more than `reach` steps (8-connected, through
+/// unknown or uncertain cells) from every free cell.
+///
+/// A breadth-first search seeded with the free cells that touch an open cell: a free cell
+/// with none cannot start a path into the unknown, and the layers of a breadth-first search
+/// do not depend on the order of its seeds, so skipping them changes no depth.
 fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
     let n = class.len();
     let height = n.checked_div(width).unwrap_or(0);
     let open = |c: CellClass| matches!(c, CellClass::Unknown | CellClass::Uncertain);
+    let neighbours = |i: usize| {
+        let (x, y) = ((i % width) as i64, (i / width) as i64);
+        (-1i64..=1)
+            .flat_map(move |dy| (-1i64..=1).map(move |dx| (x + dx, y + dy)))
+            .filter(move |&(nx, ny)| {
+                (nx, ny) != (x, y) && nx >= 0 && ny >= 0 && nx < width as i64 && ny < height as i64
+            })
+            .map(move |(nx, ny)| ny as usize * width + nx as usize)
+    };
     let mut depth = vec![u32::MAX; n];
     let mut queue = std::collections::VecDeque::new();
     for (i, c) in class.iter().enumerate() {
         if *c == CellClass::Free {
             depth[i] = 0;
-            queue.push_back(i);
+        }
+    }
+    if reach > 0 {
+        for (i, c) in class.iter().enumerate() {
+            if *c == CellClass::Free && neighbours(i).any(|j| open(class[j])) {
+                queue.push_back(i);
+            }
         }
     }
     while let Some(i) = queue.pop_front() {
@@ -124,18 +143,10 @@ fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
         if d >= reach {
             continue;
         }
-        let (x, y) = ((i % width) as i64, (i / width) as i64);
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let (nx, ny) = (x + dx, y + dy);
-                if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
-                    continue;
-                }
-                let j = ny as usize * width + nx as usize;
-                if depth[j] == u32::MAX && open(class[j]) {
-                    depth[j] = d + 1;
-                    queue.push_back(j);
-                }
+        for j in neighbours(i) {
+            if depth[j] == u32::MAX && open(class[j]) {
+                depth[j] = d + 1;
+                queue.push_back(j);
             }
         }
     }
@@ -366,6 +377,72 @@ impl Costmap {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The breadth-first search seeded with every free cell, as it was before the seeds
+    /// were limited to free cells that touch the unknown.
+    fn deep_unknown_reference(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
+        let n = class.len();
+        let height = n / width;
+        let open = |c: CellClass| matches!(c, CellClass::Unknown | CellClass::Uncertain);
+        let mut depth = vec![u32::MAX; n];
+        let mut queue = std::collections::VecDeque::new();
+        for (i, c) in class.iter().enumerate() {
+            if *c == CellClass::Free {
+                depth[i] = 0;
+                queue.push_back(i);
+            }
+        }
+        while let Some(i) = queue.pop_front() {
+            let d = depth[i];
+            if d >= reach {
+                continue;
+            }
+            let (x, y) = ((i % width) as i64, (i / width) as i64);
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
+                        continue;
+                    }
+                    let j = ny as usize * width + nx as usize;
+                    if depth[j] == u32::MAX && open(class[j]) {
+                        depth[j] = d + 1;
+                        queue.push_back(j);
+                    }
+                }
+            }
+        }
+        class
+            .iter()
+            .zip(&depth)
+            .map(|(c, &d)| open(*c) && d == u32::MAX)
+            .collect()
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn deep_unknown_matches_the_search_from_every_free_cell(
+            width in 1usize..24,
+            cells in proptest::collection::vec(0u8..4, 1..400),
+            reach in 0u32..6,
+        ) {
+            let n = cells.len() - cells.len() % width;
+            proptest::prop_assume!(n > 0);
+            let class: Vec<CellClass> = cells[..n]
+                .iter()
+                .map(|c| match c {
+                    0 => CellClass::Unknown,
+                    1 => CellClass::Free,
+                    2 => CellClass::Uncertain,
+                    _ => CellClass::Occupied,
+                })
+                .collect();
+            proptest::prop_assert_eq!(
+                deep_unknown(&class, width, reach),
+                deep_unknown_reference(&class, width, reach)
+            );
+        }
+    }
 
     #[test]
     fn inflation_lethal_and_soft() {

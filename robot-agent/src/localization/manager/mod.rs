@@ -56,6 +56,9 @@ pub struct LocalizerConfig {
     /// The agent's odometry noise calibration (the particle filter's motion model).
     pub odom_noise: OdomNoiseConfig,
     pub seed: u64,
+    /// Every this many beams go into the particle filter's own scan map
+    /// ([`PfConfig::scan_map_beam_stride`]; `SEAL_TUNE=pf.scan_map_stride=N`).
+    pub scan_map_beam_stride: usize,
     /// Re-solve a neighbour's frame every this many ticks (25 = 5 s), staggered per neighbour.
     pub solve_period_ticks: u64,
     /// A map-supported frame that a solve left in place is re-solved at twice the previous
@@ -193,6 +196,7 @@ impl LocalizerConfig {
             radio: RadioConfig::default(),
             odom_noise: OdomNoiseConfig::default(),
             seed: me as u64,
+            scan_map_beam_stride: PfConfig::default().scan_map_beam_stride,
             solve_period_ticks: 25,
             max_solve_backoff: 8,
             backoff_min_neighbours: 4,
@@ -335,6 +339,7 @@ impl Localizer {
                         Mapping::LogOdds => MapSource::Caller,
                         Mapping::Gp => MapSource::Own,
                     },
+                    scan_map_beam_stride: cfg.scan_map_beam_stride.max(1),
                     ..PfConfig::default()
                 },
                 Pose2::IDENTITY,

@@ -23,6 +23,8 @@ pub(super) struct Scratch {
     pub(super) hit_cells: Vec<usize>,
     /// Map cells a beam passed through just before its return this scan ([`super::hits`]).
     pub(super) pass_cells: Vec<usize>,
+    /// Per beam of the scan: `(sin, cos)` of its heading, where a pass needs it.
+    pub(super) trig: Vec<Option<(f64, f64)>>,
 }
 
 impl GpMap {
@@ -53,12 +55,26 @@ impl GpMap {
         let inside = |x: f64, y: f64| {
             crate::mapping::cell_of(x, y).is_some_and(|(gx, gy)| bounds.contains(gx, gy))
         };
+        // Each beam's direction once for both passes (hits, and the free samples of every
+        // `free_beam_stride`-th beam): the same `sin_cos` of the same angle either way.
+        let stride = cfg.free_beam_stride;
+        sc.trig.clear();
+        sc.trig.extend(scan.beams().map(|b| {
+            let wanted = match b.classify(rmax) {
+                BeamKind::Hit(_) => true,
+                BeamKind::NoReturn => b.index % stride == 0,
+                BeamKind::Invalid => false,
+            };
+            wanted.then(|| b.heading_rad(pose.yaw_rad).sin_cos())
+        }));
         // Hits.
         for b in scan.beams() {
             let BeamKind::Hit(r) = b.classify(rmax) else {
                 continue;
             };
-            let (s, c) = b.heading_rad(pose.yaw_rad).sin_cos();
+            let Some((s, c)) = sc.trig[b.index] else {
+                continue;
+            };
             // Inside the wall, like the log-odds map ([`crate::mapping::logodds::HIT_NUDGE_M`]).
             let rh = r + crate::mapping::logodds::HIT_NUDGE_M;
             let (x, y) = (pose.x_m + c * rh, pose.y_m + s * rh);
@@ -97,7 +113,7 @@ impl GpMap {
         // Free samples.
         let step = cfg.free_step_m;
         for b in scan.beams() {
-            if b.index % cfg.free_beam_stride != 0 {
+            if b.index % stride != 0 {
                 continue;
             }
             let len = match b.classify(rmax) {
@@ -105,7 +121,9 @@ impl GpMap {
                 BeamKind::Hit(r) => r - cfg.free_margin_m,
                 BeamKind::Invalid => continue,
             };
-            let (s, c) = b.heading_rad(pose.yaw_rad).sin_cos();
+            let Some((s, c)) = sc.trig[b.index] else {
+                continue;
+            };
             let mut t = 0.5 * step;
             while t <= len {
                 let (x, y) = (pose.x_m + c * t, pose.y_m + s * t);
