@@ -13,7 +13,7 @@
 //! | 24 | 8 | tick the envelope was produced in |
 //! | 32 | 4 | body length |
 //! | 36 | 4 | CRC-32 of the body |
-//! | 40 | … | body: zstd frame of the bincode-2 (standard config) encoding of [`ShareBody`] |
+//! | 40 | … | body: zstd frame, with the share dictionary ([`crate::sharedict`]), of the bincode-2 (standard config) encoding of [`ShareBody`] |
 //!
 //! Decoding never panics; every malformed input maps to an [`EnvelopeError`].
 
@@ -24,10 +24,11 @@ use crate::frames::Pose2;
 use crate::tiles::Tile;
 
 pub const MAGIC: [u8; 4] = *b"SEAL";
+/// 4: the body is compressed with the share dictionary ([`crate::sharedict`]); 3 without.
 /// 3: tiles may be deltas against the sender's previous version of them
 /// ([`crate::tiledelta`]) and the trajectory is packed ([`crate::trajwire`]); 2 had full
 /// tiles only and the trajectory point by point.
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;
 pub const HEADER_LEN: usize = 40;
 /// Upper bound on the decompressed body, so a hostile zstd frame cannot balloon memory.
 pub const MAX_BODY_DECOMPRESSED: usize = 8 * 1024 * 1024;
@@ -143,8 +144,9 @@ pub fn encode(
 ) -> Result<Vec<u8>, EnvelopeError> {
     let raw = bincode::serde::encode_to_vec(body, bincode_config())
         .map_err(|e| EnvelopeError::Encode(e.to_string()))?;
-    let compressed =
-        zstd::bulk::compress(&raw, level).map_err(|e| EnvelopeError::Encode(e.to_string()))?;
+    crate::sharedict::maybe_keep_sample(header.sender, header.seq, &raw);
+    let compressed = crate::sharedict::compress(&raw, level)
+        .map_err(|e| EnvelopeError::Encode(e.to_string()))?;
     let total = HEADER_LEN + compressed.len();
     if total > MAX_ENVELOPE_BYTES {
         return Err(EnvelopeError::EncodeTooLarge(total));
@@ -217,7 +219,7 @@ pub fn decode(bytes: &[u8]) -> Result<(EnvelopeHeader, ShareBody), EnvelopeError
     if crc32fast::hash(body_bytes) != le_u32(bytes, 36) {
         return Err(EnvelopeError::Checksum);
     }
-    let raw = zstd::bulk::decompress(body_bytes, MAX_BODY_DECOMPRESSED)
+    let raw = crate::sharedict::decompress(body_bytes, MAX_BODY_DECOMPRESSED)
         .map_err(|e| EnvelopeError::Decompress(e.to_string()))?;
     let (body, used): (ShareBody, usize) =
         bincode::serde::decode_from_slice(&raw, bincode_config())
@@ -392,7 +394,7 @@ mod tests {
         let mut body = sample_body();
         body.tiles[0].data.truncate(10);
         let raw = bincode::serde::encode_to_vec(&body, bincode_config()).unwrap();
-        let compressed = zstd::bulk::compress(&raw, 1).unwrap();
+        let compressed = crate::sharedict::compress(&raw, 1).unwrap();
         let mut bytes = encode(&header(), &ShareBody::default(), 1).unwrap();
         bytes.truncate(HEADER_LEN);
         bytes[32..36].copy_from_slice(&(compressed.len() as u32).to_le_bytes());
@@ -404,7 +406,7 @@ mod tests {
     #[test]
     fn zstd_bomb_is_bounded() {
         let raw = vec![0u8; MAX_BODY_DECOMPRESSED + 1024];
-        let compressed = zstd::bulk::compress(&raw, 3).unwrap();
+        let compressed = crate::sharedict::compress(&raw, 3).unwrap();
         let mut bytes = encode(&header(), &ShareBody::default(), 1).unwrap();
         bytes.truncate(HEADER_LEN);
         bytes[32..36].copy_from_slice(&(compressed.len() as u32).to_le_bytes());

@@ -19,6 +19,7 @@ pub mod msg;
 pub mod names;
 pub mod raster;
 pub mod scan;
+pub mod sharedict;
 pub mod tiledelta;
 pub mod tilefile;
 pub mod tiles;

@@ -48,19 +48,32 @@ thread_local! {
     /// One compression context per level: creating one per call costs more than
     /// compressing a typical body. The output is the same as `zstd::bulk::compress`'s
     /// (the valid-body generator checks it against `envelope::encode`).
-    static COMPRESSORS: RefCell<BTreeMap<i32, zstd::bulk::Compressor<'static>>> =
+    static COMPRESSORS: RefCell<BTreeMap<(i32, bool), zstd::bulk::Compressor<'static>>> =
         const { RefCell::new(BTreeMap::new()) };
 }
 
-/// One zstd frame of `raw`.
+/// One zstd frame of `raw` as an envelope body: with the share dictionary
+/// ([`ipc_types::sharedict`]), like `envelope::encode`.
+pub fn compress_body(raw: &[u8], level: i32) -> Vec<u8> {
+    compress_with(raw, level, true)
+}
+
+/// One zstd frame of `raw` without a dictionary (files).
 pub fn compress(raw: &[u8], level: i32) -> Vec<u8> {
+    compress_with(raw, level, false)
+}
+
+fn compress_with(raw: &[u8], level: i32, dict: bool) -> Vec<u8> {
     COMPRESSORS.with(|c| {
         let mut c = c.borrow_mut();
-        let compressor = match c.entry(level) {
+        let compressor = match c.entry((level, dict)) {
             std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
-            std::collections::btree_map::Entry::Vacant(v) => {
-                v.insert(zstd::bulk::Compressor::new(level).expect("a valid zstd level"))
-            }
+            std::collections::btree_map::Entry::Vacant(v) => v.insert(if dict {
+                zstd::bulk::Compressor::with_dictionary(level, ipc_types::sharedict::SHARE_DICT)
+                    .expect("a valid zstd level and dictionary")
+            } else {
+                zstd::bulk::Compressor::new(level).expect("a valid zstd level")
+            }),
         };
         compressor
             .compress(raw)
@@ -163,7 +176,7 @@ pub fn structured(
 ) -> (EnvCase, Option<String>) {
     let raw = bincode_raw(&body);
     let lvl = level(rng);
-    let bytes = frame(&Fields::new(header), &compress(&raw, lvl));
+    let bytes = frame(&Fields::new(header), &compress_body(&raw, lvl));
     let mut violation = None;
     if check_encoder {
         let fits = bytes.len() <= MAX_ENVELOPE_BYTES && raw.len() <= MAX_BODY_DECOMPRESSED;
@@ -221,7 +234,7 @@ fn expect_of(bytes: &[u8], body: &ShareBody, raw_len: usize) -> Expect {
 /// length, CRC, sender/epoch/seq/tick, truncation into the header, extension.
 pub fn header_edits(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
     let (h, b, raw) = base(rng, ctx);
-    let mut bytes = frame(&Fields::new(h), &compress(&raw, level(rng)));
+    let mut bytes = frame(&Fields::new(h), &compress_body(&raw, level(rng)));
     let mut body_altered = false;
     let edits = pick(rng, &[1, 1, 1, 2, 3]);
     for _ in 0..edits {
@@ -372,7 +385,7 @@ pub fn mutate_bytes(rng: &mut impl Rng, data: &mut Vec<u8>) {
 /// zstd and bincode.
 pub fn body_bytes(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
     let (h, b, raw) = base(rng, ctx);
-    let comp = compress(&raw, level(rng));
+    let comp = compress_body(&raw, level(rng));
     let mut mutated = comp.clone();
     mutate_bytes(rng, &mut mutated);
     let mut bytes = frame(&Fields::new(h), &mutated);
@@ -401,7 +414,7 @@ pub fn bincode_bytes(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
     let (h, b, raw) = base(rng, ctx);
     let mut mutated = raw.clone();
     mutate_bytes(rng, &mut mutated);
-    let bytes = frame(&Fields::new(h), &compress(&mutated, level(rng)));
+    let bytes = frame(&Fields::new(h), &compress_body(&mutated, level(rng)));
     let expect = if mutated == raw {
         expect_of(&bytes, &b, raw.len())
     } else {
@@ -428,7 +441,9 @@ fn skippable(rng: &mut impl Rng, len: usize, declared: u32) -> Vec<u8> {
 
 /// One frame with the streaming encoder's options (checksum, no content size).
 fn stream_frame(raw: &[u8], level: i32, checksum: bool, content_size: bool) -> Vec<u8> {
-    let mut enc = zstd::stream::Encoder::new(Vec::new(), level).expect("zstd encoder");
+    let mut enc =
+        zstd::stream::Encoder::with_dictionary(Vec::new(), level, ipc_types::sharedict::SHARE_DICT)
+            .expect("zstd encoder");
     enc.include_checksum(checksum).expect("checksum flag");
     enc.include_contentsize(content_size)
         .expect("content size flag");
@@ -453,7 +468,7 @@ pub fn zstd_frames(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
             let mut body_bytes = Vec::new();
             let mut from = 0;
             for c in cuts.into_iter().chain([raw.len()]) {
-                body_bytes.extend(compress(&raw[from..c], level(rng)));
+                body_bytes.extend(compress_body(&raw[from..c], level(rng)));
                 from = c;
             }
             exact(&body_bytes)
@@ -464,16 +479,16 @@ pub fn zstd_frames(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
             let n = rng.gen_range(0..64);
             if rng.gen_bool(0.5) {
                 body_bytes.extend(skippable(rng, n, n as u32));
-                body_bytes.extend(compress(&raw, level(rng)));
+                body_bytes.extend(compress_body(&raw, level(rng)));
             } else {
-                body_bytes.extend(compress(&raw, level(rng)));
+                body_bytes.extend(compress_body(&raw, level(rng)));
                 body_bytes.extend(skippable(rng, n, n as u32));
             }
             exact(&body_bytes)
         }
         // A skippable frame that claims more than there is.
         3 => {
-            let mut body_bytes = compress(&raw, level(rng));
+            let mut body_bytes = compress_body(&raw, level(rng));
             let n = rng.gen_range(0..16);
             let declared = pick(rng, &[n as u32 + 1, u32::MAX, 1 << 20]);
             body_bytes.extend(skippable(rng, n, declared));
@@ -506,7 +521,7 @@ pub fn zstd_frames(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
         }
         // Trailing garbage after the frame.
         7 => {
-            let mut body_bytes = compress(&raw, level(rng));
+            let mut body_bytes = compress_body(&raw, level(rng));
             let n = rng.gen_range(1..32);
             body_bytes.extend((0..n).map(|_| rng.gen::<u8>()));
             (frame(&Fields::new(h), &body_bytes), Expect::Any)
@@ -516,7 +531,7 @@ pub fn zstd_frames(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
             let mut r = raw.clone();
             let n = rng.gen_range(1..32);
             r.extend((0..n).map(|_| rng.gen::<u8>()));
-            let bytes = frame(&Fields::new(h), &compress(&r, level(rng)));
+            let bytes = frame(&Fields::new(h), &compress_body(&r, level(rng)));
             let expect = match oracle::expected_error(&b, r.len(), bytes.len()) {
                 Some(ErrKind::Invalid) | None => Expect::Err(ErrKind::Decode),
                 Some(k) => Expect::Err(k),
@@ -542,7 +557,7 @@ pub fn zstd_frames(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
             );
             let mut r = raw.clone();
             r.resize(size.max(r.len()), 0);
-            let bytes = frame(&Fields::new(h), &compress(&r, 3));
+            let bytes = frame(&Fields::new(h), &compress_body(&r, 3));
             let expect = if r.len() > MAX_BODY_DECOMPRESSED {
                 Expect::Err(ErrKind::Decompress)
             } else if r.len() > raw.len() {
@@ -554,7 +569,7 @@ pub fn zstd_frames(rng: &mut impl Rng, ctx: &Ctx) -> EnvCase {
         }
         // A frame header whose fields (descriptor, window, content size) are mutated.
         _ => {
-            let mut body_bytes = compress(&raw, level(rng));
+            let mut body_bytes = compress_body(&raw, level(rng));
             let k = rng.gen_range(4..body_bytes.len().clamp(5, 18));
             body_bytes[k] ^= 1 << rng.gen_range(0..8);
             (frame(&Fields::new(h), &body_bytes), Expect::Any)
