@@ -10,13 +10,14 @@ use super::costmap::{CellClass, Costmap};
 /// No parent / not reached.
 const NONE: u32 = u32::MAX;
 
-/// Result of a search: distances (in cost-weighted cells) and parents over the costmap.
+/// Result of a search: distances (in cost-weighted cells) and parents over the costmap,
+/// kept on the search's padded grid (no copy into the costmap's layout: the distances read
+/// the same, [`Padded::distance`], and the copy doubled the search's peak memory).
 #[derive(Debug, Clone)]
 pub struct DistanceField {
     rect: crate::mapping::CellRect,
     width: usize,
-    dist: Vec<f32>,
-    parent: Vec<u32>,
+    grid: Padded,
     start: (i64, i64),
     requested_start: (i64, i64),
 }
@@ -40,8 +41,7 @@ impl DistanceField {
 
     /// Cost-weighted path distance to a cell in cells (`None` if unreachable).
     pub fn distance(&self, gx: i64, gy: i64) -> Option<f32> {
-        let d = self.dist[self.index(gx, gy)?];
-        d.is_finite().then_some(d)
+        self.grid.distance(self.index(gx, gy)?)
     }
 
     /// Whether a cell was reached.
@@ -51,23 +51,23 @@ impl DistanceField {
 
     /// The path from the start to a goal cell (both included), `None` if unreachable.
     pub fn path_to(&self, gx: i64, gy: i64) -> Option<Vec<(i64, i64)>> {
-        let mut i = self.index(gx, gy)?;
-        if !self.dist[i].is_finite() {
-            return None;
-        }
+        let i = self.index(gx, gy)?;
+        self.grid.distance(i)?;
+        let pw = self.grid.w + 2;
+        let mut p = self.grid.at(i);
         let mut out = Vec::new();
         // A parent chain is acyclic by construction; the bound is belt and braces.
-        for _ in 0..self.dist.len() {
+        for _ in 0..self.grid.dist.len() {
             out.push((
-                self.rect.min_gx + (i % self.width) as i64,
-                self.rect.min_gy + (i / self.width) as i64,
+                self.rect.min_gx + (p % pw) as i64 - 1,
+                self.rect.min_gy + (p / pw) as i64 - 1,
             ));
-            let p = self.parent[i];
-            if p == NONE {
+            let q = self.grid.parent[p];
+            if q == NONE {
                 out.reverse();
                 return Some(out);
             }
-            i = p as usize;
+            p = q as usize;
         }
         None
     }
@@ -84,12 +84,10 @@ pub fn dijkstra(
     recovery_radius_cells: i64,
 ) -> Option<DistanceField> {
     let (s, si) = search_start(cm, start, recovery_radius_cells)?;
-    let (dist, parent) = search(cm, si, &[]).unpad();
     Some(DistanceField {
         rect: cm.rect(),
         width: cm.width(),
-        dist,
-        parent,
+        grid: search(cm, si, &[]),
         start: s,
         requested_start: start,
     })
@@ -137,9 +135,10 @@ fn search_start(cm: &Costmap, start: (i64, i64), radius: i64) -> Option<((i64, i
 }
 
 /// A search's result on the padded grid.
+#[derive(Debug, Clone)]
 struct Padded {
+    /// Width of the costmap (the padded grid is two wider and two taller).
     w: usize,
-    h: usize,
     dist: Vec<u32>,
     parent: Vec<u32>,
 }
@@ -154,34 +153,6 @@ impl Padded {
         let d = self.dist[self.at(i)];
         (d != u32::MAX).then(|| d as f32 / SCALE)
     }
-
-    /// Distances (`∞` unreached) and parents in the costmap's layout.
-    fn unpad(self) -> (Vec<f32>, Vec<u32>) {
-        let (w, pw) = (self.w, self.w + 2);
-        let unpad = |p: u32| -> u32 {
-            if p == NONE {
-                NONE
-            } else {
-                let p = p as usize;
-                ((p / pw - 1) * w + p % pw - 1) as u32
-            }
-        };
-        let mut out_d = Vec::with_capacity(w * self.h);
-        let mut out_p = Vec::with_capacity(w * self.h);
-        for y in 0..self.h {
-            for x in 0..w {
-                let p = (y + 1) * pw + x + 1;
-                let d = self.dist[p];
-                out_d.push(if d == u32::MAX {
-                    f32::INFINITY
-                } else {
-                    d as f32 / SCALE
-                });
-                out_p.push(unpad(self.parent[p]));
-            }
-        }
-        (out_d, out_p)
-    }
 }
 
 /// Edge costs are quantised to 1/`SCALE` of a free cell.
@@ -190,8 +161,8 @@ const SCALE: f32 = 16.0;
 const LETHAL_Q: u32 = u32::MAX;
 
 /// Dial's algorithm from cell `si`: the quantised distances (1/[`SCALE`] cells, `u32::MAX`
-/// unreached) and parents of every cell, on the padded grid ([`Padded::unpad`] gives them in
-/// the costmap's layout). Edge costs are quantised to 1/[`SCALE`] of a free cell and kept in a
+/// unreached) and parents of every cell, on the padded grid ([`Padded::at`] maps a costmap
+/// index into it). Edge costs are quantised to 1/[`SCALE`] of a free cell and kept in a
 /// circular array of buckets indexed by distance; every edge weighs at least one unit, so a
 /// bucket never receives items while it is being processed. Several times faster than a
 /// binary heap on these maps, and just as deterministic (fixed neighbour order, FIFO
@@ -301,7 +272,7 @@ fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
         cur += 1;
         b = if b + 1 == buckets_n { 0 } else { b + 1 };
     }
-    Padded { w, h, dist, parent }
+    Padded { w, dist, parent }
 }
 
 /// Nearest non-lethal cell to `c` within `radius` cells (Euclidean; ties in row-major order).

@@ -8,6 +8,11 @@ use nalgebra::Vector3;
 
 use super::edges::Obs;
 
+/// Entries the memo holds at most; a full memo starts over. An answer is a function of its
+/// key alone, so forgetting one only costs asking again — while one solve of the README run
+/// grew the memo to ≈ 130 k entries (6.5 MB with the table's growth copy; issue 15: RSS).
+const MEMO_MAX: usize = 1 << 15;
+
 /// A walls closure: wall count between our position and the neighbour's placed position.
 pub(super) type WallsFn<'a> = dyn Fn((f64, f64), (f64, f64)) -> f64 + 'a;
 
@@ -47,6 +52,9 @@ impl<'a, 'f> WallOracle<'a, 'f> {
     pub(super) fn walls_at(&self, obs: &[Obs], x: &Vector3<f64>) -> Vec<f64> {
         let qm = self.quantum;
         let mut memo = self.memo.borrow_mut();
+        if memo.len() + obs.len() > MEMO_MAX {
+            *memo = HashMap::default();
+        }
         // `place` of every edge under the same `x`: one sin/cos for all of them.
         let (s, c) = x[2].sin_cos();
         obs.iter()

@@ -125,7 +125,9 @@ impl ParticleFilter {
     /// [`MapSource::Own`]: super::MapSource::Own
     /// [`MapSource::Caller`]: super::MapSource::Caller
     pub fn rebuild_scan_map<'a>(&mut self, scans: impl Iterator<Item = (Pose2, Scan<'a>)>) {
-        if self.scan_map.is_none() {
+        // The old map goes first: building the new one beside it held both (≈ 5 MB each,
+        // the touched part resident) and set the agent's peak RSS (issue 15).
+        if self.scan_map.take().is_none() {
             return;
         }
         let mut map = crate::mapping::LogOddsMap::new(self.cfg.scan_map_extent_m);
