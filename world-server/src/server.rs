@@ -207,10 +207,20 @@ pub fn run(args: ServerArgs) -> Result<()> {
     };
     let result = server.run();
     if server.timing.ticks() > 0 {
+        let t = &server.timing;
+        // The fields are what the orchestrator reads back into report.json
+        // (`world_server.lockstep`); the message is for people.
         info!(
-            ticks = server.timing.ticks(),
+            ticks = t.ticks(),
+            publish_s = t.phase_s(Phase::Publish),
+            agents_s = t.phase_s(Phase::Agents),
+            observer_s = t.phase_s(Phase::Observer),
+            checkpoint_s = t.phase_s(Phase::Checkpoint),
+            physics_s = t.phase_s(Phase::Physics),
+            first_to_last_s = t.spread_s(),
+            last_answers = %t.last_answers_json(),
             "lockstep timing: {}",
-            server.timing.summary()
+            t.summary()
         );
     }
     server.notify.report();

@@ -106,6 +106,17 @@ impl LockstepTiming {
         &self.last_answers
     }
 
+    /// [`Self::last_answers`] as a JSON array (a log field the orchestrator reads back).
+    pub fn last_answers_json(&self) -> String {
+        let items: Vec<String> = self.last_answers.iter().map(u64::to_string).collect();
+        format!("[{}]", items.join(","))
+    }
+
+    /// Sum over ticks of the time between the first and the last answer (s).
+    pub fn spread_s(&self) -> f64 {
+        self.spread_s
+    }
+
     /// One readable line: each phase's total and share, the mean spread between the
     /// first and the last answer, and who answered last how often.
     pub fn summary(&self) -> String {
@@ -152,6 +163,8 @@ mod tests {
         assert_eq!(t.ticks(), 2);
         assert!((t.phase_s(Phase::Agents) - 0.016).abs() < 1e-12);
         assert_eq!(t.last_answers(), &[1, 1, 0]);
+        assert_eq!(t.last_answers_json(), "[1,1,0]");
+        assert!((t.spread_s() - 0.011).abs() < 1e-12);
         // Spreads 6 ms and 5 ms: 5.5 ms per tick.
         assert!(t.summary().contains("first-to-last answer 5.50 ms"));
         assert!(t.summary().contains("agents 0.016 s (89 %)"));

@@ -87,6 +87,7 @@ pub(crate) fn sample_record(_world: &World) -> RunRecord {
             pids: vec![100 + id as u32, 200 + id as u32],
             peak_rss_mb: Some(12.5),
             cpu_s: Some(3.0),
+            lockstep: None,
         },
         restarts: 1,
         bytes_sent: 1000,
@@ -138,6 +139,7 @@ pub(crate) fn sample_record(_world: &World) -> RunRecord {
             pids: vec![42],
             peak_rss_mb: Some(30.0),
             cpu_s: None,
+            lockstep: None,
         },
         progress: vec![ProgressSample {
             sim_time_s: 1.0,

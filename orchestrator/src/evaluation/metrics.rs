@@ -482,6 +482,7 @@ pub fn evaluate_with_truth(
             pids: record.world_server.pids.clone(),
             peak_rss_mb: finite(record.world_server.peak_rss_mb),
             cpu_percent_realtime: cpu_percent_realtime(record.world_server.cpu_s, sim_time_s),
+            lockstep: record.world_server.lockstep.clone(),
         },
         robustness: Some(RobustnessReport::from_record(&record.robustness)),
         remote: record.remote.clone(),

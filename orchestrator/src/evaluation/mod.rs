@@ -41,6 +41,7 @@ pub mod figures;
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 pub(crate) mod fixtures;
+pub mod lockstep;
 pub mod mapmetrics;
 pub mod maps;
 pub mod metrics;

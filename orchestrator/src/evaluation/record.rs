@@ -69,6 +69,9 @@ pub struct ProcStats {
     pub peak_rss_mb: Option<f64>,
     /// CPU seconds (user + system) over all incarnations.
     pub cpu_s: Option<f64>,
+    /// Where the lockstep clock's wall time went (the world server only; issue 15).
+    #[serde(default)]
+    pub lockstep: Option<crate::evaluation::lockstep::LockstepReport>,
 }
 
 /// Everything known about one agent at the end of a run.

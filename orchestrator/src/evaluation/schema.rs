@@ -293,6 +293,10 @@ pub struct ProcessReport {
     pub pids: Vec<u32>,
     pub peak_rss_mb: Option<f64>,
     pub cpu_percent_realtime: Option<f64>,
+    /// Where the lockstep clock's wall time went ([`crate::evaluation::lockstep`]); null
+    /// when no world-server incarnation ended cleanly, and in reports from before it.
+    #[serde(default)]
+    pub lockstep: Option<crate::evaluation::lockstep::LockstepReport>,
 }
 
 /// The whole report.json.

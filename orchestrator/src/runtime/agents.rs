@@ -312,6 +312,7 @@ impl AgentSlot {
             pids: self.pids,
             peak_rss_mb: (self.peak_rss_mb > 0.0).then_some(self.peak_rss_mb),
             cpu_s: Some(self.done_cpu_s),
+            lockstep: None,
         };
         r.restarts = self.restarts;
         r.bytes_sent = sent;

@@ -630,7 +630,12 @@ fn assemble_record(plan: &RunPlan, c: Collected) -> RunRecord {
         },
         starts: plan.starts.clone(),
         agents,
-        world_server: c.world_stats,
+        world_server: ProcStats {
+            lockstep: crate::evaluation::lockstep::read(
+                &plan.logs_dir().join("world-server.jsonl"),
+            ),
+            ..c.world_stats
+        },
         progress: c.obs.progress,
         mapping_time_s: c.obs.mapping_time_s,
         config: serde_json::json!({

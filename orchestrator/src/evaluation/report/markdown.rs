@@ -270,6 +270,24 @@ fn agents_section(md: &mut String, report: &Report) {
         opt(ws.peak_rss_mb, 1),
         opt(ws.cpu_percent_realtime, 1)
     );
+    if let Some(l) = &ws.lockstep {
+        put_line!(
+            md,
+            "\nLockstep wall time ({} ticks, {:.2} s): publishing {:.2} s, waiting for the agents \
+             {:.2} s ({:.0} %), for the orchestrator after them {:.2} s, checkpoint {:.2} s, \
+             physics {:.2} s; first to last answer {:.2} ms per tick; last to answer per robot {:?}.",
+            l.ticks,
+            l.wall_s,
+            l.publish_s,
+            l.agents_s,
+            100.0 * l.agents_share,
+            l.observer_s,
+            l.checkpoint_s,
+            l.physics_s,
+            l.first_to_last_ms_per_tick,
+            l.last_to_answer
+        );
+    }
 }
 
 /// Per agent: the accuracy of its final fused map (DESIGN §7).
