@@ -55,6 +55,11 @@ pub struct ScaleRow {
     pub rss_mb_max: Option<f64>,
     pub sent_mb_per_agent: Option<f64>,
     pub world_cpu_pct: Option<f64>,
+    /// Share of the wall time the lockstep clock waited for the agents (%; report.json
+    /// `world_server.lockstep.agents_share`).
+    pub agents_wait_pct: Option<f64>,
+    /// Mean time between a tick's first and last answer (ms).
+    pub answer_spread_ms: Option<f64>,
     /// Mean over agents of CPU ms per simulated second, per stage ([`STAGES`]).
     pub stage_ms: Vec<Option<f64>>,
 }
@@ -145,6 +150,9 @@ pub fn read_row(dir: &Path, robots: usize) -> ScaleRow {
         .reduce(f64::max);
     row.sent_mb_per_agent = per_agent("bytes_sent").map(|b| b / 1e6);
     row.world_cpu_pct = r["world_server"]["cpu_percent_realtime"].as_f64();
+    let lockstep = &r["world_server"]["lockstep"];
+    row.agents_wait_pct = lockstep["agents_share"].as_f64().map(|v| 100.0 * v);
+    row.answer_spread_ms = lockstep["first_to_last_ms_per_tick"].as_f64();
     row
 }
 
@@ -167,8 +175,8 @@ fn cell(v: Option<f64>, digits: usize) -> String {
 /// The markdown table (one line per team size, then the stage breakdown).
 pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
     let mut s = format!("# Scale bench: {title}\n\n");
-    s.push_str("| robots | finished | sim time s | mapping time s | explored % | RTF | CPU % per agent (real time) | peak RSS MB per agent (max) | MB sent per agent | world-server CPU % |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| robots | finished | sim time s | mapping time s | explored % | RTF | CPU % per agent (real time) | peak RSS MB per agent (max) | MB sent per agent | world-server CPU % | clock waiting for agents % | first-to-last answer ms |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let finished = match (r.finished, &r.end_reason) {
             (Some(true), _) => "yes".to_string(),
@@ -177,7 +185,7 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
             (None, _) => "no report".to_string(),
         };
         s += &format!(
-            "| {} | {finished} | {} | {} | {} | {} | {} | {} ({}) | {} | {} |\n",
+            "| {} | {finished} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} |\n",
             r.robots,
             cell(r.sim_time_s, 1),
             cell(r.mapping_time_s, 1),
@@ -188,6 +196,8 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
             cell(r.rss_mb_max, 1),
             cell(r.sent_mb_per_agent, 2),
             cell(r.world_cpu_pct, 2),
+            cell(r.agents_wait_pct, 0),
+            cell(r.answer_spread_ms, 2),
         );
     }
     s.push_str("\nAgent CPU per simulated second by stage (ms, mean over agents; thread CPU time, `robot_agent::profile`):\n\n| stage |");
@@ -215,7 +225,7 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
 
 /// The CSV: one line per team size, the table's columns then the stages.
 pub fn render_csv(rows: &[ScaleRow]) -> String {
-    let mut s = String::from("robots,finished,end_reason,sim_time_s,mapping_time_s,explored_fraction,real_time_factor,cpu_percent_per_agent,peak_rss_mb_per_agent,peak_rss_mb_max,sent_mb_per_agent,world_server_cpu_percent");
+    let mut s = String::from("robots,finished,end_reason,sim_time_s,mapping_time_s,explored_fraction,real_time_factor,cpu_percent_per_agent,peak_rss_mb_per_agent,peak_rss_mb_max,sent_mb_per_agent,world_server_cpu_percent,agents_wait_percent,answer_spread_ms");
     for name in STAGES {
         s += &format!(",{name}_cpu_ms_per_sim_s");
     }
@@ -223,7 +233,7 @@ pub fn render_csv(rows: &[ScaleRow]) -> String {
     let f = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
     for r in rows {
         s += &format!(
-            "{},{},\"{}\",{},{},{},{},{},{},{},{},{}",
+            "{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{}",
             r.robots,
             r.finished.map_or(String::new(), |b| b.to_string()),
             r.end_reason.clone().unwrap_or_default().replace('"', "'"),
@@ -236,6 +246,8 @@ pub fn render_csv(rows: &[ScaleRow]) -> String {
             f(r.rss_mb_max),
             f(r.sent_mb_per_agent),
             f(r.world_cpu_pct),
+            f(r.agents_wait_pct),
+            f(r.answer_spread_ms),
         );
         for v in &r.stage_ms {
             s += &format!(",{}", f(*v));
@@ -303,7 +315,8 @@ mod tests {
                 {"cpu_percent_realtime": 2.0, "peak_rss_mb": 20.0, "bytes_sent": 1e6},
                 {"cpu_percent_realtime": 4.0, "peak_rss_mb": 30.0, "bytes_sent": 3e6}
             ],
-            "world_server": {"cpu_percent_realtime": 1.5}
+            "world_server": {"cpu_percent_realtime": 1.5,
+                             "lockstep": {"agents_share": 0.7, "first_to_last_ms_per_tick": 6.5}}
         });
         std::fs::write(dir.path().join("report.json"), report.to_string()).unwrap();
         std::fs::create_dir(dir.path().join("checkpoints")).unwrap();
@@ -320,12 +333,15 @@ mod tests {
         assert_eq!(r.rss_mb_max, Some(30.0));
         assert_eq!(r.sent_mb_per_agent, Some(2.0));
         assert_eq!(r.mapping_time_s, None);
+        assert_eq!(r.agents_wait_pct, Some(70.0));
+        assert_eq!(r.answer_spread_ms, Some(6.5));
         let fusion = STAGES.iter().position(|s| *s == "fusion").unwrap();
         assert_eq!(r.stage_ms[fusion], Some(6.0));
         assert_eq!(r.stage_ms[0], None);
         let md = render_markdown("t", &[r.clone(), read_row(&dir.path().join("none"), 3)]);
         assert!(md.contains("| 2 | no: max sim time 60 s reached | 60.0 | — | 50.0 | 2.50 |"));
         assert!(md.contains("| 3 | no report |"));
+        assert!(md.contains("| 1.50 | 70 | 6.50 |"), "{md}");
         let csv = render_csv(&[r]);
         assert_eq!(csv.lines().count(), 2);
         assert!(csv.lines().nth(1).unwrap().starts_with("2,false,"));
