@@ -357,10 +357,13 @@ impl Brain {
         let body = 2.0 * self.cfg.robot.radius_m + costmap.lethal_margin_m;
         let (lethal, moving) = self.teammate_bodies(pose, neighbours);
         let discs: Vec<(f64, f64, f64)> = lethal.iter().map(|&(x, y)| (x, y, body)).collect();
-        let live = self.live.mask(&rect);
+        // No mask (and no test per cell) while nothing is held.
+        let live = (!self.live.is_empty()).then(|| self.live.mask(&rect));
         let w = rect.width();
-        let is_live =
-            |x: i64, y: i64| live[(y - rect.min_gy) as usize * w + (x - rect.min_gx) as usize];
+        let is_live = |x: i64, y: i64| {
+            live.as_ref()
+                .is_some_and(|m| m[(y - rect.min_gy) as usize * w + (x - rect.min_gx) as usize])
+        };
         let mut cm = Costmap::build(
             rect,
             costmap,
