@@ -2,7 +2,8 @@
 //! publishing (casting the scans), waiting for the agents' answers, waiting for the
 //! observer after the last agent, writing the checkpoint and stepping the physics, and
 //! which agent answered last. Logged once at the end of a run as "lockstep timing", so a
-//! user can tell a slow agent from a slow world or a slow orchestrator.
+//! user can tell a slow agent from a slow world or a slow orchestrator. Time the clock is
+//! held for a restarting agent is not in any phase (it is not the lockstep's cost).
 //!
 //! Pure bookkeeping: the server feeds it durations and answer order, nothing here reads a
 //! clock.

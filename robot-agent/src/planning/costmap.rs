@@ -378,50 +378,46 @@ impl Costmap {
 mod tests {
     use super::*;
 
-    /// The breadth-first search seeded with every free cell, as it was before the seeds
-    /// were limited to free cells that touch the unknown.
+    /// The definition, computed another way: an open cell's distance (8-connected steps
+    /// through open cells) from the nearest free cell, relaxed to a fixed point; deep when
+    /// it exceeds `reach`.
     fn deep_unknown_reference(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
-        let n = class.len();
-        let height = n / width;
+        let height = class.len() / width;
         let open = |c: CellClass| matches!(c, CellClass::Unknown | CellClass::Uncertain);
-        let mut depth = vec![u32::MAX; n];
-        let mut queue = std::collections::VecDeque::new();
-        for (i, c) in class.iter().enumerate() {
-            if *c == CellClass::Free {
-                depth[i] = 0;
-                queue.push_back(i);
-            }
-        }
-        while let Some(i) = queue.pop_front() {
-            let d = depth[i];
-            if d >= reach {
-                continue;
-            }
-            let (x, y) = ((i % width) as i64, (i / width) as i64);
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let (nx, ny) = (x + dx, y + dy);
-                    if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
-                        continue;
-                    }
-                    let j = ny as usize * width + nx as usize;
-                    if depth[j] == u32::MAX && open(class[j]) {
-                        depth[j] = d + 1;
-                        queue.push_back(j);
-                    }
+        let mut dist: Vec<u64> = class
+            .iter()
+            .map(|c| if *c == CellClass::Free { 0 } else { u64::MAX })
+            .collect();
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for i in (0..class.len()).filter(|&i| open(class[i])) {
+                let (x, y) = ((i % width) as i64, (i / width) as i64);
+                let best = (-1i64..=1)
+                    .flat_map(|dy| (-1i64..=1).map(move |dx| (x + dx, y + dy)))
+                    .filter(|&(nx, ny)| {
+                        nx >= 0 && ny >= 0 && nx < width as i64 && ny < height as i64
+                    })
+                    .map(|(nx, ny)| dist[ny as usize * width + nx as usize])
+                    .min()
+                    .unwrap_or(u64::MAX);
+                let d = best.saturating_add(1);
+                if d < dist[i] {
+                    dist[i] = d;
+                    changed = true;
                 }
             }
         }
         class
             .iter()
-            .zip(&depth)
-            .map(|(c, &d)| open(*c) && d == u32::MAX)
+            .zip(&dist)
+            .map(|(c, &d)| open(*c) && d > reach as u64)
             .collect()
     }
 
     proptest::proptest! {
         #[test]
-        fn deep_unknown_matches_the_search_from_every_free_cell(
+        fn deep_unknown_matches_its_definition(
             width in 1usize..24,
             cells in proptest::collection::vec(0u8..4, 1..400),
             reach in 0u32..6,
