@@ -15,5 +15,6 @@ pub mod mapping;
 pub mod node;
 pub mod planning;
 pub mod profile;
+pub mod scratch;
 pub mod share;
 pub mod timing;

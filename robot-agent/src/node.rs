@@ -420,6 +420,13 @@ fn resume(agent: &mut Agent, path: &Path) {
 fn finish(agent: &mut Agent, args: &AgentArgs, ckpt_path: Option<&Path>) {
     info!("termination requested; writing checkpoint and final fused map");
     agent.log_summary();
+    let (buffers, bytes) = crate::scratch::kept_total();
+    info!(
+        buffers,
+        kb = bytes / 1024,
+        pools = ?crate::scratch::kept_by_pool(),
+        "scratch buffers kept for the next replan"
+    );
     let tick = agent.last_tick().unwrap_or(0);
     if let Some(path) = ckpt_path {
         if let Err(e) = checkpoint::write(path, &agent.checkpoint(tick)) {

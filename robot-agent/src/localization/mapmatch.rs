@@ -39,6 +39,7 @@ use ipc_types::tiles::{TileStore, CELL_M, LOGODDS_OCCUPIED_Q, TILE_CELLS};
 use super::field::{floor_fast, LikelihoodField, KNOWN};
 use super::OccupancyView;
 use crate::mapping::{cell_center, CellRect};
+use crate::scratch;
 
 /// Parameters of [`match_map`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -200,6 +201,14 @@ struct Tables {
     levels: Vec<Vec<f32>>,
 }
 
+impl Drop for Tables {
+    fn drop(&mut self) {
+        for level in self.levels.drain(..) {
+            scratch::give_words(level);
+        }
+    }
+}
+
 impl Tables {
     /// Tables for translation steps of `step_cells` cells, `height` pooling levels and a
     /// translation range of `reach` cells.
@@ -224,7 +233,7 @@ impl Tables {
                 }
             })
             .collect();
-        let mut base = vec![0f32; w * h];
+        let mut base = scratch::words(w * h, 0f32);
         for y in 0..fh {
             let row = &mut base[(y + pad) * w + pad..(y + pad) * w + pad + fw];
             for (x, b) in row.iter_mut().enumerate() {
@@ -237,7 +246,8 @@ impl Tables {
             // Max with the entry `off` further along x (into a new buffer), then along y (in
             // place: ascending rows read every partner row before it is overwritten).
             let prev = &levels[lvl];
-            let mut next = prev.clone();
+            let mut next = scratch::words_with_capacity(prev.len());
+            next.extend_from_slice(prev);
             if off < w {
                 for (src, dst) in prev.chunks_exact(w).zip(next.chunks_exact_mut(w)) {
                     for ((d, &a), &b) in dst[..w - off].iter_mut().zip(src).zip(&src[off..]) {

@@ -20,6 +20,7 @@
 use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
 
 use crate::mapping::CellRect;
+use crate::scratch;
 
 /// Cost of a lethal (impassable) cell.
 pub const LETHAL: f32 = f32::INFINITY;
@@ -105,6 +106,13 @@ pub struct Costmap {
     class: Vec<CellClass>,
 }
 
+impl Drop for Costmap {
+    fn drop(&mut self) {
+        scratch::give_words(std::mem::take(&mut self.cost));
+        scratch::CLASSES.give(std::mem::take(&mut self.class));
+    }
+}
+
 /// Per cell: unknown or uncertain, and more than `reach` steps (8-connected, through
 /// unknown or uncertain cells) from every free cell.
 ///
@@ -124,7 +132,7 @@ fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
             })
             .map(move |(nx, ny)| ny as usize * width + nx as usize)
     };
-    let mut depth = vec![u32::MAX; n];
+    let mut depth = scratch::words(n, u32::MAX);
     let mut queue = std::collections::VecDeque::new();
     for (i, c) in class.iter().enumerate() {
         if *c == CellClass::Free {
@@ -150,11 +158,15 @@ fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
             }
         }
     }
-    class
-        .iter()
-        .zip(&depth)
-        .map(|(c, &d)| open(*c) && d == u32::MAX)
-        .collect()
+    let mut deep = scratch::BOOL.take(n);
+    deep.extend(
+        class
+            .iter()
+            .zip(&depth)
+            .map(|(c, &d)| open(*c) && d == u32::MAX),
+    );
+    scratch::give_words(depth);
+    deep
 }
 
 /// Local indices (row-major over `rect`) of the cells whose centre lies within `r` (m) of
@@ -193,7 +205,7 @@ impl Costmap {
         let width = rect.width();
         let height = rect.height();
         let n = width * height;
-        let mut class = vec![CellClass::Unknown; n];
+        let mut class = scratch::CLASSES.filled(n, CellClass::Unknown);
         for (ly, row) in class.chunks_mut(width.max(1)).enumerate() {
             let gy = rect.min_gy + ly as i64;
             for (lx, c) in row.iter_mut().enumerate() {
@@ -205,14 +217,12 @@ impl Costmap {
         } else {
             4.0
         };
-        let mut cost: Vec<f32> = class
-            .iter()
-            .map(|c| match c {
-                CellClass::Free => 1.0,
-                CellClass::Occupied => LETHAL,
-                _ => unknown_cost as f32,
-            })
-            .collect();
+        let mut cost = scratch::words_with_capacity(n);
+        cost.extend(class.iter().map(|c| match c {
+            CellClass::Free => 1.0,
+            CellClass::Occupied => LETHAL,
+            _ => unknown_cost as f32,
+        }));
 
         // Inflation by stamping a precomputed disc kernel around every occupied cell that
         // borders a non-occupied one (interior wall cells cannot be the nearest obstacle).
@@ -236,7 +246,7 @@ impl Costmap {
             }
         }
         // Extra penalty per cell (max over obstacles), added to the base cost at the end.
-        let mut penalty = vec![0f32; n];
+        let mut penalty = scratch::words(n, 0.0);
         let w = width as i64;
         let h = height as i64;
         for ly in 0..h {
@@ -275,13 +285,16 @@ impl Costmap {
         for (c, p) in cost.iter_mut().zip(&penalty) {
             *c += *p;
         }
+        scratch::give_words(penalty);
         if cfg.unknown_reach_m.is_finite() {
             let reach = (cfg.unknown_reach_m.max(0.0) / CELL_M).round() as u32;
-            for (c, deep) in cost.iter_mut().zip(deep_unknown(&class, width, reach)) {
+            let deep = deep_unknown(&class, width, reach);
+            for (c, &deep) in cost.iter_mut().zip(&deep) {
                 if deep {
                     *c = LETHAL;
                 }
             }
+            scratch::BOOL.give(deep);
         }
         Costmap {
             rect,

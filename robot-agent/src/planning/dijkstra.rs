@@ -6,6 +6,7 @@
 //! same way and runs are deterministic.
 
 use super::costmap::{CellClass, Costmap};
+use crate::scratch;
 
 /// No parent / not reached.
 const NONE: u32 = u32::MAX;
@@ -143,6 +144,13 @@ struct Padded {
     parent: Vec<u32>,
 }
 
+impl Drop for Padded {
+    fn drop(&mut self) {
+        scratch::give_words(std::mem::take(&mut self.dist));
+        scratch::give_words(std::mem::take(&mut self.parent));
+    }
+}
+
 impl Padded {
     fn at(&self, i: usize) -> usize {
         (i / self.w + 1) * (self.w + 2) + i % self.w + 1
@@ -175,7 +183,7 @@ fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
     let pad = |i: usize| (i / w + 1) * pw + i % w + 1;
     // Half of each cell's cost in 1/SCALE units; an edge weighs the sum of its two cells'
     // halves (× √2 ≈ 181/128 on diagonals).
-    let mut qc = vec![LETHAL_Q; pw * (h + 2)];
+    let mut qc = scratch::words(pw * (h + 2), LETHAL_Q);
     let mut max_q = 1;
     for i in 0..w * h {
         let c = cm.cost_at(i);
@@ -187,10 +195,10 @@ fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
     }
     let buckets_n = (((2 * max_q as usize) * 181) >> 7) + 2;
     let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); buckets_n];
-    let mut dist = vec![u32::MAX; qc.len()];
-    let mut parent = vec![NONE; qc.len()];
+    let mut dist = scratch::words(qc.len(), u32::MAX);
+    let mut parent = scratch::words(qc.len(), NONE);
     let ps = pad(si);
-    let mut is_target = vec![false; if targets.is_empty() { 0 } else { qc.len() }];
+    let mut is_target = scratch::BOOL.filled(if targets.is_empty() { 0 } else { qc.len() }, false);
     let mut remaining = 0usize;
     for &t in targets {
         let t = pad(t);
@@ -272,6 +280,8 @@ fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
         cur += 1;
         b = if b + 1 == buckets_n { 0 } else { b + 1 };
     }
+    scratch::give_words(qc);
+    scratch::BOOL.give(is_target);
     Padded { w, dist, parent }
 }
 

@@ -7,6 +7,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{finite_or, HullConfig};
+use crate::scratch;
 
 /// A line segment (m, the view's frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -162,7 +163,7 @@ impl Accumulator {
             trig,
             half,
             numrho,
-            votes: vec![0i32; numangle * numrho],
+            votes: scratch::words(numangle * numrho, 0),
         }
     }
 
@@ -196,6 +197,20 @@ struct Image {
     voted: Vec<bool>,
 }
 
+impl Drop for Image {
+    fn drop(&mut self) {
+        for bits in [&mut self.mask, &mut self.original, &mut self.voted] {
+            scratch::BOOL.give(std::mem::take(bits));
+        }
+    }
+}
+
+impl Drop for Accumulator {
+    fn drop(&mut self) {
+        scratch::give_words(std::mem::take(&mut self.votes));
+    }
+}
+
 impl Image {
     /// The image of `points` (box corner `(minx, miny)`, size `w × h`) and the points in it,
     /// deduplicated in row-major order.
@@ -206,8 +221,8 @@ impl Image {
         w: usize,
         h: usize,
     ) -> (Image, Vec<(usize, usize)>) {
-        let mut mask = vec![false; w * h];
-        let voted = vec![false; w * h];
+        let mut mask = scratch::BOOL.filled(w * h, false);
+        let voted = scratch::BOOL.filled(w * h, false);
         let mut order: Vec<(usize, usize)> = points
             .iter()
             .map(|&(x, y)| ((x - minx) as usize, (y - miny) as usize))
@@ -217,7 +232,8 @@ impl Image {
         for &(x, y) in &order {
             mask[y * w + x] = true;
         }
-        let original = mask.clone();
+        let mut original = scratch::BOOL.take(w * h);
+        original.extend_from_slice(&mask);
         let img = Image {
             w,
             h,

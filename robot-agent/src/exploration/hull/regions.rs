@@ -9,6 +9,7 @@ use super::prediction::{Win, OBSERVED_FREE, OBSERVED_OCC, PREDICTED_FREE};
 use super::{finite_or, HullConfig};
 use crate::exploration::N8;
 use crate::mapping::cell_center;
+use crate::scratch;
 
 /// An unexplored predicted-free region.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,6 +124,10 @@ pub(super) fn find_regions(
 ) -> Vec<Region> {
     let dflt = HullConfig::default();
     let n = class.len();
+    if n >= u32::MAX as usize {
+        // Seeds are stamped as u32; no window comes near (Dijkstra refuses it first).
+        return Vec::new();
+    }
     let block = (finite_or(cfg.region_cell_m, dflt.region_cell_m) / CELL_M)
         .round()
         .clamp(1.0, 1e6) as i64;
@@ -141,7 +146,7 @@ pub(super) fn find_regions(
         })
     };
     // Goal candidates: reachable observed-free cells bordering predicted-free space.
-    let mut is_candidate = vec![false; n];
+    let mut is_candidate = scratch::BOOL.filled(n, false);
     let mut candidates: Vec<(usize, bool)> = Vec::new();
     for i in 0..n {
         if class[i] != OBSERVED_FREE || !reach[i] {
@@ -174,8 +179,9 @@ pub(super) fn find_regions(
         pick(true).or_else(|| pick(false))
     };
 
-    let mut seen = vec![false; n];
-    let mut stamp = vec![usize::MAX; n];
+    let mut seen = scratch::BOOL.filled(n, false);
+    // Region seeds are cell indices of the window (below `u32::MAX` cells).
+    let mut stamp = scratch::words(n, u32::MAX);
     let mut out = Vec::new();
     let mut stack = Vec::new();
     let mut cells = Vec::new();
@@ -197,8 +203,8 @@ pub(super) fn find_regions(
                 let Some(j) = win.idx(gx + dx, gy + dy) else {
                     continue;
                 };
-                if is_candidate[j] && stamp[j] != s {
-                    stamp[j] = s;
+                if is_candidate[j] && stamp[j] != s as u32 {
+                    stamp[j] = s as u32;
                     adjacent.push((j, false));
                 }
                 let four = dx == 0 || dy == 0;
@@ -239,6 +245,9 @@ pub(super) fn find_regions(
             block: blk,
         });
     }
+    scratch::BOOL.give(is_candidate);
+    scratch::BOOL.give(seen);
+    scratch::give_words(stamp);
     out
 }
 

@@ -16,6 +16,7 @@ use ipc_types::tiles::CELL_M;
 use super::super::hull::{HullPrediction, OUTSIDE, PREDICTED_FREE};
 use super::super::strategy::PlanContext;
 use super::super::N8;
+use crate::scratch;
 
 /// Offsets of the two rings around a frontier cell searched for space outside the hull.
 const OPEN_RING: [(i64, i64); 24] = {
@@ -58,10 +59,16 @@ struct Components {
     open: Vec<bool>,
 }
 
+impl Drop for Components {
+    fn drop(&mut self) {
+        scratch::give_words(std::mem::take(&mut self.label));
+    }
+}
+
 fn components(pred: &HullPrediction, var_ratio: &dyn Fn(i64, i64) -> f64) -> Components {
     let r = pred.rect;
     let (w, h) = (r.width(), r.height());
-    let mut label = vec![u32::MAX; w * h];
+    let mut label = scratch::words(w * h, u32::MAX);
     let (mut cells, mut area_m2, mut open) = (Vec::new(), Vec::new(), Vec::new());
     let cell_area = CELL_M * CELL_M;
     let mut stack = Vec::new();

@@ -7,6 +7,7 @@ use ipc_types::tiles::CELL_M;
 
 use super::PfConfig;
 use crate::localization::field::{floor_fast, LikelihoodField, KNOWN, OCCUPIED};
+use crate::scratch;
 
 /// Endpoints `(x, y)` in the robot frame (ranges extended by `offset_m`) of up to
 /// `max_beams` beams with a return, evenly spaced over the returns.
@@ -61,6 +62,12 @@ impl std::fmt::Debug for BeamModel {
             .field("w", &self.w)
             .field("h", &self.h)
             .finish_non_exhaustive()
+    }
+}
+
+impl Drop for BeamModel {
+    fn drop(&mut self) {
+        scratch::give_words(std::mem::take(&mut self.ll));
     }
 }
 
@@ -148,7 +155,7 @@ fn distance_table(mix: &Mixture, field: &LikelihoodField) -> Vec<f32> {
         unk,
     } = *mix;
     let n = field.width() * field.height();
-    let mut ll = vec![0f32; n];
+    let mut ll = scratch::words(n, 0f32);
     let cap2 = field.cap2() as usize;
     let mut lk = Vec::with_capacity(cap2 + 1);
     let mut lu = Vec::with_capacity(cap2 + 1);
@@ -183,7 +190,7 @@ fn density_table(mix: &Mixture, density_cap: f64, field: &LikelihoodField) -> Ve
         unk,
     } = *mix;
     let n = field.width() * field.height();
-    let mut ll = vec![0f32; n];
+    let mut ll = scratch::words(n, 0f32);
     let (blur, line) = blurred_occupancy(field, sigma);
     // A straight one-cell-thick wall along x blurs to Σ_x' kern(x − x') · kern(0)
     // = line on its cells: normalise by that.
@@ -205,6 +212,7 @@ fn density_table(mix: &Mixture, density_cap: f64, field: &LikelihoodField) -> Ve
             lut_u[q]
         };
     }
+    scratch::give_words(blur);
     ll
 }
 
@@ -223,16 +231,15 @@ fn blurred_occupancy(field: &LikelihoodField, sigma: f64) -> (Vec<f32>, f32) {
         })
         .collect();
     let line: f32 = kern.iter().sum();
-    let occ: Vec<f32> = (0..n)
-        .map(|i| {
-            if field.flags_at_index(i) & OCCUPIED != 0 {
-                1.0
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    let mut tmp = vec![0f32; n];
+    let mut occ = scratch::words_with_capacity(n);
+    occ.extend((0..n).map(|i| {
+        if field.flags_at_index(i) & OCCUPIED != 0 {
+            1.0f32
+        } else {
+            0.0
+        }
+    }));
+    let mut tmp = scratch::words(n, 0f32);
     for y in 0..h {
         let row = &occ[y * w..(y + 1) * w];
         let out = &mut tmp[y * w..(y + 1) * w];
@@ -247,7 +254,8 @@ fn blurred_occupancy(field: &LikelihoodField, sigma: f64) -> (Vec<f32>, f32) {
             }
         }
     }
-    let mut blur = vec![0f32; n];
+    scratch::give_words(occ);
+    let mut blur = scratch::words(n, 0f32);
     for y in 0..h {
         let lo = y.saturating_sub(r);
         let hi = (y + r).min(h - 1);
@@ -260,5 +268,6 @@ fn blurred_occupancy(field: &LikelihoodField, sigma: f64) -> (Vec<f32>, f32) {
             }
         }
     }
+    scratch::give_words(tmp);
     (blur, line)
 }
