@@ -18,9 +18,26 @@
 //! The price is memory: the kept buffers stay resident between replans, about 4.5 MB on
 //! the README run (`scratch buffers kept` in each agent's log at exit).
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
 use bytemuck::Pod;
+
+/// Whether freed buffers are kept (`SEAL_TUNE=scratch_keep=0` turns it off: every grid is
+/// allocated anew, as before the pools, for about 3 MB less peak memory per agent and
+/// the page faults back).
+static KEEPING: AtomicBool = AtomicBool::new(true);
+
+/// Turns keeping freed buffers on or off for the whole process (off also releases what
+/// the pools hold).
+pub fn set_keeping(on: bool) {
+    KEEPING.store(on, Ordering::Relaxed);
+    if !on {
+        WORDS.clear();
+        BOOL.clear();
+        CLASSES.clear();
+    }
+}
 
 /// Kept 4-byte grids: `u32`, `f32` and `i32` buffers all come from here and go back here
 /// ([`words`], [`give_words`]), so a buffer freed by one stage (a Dijkstra search's
@@ -139,7 +156,7 @@ impl<T: Clone> Pool<T> {
     /// Keeps `v`'s allocation for a later [`Self::filled`] / [`Self::take`]; when the pool
     /// is full, the smallest of the kept buffers and `v` is released.
     pub fn give(&self, mut v: Vec<T>) {
-        if v.capacity() == 0 || self.max_kept == 0 {
+        if v.capacity() == 0 || self.max_kept == 0 || !KEEPING.load(Ordering::Relaxed) {
             return;
         }
         v.clear();
@@ -160,6 +177,12 @@ impl<T: Clone> Pool<T> {
                 drop(old);
             }
         }
+    }
+
+    /// Releases every kept buffer.
+    pub fn clear(&self) {
+        let old = std::mem::take(&mut *self.lock());
+        drop(old);
     }
 
     /// Number of buffers kept and their total capacity in elements (for tests).

@@ -230,6 +230,8 @@ impl Agent {
                 tracking = *value != 0.0;
             } else if name == "share_delta" {
                 share_delta = *value != 0.0;
+            } else if name == "scratch_keep" {
+                crate::scratch::set_keeping(*value != 0.0);
             } else if !apply_tuning(&mut brain_cfg, name, *value) {
                 warn!("unknown tuning parameter {name:?} ignored");
             }
