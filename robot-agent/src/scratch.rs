@@ -5,7 +5,7 @@
 //! region labels), up to a few MB each, and frees them when it ends. The allocator hands
 //! blocks that large back to the kernel, and the next replan faulted every page in again:
 //! on the README run page faults and the TLB shootdowns of the unmapping were about 11 % of
-//! an agent's CPU, 92 % of its page faults were these grids (measured with `perf record
+//! an agent's CPU, 93 % of its page faults were these grids (measured with `perf record
 //! -e page-faults`). A [`Pool`] keeps a few freed buffers of one element type and hands
 //! them out again: [`Pool::filled`] gives exactly what `vec![value; len]` gives, so results
 //! do not change, only where the memory comes from.
