@@ -60,9 +60,13 @@ pub fn words<T: Pod>(len: usize, value: T) -> Vec<T> {
 
 /// An empty buffer of a 4-byte plain type with capacity for `len` elements.
 pub fn words_with_capacity<T: Pod>(len: usize) -> Vec<T> {
+    let word = std::mem::size_of::<T>() == 4 && std::mem::align_of::<T>() == 4;
+    if !word {
+        // Not a 4-byte type: an allocation of its own, the pool untouched.
+        return Vec::with_capacity(len);
+    }
     match bytemuck::allocation::try_cast_vec::<u32, T>(WORDS.take(len)) {
         Ok(v) => v,
-        // Not a 4-byte type: an allocation of its own.
         Err(_) => Vec::with_capacity(len),
     }
 }
