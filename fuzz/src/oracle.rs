@@ -52,10 +52,11 @@ pub fn body_violation(b: &ShareBody) -> Option<&'static str> {
     {
         return Some("non-finite trajectory point");
     }
-    if b.frames.len() > MAX_ROBOTS {
+    let frames = b.frames.as_deref().unwrap_or_default();
+    if frames.len() > MAX_ROBOTS {
         return Some("too many frames");
     }
-    if b.frames
+    if frames
         .iter()
         .any(|f| !finite_pose(&f.transform) || !unit(f.confidence))
     {

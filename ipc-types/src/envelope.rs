@@ -24,11 +24,12 @@ use crate::frames::Pose2;
 use crate::tiles::Tile;
 
 pub const MAGIC: [u8; 4] = *b"SEAL";
+/// 5: [`ShareBody::frames`] is optional (`None`: as in the sender's previous envelope).
 /// 4: the body is compressed with the share dictionary ([`crate::sharedict`]); 3 without.
 /// 3: tiles may be deltas against the sender's previous version of them
 /// ([`crate::tiledelta`]) and the trajectory is packed ([`crate::trajwire`]); 2 had full
 /// tiles only and the trajectory point by point.
-pub const PROTOCOL_VERSION: u16 = 4;
+pub const PROTOCOL_VERSION: u16 = 5;
 pub const HEADER_LEN: usize = 40;
 /// Upper bound on the decompressed body, so a hostile zstd frame cannot balloon memory.
 pub const MAX_BODY_DECOMPRESSED: usize = 8 * 1024 * 1024;
@@ -99,8 +100,10 @@ pub struct ShareBody {
     /// known start poses; empty otherwise). On the wire packed by [`crate::trajwire`].
     #[serde(with = "crate::trajwire")]
     pub trajectory: Vec<TrajPoint>,
-    /// The sender's estimates of other robots' frames.
-    pub frames: Vec<FrameEstimate>,
+    /// The sender's estimates of other robots' frames; `None` when they are the same as in
+    /// its previous envelope (the receiver keeps what it has; issue 15: frames are sent
+    /// when they change and on heartbeats, not in every envelope).
+    pub frames: Option<Vec<FrameEstimate>>,
     /// The sender's own-pose confidence in `[0, 1]` (1 − normalised Eq. 14 entropy of its
     /// particle filter; 1 in modes without one): weights its map in the receivers' fusion.
     pub pose_confidence: f32,
@@ -258,14 +261,14 @@ fn validate(body: &ShareBody) -> Result<(), EnvelopeError> {
     {
         return Err(EnvelopeError::Invalid("non-finite trajectory point".into()));
     }
-    if body.frames.len() > crate::config::MAX_ROBOTS {
+    let frames = body.frames.as_deref().unwrap_or_default();
+    if frames.len() > crate::config::MAX_ROBOTS {
         return Err(EnvelopeError::Invalid(format!(
             "{} frame estimates, more than robots",
-            body.frames.len()
+            frames.len()
         )));
     }
-    if body
-        .frames
+    if frames
         .iter()
         .any(|f| !f.transform.is_finite() || !(0.0..=1.0).contains(&f.confidence))
     {
@@ -332,12 +335,12 @@ mod tests {
                 y_m: -2.0,
                 yaw_rad: 0.3,
             }],
-            frames: vec![FrameEstimate {
+            frames: Some(vec![FrameEstimate {
                 robot: 2,
                 transform: Pose2::new(0.5, 0.8, -0.1),
                 confidence: 0.9,
                 map_supported: true,
-            }],
+            }]),
             pose_confidence: 0.7,
         }
     }

@@ -138,14 +138,17 @@ pub fn valid_body(rng: &mut impl Rng, ctx: &Ctx, header: &EnvelopeHeader) -> Sha
                 }
             })
             .collect(),
-        frames: (0..rng.gen_range(0..=2))
-            .map(|_| FrameEstimate {
-                robot: rng.gen_range(0..ctx.robots),
-                transform: plausible_pose(rng),
-                confidence: rng.gen_range(0.0..=1.0),
-                map_supported: rng.gen_bool(0.5),
-            })
-            .collect(),
+        // `None` (unchanged since the previous envelope) now and then.
+        frames: rng.gen_bool(0.8).then(|| {
+            (0..rng.gen_range(0..=2))
+                .map(|_| FrameEstimate {
+                    robot: rng.gen_range(0..ctx.robots),
+                    transform: plausible_pose(rng),
+                    confidence: rng.gen_range(0.0..=1.0),
+                    map_supported: rng.gen_bool(0.5),
+                })
+                .collect()
+        }),
         pose_confidence: rng.gen_range(0.0..=1.0),
     }
 }
@@ -311,7 +314,7 @@ pub fn hostile_frames(rng: &mut impl Rng, ctx: &Ctx) -> (EnvelopeHeader, ShareBo
     let mut body = valid_body(rng, ctx, &header);
     let finite = rng.gen_bool(0.5);
     let n = count_near(rng, 6, MAX_ROBOTS);
-    body.frames = (0..n)
+    let frames = (0..n)
         .map(|_| FrameEstimate {
             robot: match rng.gen_range(0..4) {
                 0 => hostile_u32(rng),
@@ -332,6 +335,7 @@ pub fn hostile_frames(rng: &mut impl Rng, ctx: &Ctx) -> (EnvelopeHeader, ShareBo
             map_supported: rng.gen_bool(0.5),
         })
         .collect();
+    body.frames = Some(frames);
     (header, body)
 }
 

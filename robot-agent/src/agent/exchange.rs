@@ -138,7 +138,7 @@ impl Agent {
                 self.loc.on_share(
                     acc.sender,
                     &acc.trajectory,
-                    &acc.frames,
+                    acc.frames.as_deref(),
                     acc.pose_confidence,
                 );
                 if acc.new_epoch {

@@ -175,6 +175,7 @@ impl Agent {
             delta_tiles = out.delta_tiles,
             full_tiles = out.full_tiles,
             unchanged_skipped = self.outbox.unchanged_skipped(),
+            frames_left_out = self.outbox.frames_skipped,
             neighbour_tiles_base_missing = self.counters.tiles_base_missing,
             bytes_sent = self.counters.bytes_sent,
             "share summary"

@@ -70,6 +70,13 @@ pub struct Outbox {
     /// out in full, not as a delta.
     stale_base: BTreeSet<(i32, i32)>,
     unchanged_skipped: u64,
+    /// The frame estimates of the last envelope built (`None`: none built yet in this
+    /// incarnation). Unchanged frames are left out ([`ShareBody::frames`] `None`) except on
+    /// heartbeats and in resync answers, so a receiver that missed a change is brought up
+    /// to date within a heartbeat period.
+    frames_sent: Option<Vec<FrameEstimate>>,
+    /// Envelopes that left their frames out because they had not changed.
+    pub frames_skipped: u64,
     /// Send a changed tile as its difference to the content last sent ([`tiledelta`]);
     /// default on. The receivers store the same tiles either way.
     pub delta: bool,
@@ -94,6 +101,8 @@ impl Outbox {
             sent: BTreeMap::new(),
             stale_base: BTreeSet::new(),
             unchanged_skipped: 0,
+            frames_sent: None,
+            frames_skipped: 0,
             delta: true,
             stats: OutboxStats::default(),
             drift_min_envelopes: 4,
@@ -193,6 +202,7 @@ impl Outbox {
             })
             .collect();
         let header = self.header(seq, tick);
+        let frames = self.frames_to_send(&extras.frames, heartbeat || !covers.is_empty());
         loop {
             let body = ShareBody {
                 pose_odom: extras.pose_odom,
@@ -202,13 +212,17 @@ impl Outbox {
                 resync_requests: extras.requests.clone(),
                 covers: covers.clone(),
                 trajectory: extras.trajectory.clone(),
-                frames: extras.frames.clone(),
+                frames: frames.clone(),
                 pose_confidence: extras.pose_confidence,
             };
             match envelope::encode(&header, &body, self.zstd_level) {
                 Ok(bytes) => {
                     if !covers.is_empty() {
                         self.answers.clear();
+                    }
+                    match frames {
+                        Some(f) => self.frames_sent = Some(f),
+                        None => self.frames_skipped += 1,
                     }
                     self.record_sent(seq, &tiles, &changed);
                     return Ok(Some(bytes));
@@ -244,6 +258,17 @@ impl Outbox {
             ..ShareBody::default()
         };
         envelope::encode(&self.header(seq, tick), &body, self.zstd_level)
+    }
+
+    /// The frames for the next envelope: `None` when they equal the last ones sent and
+    /// `refresh` is false.
+    fn frames_to_send(
+        &self,
+        frames: &[FrameEstimate],
+        refresh: bool,
+    ) -> Option<Vec<FrameEstimate>> {
+        let same = self.frames_sent.as_deref() == Some(frames);
+        (refresh || !same).then(|| frames.to_vec())
     }
 
     /// Changed tiles sent so far that were left out because their content had not changed.
@@ -364,8 +389,9 @@ pub struct Accepted {
     pub new_epoch: bool,
     /// The sender's recent own-pose estimates.
     pub trajectory: Vec<TrajPoint>,
-    /// The sender's estimates of other robots' frames.
-    pub frames: Vec<FrameEstimate>,
+    /// The sender's estimates of other robots' frames (`None`: unchanged since its
+    /// previous envelope).
+    pub frames: Option<Vec<FrameEstimate>>,
     /// The sender's own-pose confidence.
     pub pose_confidence: f32,
 }
@@ -759,6 +785,52 @@ mod tests {
         let e = out.build(2, extras, false, tile_of(&map)).unwrap().unwrap();
         assert_eq!(tiles_in(&e), vec![(0, 0)]);
         assert!(e.len() > hb.len());
+    }
+
+    /// Issue 15: frame estimates go out when they change, on heartbeats and with resync
+    /// answers; an envelope whose frames are the last ones sent leaves them out (`None`).
+    #[test]
+    fn unchanged_frames_are_left_out_until_a_heartbeat_or_an_answer() {
+        let map = BTreeMap::new();
+        let mut out = Outbox::new(0, 1);
+        let frame = |x: f64| FrameEstimate {
+            robot: 1,
+            transform: Pose2::new(x, 0.5, 0.1),
+            confidence: 0.8,
+            map_supported: true,
+        };
+        let extras = |x: f64| Extras {
+            trajectory: vec![TrajPoint {
+                tick: 1,
+                x_m: 0.0,
+                y_m: 0.0,
+                yaw_rad: 0.0,
+            }],
+            frames: vec![frame(x)],
+            ..Extras::default()
+        };
+        let frames_of = |tick: u64, x: f64, heartbeat: bool, out: &mut Outbox| {
+            let e = out
+                .build(tick, extras(x), heartbeat, tile_of(&map))
+                .unwrap();
+            envelope::decode(&e.unwrap()).unwrap().1.frames
+        };
+        assert_eq!(frames_of(1, 1.0, false, &mut out), Some(vec![frame(1.0)]));
+        assert_eq!(frames_of(2, 1.0, false, &mut out), None);
+        assert_eq!(frames_of(3, 1.0, true, &mut out), Some(vec![frame(1.0)]));
+        assert_eq!(frames_of(4, 1.5, false, &mut out), Some(vec![frame(1.5)]));
+        assert_eq!(frames_of(5, 1.5, false, &mut out), None);
+        out.request_from(2, 1, 0);
+        assert_eq!(frames_of(6, 1.5, false, &mut out), Some(vec![frame(1.5)]));
+        assert_eq!(out.frames_skipped, 2);
+        // The receiver sees `None` as "unchanged".
+        let mut inbox = Inbox::new(2, 3);
+        let e = out
+            .build(7, extras(1.5), false, tile_of(&map))
+            .unwrap()
+            .unwrap();
+        let (h, b) = envelope::decode(&e).unwrap();
+        assert_eq!(inbox.accept(7, &h, b).unwrap().frames, None);
     }
 
     #[test]

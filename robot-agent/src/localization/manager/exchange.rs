@@ -39,7 +39,7 @@ impl Localizer {
         &mut self,
         peer: u32,
         trajectory: &[TrajPoint],
-        frames: &[FrameEstimate],
+        frames: Option<&[FrameEstimate]>,
         pose_confidence: f32,
     ) {
         if peer == self.cfg.me || !self.shares_trajectory() {
@@ -48,7 +48,9 @@ impl Localizer {
         let keep = self.cfg.history_ticks;
         let mut edges = Vec::new();
         let p = self.peer(peer);
-        p.frames_of_peer = frames.to_vec();
+        if let Some(frames) = frames {
+            p.frames_of_peer = frames.to_vec();
+        }
         if pose_confidence.is_finite() {
             p.pose_confidence = (pose_confidence as f64).clamp(0.0, 1.0);
         }
