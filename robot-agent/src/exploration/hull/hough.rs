@@ -140,7 +140,7 @@ struct Accumulator {
     /// `(cos θ, sin θ) / ρ-resolution` per angle bin.
     trig: Vec<(f64, f64)>,
     /// Offset of ρ = 0 in a row.
-    half: i64,
+    zero: i64,
     /// ρ bins per angle.
     numrho: usize,
     /// Votes, one row of `numrho` bins per angle.
@@ -151,8 +151,12 @@ impl Accumulator {
     /// An empty accumulator for a `w × h` cell image.
     fn new(w: usize, h: usize, p: &Params) -> Accumulator {
         let numangle = ((std::f64::consts::PI / p.theta).round() as usize).max(1);
-        let half = ((w + h) as f64 / p.rho_cells).ceil() as i64 + 1;
-        let numrho = (2 * half + 1) as usize;
+        // θ ∈ [0, π) and 0 ≤ x < w, 0 ≤ y < h, so ρ = x cos θ + y sin θ lies in
+        // [−w, hypot(w, h)]: the bins outside (a quarter to a half of a symmetric ±(w + h)
+        // row) would never get a vote, and every bin costs 4 bytes of the agent's RSS.
+        let zero = (w as f64 / p.rho_cells).ceil() as i64 + 1;
+        let top = ((w as f64).hypot(h as f64) / p.rho_cells).ceil() as i64 + 1;
+        let numrho = (zero + top + 1) as usize;
         let trig: Vec<(f64, f64)> = (0..numangle)
             .map(|n| {
                 let (s, c) = (n as f64 * p.theta).sin_cos();
@@ -161,7 +165,7 @@ impl Accumulator {
             .collect();
         Accumulator {
             trig,
-            half,
+            zero,
             numrho,
             votes: scratch::words(numangle * numrho, 0),
         }
@@ -173,7 +177,7 @@ impl Accumulator {
         let (xf, yf) = (x as f64, y as f64);
         let mut best = (i32::MIN, 0);
         for (n, &(c, s)) in self.trig.iter().enumerate() {
-            let r = ((xf * c + yf * s).round() as i64 + self.half) as usize;
+            let r = ((xf * c + yf * s).round() as i64 + self.zero) as usize;
             let a = &mut self.votes[n * self.numrho + r];
             *a += delta;
             if *a > best.0 {
