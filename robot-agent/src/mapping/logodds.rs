@@ -55,9 +55,12 @@ pub struct LogOddsMap {
     tiles_side: usize,
     min_t: i32,
     cells: Vec<i8>,
-    /// Per-scan stamp: a cell is updated at most once per scan.
-    stamp: Vec<u16>,
-    scan_stamp: u16,
+    /// Cells updated by the current scan, one bit each (a cell is updated at most once per
+    /// scan), and the words of it that are set, cleared when the next scan starts. A bit per
+    /// cell, not a 16-bit stamp: the stamps were two thirds of the grid's memory, and the
+    /// particle filter's scan map is the agent's largest structure (issue 15).
+    seen: Vec<u64>,
+    seen_words: Vec<u32>,
     /// Tiles changed since the last `take_dirty_tiles` (sharing channel).
     dirty_share: Vec<bool>,
     /// Tiles changed since the last `take_fuse_dirty` (team-map channel).
@@ -94,8 +97,8 @@ impl LogOddsMap {
             tiles_side,
             min_t: -(tiles_side as i32 / 2),
             cells: vec![0; side * side],
-            stamp: vec![0; side * side],
-            scan_stamp: 0,
+            seen: vec![0; (side * side).div_ceil(64)],
+            seen_words: Vec::new(),
             dirty_share: vec![false; tiles_side * tiles_side],
             dirty_fuse: vec![false; tiles_side * tiles_side],
             observed: 0,
@@ -180,10 +183,14 @@ impl LogOddsMap {
     /// Applies one observation step to a cell (at most once per scan).
     #[inline]
     fn update(&mut self, i: usize, step: i8) {
-        if self.stamp[i] == self.scan_stamp {
+        let (word, bit) = (i / 64, 1u64 << (i % 64));
+        if self.seen[word] & bit != 0 {
             return;
         }
-        self.stamp[i] = self.scan_stamp;
+        if self.seen[word] == 0 {
+            self.seen_words.push(word as u32);
+        }
+        self.seen[word] |= bit;
         let old = self.cells[i];
         let mut new = (old as i16 + step as i16).clamp(-(CLAMP_Q as i16), CLAMP_Q as i16) as i8;
         if new == 0 {
@@ -211,12 +218,10 @@ impl LogOddsMap {
         )
     }
 
+    /// Starts a scan: no cell has been updated by it yet.
     fn next_stamp(&mut self) {
-        self.scan_stamp = self.scan_stamp.wrapping_add(1);
-        if self.scan_stamp == 0 {
-            // Wrapped: old stamps could collide with new ones, so start afresh.
-            self.stamp.fill(0);
-            self.scan_stamp = 1;
+        for w in self.seen_words.drain(..) {
+            self.seen[w as usize] = 0;
         }
     }
 
