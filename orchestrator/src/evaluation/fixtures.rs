@@ -86,6 +86,7 @@ pub(crate) fn sample_record(_world: &World) -> RunRecord {
         proc: ProcStats {
             pids: vec![100 + id as u32, 200 + id as u32],
             peak_rss_mb: Some(12.5),
+            peak_anon_rss_mb: Some(6.5),
             cpu_s: Some(3.0),
             lockstep: None,
         },
@@ -138,6 +139,7 @@ pub(crate) fn sample_record(_world: &World) -> RunRecord {
         world_server: ProcStats {
             pids: vec![42],
             peak_rss_mb: Some(30.0),
+            peak_anon_rss_mb: None,
             cpu_s: None,
             lockstep: None,
         },

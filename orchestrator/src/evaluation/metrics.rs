@@ -382,6 +382,7 @@ pub fn evaluate_with_truth(
                 pids: a.proc.pids.clone(),
                 restarts: a.restarts,
                 peak_rss_mb: finite(a.proc.peak_rss_mb),
+                peak_anon_rss_mb: finite(a.proc.peak_anon_rss_mb),
                 cpu_percent_realtime: cpu_percent_realtime(a.proc.cpu_s, sim_time_s),
                 bytes_sent: a.bytes_sent,
                 bytes_received: a.bytes_received,

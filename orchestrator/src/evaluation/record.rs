@@ -67,6 +67,11 @@ pub struct ProcStats {
     pub pids: Vec<u32>,
     /// Peak resident set size over all incarnations, MB (None if never measured).
     pub peak_rss_mb: Option<f64>,
+    /// Largest `RssAnon` seen by the orchestrator's metering (every 0.5 s of wall time), MB:
+    /// the process's own memory, without the shared pages of its binary and libraries.
+    /// A sampled peak, so it can miss a spike shorter than the metering period.
+    #[serde(default)]
+    pub peak_anon_rss_mb: Option<f64>,
     /// CPU seconds (user + system) over all incarnations.
     pub cpu_s: Option<f64>,
     /// Where the lockstep clock's wall time went (the world server only; issue 15).

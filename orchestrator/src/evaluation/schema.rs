@@ -232,6 +232,11 @@ pub struct AgentReport {
     pub pids: Vec<u32>,
     pub restarts: u32,
     pub peak_rss_mb: Option<f64>,
+    /// The sampled peak of the agent's own memory (`RssAnon`, MB), without the pages of
+    /// the binary and libraries every agent shares; null when not metered (remote agents,
+    /// reports from before it).
+    #[serde(default)]
+    pub peak_anon_rss_mb: Option<f64>,
     /// CPU seconds per simulated second × 100.
     pub cpu_percent_realtime: Option<f64>,
     pub bytes_sent: u64,

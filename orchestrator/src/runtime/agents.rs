@@ -41,6 +41,8 @@ pub struct AgentSlot {
     /// Totals of finished incarnations.
     pub done_cpu_s: f64,
     pub peak_rss_mb: f64,
+    /// Largest `RssAnon` sampled ([`procs::ProcSample::anon_rss_mb`]).
+    pub peak_anon_mb: f64,
     pub pids: Vec<u32>,
     pub live_sample: procs::ProcSample,
     /// Byte counters of finished incarnations, and the last status of the current one.
@@ -90,6 +92,7 @@ impl AgentSlot {
             bytes_published: 0,
             done_cpu_s: 0.0,
             peak_rss_mb: 0.0,
+            peak_anon_mb: 0.0,
             pids: vec![pid],
             live_sample: procs::ProcSample::default(),
             base_sent: 0,
@@ -280,6 +283,7 @@ impl AgentSlot {
                 let prev_cpu = self.live_sample.cpu_s;
                 self.live_sample = s;
                 self.peak_rss_mb = self.peak_rss_mb.max(s.peak_rss_mb);
+                self.peak_anon_mb = self.peak_anon_mb.max(s.anon_rss_mb);
                 self.cpu_percent = ((s.cpu_s - prev_cpu).max(0.0) / dt_wall.as_secs_f64()) * 100.0;
             }
         }
@@ -311,6 +315,7 @@ impl AgentSlot {
         r.proc = ProcStats {
             pids: self.pids,
             peak_rss_mb: (self.peak_rss_mb > 0.0).then_some(self.peak_rss_mb),
+            peak_anon_rss_mb: (self.peak_anon_mb > 0.0).then_some(self.peak_anon_mb),
             cpu_s: Some(self.done_cpu_s),
             lockstep: None,
         };

@@ -164,6 +164,9 @@ pub struct ProcSample {
     pub cpu_s: f64,
     pub rss_mb: f64,
     pub peak_rss_mb: f64,
+    /// `RssAnon`: the process's own resident memory, without the pages of the binary and
+    /// the libraries it shares with every other process running them.
+    pub anon_rss_mb: f64,
 }
 
 fn clock_ticks_per_s() -> f64 {
@@ -198,6 +201,7 @@ pub fn sample(pid: u32) -> Option<ProcSample> {
         cpu_s: (utime + stime) / clock_ticks_per_s(),
         rss_mb: kb("VmRSS:").unwrap_or(0.0) / 1024.0,
         peak_rss_mb: kb("VmHWM:").unwrap_or(0.0) / 1024.0,
+        anon_rss_mb: kb("RssAnon:").unwrap_or(0.0) / 1024.0,
     })
 }
 

@@ -53,6 +53,8 @@ pub struct ScaleRow {
     pub cpu_pct_per_agent: Option<f64>,
     pub rss_mb_per_agent: Option<f64>,
     pub rss_mb_max: Option<f64>,
+    /// Mean over agents of the sampled peak of their own memory (`peak_anon_rss_mb`).
+    pub anon_rss_mb_per_agent: Option<f64>,
     pub sent_mb_per_agent: Option<f64>,
     pub world_cpu_pct: Option<f64>,
     /// Share of the wall time the lockstep clock waited for the agents (%; report.json
@@ -148,6 +150,7 @@ pub fn read_row(dir: &Path, robots: usize) -> ScaleRow {
         .iter()
         .filter_map(|a| a["peak_rss_mb"].as_f64())
         .reduce(f64::max);
+    row.anon_rss_mb_per_agent = per_agent("peak_anon_rss_mb");
     row.sent_mb_per_agent = per_agent("bytes_sent").map(|b| b / 1e6);
     row.world_cpu_pct = r["world_server"]["cpu_percent_realtime"].as_f64();
     let lockstep = &r["world_server"]["lockstep"];
@@ -175,8 +178,8 @@ fn cell(v: Option<f64>, digits: usize) -> String {
 /// The markdown table (one line per team size, then the stage breakdown).
 pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
     let mut s = format!("# Scale bench: {title}\n\n");
-    s.push_str("| robots | finished | sim time s | mapping time s | explored % | RTF | CPU % per agent (real time) | peak RSS MB per agent (max) | MB sent per agent | world-server CPU % | clock waiting for agents % | first-to-last answer ms |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| robots | finished | sim time s | mapping time s | explored % | RTF | CPU % per agent (real time) | peak RSS MB per agent (max) | own RSS MB per agent | MB sent per agent | world-server CPU % | clock waiting for agents % | first-to-last answer ms |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let finished = match (r.finished, &r.end_reason) {
             (Some(true), _) => "yes".to_string(),
@@ -185,7 +188,7 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
             (None, _) => "no report".to_string(),
         };
         s += &format!(
-            "| {} | {finished} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} |\n",
+            "| {} | {finished} | {} | {} | {} | {} | {} | {} ({}) | {} | {} | {} | {} | {} |\n",
             r.robots,
             cell(r.sim_time_s, 1),
             cell(r.mapping_time_s, 1),
@@ -194,6 +197,7 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
             cell(r.cpu_pct_per_agent, 2),
             cell(r.rss_mb_per_agent, 1),
             cell(r.rss_mb_max, 1),
+            cell(r.anon_rss_mb_per_agent, 1),
             cell(r.sent_mb_per_agent, 2),
             cell(r.world_cpu_pct, 2),
             cell(r.agents_wait_pct, 0),
@@ -225,7 +229,7 @@ pub fn render_markdown(title: &str, rows: &[ScaleRow]) -> String {
 
 /// The CSV: one line per team size, the table's columns then the stages.
 pub fn render_csv(rows: &[ScaleRow]) -> String {
-    let mut s = String::from("robots,finished,end_reason,sim_time_s,mapping_time_s,explored_fraction,real_time_factor,cpu_percent_per_agent,peak_rss_mb_per_agent,peak_rss_mb_max,sent_mb_per_agent,world_server_cpu_percent,agents_wait_percent,answer_spread_ms");
+    let mut s = String::from("robots,finished,end_reason,sim_time_s,mapping_time_s,explored_fraction,real_time_factor,cpu_percent_per_agent,peak_rss_mb_per_agent,peak_rss_mb_max,anon_rss_mb_per_agent,sent_mb_per_agent,world_server_cpu_percent,agents_wait_percent,answer_spread_ms");
     for name in STAGES {
         s += &format!(",{name}_cpu_ms_per_sim_s");
     }
@@ -233,7 +237,7 @@ pub fn render_csv(rows: &[ScaleRow]) -> String {
     let f = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
     for r in rows {
         s += &format!(
-            "{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{}",
             r.robots,
             r.finished.map_or(String::new(), |b| b.to_string()),
             r.end_reason.clone().unwrap_or_default().replace('"', "'"),
@@ -244,6 +248,7 @@ pub fn render_csv(rows: &[ScaleRow]) -> String {
             f(r.cpu_pct_per_agent),
             f(r.rss_mb_per_agent),
             f(r.rss_mb_max),
+            f(r.anon_rss_mb_per_agent),
             f(r.sent_mb_per_agent),
             f(r.world_cpu_pct),
             f(r.agents_wait_pct),
@@ -312,8 +317,10 @@ mod tests {
                     "sim_time_s": 60.0, "real_time_factor": 2.5},
             "team": {"mapping_time_s": null, "explored_fraction": 0.5},
             "agents": [
-                {"cpu_percent_realtime": 2.0, "peak_rss_mb": 20.0, "bytes_sent": 1e6},
-                {"cpu_percent_realtime": 4.0, "peak_rss_mb": 30.0, "bytes_sent": 3e6}
+                {"cpu_percent_realtime": 2.0, "peak_rss_mb": 20.0, "peak_anon_rss_mb": 9.0,
+                 "bytes_sent": 1e6},
+                {"cpu_percent_realtime": 4.0, "peak_rss_mb": 30.0, "peak_anon_rss_mb": 11.0,
+                 "bytes_sent": 3e6}
             ],
             "world_server": {"cpu_percent_realtime": 1.5,
                              "lockstep": {"agents_share": 0.7, "first_to_last_ms_per_tick": 6.5}}
@@ -332,6 +339,7 @@ mod tests {
         assert_eq!(r.cpu_pct_per_agent, Some(3.0));
         assert_eq!(r.rss_mb_max, Some(30.0));
         assert_eq!(r.sent_mb_per_agent, Some(2.0));
+        assert_eq!(r.anon_rss_mb_per_agent, Some(10.0));
         assert_eq!(r.mapping_time_s, None);
         assert_eq!(r.agents_wait_pct, Some(70.0));
         assert_eq!(r.answer_spread_ms, Some(6.5));
@@ -341,6 +349,7 @@ mod tests {
         let md = render_markdown("t", &[r.clone(), read_row(&dir.path().join("none"), 3)]);
         assert!(md.contains("| 2 | no: max sim time 60 s reached | 60.0 | — | 50.0 | 2.50 |"));
         assert!(md.contains("| 3 | no report |"));
+        assert!(md.contains("| 25.0 (30.0) | 10.0 | 2.00 |"), "{md}");
         assert!(md.contains("| 1.50 | 70 | 6.50 |"), "{md}");
         let csv = render_csv(&[r]);
         assert_eq!(csv.lines().count(), 2);

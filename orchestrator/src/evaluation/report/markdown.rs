@@ -225,10 +225,10 @@ fn team_section(md: &mut String, report: &Report) {
 /// The per-agent table and the world-server's line.
 fn agents_section(md: &mut String, report: &Report) {
     md.push_str(
-        "\n## Agents\n\n| id | pid | pids | restarts | peak RSS (MB) | CPU % (real time) | \
-         sent (B) | received (B) | max envelope (B) | rejected envelopes | distance (m) | \
+        "\n## Agents\n\n| id | pid | pids | restarts | peak RSS (MB) | own RSS (MB) | \
+         CPU % (real time) | sent (B) | received (B) | max envelope (B) | rejected envelopes | distance (m) | \
          collisions | ATE (m) | ALE (m) | map SSIM | explored | final state |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for a in &report.agents {
         let pids = if a.pids.is_empty() {
@@ -242,12 +242,13 @@ fn agents_section(md: &mut String, report: &Report) {
         };
         put_line!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             a.id,
             opt_u32(a.pid),
             pids,
             a.restarts,
             opt(a.peak_rss_mb, 1),
+            opt(a.peak_anon_rss_mb, 1),
             opt(a.cpu_percent_realtime, 1),
             a.bytes_sent,
             a.bytes_received,

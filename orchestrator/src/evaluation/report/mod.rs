@@ -210,6 +210,7 @@ mod tests {
                 "pids",
                 "restarts",
                 "peak_rss_mb",
+                "peak_anon_rss_mb",
                 "cpu_percent_realtime",
                 "bytes_sent",
                 "bytes_received",
