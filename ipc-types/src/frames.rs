@@ -51,8 +51,19 @@ impl Pose2 {
 
     /// Maps a point given in frame `b` into frame `a` (for `self` = `a_from_b`).
     pub fn transform_point(&self, x_m: f64, y_m: f64) -> (f64, f64) {
-        let (s, c) = self.yaw_rad.sin_cos();
-        (self.x_m + c * x_m - s * y_m, self.y_m + s * x_m + c * y_m)
+        self.point_transform().apply(x_m, y_m)
+    }
+
+    /// This transform with its rotation evaluated once, for mapping many points: the same
+    /// numbers as [`Self::transform_point`], one `sin_cos` instead of one per point.
+    pub fn point_transform(&self) -> PointTransform {
+        let (sin, cos) = self.yaw_rad.sin_cos();
+        PointTransform {
+            x_m: self.x_m,
+            y_m: self.y_m,
+            sin,
+            cos,
+        }
     }
 
     pub fn distance_to(&self, other: &Pose2) -> f64 {
@@ -61,6 +72,28 @@ impl Pose2 {
 
     pub fn is_finite(&self) -> bool {
         self.x_m.is_finite() && self.y_m.is_finite() && self.yaw_rad.is_finite()
+    }
+}
+
+/// A [`Pose2`] ready to map points ([`Pose2::point_transform`]). Fusing a neighbour's map
+/// maps every cell of a tile through its frame; with a `sin_cos` per cell that was a tenth
+/// of an agent's CPU in a team of 16 (issue 15).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointTransform {
+    x_m: f64,
+    y_m: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl PointTransform {
+    /// Maps a point given in frame `b` into frame `a` (for a transform `a_from_b`).
+    #[inline]
+    pub fn apply(&self, x_m: f64, y_m: f64) -> (f64, f64) {
+        (
+            self.x_m + self.cos * x_m - self.sin * y_m,
+            self.y_m + self.sin * x_m + self.cos * y_m,
+        )
     }
 }
 
@@ -175,6 +208,22 @@ pub fn normalize_angle(a: f64) -> f64 {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The prepared transform gives the very numbers of the per-point formula it replaced
+        /// in fusion and matching (one `sin_cos` per point), so runs stay the same to the bit.
+        #[test]
+        fn a_point_transform_matches_transform_point_to_the_bit(
+            x in -1e3f64..1e3, y in -1e3f64..1e3, yaw in -10.0f64..10.0,
+            px in -1e3f64..1e3, py in -1e3f64..1e3,
+        ) {
+            let t = Pose2::new(x, y, yaw);
+            let (s, co) = t.yaw_rad.sin_cos();
+            let (a, b) = (t.x_m + co * px - s * py, t.y_m + s * px + co * py);
+            let (c, d) = t.point_transform().apply(px, py);
+            proptest::prop_assert_eq!((a.to_bits(), b.to_bits()), (c.to_bits(), d.to_bits()));
+        }
+    }
 
     #[test]
     fn compose_with_inverse_is_identity() {

@@ -735,8 +735,9 @@ fn overlap_stats(
 ) -> (usize, usize) {
     let (mut overlap, mut inliers) = (0, 0);
     let lim2 = (inlier_m / CELL_M).powi(2);
+    let t = t.point_transform();
     for &(px, py) in points {
-        let (x, y) = t.transform_point(px, py);
+        let (x, y) = t.apply(px, py);
         if let Some(i) = field.index_of(x, y) {
             if field.flags_at_index(i) & KNOWN != 0 {
                 overlap += 1;

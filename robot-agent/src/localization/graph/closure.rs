@@ -284,12 +284,8 @@ fn local_points(g: &PoseGraph, new: usize, max: usize) -> Vec<(f64, f64)> {
     let from = (new + 1).saturating_sub(g.cfg.local_keyframes.max(1));
     let mut pts = Vec::new();
     for kf in &nodes[from..=new] {
-        let t = inv.compose(&kf.pose);
-        pts.extend(
-            kf.points
-                .iter()
-                .map(|&(x, y)| t.transform_point(x as f64, y as f64)),
-        );
+        let t = inv.compose(&kf.pose).point_transform();
+        pts.extend(kf.points.iter().map(|&(x, y)| t.apply(x as f64, y as f64)));
     }
     icp::thin_evenly(pts, max)
 }
@@ -307,8 +303,9 @@ fn submap_field(
     let nodes = g.nodes();
     let mut rays: Vec<((f64, f64), (i64, i64))> = Vec::new();
     for kf in &nodes[submap_range(old, new, cfg)] {
+        let t = kf.pose.point_transform();
         for &(x, y) in &kf.points {
-            let (wx, wy) = kf.pose.transform_point(x as f64, y as f64);
+            let (wx, wy) = t.apply(x as f64, y as f64);
             if let Some(c) = cell_of(wx, wy) {
                 rays.push(((kf.pose.x_m, kf.pose.y_m), c));
             }
@@ -364,9 +361,10 @@ fn submap_points(g: &PoseGraph, old: usize, new: usize, cfg: &ClosureConfig) -> 
     g.nodes()[submap_range(old, new, cfg)]
         .iter()
         .flat_map(|kf| {
+            let t = kf.pose.point_transform();
             kf.points
                 .iter()
-                .map(|&(x, y)| kf.pose.transform_point(x as f64, y as f64))
+                .map(move |&(x, y)| t.apply(x as f64, y as f64))
         })
         .collect()
 }

@@ -236,7 +236,7 @@ pub(crate) struct RunResult {
 
 /// The agent's map kinds.
 pub(crate) enum TestMap {
-    LogOdds(LogOddsMap),
+    LogOdds(Box<LogOddsMap>),
     Gp(Box<crate::mapping::GpMap>),
 }
 
@@ -260,7 +260,12 @@ impl TestMap {
 /// log-odds map that is integrated at the filter's own estimate after every scan (as the
 /// agent does), from odometry `(alpha_scale, yaw_bias, seed)`.
 pub(crate) fn run(cfg: PfConfig, ticks: Option<usize>, odom: (f64, f64, u64)) -> RunResult {
-    run_on(cfg, ticks, odom, TestMap::LogOdds(LogOddsMap::new(40.0)))
+    run_on(
+        cfg,
+        ticks,
+        odom,
+        TestMap::LogOdds(Box::new(LogOddsMap::new(40.0))),
+    )
 }
 
 /// As [`run`] on a given (empty) map.

@@ -518,7 +518,7 @@ fn the_pose_graph_in_the_loop_keeps_the_tour_on_its_walls() {
             PfConfig::default(),
             None,
             odom,
-            super::fixtures::TestMap::LogOdds(crate::mapping::LogOddsMap::new(40.0)),
+            super::fixtures::TestMap::LogOdds(Box::new(crate::mapping::LogOddsMap::new(40.0))),
             Some(closer),
         );
         let msg = format!(

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeSet;
 
-use ipc_types::frames::Pose2;
+use ipc_types::frames::PointTransform;
 use ipc_types::tiles::{
     gp_dequantize_mean, gp_dequantize_var_ratio, gp_view, hits_view_of, TileStore, GP_CELL_FACTOR,
     GP_CELL_M, GP_TILE_AREA, GP_TILE_CELLS,
@@ -84,11 +84,14 @@ impl TeamMap {
         // scales every other source alike — it changes nothing but float rounding, and
         // leaving it out makes a tile's fusion independent of neighbours elsewhere (so a
         // re-placement recomputes only the tiles it touches).
-        let placed: Vec<(&TileStore, Pose2, f32)> = self
+        let placed: Vec<(&TileStore, PointTransform, f32)> = self
             .neighbours
             .values()
             .filter(|n| n.covers.contains(&(tx, ty)))
-            .filter_map(|n| n.inverse.map(|inv| (&n.store, inv, n.confidence)))
+            .filter_map(|n| {
+                n.inverse
+                    .map(|inv| (&n.store, inv.point_transform(), n.confidence))
+            })
             .filter(|(s, _, _)| !s.gp.is_empty())
             .collect();
         let s = 1 + placed.len();
@@ -110,7 +113,7 @@ impl TeamMap {
                     (ggy as f64 + 0.5) * GP_CELL_M,
                 );
                 for (k, (_, inv, _)) in placed.iter().enumerate() {
-                    let (xj, yj) = inv.transform_point(x, y);
+                    let (xj, yj) = inv.apply(x, y);
                     sc.vals
                         .push(samplers[k].gp_at(xj, yj).unwrap_or((0.0, 1.0)));
                 }
@@ -144,7 +147,7 @@ impl TeamMap {
             own.hit_cell(gx, gy)
                 || placed.iter().any(|(store, inv, _)| {
                     let (x, y) = crate::mapping::cell_center(gx, gy);
-                    let (xj, yj) = inv.transform_point(x, y);
+                    let (xj, yj) = inv.apply(x, y);
                     store.hit_at(xj, yj)
                 })
         };

@@ -28,7 +28,7 @@ pub use mixture::{fuse_cell, fuse_tile_em};
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use ipc_types::frames::Pose2;
+use ipc_types::frames::{PointTransform, Pose2};
 use ipc_types::scan::Scan;
 use ipc_types::tiledelta::Inserted;
 use ipc_types::tiles::{Tile, TileStore, CELL_M, GP_CELL_M, TILE_CELLS};
@@ -478,10 +478,10 @@ impl TeamMap {
         let Some(r) = r.intersect(&self.own.bounds()) else {
             return;
         };
-        let placed: Vec<(&TileStore, Pose2)> = self
+        let placed: Vec<(&TileStore, PointTransform)> = self
             .neighbours
             .values()
-            .filter_map(|n| n.inverse.map(|inv| (&n.store, inv)))
+            .filter_map(|n| n.inverse.map(|inv| (&n.store, inv.point_transform())))
             .filter(|(s, _)| !s.tiles.is_empty())
             .collect();
         let own = self.own.raw();
@@ -496,7 +496,7 @@ impl TeamMap {
                 if !placed.is_empty() {
                     let (x, y) = cell_center(gx, gy);
                     for (store, inv) in &placed {
-                        let (xj, yj) = inv.transform_point(x, y);
+                        let (xj, yj) = inv.apply(x, y);
                         let v = store.at(xj, yj);
                         if v != 0 {
                             any = true;
