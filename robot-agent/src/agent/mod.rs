@@ -205,8 +205,9 @@ impl Agent {
         let mut tracking = false;
         // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
         let mut share_delta = true;
-        let mut loc_cfg =
-            LocalizerConfig::new(cfg.localization, me as u32).with_gate_for_team(cfg.robots, None);
+        let mut loc_cfg = LocalizerConfig::new(cfg.localization, me as u32)
+            .with_gate_for_team(cfg.robots, None)
+            .for_world_extent(cfg.extent_m);
         for (name, value) in &cfg.tuning {
             if name == "match_gate" {
                 loc_cfg = loc_cfg.with_gate_for_team(cfg.robots, Some(*value != 0.0));

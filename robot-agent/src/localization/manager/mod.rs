@@ -59,6 +59,9 @@ pub struct LocalizerConfig {
     /// Every this many beams go into the particle filter's own scan map
     /// ([`PfConfig::scan_map_beam_stride`]; `SEAL_TUNE=pf.scan_map_stride=N`).
     pub scan_map_beam_stride: usize,
+    /// Side (m) of the particle filter's own scan map, centred on the start: at least
+    /// twice the farthest the robot can get from its start ([`Self::for_world_extent`]).
+    pub scan_map_extent_m: f64,
     /// Re-solve a neighbour's frame every this many ticks (25 = 5 s), staggered per neighbour.
     pub solve_period_ticks: u64,
     /// A map-supported frame that a solve left in place is re-solved at twice the previous
@@ -171,6 +174,25 @@ impl LocalizerConfig {
         }
     }
 
+    /// The filter's scan map for a world whose maps are `extent_m` across (the agent's
+    /// `--extent-m`: twice the world's larger side and a margin, so a robot anywhere in it
+    /// stays inside a map centred on its start). Never smaller than the default 64 m, so
+    /// the built-in worlds keep their map. It had been 64 m for every world: on a 40 m
+    /// building robots starting at its east wall drove up to 38 m west, off the filter's
+    /// map, and its corrections stopped there (own-pose error 1 → 7 m).
+    pub fn for_world_extent(self, extent_m: f64) -> Self {
+        let default = PfConfig::default().scan_map_extent_m;
+        let scan_map_extent_m = if extent_m.is_finite() {
+            extent_m.max(default)
+        } else {
+            default
+        };
+        Self {
+            scan_map_extent_m,
+            ..self
+        }
+    }
+
     /// The map-match gate for a team of `robots` (`SEAL_TUNE=match_gate=0|1` forces it):
     /// the two-readings gate from [`TWO_READINGS_MIN_ROBOTS`] robots on, the single
     /// reading below (see `gate::MatchGate` for the measurements behind the split).
@@ -197,6 +219,7 @@ impl LocalizerConfig {
             odom_noise: OdomNoiseConfig::default(),
             seed: me as u64,
             scan_map_beam_stride: PfConfig::default().scan_map_beam_stride,
+            scan_map_extent_m: PfConfig::default().scan_map_extent_m,
             solve_period_ticks: 25,
             max_solve_backoff: 8,
             backoff_min_neighbours: 4,
@@ -340,6 +363,7 @@ impl Localizer {
                         Mapping::Gp => MapSource::Own,
                     },
                     scan_map_beam_stride: cfg.scan_map_beam_stride.max(1),
+                    scan_map_extent_m: cfg.scan_map_extent_m,
                     ..PfConfig::default()
                 },
                 Pose2::IDENTITY,

@@ -3,6 +3,27 @@ use super::*;
 use crate::mapping::TeamMap;
 use ipc_types::envelope::FrameEstimate;
 
+/// The filter's scan map covers the world the agent is told about: a robot starting at
+/// one wall of a 40 m building can drive 38 m from its start (it used to be 64 m whatever
+/// the world, so such a robot drove off the filter's map).
+#[test]
+fn the_filters_scan_map_grows_with_the_world() {
+    let loc = |extent_m: f64| {
+        let mut cfg = LocalizerConfig::new(Localization::Seal, 0).for_world_extent(extent_m);
+        cfg.mapping = Mapping::Gp;
+        Localizer::new(cfg, BTreeMap::new())
+    };
+    let side = |extent_m: f64| {
+        loc(extent_m)
+            .pf
+            .as_ref()
+            .and_then(|p| p.scan_map_extent_m())
+    };
+    assert_eq!(side(42.4), Some(64.0), "small worlds keep the default map");
+    assert!(side(84.0).is_some_and(|s| s >= 84.0), "{:?}", side(84.0));
+    assert_eq!(side(f64::NAN), Some(64.0));
+}
+
 #[test]
 fn walls_are_counted_as_transitions() {
     // Two one-cell walls at x = 1.0 m and x = 2.0 m.

@@ -138,3 +138,10 @@ impl ParticleFilter {
         self.reference = None;
     }
 }
+
+impl super::ParticleFilter {
+    /// Side (m) of the filter's own scan map (`None` in [`super::MapSource::Caller`] mode).
+    pub fn scan_map_extent_m(&self) -> Option<f64> {
+        self.scan_map.as_ref().map(|m| m.0.extent_m())
+    }
+}
