@@ -406,7 +406,13 @@ fn computed(mut r: serde_json::Value) -> serde_json::Value {
     for k in ["run_id", "wall_time_s", "real_time_factor"] {
         r["run"].as_object_mut().unwrap().remove(k);
     }
-    let metered = ["pid", "pids", "peak_rss_mb", "cpu_percent_realtime"];
+    let metered = [
+        "pid",
+        "pids",
+        "peak_rss_mb",
+        "peak_anon_rss_mb",
+        "cpu_percent_realtime",
+    ];
     for a in r["agents"].as_array_mut().unwrap() {
         for k in metered {
             a.as_object_mut().unwrap().remove(k);

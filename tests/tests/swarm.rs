@@ -49,7 +49,11 @@ fn three_robots_explore_a_small_world_and_leave_nothing_behind() {
     pids.dedup();
     assert_eq!(pids.len(), 3, "agents must be separate processes");
     for a in agents {
-        assert!(a["peak_rss_mb"].as_f64().unwrap() > 0.0);
+        let peak = a["peak_rss_mb"].as_f64().unwrap();
+        assert!(peak > 0.0);
+        // The agent's own memory: sampled, positive, and part of its peak RSS.
+        let own = a["peak_anon_rss_mb"].as_f64().unwrap();
+        assert!(own > 0.0 && own <= peak, "own {own} MB, peak {peak} MB");
         assert!(a["cpu_percent_realtime"].as_f64().is_some());
         assert!(a["bytes_sent"].as_u64().unwrap() > 0);
         assert!(a["bytes_received"].as_u64().unwrap() > 0);
