@@ -135,12 +135,11 @@ impl Agent {
     fn accept(&mut self, tick: u64, p: Pending) {
         match self.inbox.accept(tick, &p.header, p.body) {
             Ok(acc) => {
-                self.loc.on_share(
-                    acc.sender,
-                    &acc.trajectory,
-                    acc.frames.as_deref(),
-                    acc.pose_confidence,
-                );
+                // `None` means "as in my previous envelope"; the first envelope heard from a
+                // new incarnation has no previous one here, so it clears the old frames.
+                let frames = acc.frames.as_deref().or(acc.new_epoch.then_some(&[][..]));
+                self.loc
+                    .on_share(acc.sender, &acc.trajectory, frames, acc.pose_confidence);
                 if acc.new_epoch {
                     self.loc.solve_soon(acc.sender);
                     if let Some(t) = self.loc.transform_of(acc.sender) {
