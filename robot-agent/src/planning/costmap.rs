@@ -123,15 +123,6 @@ fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
     let n = class.len();
     let height = n.checked_div(width).unwrap_or(0);
     let open = |c: CellClass| matches!(c, CellClass::Unknown | CellClass::Uncertain);
-    let neighbours = |i: usize| {
-        let (x, y) = ((i % width) as i64, (i / width) as i64);
-        (-1i64..=1)
-            .flat_map(move |dy| (-1i64..=1).map(move |dx| (x + dx, y + dy)))
-            .filter(move |&(nx, ny)| {
-                (nx, ny) != (x, y) && nx >= 0 && ny >= 0 && nx < width as i64 && ny < height as i64
-            })
-            .map(move |(nx, ny)| ny as usize * width + nx as usize)
-    };
     let mut depth = scratch::words(n, u32::MAX);
     let mut queue = std::collections::VecDeque::new();
     for (i, c) in class.iter().enumerate() {
@@ -141,8 +132,12 @@ fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
     }
     if reach > 0 {
         for (i, c) in class.iter().enumerate() {
-            if *c == CellClass::Free && neighbours(i).any(|j| open(class[j])) {
-                queue.push_back(i);
+            if *c == CellClass::Free {
+                let mut touches = false;
+                for_each_n8(i, width, height, |j| touches |= open(class[j]));
+                if touches {
+                    queue.push_back(i);
+                }
             }
         }
     }
@@ -151,12 +146,12 @@ fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
         if d >= reach {
             continue;
         }
-        for j in neighbours(i) {
+        for_each_n8(i, width, height, |j| {
             if depth[j] == u32::MAX && open(class[j]) {
                 depth[j] = d + 1;
                 queue.push_back(j);
             }
-        }
+        });
     }
     let mut deep = scratch::BOOL.take(n);
     deep.extend(
@@ -167,6 +162,30 @@ fn deep_unknown(class: &[CellClass], width: usize, reach: u32) -> Vec<bool> {
     );
     scratch::give_words(depth);
     deep
+}
+
+/// Calls `f` with the index of each 8-neighbour of cell `i` inside a `width` × `height`
+/// grid, row by row (dy = −1, 0, 1; dx = −1, 0, 1 in each). Cells off the border take
+/// fixed offsets; an iterator chain with a bounds filter per neighbour was, with the rest
+/// of [`deep_unknown`], 9 % of an agent's CPU on a 40 m office.
+#[inline]
+fn for_each_n8(i: usize, width: usize, height: usize, mut f: impl FnMut(usize)) {
+    let (x, y) = (i % width, i / width);
+    if x > 0 && y > 0 && x + 1 < width && y + 1 < height {
+        let (up, down) = (i - width, i + width);
+        for j in [up - 1, up, up + 1, i - 1, i + 1, down - 1, down, down + 1] {
+            f(j);
+        }
+        return;
+    }
+    for dy in -1i64..=1 {
+        for dx in -1i64..=1 {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            if (dx, dy) != (0, 0) && nx >= 0 && ny >= 0 && nx < width as i64 && ny < height as i64 {
+                f(ny as usize * width + nx as usize);
+            }
+        }
+    }
 }
 
 /// Local indices (row-major over `rect`) of the cells whose centre lies within `r` (m) of
@@ -249,6 +268,7 @@ impl Costmap {
         let mut penalty = scratch::words(n, 0.0);
         let w = width as i64;
         let h = height as i64;
+        let offsets: Vec<i64> = kernel.iter().map(|&(dx, dy, _)| dy * w + dx).collect();
         for ly in 0..h {
             for lx in 0..w {
                 if class[(ly * w + lx) as usize] != CellClass::Occupied {
@@ -263,6 +283,18 @@ impl Costmap {
                         || class[(y * w + x) as usize] != CellClass::Occupied
                 });
                 if !border {
+                    continue;
+                }
+                let inside = lx >= reach && ly >= reach && lx + reach < w && ly + reach < h;
+                if inside {
+                    // The whole disc lies in the window: no bounds test per kernel cell.
+                    let at = ly * w + lx;
+                    for (&off, &extra) in offsets.iter().zip(&kernel) {
+                        let p = &mut penalty[(at + off) as usize];
+                        if extra.2 > *p {
+                            *p = extra.2;
+                        }
+                    }
                     continue;
                 }
                 for &(dx, dy, extra) in &kernel {

@@ -83,8 +83,30 @@ pub(super) fn contour(
     occupied
         .iter()
         .copied()
-        .filter(|&(gx, gy)| boundary_dist(cell_center(gx, gy), observed_hull) <= band)
+        .filter(|&(gx, gy)| near_boundary(cell_center(gx, gy), observed_hull, band))
         .collect()
+}
+
+/// `boundary_dist(p, poly) <= band`, without the distance to every edge: an edge whose
+/// bounding box, grown by `band`, misses `p` is farther than `band` (the nearest point of
+/// an edge lies in its box, and `hypot(dx, dy) >= |dx|`), and the first edge within `band`
+/// answers. On a 40 m office the full minimum over every edge for every occupied cell was
+/// 4.6 % of an agent's CPU samples.
+fn near_boundary(p: (f64, f64), poly: &[(f64, f64)], band: f64) -> bool {
+    let n = poly.len();
+    if n < 2 {
+        return boundary_dist(p, poly) <= band;
+    }
+    // Rounding of the projected point can leave the box by an ulp or so.
+    let grow = band + 1e-9;
+    (0..n).any(|i| {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        let outside = p.0 < a.0.min(b.0) - grow
+            || p.0 > a.0.max(b.0) + grow
+            || p.1 < a.1.min(b.1) - grow
+            || p.1 > a.1.max(b.1) + grow;
+        !outside && seg_dist(p, a, b) <= band
+    })
 }
 
 /// Closed-polygon Douglas–Peucker: keeps the first vertex and the vertex farthest from it,
@@ -282,6 +304,21 @@ pub(super) fn project_corners(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The pruned band test answers as the full minimum over the edges does.
+        #[test]
+        fn near_boundary_is_the_band_test(
+            poly in prop::collection::vec((-5.0f64..5.0, -5.0f64..5.0), 0..9),
+            ps in prop::collection::vec((-7.0f64..7.0, -7.0f64..7.0), 1..30),
+            band in 0.0f64..1.5,
+        ) {
+            for p in ps {
+                prop_assert_eq!(near_boundary(p, &poly, band), boundary_dist(p, &poly) <= band);
+            }
+        }
+    }
 
     #[test]
     fn convex_hull_basics() {

@@ -51,6 +51,7 @@ use crate::mapping::CellRect;
 mod debug;
 mod geometry;
 mod hough;
+mod nearest;
 mod prediction;
 mod regions;
 

@@ -5,6 +5,7 @@
 use ipc_types::tiles::CELL_M;
 
 use super::geometry::dist;
+use super::nearest::NearestIndex;
 use super::prediction::{Win, OBSERVED_FREE, OBSERVED_OCC, PREDICTED_FREE};
 use super::{finite_or, HullConfig};
 use crate::exploration::N8;
@@ -115,6 +116,9 @@ pub fn region_utility(
     util.is_finite().then_some((overlap, util))
 }
 
+/// Bucket side of the index of all goal candidates (m): about a region block.
+const NEAREST_BUCKET_M: f64 = 1.0;
+
 /// Step 7: block-wise connected components of the (reachable) predicted-free cells.
 pub(super) fn find_regions(
     win: &Win,
@@ -161,6 +165,23 @@ pub(super) fn find_regions(
             candidates.push((i, is_clear(i)));
         }
     }
+    // The fallback over all candidates, from a bucket grid (same answer as the scan).
+    let all = NearestIndex::new(
+        candidates
+            .iter()
+            .map(|&(i, _)| {
+                let (gx, gy) = win.cell(i);
+                cell_center(gx, gy)
+            })
+            .collect(),
+        candidates.iter().map(|&(_, clear)| clear).collect(),
+        NEAREST_BUCKET_M,
+    );
+    let nearest_of_all = |c: (f64, f64)| -> Option<usize> {
+        all.nearest(c, true)
+            .or_else(|| all.nearest(c, false))
+            .map(|pos| candidates[pos].0)
+    };
     let nearest = |set: &[(usize, bool)], c: (f64, f64)| -> Option<usize> {
         let pick = |need_clear: bool| {
             let mut best: Option<(f64, usize)> = None;
@@ -232,7 +253,7 @@ pub(super) fn find_regions(
         }
         adjacent.sort_unstable();
         let goal_idx = nearest(&adjacent, centroid)
-            .or_else(|| nearest(&candidates, centroid))
+            .or_else(|| nearest_of_all(centroid))
             .unwrap_or_else(|| {
                 let own: Vec<(usize, bool)> = cells.iter().map(|&i| (i, true)).collect();
                 nearest(&own, centroid).unwrap_or(cells[0])
