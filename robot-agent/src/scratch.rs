@@ -35,6 +35,7 @@ pub fn set_keeping(on: bool) {
     if !on {
         WORDS.clear();
         BOOL.clear();
+        BYTES.clear();
         CLASSES.clear();
     }
 }
@@ -47,6 +48,8 @@ pub fn set_keeping(on: bool) {
 pub static WORDS: Pool<u32> = Pool::new(12);
 /// Kept `bool` grids (point images, region marks, deep-unknown marks).
 pub static BOOL: Pool<bool> = Pool::new(8);
+/// Kept byte grids (Dijkstra's parent moves).
+pub static BYTES: Pool<u8> = Pool::new(4);
 /// Kept costmap cell classes ([`crate::planning::Costmap`]).
 pub static CLASSES: Pool<crate::planning::CellClass> = Pool::new(4);
 
@@ -95,6 +98,7 @@ pub fn kept_by_pool() -> Vec<(&'static str, usize, usize)> {
     vec![
         one("words", &WORDS),
         one("bool", &BOOL),
+        one("bytes", &BYTES),
         one("class", &CLASSES),
     ]
 }

@@ -9,7 +9,7 @@ use super::costmap::{CellClass, Costmap};
 use crate::scratch;
 
 /// No parent / not reached.
-const NONE: u32 = u32::MAX;
+const NONE: u8 = u8::MAX;
 
 /// Result of a search: distances (in cost-weighted cells) and parents over the costmap,
 /// kept on the search's padded grid (no copy into the costmap's layout: the distances read
@@ -63,12 +63,17 @@ impl DistanceField {
                 self.rect.min_gx + (p % pw) as i64 - 1,
                 self.rect.min_gy + (p / pw) as i64 - 1,
             ));
-            let q = self.grid.parent[p];
-            if q == NONE {
+            let Some(&off) = self
+                .grid
+                .parent
+                .get(p)
+                .and_then(|&k| self.grid.moves.get(k as usize))
+            else {
                 out.reverse();
                 return Some(out);
-            }
-            p = q as usize;
+            };
+            // The parent is the cell the move came from: one step back along it.
+            p = p.wrapping_add_signed(-off);
         }
         None
     }
@@ -88,7 +93,7 @@ pub fn dijkstra(
     Some(DistanceField {
         rect: cm.rect(),
         width: cm.width(),
-        grid: search(cm, si, &[]),
+        grid: search(cm, si, &[], true),
         start: s,
         requested_start: start,
     })
@@ -110,7 +115,7 @@ pub fn distances_to(
     if wanted.is_empty() {
         return Some(vec![None; targets.len()]);
     }
-    let found = search(cm, si, &wanted);
+    let found = search(cm, si, &wanted, false);
     Some(
         idx.iter()
             .map(|i| i.and_then(|i| found.distance(i)))
@@ -124,7 +129,7 @@ pub fn distances_to(
 fn search_start(cm: &Costmap, start: (i64, i64), radius: i64) -> Option<((i64, i64), usize)> {
     let n = cm.width() * cm.height();
     // The search pads the grid by one cell on every side.
-    if n == 0 || (cm.width() + 2) * (cm.height() + 2) >= NONE as usize {
+    if n == 0 || (cm.width() + 2) * (cm.height() + 2) >= u32::MAX as usize {
         return None;
     }
     let s = if cm.is_lethal(start.0, start.1) {
@@ -141,13 +146,18 @@ struct Padded {
     /// Width of the costmap (the padded grid is two wider and two taller).
     w: usize,
     dist: Vec<u32>,
-    parent: Vec<u32>,
+    /// Per cell, the move that reached it (an index into `moves`; [`NONE`] for the start
+    /// and unreached cells). Empty when the search kept no parents ([`distances_to`]).
+    /// One byte instead of a 4-byte parent index: 2.4 MB less per field on a 45 m window.
+    parent: Vec<u8>,
+    /// The search's moves as offsets on the padded grid.
+    moves: [isize; 8],
 }
 
 impl Drop for Padded {
     fn drop(&mut self) {
         scratch::give_words(std::mem::take(&mut self.dist));
-        scratch::give_words(std::mem::take(&mut self.parent));
+        scratch::BYTES.give(std::mem::take(&mut self.parent));
     }
 }
 
@@ -177,7 +187,8 @@ const LETHAL_Q: u32 = u32::MAX;
 /// buckets). The grid is padded with one lethal cell on every side, so a neighbour needs
 /// no bounds check. With `targets` (costmap indices) non-empty, the search stops once all
 /// of them are settled; the other cells' distances are then upper bounds or unreached.
-fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
+/// Without `parents` no path can be read back (only distances are wanted).
+fn search(cm: &Costmap, si: usize, targets: &[usize], parents: bool) -> Padded {
     let (w, h) = (cm.width(), cm.height());
     let pw = w + 2;
     let pad = |i: usize| (i / w + 1) * pw + i % w + 1;
@@ -196,7 +207,7 @@ fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
     let buckets_n = (((2 * max_q as usize) * 181) >> 7) + 2;
     let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); buckets_n];
     let mut dist = scratch::words(qc.len(), u32::MAX);
-    let mut parent = scratch::words(qc.len(), NONE);
+    let mut parent = scratch::BYTES.filled(if parents { qc.len() } else { 0 }, NONE);
     let ps = pad(si);
     let mut is_target = scratch::BOOL.filled(if targets.is_empty() { 0 } else { qc.len() }, false);
     let mut remaining = 0usize;
@@ -241,7 +252,7 @@ fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
                 }
             }
             let qi = qc[i];
-            for &(off, sa, sb) in &nb {
+            for (k, &(off, sa, sb)) in nb.iter().enumerate() {
                 let j = i.wrapping_add_signed(off);
                 let qj = qc[j];
                 if qj == LETHAL_Q {
@@ -260,7 +271,9 @@ fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
                 let nd = cur.saturating_add(step.max(1));
                 if nd < dist[j] {
                     dist[j] = nd;
-                    parent[j] = iu;
+                    if parents {
+                        parent[j] = k as u8;
+                    }
                     // nd − cur < buckets_n: the bucket is b + (nd − cur), wrapped once.
                     let mut k = b + (nd - cur) as usize;
                     if k >= buckets_n {
@@ -282,7 +295,13 @@ fn search(cm: &Costmap, si: usize, targets: &[usize]) -> Padded {
     }
     scratch::give_words(qc);
     scratch::BOOL.give(is_target);
-    Padded { w, dist, parent }
+    let moves = nb.map(|(off, _, _)| off);
+    Padded {
+        w,
+        dist,
+        parent,
+        moves,
+    }
 }
 
 /// Nearest non-lethal cell to `c` within `radius` cells (Euclidean; ties in row-major order).
