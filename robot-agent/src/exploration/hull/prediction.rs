@@ -8,6 +8,7 @@ use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
 use super::geometry::{dist, span_at};
 use super::{finite_or, HullConfig};
 use crate::localization::OccupancyView;
+use crate::exploration::N8;
 use crate::mapping::{cell_center, CellRect};
 
 /// Prediction class: unobserved and outside the predicted hull.
@@ -27,7 +28,6 @@ pub(super) const MAX_SIDE: i64 = 4096;
 /// Search radius (cells) for a free flood seed when the robot's own cell is not passable.
 const SEED_SEARCH_CELLS: i64 = 10;
 
-const N4: [(i64, i64); 4] = [(1, 0), (-1, 0), (0, 1), (0, -1)];
 
 /// Window geometry.
 #[derive(Debug, Clone, Copy)]
@@ -49,6 +49,21 @@ impl Win {
             self.rect.min_gx + (i % self.w) as i64,
             self.rect.min_gy + (i / self.w) as i64,
         )
+    }
+
+    /// The in-window 8-neighbours of cell `i` in [`N8`] order (`None` off the window).
+    /// Cells off the border take fixed offsets instead of a cell → index round trip per
+    /// neighbour (with the floods of [`infer_obstacles`] and `find_regions`, that round
+    /// trip was most of their cost on a 40 m office).
+    #[inline]
+    pub(super) fn n8(&self, i: usize) -> [Option<usize>; 8] {
+        let (x, y) = (i % self.w, i / self.w);
+        if x > 0 && y > 0 && x + 1 < self.w && y + 1 < self.h {
+            let w = self.w as i64;
+            return N8.map(|(dx, dy)| Some((i as i64 + dy * w + dx) as usize));
+        }
+        let (gx, gy) = self.cell(i);
+        N8.map(|(dx, dy)| self.idx(gx + dx, gy + dy))
     }
 
     pub(super) fn idx_of_m(&self, p: (f64, f64)) -> Option<usize> {
@@ -229,13 +244,11 @@ pub(super) fn infer_obstacles(
     let mut stack = vec![s];
     reach[s] = true;
     while let Some(i) = stack.pop() {
-        let (gx, gy) = win.cell(i);
-        for (dx, dy) in N4 {
-            if let Some(j) = win.idx(gx + dx, gy + dy) {
-                if !reach[j] && passable(class[j]) {
-                    reach[j] = true;
-                    stack.push(j);
-                }
+        // The first four of N8 are the 4-neighbours.
+        for j in win.n8(i).into_iter().take(4).flatten() {
+            if !reach[j] && passable(class[j]) {
+                reach[j] = true;
+                stack.push(j);
             }
         }
     }
@@ -278,6 +291,20 @@ mod tests {
     use super::super::fixtures::{c, rect, Grid, FREE, OCC};
     use super::super::predict;
     use super::*;
+
+    #[test]
+    fn n8_is_idx_of_each_neighbour() {
+        let win = Win {
+            rect: rect(-3, 5, 4, 9),
+            w: 8,
+            h: 5,
+        };
+        for i in 0..win.w * win.h {
+            let (gx, gy) = win.cell(i);
+            let want = N8.map(|(dx, dy)| win.idx(gx + dx, gy + dy));
+            assert_eq!(win.n8(i), want, "cell {i}");
+        }
+    }
 
     #[test]
     fn unreachable_pocket_is_inferred_obstacle() {

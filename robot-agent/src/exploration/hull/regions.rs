@@ -156,11 +156,12 @@ pub(super) fn find_regions(
         if class[i] != OBSERVED_FREE || !reach[i] {
             continue;
         }
-        let (gx, gy) = win.cell(i);
-        if N8.iter().any(|&(dx, dy)| {
-            win.idx(gx + dx, gy + dy)
-                .is_some_and(|j| class[j] == PREDICTED_FREE)
-        }) {
+        if win
+            .n8(i)
+            .into_iter()
+            .flatten()
+            .any(|j| class[j] == PREDICTED_FREE)
+        {
             is_candidate[i] = true;
             candidates.push((i, is_clear(i)));
         }
@@ -220,8 +221,8 @@ pub(super) fn find_regions(
         while let Some(i) = stack.pop() {
             cells.push(i);
             let (gx, gy) = win.cell(i);
-            for (dx, dy) in N8 {
-                let Some(j) = win.idx(gx + dx, gy + dy) else {
+            for ((dx, dy), j) in N8.into_iter().zip(win.n8(i)) {
+                let Some(j) = j else {
                     continue;
                 };
                 if is_candidate[j] && stamp[j] != s as u32 {
