@@ -1,6 +1,7 @@
 //! Brain micro-benchmarks: one 1500-beam scan integration, one replan on a bookstore-sized
 //! (384 × 384 cells) map, one Dijkstra distance field on such a costmap, and one SEAL
-//! Algorithm 2 prediction (hull, Hough lines, corners, regions) on the same map. Needs
+//! Algorithm 2 prediction (hull, Hough lines, corners, regions) on the same map; the
+//! costmap, distance field and prediction again on a 44.8 m office (`large_office_896`). Needs
 //! `[[bench]] name = "brain", harness = false`.
 // Benchmarks unwrap their fixtures: a broken fixture should stop the bench loudly.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -159,5 +160,81 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+/// An office-like 896 × 896 cell map (44.8 m, tiles 0..28): 4 m rooms with 0.1 m walls and
+/// a 1 m doorway in the middle of every wall, the cells where `unknown` says so unknown.
+fn office_tiles(unknown: impl Fn(usize, usize) -> bool) -> Vec<Tile> {
+    let wall = |g: usize| g % 80 < 2;
+    let door = |g: usize| (30..50).contains(&(g % 80));
+    let occupied = |gx: usize, gy: usize| {
+        gx < 2 || gy < 2 || gx > 893 || gy > 893 || (wall(gx) && !door(gy)) || (wall(gy) && !door(gx))
+    };
+    let mut out = Vec::new();
+    for ty in 0..28i32 {
+        for tx in 0..28i32 {
+            let mut data = vec![0u8; TILE_AREA];
+            for cy in 0..TILE_CELLS {
+                for cx in 0..TILE_CELLS {
+                    let gx = tx as usize * TILE_CELLS + cx;
+                    let gy = ty as usize * TILE_CELLS + cy;
+                    let v: i8 = if unknown(gx, gy) {
+                        0
+                    } else if occupied(gx, gy) {
+                        80
+                    } else {
+                        -80
+                    };
+                    data[cy * TILE_CELLS + cx] = v as u8;
+                }
+            }
+            out.push(Tile {
+                tx,
+                ty,
+                version: 1,
+                encoding: TileEncoding::LogOddsI8 as u8,
+                data,
+            });
+        }
+    }
+    out
+}
+
+/// The planner's and Algorithm 2's grids on a large building (issue 15: a 40 m office made
+/// them the largest stages of an agent): costmap, distance field and hull prediction on
+/// the 896 × 896 office, its top-right quarter unknown.
+fn bench_large(c: &mut Criterion) {
+    let rect = CellRect {
+        min_gx: 0,
+        min_gy: 0,
+        max_gx: 895,
+        max_gy: 895,
+    };
+    let unknown = |gx: usize, gy: usize| gx > 448 && gy > 448;
+    let mut store = TileStore::default();
+    for t in office_tiles(unknown) {
+        store.insert(&t);
+    }
+    let q = |gx: i64, gy: i64| -> i8 { store.cell(gx, gy) };
+    let mut g = c.benchmark_group("large_office_896");
+    g.sample_size(20);
+    g.bench_function("costmap_build", |b| {
+        b.iter(|| black_box(Costmap::build(rect, &CostmapConfig::default(), q, &[])))
+    });
+    let cm = Costmap::build(rect, &CostmapConfig::default(), q, &[]);
+    g.bench_function("dijkstra", |b| b.iter(|| black_box(dijkstra(&cm, (40, 40), 8))));
+    let cfg = HullConfig::default();
+    let p = predict(&store, rect, (2.0, 2.0), &cfg);
+    assert!(!p.lines.is_empty() && !p.regions.is_empty());
+    eprintln!(
+        "large_office_896/hull_predict: {} lines, {} corners, {} regions",
+        p.lines.len(),
+        p.corners.len(),
+        p.regions.len()
+    );
+    g.bench_function("hull_predict", |b| {
+        b.iter(|| black_box(predict(&store, rect, (2.0, 2.0), &cfg)))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, bench_large);
 criterion_main!(benches);
