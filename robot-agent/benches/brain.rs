@@ -166,7 +166,12 @@ fn office_tiles(unknown: impl Fn(usize, usize) -> bool) -> Vec<Tile> {
     let wall = |g: usize| g % 80 < 2;
     let door = |g: usize| (30..50).contains(&(g % 80));
     let occupied = |gx: usize, gy: usize| {
-        gx < 2 || gy < 2 || gx > 893 || gy > 893 || (wall(gx) && !door(gy)) || (wall(gy) && !door(gx))
+        gx < 2
+            || gy < 2
+            || gx > 893
+            || gy > 893
+            || (wall(gx) && !door(gy))
+            || (wall(gy) && !door(gx))
     };
     let mut out = Vec::new();
     for ty in 0..28i32 {
@@ -220,7 +225,9 @@ fn bench_large(c: &mut Criterion) {
         b.iter(|| black_box(Costmap::build(rect, &CostmapConfig::default(), q, &[])))
     });
     let cm = Costmap::build(rect, &CostmapConfig::default(), q, &[]);
-    g.bench_function("dijkstra", |b| b.iter(|| black_box(dijkstra(&cm, (40, 40), 8))));
+    g.bench_function("dijkstra", |b| {
+        b.iter(|| black_box(dijkstra(&cm, (40, 40), 8)))
+    });
     let cfg = HullConfig::default();
     let p = predict(&store, rect, (2.0, 2.0), &cfg);
     assert!(!p.lines.is_empty() && !p.regions.is_empty());

@@ -7,8 +7,8 @@ use ipc_types::tiles::{CELL_M, LOGODDS_OCCUPIED_Q};
 
 use super::geometry::{dist, span_at};
 use super::{finite_or, HullConfig};
-use crate::localization::OccupancyView;
 use crate::exploration::N8;
+use crate::localization::OccupancyView;
 use crate::mapping::{cell_center, CellRect};
 
 /// Prediction class: unobserved and outside the predicted hull.
@@ -27,7 +27,6 @@ pub const PREDICTED_OCC: u8 = 4;
 pub(super) const MAX_SIDE: i64 = 4096;
 /// Search radius (cells) for a free flood seed when the robot's own cell is not passable.
 const SEED_SEARCH_CELLS: i64 = 10;
-
 
 /// Window geometry.
 #[derive(Debug, Clone, Copy)]
