@@ -51,22 +51,28 @@ fn ranges() -> Vec<f32> {
 /// A 384 × 384 cell map (tiles 0..12 on both axes): free aisles, shelf rows every 3 m, and
 /// unknown where `unknown(gx, gy)` says so (frontiers exist along its edge).
 fn bookstore_tiles(unknown: impl Fn(usize, usize) -> bool) -> Vec<Tile> {
+    log_odds_tiles(12, |gx, gy| {
+        if unknown(gx, gy) {
+            0
+        } else if gx < 2 || gy < 2 || gx > 381 || (gx % 60 < 5 && gy > 20 && gy < 200) {
+            80
+        } else {
+            -80
+        }
+    })
+}
+
+/// `n` × `n` log-odds tiles from 0, each cell `value(gx, gy)`.
+fn log_odds_tiles(n: i32, value: impl Fn(usize, usize) -> i8) -> Vec<Tile> {
     let mut out = Vec::new();
-    for ty in 0..12i32 {
-        for tx in 0..12i32 {
+    for ty in 0..n {
+        for tx in 0..n {
             let mut data = vec![0u8; TILE_AREA];
             for cy in 0..TILE_CELLS {
                 for cx in 0..TILE_CELLS {
                     let gx = tx as usize * TILE_CELLS + cx;
                     let gy = ty as usize * TILE_CELLS + cy;
-                    let v: i8 = if unknown(gx, gy) {
-                        0
-                    } else if gx < 2 || gy < 2 || gx > 381 || (gx % 60 < 5 && gy > 20 && gy < 200) {
-                        80
-                    } else {
-                        -80
-                    };
-                    data[cy * TILE_CELLS + cx] = v as u8;
+                    data[cy * TILE_CELLS + cx] = value(gx, gy) as u8;
                 }
             }
             out.push(Tile {
@@ -173,34 +179,15 @@ fn office_tiles(unknown: impl Fn(usize, usize) -> bool) -> Vec<Tile> {
             || (wall(gx) && !door(gy))
             || (wall(gy) && !door(gx))
     };
-    let mut out = Vec::new();
-    for ty in 0..28i32 {
-        for tx in 0..28i32 {
-            let mut data = vec![0u8; TILE_AREA];
-            for cy in 0..TILE_CELLS {
-                for cx in 0..TILE_CELLS {
-                    let gx = tx as usize * TILE_CELLS + cx;
-                    let gy = ty as usize * TILE_CELLS + cy;
-                    let v: i8 = if unknown(gx, gy) {
-                        0
-                    } else if occupied(gx, gy) {
-                        80
-                    } else {
-                        -80
-                    };
-                    data[cy * TILE_CELLS + cx] = v as u8;
-                }
-            }
-            out.push(Tile {
-                tx,
-                ty,
-                version: 1,
-                encoding: TileEncoding::LogOddsI8 as u8,
-                data,
-            });
+    log_odds_tiles(28, |gx, gy| {
+        if unknown(gx, gy) {
+            0
+        } else if occupied(gx, gy) {
+            80
+        } else {
+            -80
         }
-    }
-    out
+    })
 }
 
 /// The planner's and Algorithm 2's grids on a large building (issue 15: a 40 m office made

@@ -119,6 +119,76 @@ pub fn region_utility(
 /// Bucket side of the index of all goal candidates (m): about a region block.
 const NEAREST_BUCKET_M: f64 = 1.0;
 
+/// The cells within a goal's clearance radius, as offsets.
+struct Clearance {
+    offsets: Vec<(i64, i64)>,
+}
+
+impl Clearance {
+    /// Offsets of the cells nearer than `clearance_m` (clamped to 0..2 m).
+    fn new(clearance_m: f64) -> Self {
+        let clearance = clearance_m.clamp(0.0, 2.0);
+        let rc = (clearance / CELL_M).ceil() as i64;
+        let offsets = (-rc..=rc)
+            .flat_map(|dy| (-rc..=rc).map(move |dx| (dx, dy)))
+            .filter(|&(dx, dy)| (((dx * dx + dy * dy) as f64).sqrt() * CELL_M) < clearance)
+            .collect();
+        Clearance { offsets }
+    }
+
+    /// No observed-occupied cell within the clearance of cell `i`.
+    fn is_clear(&self, win: &Win, class: &[u8], i: usize) -> bool {
+        let (gx, gy) = win.cell(i);
+        self.offsets.iter().all(|&(dx, dy)| {
+            win.idx(gx + dx, gy + dy)
+                .is_none_or(|j| class[j] != OBSERVED_OCC)
+        })
+    }
+}
+
+/// Goal candidates: reachable observed-free cells bordering predicted-free space, as a
+/// per-cell mark and a list (cell, clear) in cell order.
+fn goal_candidates(
+    win: &Win,
+    class: &[u8],
+    reach: &[bool],
+    is_clear: &dyn Fn(usize) -> bool,
+) -> (Vec<bool>, Vec<(usize, bool)>) {
+    let n = class.len();
+    let mut is_candidate = scratch::BOOL.filled(n, false);
+    let mut candidates: Vec<(usize, bool)> = Vec::new();
+    for i in 0..n {
+        if class[i] != OBSERVED_FREE || !reach[i] {
+            continue;
+        }
+        if win
+            .n8(i)
+            .into_iter()
+            .flatten()
+            .any(|j| class[j] == PREDICTED_FREE)
+        {
+            is_candidate[i] = true;
+            candidates.push((i, is_clear(i)));
+        }
+    }
+    (is_candidate, candidates)
+}
+
+/// The fallback over all candidates, from a bucket grid (same answer as the scan).
+fn candidate_index(win: &Win, candidates: &[(usize, bool)]) -> NearestIndex {
+    NearestIndex::new(
+        candidates
+            .iter()
+            .map(|&(i, _)| {
+                let (gx, gy) = win.cell(i);
+                cell_center(gx, gy)
+            })
+            .collect(),
+        candidates.iter().map(|&(_, clear)| clear).collect(),
+        NEAREST_BUCKET_M,
+    )
+}
+
 /// Step 7: block-wise connected components of the (reachable) predicted-free cells.
 pub(super) fn find_regions(
     win: &Win,
@@ -136,48 +206,10 @@ pub(super) fn find_regions(
         .round()
         .clamp(1.0, 1e6) as i64;
     let min_cells = cfg.min_region_cells.max(1);
-    let clearance = finite_or(cfg.goal_clearance_m, dflt.goal_clearance_m).clamp(0.0, 2.0);
-    let rc = (clearance / CELL_M).ceil() as i64;
-    let clear_offsets: Vec<(i64, i64)> = (-rc..=rc)
-        .flat_map(|dy| (-rc..=rc).map(move |dx| (dx, dy)))
-        .filter(|&(dx, dy)| (((dx * dx + dy * dy) as f64).sqrt() * CELL_M) < clearance)
-        .collect();
-    let is_clear = |i: usize| -> bool {
-        let (gx, gy) = win.cell(i);
-        clear_offsets.iter().all(|&(dx, dy)| {
-            win.idx(gx + dx, gy + dy)
-                .is_none_or(|j| class[j] != OBSERVED_OCC)
-        })
-    };
-    // Goal candidates: reachable observed-free cells bordering predicted-free space.
-    let mut is_candidate = scratch::BOOL.filled(n, false);
-    let mut candidates: Vec<(usize, bool)> = Vec::new();
-    for i in 0..n {
-        if class[i] != OBSERVED_FREE || !reach[i] {
-            continue;
-        }
-        if win
-            .n8(i)
-            .into_iter()
-            .flatten()
-            .any(|j| class[j] == PREDICTED_FREE)
-        {
-            is_candidate[i] = true;
-            candidates.push((i, is_clear(i)));
-        }
-    }
-    // The fallback over all candidates, from a bucket grid (same answer as the scan).
-    let all = NearestIndex::new(
-        candidates
-            .iter()
-            .map(|&(i, _)| {
-                let (gx, gy) = win.cell(i);
-                cell_center(gx, gy)
-            })
-            .collect(),
-        candidates.iter().map(|&(_, clear)| clear).collect(),
-        NEAREST_BUCKET_M,
-    );
+    let clear = Clearance::new(finite_or(cfg.goal_clearance_m, dflt.goal_clearance_m));
+    let is_clear = |i: usize| clear.is_clear(win, class, i);
+    let (is_candidate, candidates) = goal_candidates(win, class, reach, &is_clear);
+    let all = candidate_index(win, &candidates);
     let nearest_of_all = |c: (f64, f64)| -> Option<usize> {
         all.nearest(c, true)
             .or_else(|| all.nearest(c, false))
