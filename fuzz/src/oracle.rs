@@ -5,7 +5,8 @@
 
 use ipc_types::config::MAX_ROBOTS;
 use ipc_types::envelope::{
-    EnvelopeError, ShareBody, MAX_BODY_DECOMPRESSED, MAX_TILES_PER_ENVELOPE, MAX_TRAJECTORY_POINTS,
+    EnvelopeError, KnownSummary, ShareBody, MAX_BODY_DECOMPRESSED, MAX_TILES_PER_ENVELOPE,
+    MAX_TRAJECTORY_POINTS,
 };
 use ipc_types::tiles::{Tile, GP_TILE_AREA, HIT_BITS_LEN, TILE_AREA};
 use ipc_types::Pose2;
@@ -76,7 +77,27 @@ pub fn body_violation(b: &ShareBody) -> Option<&'static str> {
     if b.tiles.iter().any(|t| !tile_ok(t)) {
         return Some("bad tile");
     }
+    if b.known.as_ref().is_some_and(|k| !summary_ok(k)) {
+        return Some("bad knowledge summary");
+    }
     None
+}
+
+/// A knowledge summary by its documented limits: blocks of 1–32 cells, at most 2²²
+/// blocks, one bit each (rounded up to bytes), every edge inside the i32 cell range.
+fn summary_ok(k: &KnownSummary) -> bool {
+    let n = k.width as usize * k.height as usize;
+    let b = k.block_cells as i64;
+    let inside = |m: i32, w: u16| {
+        [m as i64 * b, (m as i64 + w as i64) * b]
+            .iter()
+            .all(|v| v.abs() <= i32::MAX as i64)
+    };
+    (1..=32).contains(&k.block_cells)
+        && n <= 1 << 22
+        && k.bits.len() == n.div_ceil(8)
+        && inside(k.min_bx, k.width)
+        && inside(k.min_by, k.height)
 }
 
 /// What decoding a well-framed envelope around `raw_len` bincode bytes of `body` must give,

@@ -21,15 +21,17 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::MAX_ENVELOPE_BYTES;
 use crate::frames::Pose2;
+pub use crate::knownwire::KnownSummary;
 use crate::tiles::Tile;
 
 pub const MAGIC: [u8; 4] = *b"SEAL";
+/// 6: [`ShareBody::known`], the sender's knowledge summary, and [`ShareBody::wants_known`].
 /// 5: [`ShareBody::frames`] is optional (`None`: as in the sender's previous envelope).
 /// 4: the body is compressed with the share dictionary ([`crate::sharedict`]); 3 without.
 /// 3: tiles may be deltas against the sender's previous version of them
 /// ([`crate::tiledelta`]) and the trajectory is packed ([`crate::trajwire`]); 2 had full
 /// tiles only and the trajectory point by point.
-pub const PROTOCOL_VERSION: u16 = 5;
+pub const PROTOCOL_VERSION: u16 = 6;
 pub const HEADER_LEN: usize = 40;
 /// Upper bound on the decompressed body, so a hostile zstd frame cannot balloon memory.
 pub const MAX_BODY_DECOMPRESSED: usize = 8 * 1024 * 1024;
@@ -107,6 +109,13 @@ pub struct ShareBody {
     /// The sender's own-pose confidence in `[0, 1]` (1 − normalised Eq. 14 entropy of its
     /// particle filter; 1 in modes without one): weights its map in the receivers' fusion.
     pub pose_confidence: f32,
+    /// What the sender knows of the building, its own and its teammates' knowledge
+    /// ([`crate::knownwire`]; protocol 6): sent, while a neighbour wants summaries, when
+    /// a teammate is met and every 30 s if it changed; `None` otherwise.
+    pub known: Option<KnownSummary>,
+    /// The sender wants its neighbours' knowledge summaries: it has not heard every
+    /// teammate lately, so its fused map may lack what they know (protocol 6).
+    pub wants_known: bool,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -289,6 +298,9 @@ fn validate(body: &ShareBody) -> Result<(), EnvelopeError> {
             return Err(EnvelopeError::Invalid("non-finite goal".into()));
         }
     }
+    if let Some(k) = &body.known {
+        k.validate().map_err(EnvelopeError::Invalid)?;
+    }
     for t in &body.tiles {
         if crate::tiledelta::is_delta(t) {
             crate::tiledelta::validate(t).map_err(EnvelopeError::Invalid)?;
@@ -342,6 +354,8 @@ mod tests {
                 map_supported: true,
             }]),
             pose_confidence: 0.7,
+            known: Some(KnownSummary::from_fn(4, (-3, 2), (9, 5), |x, y| x > y)),
+            wants_known: true,
         }
     }
 
@@ -391,6 +405,16 @@ mod tests {
         assert_eq!(decode(&bytes), Err(EnvelopeError::UnsupportedVersion(9)));
     }
 
+    /// A valid header and checksum around the compressed body bytes `compressed`.
+    fn framed(compressed: &[u8]) -> Vec<u8> {
+        let mut bytes = encode(&header(), &ShareBody::default(), 1).unwrap();
+        bytes.truncate(HEADER_LEN);
+        bytes[32..36].copy_from_slice(&(compressed.len() as u32).to_le_bytes());
+        bytes[36..40].copy_from_slice(&crc32fast::hash(compressed).to_le_bytes());
+        bytes.extend_from_slice(compressed);
+        bytes
+    }
+
     #[test]
     fn valid_frame_with_hostile_content_is_rejected() {
         // A correctly framed and checksummed body whose tile lies about its size.
@@ -398,23 +422,31 @@ mod tests {
         body.tiles[0].data.truncate(10);
         let raw = bincode::serde::encode_to_vec(&body, bincode_config()).unwrap();
         let compressed = crate::sharedict::compress(&raw, 1).unwrap();
-        let mut bytes = encode(&header(), &ShareBody::default(), 1).unwrap();
-        bytes.truncate(HEADER_LEN);
-        bytes[32..36].copy_from_slice(&(compressed.len() as u32).to_le_bytes());
-        bytes[36..40].copy_from_slice(&crc32fast::hash(&compressed).to_le_bytes());
-        bytes.extend_from_slice(&compressed);
+        let bytes = framed(&compressed);
         assert!(matches!(decode(&bytes), Err(EnvelopeError::Invalid(_))));
+    }
+
+    /// Protocol 6: a knowledge summary whose bits do not match its extent is refused.
+    #[test]
+    fn summary_with_wrong_bit_count_is_rejected() {
+        let mut body = sample_body();
+        if let Some(k) = body.known.as_mut() {
+            k.bits.push(0);
+        }
+        let raw = bincode::serde::encode_to_vec(&body, bincode_config()).unwrap();
+        let compressed = crate::sharedict::compress(&raw, 1).unwrap();
+        let bytes = framed(&compressed);
+        match decode(&bytes) {
+            Err(EnvelopeError::Invalid(m)) => assert!(m.contains("knowledge summary"), "{m}"),
+            other => panic!("accepted: {other:?}"),
+        }
     }
 
     #[test]
     fn zstd_bomb_is_bounded() {
         let raw = vec![0u8; MAX_BODY_DECOMPRESSED + 1024];
         let compressed = crate::sharedict::compress(&raw, 3).unwrap();
-        let mut bytes = encode(&header(), &ShareBody::default(), 1).unwrap();
-        bytes.truncate(HEADER_LEN);
-        bytes[32..36].copy_from_slice(&(compressed.len() as u32).to_le_bytes());
-        bytes[36..40].copy_from_slice(&crc32fast::hash(&compressed).to_le_bytes());
-        bytes.extend_from_slice(&compressed);
+        let bytes = framed(&compressed);
         assert!(matches!(decode(&bytes), Err(EnvelopeError::Decompress(_))));
     }
 

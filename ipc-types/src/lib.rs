@@ -13,6 +13,7 @@ pub mod cli;
 pub mod config;
 pub mod envelope;
 pub mod frames;
+pub mod knownwire;
 pub mod limits;
 pub mod logging;
 pub mod msg;

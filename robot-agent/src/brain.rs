@@ -378,6 +378,8 @@ pub struct Brain {
     look_cells: Vec<(i64, i64)>,
     /// Cells known at some replan (`brain/known.rs`).
     known: known::KnownCells,
+    /// Cells teammates' knowledge summaries told of (`brain/known.rs`).
+    told: known::KnownCells,
     /// The own lidar's recent returns near the robot (see `brain/live.rs`).
     live: LiveObstacles,
     last_replan: Option<u64>,
@@ -441,6 +443,7 @@ impl Brain {
             looks: LookCounter::default(),
             look_cells: Vec::new(),
             known: known::KnownCells::default(),
+            told: known::KnownCells::default(),
             live: LiveObstacles::default(),
             cfg,
             goal: None,

@@ -9,7 +9,7 @@ use std::f32::consts::PI;
 
 use ipc_types::config::MAX_ROBOTS;
 use ipc_types::envelope::{
-    EnvelopeHeader, FrameEstimate, ResyncCover, ResyncRequest, ShareBody, TrajPoint,
+    EnvelopeHeader, FrameEstimate, KnownSummary, ResyncCover, ResyncRequest, ShareBody, TrajPoint,
     MAX_TILES_PER_ENVELOPE, MAX_TRAJECTORY_POINTS,
 };
 use ipc_types::tiles::{Tile, GP_TILE_AREA, HIT_BITS_LEN, TILE_AREA};
@@ -150,6 +150,30 @@ pub fn valid_body(rng: &mut impl Rng, ctx: &Ctx, header: &EnvelopeHeader) -> Sha
                 .collect()
         }),
         pose_confidence: rng.gen_range(0.0..=1.0),
+        known: rng.gen_bool(0.2).then(|| valid_summary(rng)),
+        wants_known: rng.gen_bool(0.5),
+    }
+}
+
+/// A knowledge summary as a teammate would send it: a few hundred blocks around its start.
+fn valid_summary(rng: &mut impl Rng) -> KnownSummary {
+    let (w, h) = (rng.gen_range(0..60u16), rng.gen_range(0..60u16));
+    let origin = (rng.gen_range(-100..100), rng.gen_range(-100..100));
+    let fill = rng.gen_range(0.0..=1.0);
+    KnownSummary::from_fn(4, origin, (w, h), |_, _| rng.gen_bool(fill))
+}
+
+/// A summary with hostile limits: any block size, extent, origin and bit count.
+fn hostile_summary(rng: &mut impl Rng) -> KnownSummary {
+    let n = rng.gen_range(0..4096usize);
+    let any = hostile_i32(rng);
+    KnownSummary {
+        block_cells: pick(rng, &[0u8, 1, 4, 32, 33, u8::MAX]),
+        min_bx: pick(rng, &[0, -1, i32::MIN, i32::MAX, any]),
+        min_by: pick(rng, &[0, 1, i32::MIN, i32::MAX]),
+        width: pick(rng, &[0u16, 1, 64, u16::MAX]),
+        height: pick(rng, &[0u16, 1, 64, u16::MAX]),
+        bits: (0..n).map(|_| rng.gen()).collect(),
     }
 }
 
@@ -383,6 +407,9 @@ pub fn hostile_resync(rng: &mut impl Rng, ctx: &Ctx) -> (EnvelopeHeader, ShareBo
     if rng.gen_bool(0.2) {
         let any = f32_value(rng, false);
         body.pose_confidence = pick(rng, &[any, 0.0, 1.0, -0.0, 1.0e-45]);
+    }
+    if rng.gen_bool(0.2) {
+        body.known = Some(hostile_summary(rng));
     }
     if rng.gen_bool(0.4) {
         header.seq = hostile_u64(rng);

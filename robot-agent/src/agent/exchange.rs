@@ -133,8 +133,10 @@ impl Agent {
     /// Hands a delivered envelope to the inbox and wires what it carries into the
     /// localization (trajectory, frames, confidence) and the team map (tiles).
     fn accept(&mut self, tick: u64, p: Pending) {
+        let last_heard = self.inbox.peers.get(&p.sender).map(|q| q.last_heard_tick);
         match self.inbox.accept(tick, &p.header, p.body) {
-            Ok(acc) => {
+            Ok(mut acc) => {
+                self.relay.heard(last_heard, tick);
                 // `None` means "as in my previous envelope"; the first envelope heard from a
                 // new incarnation has no previous one here, so it clears the old frames.
                 let frames = acc.frames.as_deref().or(acc.new_epoch.then_some(&[][..]));
@@ -156,6 +158,9 @@ impl Agent {
                 }
                 for (since_epoch, since_seq) in acc.requests_for_me {
                     self.outbox.request_from(acc.sender, since_epoch, since_seq);
+                }
+                if let Some(s) = acc.known.take() {
+                    self.summary_received(tick, acc.sender, s);
                 }
             }
             Err(e) => {
@@ -210,7 +215,13 @@ impl Agent {
         if !((tick + me).is_multiple_of(period) || self.outbox.has_answers()) {
             return (None, None);
         }
+        self.place_summaries(tick);
         let _s = profile::scope(Stage::ShareBuild);
+        let known = if self.alone(tick) {
+            None
+        } else {
+            self.known_to_share(tick, ALONE_AFTER_PERIODS * period)
+        };
         let dirty = self.brain.map_mut().own_mut().take_dirty_tiles();
         self.outbox.mark_dirty(dirty);
         let checkpoint = self.cfg.checkpoints.then(|| {
@@ -225,6 +236,8 @@ impl Agent {
             trajectory: self.loc.trajectory_to_share(),
             frames: self.loc.frames_to_share(),
             pose_confidence: self.loc.pose_confidence() as f32,
+            known,
+            wants_known: self.wants_known(tick),
         };
         let heartbeat = tick.is_multiple_of(period * 5);
         let built = if self.cfg.quiet_when_alone && self.alone(tick) {

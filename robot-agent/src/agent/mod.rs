@@ -16,6 +16,7 @@
 //! replays exactly, and unit tests can drive an agent from a `world-server` `Sim`.
 
 mod exchange;
+mod relay;
 mod report;
 
 use std::collections::BTreeMap;
@@ -36,6 +37,7 @@ use crate::share::{Inbox, Outbox};
 use crate::timing::{rescale_ticks, DEFAULT_CONTROL_PERIOD_S};
 
 pub use exchange::Counters;
+pub use relay::RelayStats;
 pub use report::HullPicture;
 
 /// Everything an agent is, resolved by `main`.
@@ -179,6 +181,8 @@ pub struct Agent {
     last_in_range_tick: Option<u64>,
     /// `cfg.fuse_period_ticks` rescaled to the control period (at least 1).
     fuse_period_ticks: u64,
+    /// Knowledge summaries out and in ([`relay`]).
+    relay: relay::KnowledgeRelay,
 }
 
 impl Agent {
@@ -205,6 +209,9 @@ impl Agent {
         let mut tracking = false;
         // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
         let mut share_delta = true;
+        // Knowledge summaries (`SEAL_TUNE=known_relay=0` sends and places none).
+        let mut known_relay = true;
+        let mut known_period_s = relay::PERIOD_S;
         let mut loc_cfg = LocalizerConfig::new(cfg.localization, me as u32)
             .with_gate_for_team(cfg.robots, None)
             .for_world_extent(cfg.extent_m);
@@ -231,6 +238,10 @@ impl Agent {
                 tracking = *value != 0.0;
             } else if name == "share_delta" {
                 share_delta = *value != 0.0;
+            } else if name == "known_relay" {
+                known_relay = *value != 0.0;
+            } else if name == "known_period_s" {
+                known_period_s = *value;
             } else if name == "scratch_keep" {
                 crate::scratch::set_keeping(*value != 0.0);
             } else if !apply_tuning(&mut brain_cfg, name, *value) {
@@ -282,6 +293,7 @@ impl Agent {
             stepped: 0,
             last_in_range_tick: None,
             fuse_period_ticks: rescale_ticks(cfg.fuse_period_ticks, dt).max(1),
+            relay: relay::KnowledgeRelay::new(known_relay, known_period_s, dt),
             cfg,
         }
     }
@@ -322,6 +334,11 @@ impl Agent {
     /// The localization.
     pub fn localizer(&self) -> &Localizer {
         &self.loc
+    }
+
+    /// Knowledge-summary counters ([`relay`]).
+    pub fn relay_stats(&self) -> RelayStats {
+        self.relay.stats
     }
 
     /// Traffic counters.

@@ -178,6 +178,11 @@ impl Agent {
             frames_left_out = self.outbox.frames_skipped,
             neighbour_tiles_base_missing = self.counters.tiles_base_missing,
             bytes_sent = self.counters.bytes_sent,
+            knowledge_summaries_sent = self.relay.stats.sent,
+            knowledge_summaries_received = self.relay.stats.received,
+            knowledge_summaries_placed = self.relay.stats.applied,
+            knowledge_summaries_unneeded = self.relay.stats.unneeded,
+            knowledge_cells_marked = self.relay.stats.cells_marked,
             "share summary"
         );
         if let Some(c) = self.loc.closure_stats() {

@@ -29,6 +29,8 @@ struct Team {
     /// Finish each tick right after its output, as the node does (otherwise the next
     /// `step` finishes it).
     finish_after_output: bool,
+    /// Pairs (either order) whose envelopes never reach each other.
+    blocked: Vec<(usize, usize)>,
 }
 
 impl Team {
@@ -54,6 +56,7 @@ impl Team {
             starts,
             ranges: vec![0.0; cfg.lidar.beams],
             finish_after_output: false,
+            blocked: Vec::new(),
         }
     }
 
@@ -95,7 +98,11 @@ impl Team {
         }
         for (from, bytes) in &envelopes {
             for (j, a) in self.agents.iter_mut().enumerate() {
-                if j != *from {
+                let blocked = self
+                    .blocked
+                    .iter()
+                    .any(|&p| p == (*from, j) || p == (j, *from));
+                if j != *from && !blocked {
                     a.receive(*from as u32, bytes);
                 }
             }
@@ -174,6 +181,88 @@ fn agents_share_maps_and_localize_each_other() {
         .filter(|a| !a.brain().map().neighbour_ids().is_empty())
         .count();
     assert!(placed >= 1, "no agent placed its neighbour");
+}
+
+/// Three known-start agents; 0 and 2 never hear each other. Returns the team after
+/// `ticks`, with `tuning` applied to every agent.
+fn relay_team(ticks: u64, tuning: Vec<(String, f64)>) -> Team {
+    // 0 and 1 in the left room looking west, 2 in the right room looking east.
+    let starts = vec![
+        Pose2::new(3.0, 1.0, 3.1),
+        Pose2::new(3.0, 4.0, 3.1),
+        Pose2::new(5.0, 2.5, 0.0),
+    ];
+    let mut team = Team::new(
+        two_rooms(),
+        starts.clone(),
+        Strategy::NearestFrontier,
+        Mapping::Gp,
+    );
+    team.agents = (0..3)
+        .map(|i| {
+            Agent::new(AgentConfig {
+                strategy: Strategy::NearestFrontier,
+                localization: Localization::KnownStart,
+                known_starts: Some(starts.clone()),
+                checkpoints: false,
+                extent_m: 24.0,
+                tuning: tuning.clone(),
+                ..AgentConfig::new(i, 3)
+            })
+        })
+        .collect();
+    team.blocked = vec![(0, 2)];
+    for _ in 0..ticks {
+        team.tick();
+    }
+    team
+}
+
+/// Issue 15: robot 0 never hears robot 2, so it asks for summaries and robot 1 (which hears
+/// both) relays what it knows; the cells robot 0 marks from it are cells robot 2's map
+/// knows or robot 1's does. Robot 1 hears everyone and places none. With the relay off
+/// nothing is sent or placed.
+#[test]
+fn knowledge_reaches_a_robot_out_of_range_through_a_teammate() {
+    // Summaries every 4 s, so the first ones come before robot 0 could see the right room.
+    let team = relay_team(60, vec![("known_period_s".into(), 4.0)]);
+    let (r0, r1) = (team.agents[0].relay_stats(), team.agents[1].relay_stats());
+    assert!(
+        r1.sent >= 1 && r0.applied >= 1 && r0.cells_marked > 0,
+        "{r0:?} {r1:?}"
+    );
+    assert_eq!(r1.applied, 0, "robot 1 hears everyone: {r1:?}");
+    let starts = team.starts.clone();
+    let to = |from: usize, to: usize, gx: i64, gy: i64| {
+        let (x, y) = crate::mapping::cell_center(gx, gy);
+        let w = starts[from].transform_point(x, y);
+        let (ox, oy) = starts[to].inverse().transform_point(w.0, w.1);
+        crate::mapping::cell_of(ox, oy)
+    };
+    let a0 = &team.agents[0];
+    let (mut only_relayed, mut backed) = (0, 0);
+    for gx in -40..200 {
+        for gy in -100..100 {
+            if !a0.brain().told_only(gx, gy) {
+                continue;
+            }
+            only_relayed += 1;
+            let seen_by = |j: usize| {
+                to(0, j, gx, gy)
+                    .is_some_and(|(x, y)| team.agents[j].brain().map().own().cell(x, y) != 0)
+            };
+            backed += (seen_by(1) || seen_by(2)) as usize;
+        }
+    }
+    eprintln!("{r0:?}: {only_relayed} cells known only by the summary, {backed} of them seen");
+    assert!(
+        only_relayed > 0 && backed * 10 >= only_relayed * 9,
+        "{backed} of {only_relayed}"
+    );
+    let off = relay_team(60, vec![("known_relay".into(), 0.0)]);
+    for a in &off.agents {
+        assert_eq!(a.relay_stats(), RelayStats::default());
+    }
 }
 
 #[test]

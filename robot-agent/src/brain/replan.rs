@@ -91,7 +91,7 @@ impl Brain {
         };
         self.plan_failed = false;
         if self.cfg.known_memory {
-            self.known.mark(&field.1, self.map.bounds());
+            self.mark_known(&field.1);
         }
         let tight_cfg = CostmapConfig {
             lethal_margin_m: self.cfg.tight_lethal_margin_m,
@@ -459,7 +459,7 @@ impl Brain {
             LOGODDS_OCCUPIED_Q
         } else {
             match self.map.fused_cell(x, y) {
-                0 if self.known.get(x, y) => 1,
+                0 if self.known.get(x, y) || self.told.get(x, y) => 1,
                 v => v,
             }
         }

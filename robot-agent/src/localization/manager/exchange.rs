@@ -107,6 +107,20 @@ impl Localizer {
             .map(|f| f.transform)
     }
 
+    /// The frame a teammate's knowledge summary is placed by (issue 15): a known start, or
+    /// a frame in use that map matching confirmed. A summary turns cells into
+    /// no-frontiers for good, so the radio's estimate alone is not enough.
+    pub fn summary_frame(&self, peer: u32) -> Option<Pose2> {
+        if let Some(t) = self.known.get(&peer) {
+            return Some(*t);
+        }
+        self.peers
+            .get(&peer)
+            .and_then(|p| p.frame)
+            .filter(|f| f.used && f.map_supported)
+            .map(|f| f.transform)
+    }
+
     /// A neighbour's current frame estimate (used or not).
     pub fn frame(&self, peer: u32) -> Option<FrameState> {
         self.peers.get(&peer).and_then(|p| p.frame)
