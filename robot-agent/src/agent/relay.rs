@@ -40,7 +40,8 @@ pub struct RelayStats {
     pub applied: u64,
     /// Received while every teammate was heard (not placed).
     pub unneeded: u64,
-    /// Cells the applied summaries marked known that were not known here.
+    /// Cells the placed summaries made known here (told of and not known from the own or
+    /// fused maps).
     pub cells_marked: u64,
 }
 

@@ -60,13 +60,16 @@ impl super::Brain {
     }
 
     /// Marks a teammate's knowledge as told here (its cells are no frontiers), placed by
-    /// `t` (`odom_self_from_odom_j`). Returns the cells newly marked.
+    /// `t` (`odom_self_from_odom_j`). Returns the cells it newly made known (told and not
+    /// known from the own or fused maps).
     pub fn mark_known_summary(&mut self, s: &KnownSummary, t: &Pose2) -> usize {
         if !self.cfg.known_memory {
             return 0;
         }
         let bounds = self.map.bounds();
-        self.told.mark_summary(s, t, bounds)
+        let known = &self.known;
+        self.told
+            .mark_summary_counting(s, t, bounds, |gx, gy| !known.get(gx, gy))
     }
 
     /// Marks the cells the costmap knows, except those it knows only because a summary
@@ -172,7 +175,19 @@ impl KnownCells {
     /// Marks the cells a teammate's summary covers, placed by `t` (`odom_self_from_odom_j`);
     /// `bounds` as in [`Self::mark`]. A cell is marked when its centre, taken into the
     /// teammate's frame, falls in a known block. Returns the cells newly marked.
+    #[cfg(test)]
     pub fn mark_summary(&mut self, s: &KnownSummary, t: &Pose2, bounds: CellRect) -> usize {
+        self.mark_summary_counting(s, t, bounds, |_, _| true)
+    }
+
+    /// [`Self::mark_summary`], counting only the newly marked cells `counts` accepts.
+    pub fn mark_summary_counting(
+        &mut self,
+        s: &KnownSummary,
+        t: &Pose2,
+        bounds: CellRect,
+        counts: impl Fn(i64, i64) -> bool,
+    ) -> usize {
         if !t.is_finite() || s.validate().is_err() || s.known_blocks() == 0 {
             return 0;
         }
@@ -211,7 +226,7 @@ impl KnownCells {
                 if let Some(j) = self.index(gx, gy) {
                     if self.bits[j / 64] >> (j % 64) & 1 == 0 {
                         self.bits[j / 64] |= 1 << (j % 64);
-                        marked += 1;
+                        marked += counts(gx, gy) as usize;
                     }
                 }
             }
