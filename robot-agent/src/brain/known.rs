@@ -257,18 +257,8 @@ mod tests {
 
     #[test]
     fn a_cell_once_known_stays_known_and_nothing_else_is() {
-        let rect = CellRect {
-            min_gx: -5,
-            min_gy: -5,
-            max_gx: 5,
-            max_gy: 5,
-        };
-        let bounds = CellRect {
-            min_gx: -100,
-            min_gy: -100,
-            max_gx: 100,
-            max_gy: 100,
-        };
+        let rect = square(-5, 5);
+        let bounds = square(-100, 100);
         let cm = Costmap::build(
             rect,
             &CostmapConfig::default(),
@@ -286,26 +276,25 @@ mod tests {
         assert!(k.get(2, -3));
     }
 
-    fn bounds() -> CellRect {
+    /// Cells `min..=max` in x and y.
+    fn square(min: i64, max: i64) -> CellRect {
         CellRect {
-            min_gx: -200,
-            min_gy: -200,
-            max_gx: 199,
-            max_gy: 199,
+            min_gx: min,
+            min_gy: min,
+            max_gx: max,
+            max_gy: max,
         }
+    }
+
+    fn bounds() -> CellRect {
+        square(-200, 199)
     }
 
     /// Known cells of a costmap with the cells of `known` known (log-odds −40), the rest
     /// unknown.
     fn known_where(known: impl Fn(i64, i64) -> bool) -> KnownCells {
-        let rect = CellRect {
-            min_gx: -100,
-            min_gy: -100,
-            max_gx: 99,
-            max_gy: 99,
-        };
         let cm = Costmap::build(
-            rect,
+            square(-100, 99),
             &CostmapConfig::default(),
             |x, y| if known(x, y) { -40 } else { 0 },
             &[],

@@ -97,27 +97,25 @@ impl Localizer {
 
     /// `odom_self_from_odom_j` where this mode uses one (placing maps, positions, goals).
     pub fn transform_of(&self, peer: u32) -> Option<Pose2> {
-        if let Some(t) = self.known.get(&peer) {
-            return Some(*t);
-        }
-        self.peers
-            .get(&peer)
-            .and_then(|p| p.frame)
-            .filter(|f| f.used)
-            .map(|f| f.transform)
+        self.frame_where(peer, |f| f.used)
     }
 
     /// The frame a teammate's knowledge summary is placed by (issue 15): a known start, or
     /// a frame in use that map matching confirmed. A summary turns cells into
     /// no-frontiers for good, so the radio's estimate alone is not enough.
     pub fn summary_frame(&self, peer: u32) -> Option<Pose2> {
+        self.frame_where(peer, |f| f.used && f.map_supported)
+    }
+
+    /// The known start of `peer`, else its frame estimate if `ok` accepts it.
+    fn frame_where(&self, peer: u32, ok: impl Fn(&FrameState) -> bool) -> Option<Pose2> {
         if let Some(t) = self.known.get(&peer) {
             return Some(*t);
         }
         self.peers
             .get(&peer)
             .and_then(|p| p.frame)
-            .filter(|f| f.used && f.map_supported)
+            .filter(ok)
             .map(|f| f.transform)
     }
 
