@@ -255,35 +255,30 @@ pub fn gp_view(mu: f32, var_ratio: f32, theta: f32) -> i8 {
 /// The i8 view ([`TILE_AREA`] cells at [`CELL_M`]) of a [`TileEncoding::GpMeanVarU8`] tile's
 /// data under threshold `theta` (nearest upsampling). `data` must have the encoding's length.
 pub fn gp_tile_view(data: &[u8], theta: f32) -> Vec<i8> {
-    let mut out = vec![0i8; TILE_AREA];
-    if data.len() == 2 * GP_TILE_AREA + HIT_BITS_LEN {
-        let bits = &data[2 * GP_TILE_AREA..];
-        for (i, o) in out.iter_mut().enumerate() {
-            let (cx, cy) = (i % TILE_CELLS, i / TILE_CELLS);
-            let k = (cy / GP_CELL_FACTOR) * GP_TILE_CELLS + cx / GP_CELL_FACTOR;
-            let (m, v) = (
-                gp_dequantize_mean(data[k]),
-                gp_dequantize_var_ratio(data[GP_TILE_AREA + k]),
-            );
-            *o = gp_hits_view(m, v, hit_bit(bits, i), theta);
-        }
-        return out;
+    (0..TILE_AREA)
+        .map(|i| gp_tile_view_cell(data, i, theta))
+        .collect()
+}
+
+/// Cell `i` (row-major, [`TILE_AREA`] cells at [`CELL_M`]) of [`gp_tile_view`]`(data,
+/// theta)`, computed alone: 0 for data of neither GP length.
+#[inline]
+pub fn gp_tile_view_cell(data: &[u8], i: usize, theta: f32) -> i8 {
+    let with_hits = data.len() == 2 * GP_TILE_AREA + HIT_BITS_LEN;
+    if !(with_hits || data.len() == 2 * GP_TILE_AREA) || i >= TILE_AREA {
+        return 0;
     }
-    if data.len() != 2 * GP_TILE_AREA {
-        return out;
+    let (cx, cy) = (i % TILE_CELLS, i / TILE_CELLS);
+    let k = (cy / GP_CELL_FACTOR) * GP_TILE_CELLS + cx / GP_CELL_FACTOR;
+    let (m, v) = (
+        gp_dequantize_mean(data[k]),
+        gp_dequantize_var_ratio(data[GP_TILE_AREA + k]),
+    );
+    if with_hits {
+        gp_hits_view(m, v, hit_bit(&data[2 * GP_TILE_AREA..], i), theta)
+    } else {
+        gp_view(m, v, theta)
     }
-    let (means, vars) = data.split_at(GP_TILE_AREA);
-    for cy in 0..TILE_CELLS {
-        for cx in 0..TILE_CELLS {
-            let g = (cy / GP_CELL_FACTOR) * GP_TILE_CELLS + cx / GP_CELL_FACTOR;
-            out[cy * TILE_CELLS + cx] = gp_view(
-                gp_dequantize_mean(means[g]),
-                gp_dequantize_var_ratio(vars[g]),
-                theta,
-            );
-        }
-    }
-    out
 }
 
 /// Tile index and in-tile offset of a global cell index.
@@ -345,17 +340,45 @@ pub const VERSION_SEQ_MASK: u64 = (1u64 << 40) - 1;
 /// they are, GP tiles through [`gp_tile_view`] with [`GP_THETA`]), so [`Self::cell`] /
 /// [`Self::at`] and everything built on them work for both mappings. GP tiles also keep
 /// their raw bytes in [`Self::gp`] for [`Self::gp_at`] (belief / variance images, fusion).
+///
+/// A [`Self::compact`] store (the agents' stores of their neighbours' maps) keeps no view
+/// of a GP tile: its entry in [`Self::tiles`] has no cells, and [`Self::cell`] computes a
+/// cell from the raw bytes ([`gp_tile_view_cell`], the same value). A GP tile's view is
+/// 1 KB beside its 0.6 KB of raw bytes, so a neighbour's map costs 2.6 times less memory
+/// (issue 15: an agent's memory grew by about 1.6 MB per teammate on a 40 m office).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct TileStore {
     /// (tx, ty) → (version, i8 view cells). A BTreeMap so iteration order never depends on
-    /// hashing.
+    /// hashing. In a compact store a GP tile's cells are empty (see [`Self::view`]).
     pub tiles: std::collections::BTreeMap<(i32, i32), (u64, Vec<i8>)>,
     /// (tx, ty) → raw [`TileEncoding::GpMeanVarU8`] data, for the tiles that were GP tiles.
     #[serde(default)]
     pub gp: std::collections::BTreeMap<(i32, i32), Vec<u8>>,
+    /// GP tiles keep no i8 view (computed per cell when read).
+    #[serde(default)]
+    pub compact: bool,
 }
 
 impl TileStore {
+    /// An empty store that keeps no view of GP tiles (see the type's docs).
+    pub fn compact() -> Self {
+        Self {
+            compact: true,
+            ..Self::default()
+        }
+    }
+
+    /// The i8 view of a stored tile ([`TILE_AREA`] cells), computed for a GP tile of a
+    /// compact store; `None` when the tile is not stored.
+    pub fn view(&self, tx: i32, ty: i32) -> Option<std::borrow::Cow<'_, [i8]>> {
+        let (_, cells) = self.tiles.get(&(tx, ty))?;
+        if !cells.is_empty() {
+            return Some(std::borrow::Cow::Borrowed(cells));
+        }
+        let data = self.gp.get(&(tx, ty))?;
+        Some(std::borrow::Cow::Owned(gp_tile_view(data, GP_THETA)))
+    }
+
     /// Inserts a validated tile if it is newer than what is stored; returns whether it was.
     /// See [`Self::insert_checked`].
     pub fn insert(&mut self, tile: &Tile) -> bool {
@@ -411,7 +434,11 @@ impl TileStore {
             }
             TileEncoding::GpMeanVarU8 | TileEncoding::GpMeanVarHitsU8 => {
                 self.gp.insert(key, tile.data.clone());
-                gp_tile_view(&tile.data, GP_THETA)
+                if self.compact {
+                    Vec::new()
+                } else {
+                    gp_tile_view(&tile.data, GP_THETA)
+                }
             }
         };
         self.tiles.insert(key, (tile.version, cells));
@@ -470,7 +497,11 @@ impl TileStore {
         let (tx, cx) = split_cell(gx);
         let (ty, cy) = split_cell(gy);
         match self.tiles.get(&(tx, ty)) {
-            Some((_, cells)) => cells[cy * TILE_CELLS + cx],
+            Some((_, cells)) if !cells.is_empty() => cells[cy * TILE_CELLS + cx],
+            Some(_) => self
+                .gp
+                .get(&(tx, ty))
+                .map_or(0, |d| gp_tile_view_cell(d, cy * TILE_CELLS + cx, GP_THETA)),
             None => 0,
         }
     }
@@ -486,8 +517,9 @@ impl TileStore {
     /// Number of observed cells.
     pub fn observed_cells(&self) -> usize {
         self.tiles
-            .values()
-            .map(|(_, c)| c.iter().filter(|&&v| v != 0).count())
+            .keys()
+            .filter_map(|&(tx, ty)| self.view(tx, ty))
+            .map(|c| c.iter().filter(|&&v| v != 0).count())
             .sum()
     }
 
@@ -580,6 +612,31 @@ mod gp_tests {
     }
 
     proptest! {
+        /// A compact store answers every cell, view and count exactly as a store that
+        /// keeps the views, for GP tiles with and without hit bits and log-odds tiles.
+        #[test]
+        fn a_compact_store_reads_as_one_that_keeps_views(
+            seed in proptest::collection::vec(any::<u8>(), TILE_AREA),
+            encoding in 1u8..=3,
+            tx in -3i32..3,
+            ty in -3i32..3,
+        ) {
+            let len = TileEncoding::from_u8(encoding).unwrap().data_len();
+            let t = Tile { tx, ty, version: 1, encoding, data: seed[..len].to_vec() };
+            let (mut full, mut compact) = (TileStore::default(), TileStore::compact());
+            prop_assert!(full.insert(&t) && compact.insert(&t));
+            let (x0, y0) = (tx as i64 * TILE_CELLS as i64, ty as i64 * TILE_CELLS as i64);
+            for cy in -1..=TILE_CELLS as i64 {
+                for cx in -1..=TILE_CELLS as i64 {
+                    prop_assert_eq!(full.cell(x0 + cx, y0 + cy), compact.cell(x0 + cx, y0 + cy));
+                }
+            }
+            prop_assert_eq!(full.view(tx, ty), compact.view(tx, ty));
+            prop_assert_eq!(full.observed_cells(), compact.observed_cells());
+            let kept: usize = compact.tiles.values().map(|(_, c)| c.len()).sum();
+            prop_assert_eq!(kept, if encoding == 1 { TILE_AREA } else { 0 });
+        }
+
         #[test]
         fn gp_round_trip_within_bound(mu in -1.0f32..=1.0, v in 0.0f32..=1.0) {
             let m2 = gp_dequantize_mean(gp_quantize_mean(mu));

@@ -145,7 +145,10 @@ pub fn occupied_points<V: OccupancyView + ?Sized>(
 pub fn occupied_points_of_store(store: &TileStore, max_points: usize) -> Vec<(f64, f64)> {
     let t = TILE_CELLS as i64;
     let mut out = Vec::new();
-    for (&(tx, ty), (_, cells)) in &store.tiles {
+    for &(tx, ty) in store.tiles.keys() {
+        let Some(cells) = store.view(tx, ty) else {
+            continue;
+        };
         for (i, &q) in cells.iter().enumerate().take(TILE_CELLS * TILE_CELLS) {
             if q >= LOGODDS_OCCUPIED_Q {
                 let (cx, cy) = ((i % TILE_CELLS) as i64, (i / TILE_CELLS) as i64);

@@ -52,7 +52,7 @@ struct Neighbour {
 impl Default for Neighbour {
     fn default() -> Self {
         Self {
-            store: TileStore::default(),
+            store: TileStore::compact(),
             transform: None,
             inverse: None,
             confidence: 1.0,
