@@ -40,6 +40,10 @@ pub use exchange::Counters;
 pub use relay::RelayStats;
 pub use report::HullPicture;
 
+/// Every this many ticks (10 s at 5 Hz) the used frames are checked through teammates and
+/// contradicted ones logged ([`Agent::log_frame_check`]).
+const FRAME_CHECK_TICKS: u64 = 50;
+
 /// Everything an agent is, resolved by `main`.
 #[derive(Debug, Clone)]
 pub struct AgentConfig {
@@ -162,6 +166,9 @@ pub struct Agent {
     counters: Counters,
     rejects: exchange::RejectLog,
     last_tick: Option<u64>,
+    /// Take a frame out of use when every teammate's opinion contradicts it
+    /// (`SEAL_TUNE=frame_distrust=1`; off by default).
+    frame_distrust: bool,
     /// The last tick whose [`Agent::finish_tick`] ran.
     finished_tick: Option<u64>,
     state: AgentState,
@@ -209,6 +216,7 @@ impl Agent {
         let mut tracking = false;
         // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
         let mut share_delta = true;
+        let mut frame_distrust = false;
         // Knowledge summaries (`SEAL_TUNE=known_relay=0` sends and places none).
         let mut known_relay = true;
         let mut known_period_s = relay::PERIOD_S;
@@ -238,6 +246,8 @@ impl Agent {
                 tracking = *value != 0.0;
             } else if name == "share_delta" {
                 share_delta = *value != 0.0;
+            } else if name == "frame_distrust" {
+                frame_distrust = *value != 0.0;
             } else if name == "known_relay" {
                 known_relay = *value != 0.0;
             } else if name == "known_period_s" {
@@ -282,6 +292,7 @@ impl Agent {
             counters: Counters::default(),
             rejects: exchange::RejectLog::default(),
             last_tick: None,
+            frame_distrust,
             finished_tick: None,
             state: AgentState::Starting,
             decision_goal: None,
@@ -461,11 +472,64 @@ impl Agent {
         self.finished_tick = Some(tick);
         let _tick_scope = profile::scope(Stage::Tick);
         self.loc.update_frames(tick, self.brain.map_mut());
+        if tick.is_multiple_of(FRAME_CHECK_TICKS) {
+            self.log_frame_check(tick);
+        }
         let _s = profile::scope(Stage::Fusion);
         if (tick + self.cfg.robot_id as u64).is_multiple_of(self.fuse_period_ticks) {
             self.brain.map_mut().refresh();
         } else {
             self.brain.map_mut().refresh_local();
+        }
+    }
+
+    /// Logs each neighbour whose used frame a teammate's opinion contradicts
+    /// (`localization::manager::consistency`; nothing is changed by it).
+    fn log_frame_check(&mut self, tick: u64) {
+        use crate::localization::manager::consistency::tally;
+        let ops = self.loc.check_frames();
+        for (peer, agree, disagree) in tally(&ops) {
+            if disagree == 0 {
+                continue;
+            }
+            let Some(ours) = self.loc.used_frame(peer) else {
+                continue;
+            };
+            let worst = ops
+                .iter()
+                .filter(|o| o.peer == peer)
+                .max_by(|a, b| a.offset_m.total_cmp(&b.offset_m));
+            if let Some(w) = worst {
+                tracing::info!(
+                    tick,
+                    peer,
+                    agree,
+                    disagree,
+                    via = w.via,
+                    offset_m = w.offset_m,
+                    dyaw_deg = w.dyaw_rad.to_degrees(),
+                    ours_x_m = ours.x_m,
+                    ours_y_m = ours.y_m,
+                    ours_yaw_rad = ours.yaw_rad,
+                    via_x_m = w.composed.x_m,
+                    via_y_m = w.composed.y_m,
+                    via_yaw_rad = w.composed.yaw_rad,
+                    "frame check: a teammate places this neighbour elsewhere"
+                );
+            }
+            if self.frame_distrust
+                && agree == 0
+                && disagree >= 2
+                && self.loc.distrust_frame(peer, tick)
+            {
+                tracing::info!(
+                    tick,
+                    peer,
+                    disagree,
+                    "frame distrusted: every teammate places this neighbour elsewhere; its map \
+                     is taken off the team map until a solve places it somewhere else"
+                );
+            }
         }
     }
 

@@ -167,6 +167,9 @@ impl Agent {
             frames_applied = st.frames_applied,
             frames_reweighted = st.frames_reweighted,
             relayed_frames = st.relayed_frames,
+            frame_opinions = st.frame_opinions,
+            frames_contradicted = st.frames_contradicted,
+            frames_distrusted = st.frames_distrusted,
             scans_rejected = self.scans_rejected,
             "localization summary"
         );

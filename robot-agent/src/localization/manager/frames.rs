@@ -163,7 +163,7 @@ impl Localizer {
         };
         let after = p.dgorl.best().map(|h| h.transform);
         p.quiet = is_quiet(&self.cfg, before, after, frame);
-        p.frame = frame;
+        p.frame = super::consistency::keep_distrust(p, frame);
     }
 
     /// The best frame of `id` through a third robot k (large teams, seal): our used,

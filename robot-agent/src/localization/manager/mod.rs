@@ -27,6 +27,7 @@ use super::pf::{MapSource, ParticleFilter, PfConfig};
 use super::OccupancyView;
 use crate::checkpoint::LocalizationCheckpoint;
 
+pub mod consistency;
 mod exchange;
 mod frames;
 mod gate;
@@ -304,6 +305,11 @@ struct PeerLoc {
     quiet: bool,
     /// The frame is relayed through this teammate ([`LocalizerConfig::relay_frames`]).
     relayed_via: Option<u32>,
+    /// A frame every teammate's opinion contradicted ([`consistency`], with
+    /// `SEAL_TUNE=frame_distrust=1`) and the solves it still holds for: solves that land
+    /// within [`consistency::DISAGREE_M`] of it stay unused until one lands elsewhere or
+    /// [`consistency::DISTRUST_SOLVES`] have passed (then it is checked again).
+    distrusted: Option<(Pose2, u32)>,
 }
 
 /// Counters of what the localization did (for logs and tests).
@@ -329,6 +335,13 @@ pub struct LocalizerStats {
     pub frames_reweighted: u64,
     /// Times a neighbour's frame started to be taken through a teammate.
     pub relayed_frames: u64,
+    /// Second opinions on used frames through teammates ([`consistency`]) …
+    pub frame_opinions: u64,
+    /// … and checks in which some opinion disagreed with a neighbour's frame.
+    pub frames_contradicted: u64,
+    /// Frames taken out of use because every opinion on them disagreed
+    /// (`SEAL_TUNE=frame_distrust=1`).
+    pub frames_distrusted: u64,
 }
 
 /// The localization of one agent.
@@ -483,6 +496,7 @@ impl Localizer {
             since_search: 0,
             quiet: false,
             relayed_via: None,
+            distrusted: None,
         })
     }
 

@@ -414,3 +414,53 @@ fn large_teams_search_by_need() {
     assert!(wants_search(&small_like, true, true, false, due));
     assert!(wants_search(&small_like, true, false, true, 0));
 }
+
+#[test]
+fn a_frame_every_teammate_contradicts_is_distrusted_until_a_solve_lands_elsewhere() {
+    let mut loc = Localizer::new(LocalizerConfig::new(Localization::Seal, 0), BTreeMap::new());
+    // True frames of robots 1, 2, 3; ours of 1 is 8 m off, 2 and 3 place 1 right.
+    let t = [
+        Pose2::new(4.0, 1.0, 0.3),
+        Pose2::new(-2.0, 5.0, -1.2),
+        Pose2::new(7.0, -3.0, 2.5),
+    ];
+    let wrong = Pose2::new(12.0, 1.0, 0.3);
+    loc.peer(1).frame = supported(wrong, 0.9);
+    loc.peer(1).traj.insert(10, Pose2::new(1.0, 2.0, 0.0));
+    for k in [2u32, 3] {
+        let tk = t[k as usize - 1];
+        loc.peer(k).frame = supported(tk, 0.9);
+        loc.peer(k).traj.insert(10, Pose2::new(0.0, 0.0, 0.0));
+        loc.peer(k).frames_of_peer = vec![shared(1, tk.inverse().compose(&t[0]), 0.9, true)];
+    }
+    let ops = loc.check_frames();
+    let on_1 = super::consistency::tally(&ops)
+        .into_iter()
+        .find(|x| x.0 == 1);
+    assert_eq!(on_1, Some((1, 0, 2)));
+    assert_eq!(loc.stats().frames_contradicted, 1);
+    assert!(loc.distrust_frame(1, 20));
+    assert_eq!(loc.used_frame(1), None, "the map comes off the team map");
+    assert!(
+        !loc.distrust_frame(1, 21),
+        "nothing used is left to distrust"
+    );
+    // A solve that lands near the distrusted frame stays unused …
+    let near = Pose2::new(12.5, 1.2, 0.31);
+    let kept = super::consistency::keep_distrust(loc.peer(1), supported(near, 0.9));
+    assert!(kept.is_some_and(|f| !f.used && !f.map_supported));
+    // … the first one elsewhere is used and clears the distrust.
+    let kept = super::consistency::keep_distrust(loc.peer(1), supported(t[0], 0.9));
+    assert!(kept.is_some_and(|f| f.used));
+    assert!(loc.peer(1).distrusted.is_none());
+    assert_eq!(loc.stats().frames_distrusted, 1);
+    // A distrust lasts DISTRUST_SOLVES solves near it; the next one is used again.
+    loc.peer(1).frame = supported(wrong, 0.9);
+    assert!(loc.distrust_frame(1, 30));
+    for _ in 0..super::consistency::DISTRUST_SOLVES {
+        let kept = super::consistency::keep_distrust(loc.peer(1), supported(wrong, 0.9));
+        assert!(kept.is_some_and(|f| !f.used));
+    }
+    let kept = super::consistency::keep_distrust(loc.peer(1), supported(wrong, 0.9));
+    assert!(kept.is_some_and(|f| f.used));
+}
