@@ -166,8 +166,9 @@ pub struct Agent {
     counters: Counters,
     rejects: exchange::RejectLog,
     last_tick: Option<u64>,
-    /// Take a frame out of use when every teammate's opinion contradicts it
-    /// (`SEAL_TUNE=frame_distrust=1`; off by default).
+    /// Take a frame out of use and look for the neighbour where the teammates place it,
+    /// when the teammates' opinions contradict it (`consistency::distrusts`; on by default;
+    /// `SEAL_TUNE=frame_distrust=0` turns it off).
     frame_distrust: bool,
     /// The last tick whose [`Agent::finish_tick`] ran.
     finished_tick: Option<u64>,
@@ -216,7 +217,11 @@ impl Agent {
         let mut tracking = false;
         // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
         let mut share_delta = true;
-        let mut frame_distrust = false;
+        // A frame the teammates contradict is distrusted and looked for where they place
+        // the neighbour (`SEAL_TUNE=frame_distrust=0` turns it off); it cannot fire in a
+        // team of 3. 6 robots, generated 40 m worlds, run seed 101: the wrong frames were
+        // gone after one distrust each, mapping time −6 … +3 % (see the README).
+        let mut frame_distrust = true;
         // Knowledge summaries (`SEAL_TUNE=known_relay=0` sends and places none).
         let mut known_relay = true;
         let mut known_period_s = relay::PERIOD_S;
@@ -486,7 +491,7 @@ impl Agent {
     /// Logs each neighbour whose used frame a teammate's opinion contradicts
     /// (`localization::manager::consistency`; nothing is changed by it).
     fn log_frame_check(&mut self, tick: u64) {
-        use crate::localization::manager::consistency::tally;
+        use crate::localization::manager::consistency::{distrusts, tally};
         let ops = self.loc.check_frames();
         for (peer, agree, disagree) in tally(&ops) {
             if disagree == 0 {
@@ -518,16 +523,17 @@ impl Agent {
                 );
             }
             if self.frame_distrust
-                && agree == 0
-                && disagree >= 2
+                && distrusts(agree, disagree)
                 && self.loc.distrust_frame(peer, tick)
             {
                 tracing::info!(
                     tick,
                     peer,
+                    agree,
                     disagree,
-                    "frame distrusted: every teammate places this neighbour elsewhere; its map \
-                     is taken off the team map until a solve places it somewhere else"
+                    "frame distrusted: teammates place this neighbour elsewhere; its map \
+                     is taken off the team map, and the next solves match it where the \
+                     teammates place it (used as they place it unless the radio rules that out)"
                 );
             }
         }

@@ -139,8 +139,12 @@ impl super::Localizer {
 }
 
 /// A solve's frame of a neighbour whose frame was distrusted: unused while it lies within
-/// [`DISAGREE_M`] of the distrusted one at the neighbour's newest pose; the first that lies
-/// elsewhere, or the solve after [`DISTRUST_SOLVES`], clears the distrust.
+/// [`DISAGREE_M`] of the distrusted one at the neighbour's newest pose; the first of our
+/// own that lies elsewhere, or the solve after [`DISTRUST_SOLVES`], clears the distrust.
+/// A frame taken through a teammate (`PeerLoc::relayed_via`; a distrusted neighbour's
+/// solves consult the teammates' placement, see `Localizer::relayed_frame`) is used but
+/// does not clear it: the next solves keep matching our map where the teammates place the
+/// neighbour, until a match there confirms it.
 pub(super) fn keep_distrust(
     p: &mut super::PeerLoc,
     frame: Option<super::FrameState>,
@@ -159,10 +163,23 @@ pub(super) fn keep_distrust(
         f.used = false;
         f.map_supported = false;
         p.distrusted = Some((d, left - 1));
+    } else if p.relayed_via.is_some() && left > 0 {
+        p.distrusted = Some((d, left - 1));
     } else {
         p.distrusted = None;
     }
     Some(f)
+}
+
+/// Whether a frame with `agree` agreeing and `disagree` disagreeing opinions is distrusted:
+/// at least two disagree and more than twice as many as agree. In large teams a wrong
+/// frame often kept one agreeing opinion (a teammate that placed the neighbour through the
+/// same wrong place), so "none agrees" left most wrong frames in use: 16 robots, office
+/// s4040, seed 101, checks scored against the truth — none-agrees picked 17 of 866 wrong
+/// frames' checks, this rule 846, and 1 of 9888 right ones; 6 robots (office s4040, warehouse
+/// s4042): 300 / 311 and 78 / 138 wrong, no right one.
+pub fn distrusts(agree: usize, disagree: usize) -> bool {
+    disagree >= 2 && disagree > 2 * agree
 }
 
 /// Per neighbour with at least one opinion: (peer, opinions that agree, that disagree), in
@@ -252,6 +269,17 @@ mod tests {
         assert!(on_1.iter().all(|o| (o.offset_m - 8.0).abs() < 1e-9));
         // Robot 1's wrong placement spoils no opinion on 2 or 3: 1 shares nothing.
         assert_eq!(tally(&ops), vec![(1, 0, 2), (2, 1, 0), (3, 1, 0)]);
+    }
+
+    #[test]
+    fn a_frame_is_distrusted_when_disagreement_outweighs_agreement_twice() {
+        assert!(!distrusts(0, 1), "one opinion alone decides nothing");
+        assert!(distrusts(0, 2));
+        assert!(!distrusts(1, 2));
+        assert!(distrusts(1, 3));
+        assert!(!distrusts(3, 6));
+        assert!(distrusts(3, 7));
+        assert!(!distrusts(5, 0));
     }
 
     #[test]

@@ -145,7 +145,9 @@ impl Localizer {
             frame = dgorl_frame(&self.cfg, &mut p.recent, &hyps[0], frame);
         }
         if seal {
-            let relay = (large && self.cfg.relay_frames)
+            // A distrusted frame's neighbour is looked for where the teammates place it.
+            let distrusted = self.peers.get(&id).is_some_and(|p| p.distrusted.is_some());
+            let relay = ((large && self.cfg.relay_frames) || distrusted)
                 .then(|| self.relayed_frame(id))
                 .flatten();
             match team.neighbour_store(id) {
@@ -156,7 +158,8 @@ impl Localizer {
                 None => self.clear_relay(id),
             }
             // Seal uses a frame before the maps confirm it only when DGORL alone is sure
-            // or (large teams, `relay_frames`) a teammate's map-supported frames place it.
+            // or (large teams, `relay_frames`, or a distrusted frame) a teammate's
+            // map-supported frames place it.
         }
         let Some(p) = self.peers.get_mut(&id) else {
             return;

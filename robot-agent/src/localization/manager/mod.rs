@@ -305,10 +305,12 @@ struct PeerLoc {
     quiet: bool,
     /// The frame is relayed through this teammate ([`LocalizerConfig::relay_frames`]).
     relayed_via: Option<u32>,
-    /// A frame every teammate's opinion contradicted ([`consistency`], with
-    /// `SEAL_TUNE=frame_distrust=1`) and the solves it still holds for: solves that land
-    /// within [`consistency::DISAGREE_M`] of it stay unused until one lands elsewhere or
-    /// [`consistency::DISTRUST_SOLVES`] have passed (then it is checked again).
+    /// A frame every teammate's opinion contradicted ([`consistency`]; on by default,
+    /// `SEAL_TUNE=frame_distrust=0` turns it off) and the solves it still holds for:
+    /// solves that land within [`consistency::DISAGREE_M`] of it stay unused until one
+    /// lands elsewhere or [`consistency::DISTRUST_SOLVES`] have passed (then it is checked
+    /// again). Meanwhile its solves are matched, and the frame used, where the teammates
+    /// place it (`Localizer::relayed_frame`).
     distrusted: Option<(Pose2, u32)>,
 }
 
@@ -339,8 +341,8 @@ pub struct LocalizerStats {
     pub frame_opinions: u64,
     /// … and checks in which some opinion disagreed with a neighbour's frame.
     pub frames_contradicted: u64,
-    /// Frames taken out of use because every opinion on them disagreed
-    /// (`SEAL_TUNE=frame_distrust=1`).
+    /// Frames taken out of use because the opinions on them disagreed ([`consistency::distrusts`])
+    /// (on by default; `SEAL_TUNE=frame_distrust=0` turns it off).
     pub frames_distrusted: u64,
 }
 

@@ -454,9 +454,34 @@ fn a_frame_every_teammate_contradicts_is_distrusted_until_a_solve_lands_elsewher
     assert!(kept.is_some_and(|f| f.used));
     assert!(loc.peer(1).distrusted.is_none());
     assert_eq!(loc.stats().frames_distrusted, 1);
+    // While distrusted, the teammates' placement is what a solve matches against; taken
+    // through a teammate (no match of our own yet), it is used but keeps the distrust.
+    loc.peer(1).frame = supported(wrong, 0.9);
+    assert!(loc.distrust_frame(1, 25));
+    let relay = loc.relayed_frame(1).map(|r| r.0);
+    assert!(
+        relay.is_some_and(|r| r.distance_to(&t[0]) < 1e-9),
+        "{relay:?}"
+    );
+    loc.peer(1).relayed_via = Some(2);
+    let mut through = supported(t[0], 0.9);
+    if let Some(f) = through.as_mut() {
+        f.map_supported = false;
+    }
+    let kept = super::consistency::keep_distrust(loc.peer(1), through);
+    assert!(kept.is_some_and(|f| f.used));
+    assert!(loc.peer(1).distrusted.is_some(), "a relayed frame keeps it");
+    loc.peer(1).relayed_via = None;
+    let kept = super::consistency::keep_distrust(loc.peer(1), supported(t[0], 0.9));
+    assert!(kept.is_some_and(|f| f.used && f.map_supported));
+    assert!(
+        loc.peer(1).distrusted.is_none(),
+        "our own match there clears it"
+    );
     // A distrust lasts DISTRUST_SOLVES solves near it; the next one is used again.
     loc.peer(1).frame = supported(wrong, 0.9);
     assert!(loc.distrust_frame(1, 30));
+    assert_eq!(loc.stats().frames_distrusted, 3);
     for _ in 0..super::consistency::DISTRUST_SOLVES {
         let kept = super::consistency::keep_distrust(loc.peer(1), supported(wrong, 0.9));
         assert!(kept.is_some_and(|f| !f.used));
