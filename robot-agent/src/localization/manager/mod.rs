@@ -305,7 +305,7 @@ struct PeerLoc {
     quiet: bool,
     /// The frame is relayed through this teammate ([`LocalizerConfig::relay_frames`]).
     relayed_via: Option<u32>,
-    /// A frame every teammate's opinion contradicted ([`consistency`]; on by default,
+    /// A frame the teammates' opinions contradicted ([`consistency::distrusts`]; on by default,
     /// `SEAL_TUNE=frame_distrust=0` turns it off) and the solves it still holds for:
     /// solves that land within [`consistency::DISAGREE_M`] of it stay unused until one
     /// lands elsewhere or [`consistency::DISTRUST_SOLVES`] have passed (then it is checked
