@@ -241,6 +241,14 @@ impl Agent {
                 loc_cfg.track_supported_in_large_teams = *value != 0.0;
             } else if name == "relay_frames" {
                 loc_cfg.relay_frames = *value != 0.0;
+            } else if name == "skip_unchanged" {
+                loc_cfg.skip_unchanged = *value != 0.0;
+            } else if name == "wide_match_period" {
+                loc_cfg.wide_match_period_ticks = value.max(0.0) as u64;
+            } else if name == "search_period" {
+                loc_cfg.search_period_ticks = value.max(0.0) as u64;
+            } else if name == "budget_min_neighbours" {
+                loc_cfg.budget_min_neighbours = value.max(0.0) as usize;
             } else if name == "pf.scan_map_stride" {
                 loc_cfg.scan_map_beam_stride = value.max(1.0) as usize;
             } else if name == "quiet_backoff" {

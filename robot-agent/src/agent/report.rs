@@ -170,6 +170,9 @@ impl Agent {
             frame_opinions = st.frame_opinions,
             frames_contradicted = st.frames_contradicted,
             frames_distrusted = st.frames_distrusted,
+            solves_unchanged = st.solves_unchanged,
+            wide_matches_deferred = st.wide_matches_deferred,
+            searches_deferred = st.searches_deferred,
             scans_rejected = self.scans_rejected,
             "localization summary"
         );

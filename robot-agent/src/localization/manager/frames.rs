@@ -27,6 +27,7 @@ impl Localizer {
             return;
         }
         let mut own_field: Option<LikelihoodField> = None;
+        self.wide_budget.0 = tick;
         for id in self.due_peers(tick) {
             {
                 let _s = profile::scope(Stage::FrameSolve);
@@ -112,6 +113,10 @@ impl Localizer {
         let own = team.own();
         let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
         let large = self.peers.len() >= self.cfg.backoff_min_neighbours;
+        let budgeted = self.peers.len() >= self.cfg.budget_min_neighbours;
+        // The current frame is a start too, but it is what the last solve made of the same
+        // inputs: it is not one of them.
+        let inputs = SolveInputs::of(team.neighbour_store(id), own.observed_cells(), &extra);
         let Some(p) = self.peers.get_mut(&id) else {
             return;
         };
@@ -121,10 +126,31 @@ impl Localizer {
         if p.new_edges == 0 && p.frame.is_some_and(|f| f.map_supported) {
             return;
         }
+        let skip = large
+            && self.cfg.skip_unchanged
+            && p.new_edges == 0
+            && p.distrusted.is_none()
+            && p.last_inputs
+                .as_ref()
+                .is_some_and(|last| last.unchanged(&inputs, self.cfg.unchanged_own_growth));
+        if skip {
+            self.stats.solves_unchanged += 1;
+            return;
+        }
+        p.last_inputs = Some(inputs);
         p.new_edges = 0;
         let walls: Option<WallsFn> = if seal { Some(&walls_fn) } else { None };
         let supported = p.frame.is_some_and(|f| f.map_supported);
-        let search = wants_search(&self.cfg, large, supported, p.quiet, p.since_search);
+        let mut search = wants_search(&self.cfg, large, supported, p.quiet, p.since_search);
+        let tick = self.wide_budget.0;
+        if search && budgeted && self.cfg.search_period_ticks > 0 {
+            if tick < self.search_ready_at && !p.dgorl.hypotheses().is_empty() {
+                search = false;
+                self.stats.searches_deferred += 1;
+            } else {
+                self.search_ready_at = tick + self.cfg.search_period_ticks;
+            }
+        }
         let before = p.dgorl.best().map(|h| h.transform);
         let n = if search {
             p.since_search = 0;
@@ -248,8 +274,21 @@ impl Localizer {
             };
             return adopt_relay(&gate, &mut self.stats, p, frame, relay);
         }
-        let field = own_field.get_or_insert_with(|| own_likelihood_field(team));
         let windows = match_windows(frame, hyps, relay.map(|r| r.0));
+        let wide = windows.iter().any(|(h, _)| h.is_some());
+        let budgeted = self.peers.len() >= self.cfg.budget_min_neighbours;
+        if wide && budgeted && self.cfg.wide_match_period_ticks > 0 {
+            let (tick, ready_at) = self.wide_budget;
+            if tick < ready_at {
+                self.stats.wide_matches_deferred += 1;
+                let Some(p) = self.peers.get_mut(&id) else {
+                    return frame;
+                };
+                return adopt_relay(&gate, &mut self.stats, p, frame, relay);
+            }
+            self.wide_budget.1 = tick + self.cfg.wide_match_period_ticks;
+        }
+        let field = own_field.get_or_insert_with(|| own_likelihood_field(team));
         let mcfg = MatchConfig::default();
         let mut best: Option<(Option<usize>, MatchResult)> = None;
         let mut log_lik = vec![0.0; hyps.len()];
@@ -277,6 +316,42 @@ impl Localizer {
             None => frame,
         };
         adopt_relay(&gate, &mut self.stats, p, frame, relay)
+    }
+}
+
+/// What a neighbour's solve reads besides its range edges
+/// ([`LocalizerConfig::skip_unchanged`]).
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct SolveInputs {
+    /// The neighbour's stored map: its tile count and the sum of its tile versions (a
+    /// tile's version rises with every change).
+    store: (usize, u64),
+    /// Cells of the own map observed.
+    own_cells: usize,
+    /// The teammates' placements of the neighbour (starts of the solve).
+    relayed: Vec<Pose2>,
+}
+
+impl SolveInputs {
+    pub(super) fn of(store: Option<&TileStore>, own_cells: usize, relayed: &[Pose2]) -> Self {
+        let store = store.map_or((0, 0), |s| {
+            let versions = s.tiles.values().fold(0u64, |a, (v, _)| a.wrapping_add(*v));
+            (s.tiles.len(), versions)
+        });
+        SolveInputs {
+            store,
+            own_cells,
+            relayed: relayed.to_vec(),
+        }
+    }
+
+    /// Whether a solve on `now` reads what this one read: the same neighbour map and
+    /// teammates' placements, and an own map grown by less than `growth` of its observed cells.
+    pub(super) fn unchanged(&self, now: &SolveInputs, growth: f64) -> bool {
+        let grown = now.own_cells.saturating_sub(self.own_cells) as f64;
+        self.store == now.store
+            && self.relayed == now.relayed
+            && grown < growth * self.own_cells.max(1) as f64
     }
 }
 

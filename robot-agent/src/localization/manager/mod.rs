@@ -154,6 +154,40 @@ pub struct LocalizerConfig {
     pub relay_frames: bool,
     /// A relayed frame needs at least this product of the two frames' confidences.
     pub relay_min_confidence: f64,
+    /// In teams with at least `backoff_min_neighbours` neighbours, a due solve is skipped
+    /// when nothing it reads changed since the neighbour's last solve: no new range edge,
+    /// the same stored map of the neighbour, the same teammates' placements of it, an own
+    /// map grown by less than `unchanged_own_growth` of its observed cells, and no distrust
+    /// (`SolveInputs`; the current frame, a start of the solve too, is what the last solve
+    /// made of the same inputs). Re-solving then would only apply the same evidence to the
+    /// hypotheses once more. Such neighbours are mostly out of radio range (issue 15:
+    /// solves by need). `SEAL_TUNE=skip_unchanged=0` turns it off.
+    pub skip_unchanged: bool,
+    /// See `skip_unchanged` (default 0.05: 5 % more of the own map observed).
+    pub unchanged_own_growth: f64,
+    /// The match and search budgets below apply with at least this many neighbours
+    /// (default 24: teams of 25 or more). At 16 robots (office s4040, 300 s) they bound
+    /// work that was not yet the limit and cost exploration (explored 75.2 → 72.2 % with
+    /// a wide-match period of 10 ticks, 68.3 % with 5; ALE 0.71 → 1.08 / 0.90 m); at 64
+    /// robots they are what lets a team run at all (see the README).
+    pub budget_min_neighbours: usize,
+    /// In teams with at least `budget_min_neighbours` neighbours, at most one *wide* map
+    /// match (the windows around the DGORL hypotheses of a frame without map support or
+    /// teammates' placement, ±1–3 m and ±15° up to every yaw) runs per this many ticks
+    /// (default 10: 2 s); a solve that finds the budget spent keeps its DGORL result, is
+    /// counted (`wide_matches_deferred`) and matched at a later solve. Narrow re-matches
+    /// (a map-supported frame, a teammate's placement) are not limited. Without it the
+    /// wide matches grew with the team: at 64 robots they were 80 % of an agent's CPU
+    /// (issue 15: map matches capped per tick). 0 turns the budget off
+    /// (`SEAL_TUNE=wide_match_period=0`).
+    pub wide_match_period_ticks: u64,
+    /// In the same teams, at most one DGORL *search* (multi-start and wall pattern
+    /// search) runs per this many ticks (default 5: 1 s); a solve that wants one while
+    /// the budget is spent only tracks the hypotheses it has (counted,
+    /// `searches_deferred`). A neighbour without hypotheses yet is always searched. At 64
+    /// robots, once the wide matches were budgeted, the searches were most of an agent's
+    /// CPU (issue 15). 0 turns it off (`SEAL_TUNE=search_period=0`).
+    pub search_period_ticks: u64,
     /// Run the own pose graph ([`super::graph`]) where it applies (`seal` with `--mapping
     /// gp`). On by default (see the README for the measurements);
     /// `SEAL_TUNE=loop_closure=0` turns it off.
@@ -243,6 +277,11 @@ impl LocalizerConfig {
             radio_vetoes_to_drop: 0,
             relay_frames: false,
             relay_min_confidence: 0.5,
+            skip_unchanged: true,
+            unchanged_own_growth: 0.05,
+            budget_min_neighbours: 24,
+            wide_match_period_ticks: 10,
+            search_period_ticks: 5,
             loop_closure: true,
             tracking: false,
         }
@@ -254,6 +293,8 @@ impl LocalizerConfig {
         use crate::timing::rescale_ticks;
         Self {
             solve_period_ticks: rescale_ticks(self.solve_period_ticks, period_s),
+            wide_match_period_ticks: rescale_ticks(self.wide_match_period_ticks, period_s),
+            search_period_ticks: rescale_ticks(self.search_period_ticks, period_s),
             history_ticks: rescale_ticks(self.history_ticks, period_s),
             ..self
         }
@@ -312,6 +353,8 @@ struct PeerLoc {
     /// again). Meanwhile its solves are matched, and the frame used, where the teammates
     /// place it (`Localizer::relayed_frame`).
     distrusted: Option<(Pose2, u32)>,
+    /// What the last solve read (`LocalizerConfig::skip_unchanged`); not checkpointed.
+    last_inputs: Option<frames::SolveInputs>,
 }
 
 /// Counters of what the localization did (for logs and tests).
@@ -344,6 +387,15 @@ pub struct LocalizerStats {
     /// Frames taken out of use because the opinions on them disagreed ([`consistency::distrusts`])
     /// (on by default; `SEAL_TUNE=frame_distrust=0` turns it off).
     pub frames_distrusted: u64,
+    /// Due solves skipped because nothing they read had changed
+    /// ([`LocalizerConfig::skip_unchanged`]).
+    pub solves_unchanged: u64,
+    /// Wide map matches left for a later solve: the budget was spent
+    /// ([`LocalizerConfig::wide_match_period_ticks`]).
+    pub wide_matches_deferred: u64,
+    /// DGORL searches replaced by tracking: the budget was spent
+    /// ([`LocalizerConfig::search_period_ticks`]).
+    pub searches_deferred: u64,
 }
 
 /// The localization of one agent.
@@ -360,6 +412,12 @@ pub struct Localizer {
     peers: BTreeMap<u32, PeerLoc>,
     known: BTreeMap<u32, Pose2>,
     stats: LocalizerStats,
+    /// The tick of the frame update in progress and the first tick at which the next wide
+    /// map match may run ([`LocalizerConfig::wide_match_period_ticks`]).
+    wide_budget: (u64, u64),
+    /// The first tick at which the next DGORL search may run
+    /// ([`LocalizerConfig::search_period_ticks`]).
+    search_ready_at: u64,
     /// The own pose graph ([`super::graph`]): `seal` with the filter's own scan map only.
     closer: Option<LoopCloser>,
 }
@@ -395,6 +453,8 @@ impl Localizer {
             peers: BTreeMap::new(),
             known,
             stats: LocalizerStats::default(),
+            wide_budget: (0, 0),
+            search_ready_at: 0,
             closer: (cfg.loop_closure
                 && cfg.mode == Localization::Seal
                 && cfg.mapping == Mapping::Gp)
@@ -499,6 +559,7 @@ impl Localizer {
             quiet: false,
             relayed_via: None,
             distrusted: None,
+            last_inputs: None,
         })
     }
 

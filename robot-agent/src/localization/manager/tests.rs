@@ -71,8 +71,13 @@ const WALLS_BETWEEN: f64 = 2.0;
 /// Fills neighbour 1 with edges measured through `WALLS_BETWEEN` walls the edges do not
 /// carry, and solves its DGORL with a walls closure that knows them (as seal's is).
 fn filled_peer(loc: &mut Localizer) {
+    filled_peer_id(loc, 1);
+}
+
+/// [`filled_peer`] for neighbour `id`.
+fn filled_peer_id(loc: &mut Localizer, id: u32) {
     let model = loc.model;
-    let p = loc.peer(1);
+    let p = loc.peer(id);
     for k in 0..120u64 {
         let s = k as f64 * 0.1;
         let own = Pose2::new(s.cos() * 3.0, s.sin() * 2.0, s);
@@ -252,7 +257,11 @@ fn large_teams_get_the_two_readings_gate_unless_forced() {
 /// The ticks at which neighbour 1's frame is solved over `ticks` ticks of
 /// [`Localizer::update_frames`], with neighbours 2–4 present (a large team) or not.
 fn solve_ticks_of_peer_1(large: bool, ticks: u64) -> (Vec<u64>, LocalizerStats) {
-    let cfg = LocalizerConfig::new(Localization::Dgorl, 0);
+    // The quiet schedule alone: solves with unchanged inputs are not skipped here.
+    let cfg = LocalizerConfig {
+        skip_unchanged: false,
+        ..LocalizerConfig::new(Localization::Dgorl, 0)
+    };
     let mut loc = Localizer::new(cfg, BTreeMap::new());
     filled_peer(&mut loc);
     if large {
@@ -286,6 +295,129 @@ fn a_quiet_frame_in_a_large_team_is_solved_less_often_and_mostly_tracked() {
     // Neighbours 2–4 have no edges (never quiet): every tracked solve is neighbour 1's,
     // and one in `search_every` of its solves still searches.
     assert!(large_stats.tracked_solves >= 2, "{large_stats:?}");
+}
+
+#[test]
+fn a_solve_with_nothing_new_is_skipped_in_a_large_team_until_an_edge_arrives() {
+    let cfg = LocalizerConfig::new(Localization::Dgorl, 0);
+    let mut loc = Localizer::new(cfg.clone(), BTreeMap::new());
+    filled_peer(&mut loc);
+    for id in 2..=4 {
+        loc.peer(id);
+    }
+    let mut team = TeamMap::new(crate::mapping::LogOddsMap::new(20.0));
+    for tick in 0..200 {
+        loc.update_frames(tick, &mut team);
+    }
+    // Neighbours 2–4 have no edges and neighbour 1 no new ones: once neighbour 1's frame
+    // (a start of its own solve) has settled, every due solve reads what the last one read.
+    let settled = loc.stats();
+    assert!(settled.solves_unchanged >= 4, "{settled:?}");
+    for tick in 200..400 {
+        loc.update_frames(tick, &mut team);
+    }
+    let st = loc.stats();
+    assert_eq!(st.solves, settled.solves, "{st:?}");
+    assert!(st.solves_unchanged > settled.solves_unchanged, "{st:?}");
+    // A new edge is something to solve for.
+    loc.peers.get_mut(&1).unwrap().new_edges = 1;
+    for tick in 400..600 {
+        loc.update_frames(tick, &mut team);
+    }
+    assert_eq!(loc.stats().solves, st.solves + 1, "{:?}", loc.stats());
+    // In a small team (neighbour 1 alone) nothing is skipped.
+    let mut small = Localizer::new(cfg, BTreeMap::new());
+    filled_peer(&mut small);
+    for tick in 0..200 {
+        small.update_frames(tick, &mut team);
+    }
+    assert_eq!(small.stats().solves_unchanged, 0);
+    assert_eq!(small.stats().solves, 8);
+}
+
+/// Matches tried and wide matches deferred over 200 ticks of a seal team of five whose
+/// four neighbours have DGORL hypotheses (no map support) and maps of their own.
+fn wide_matches_over_200_ticks(period: u64) -> LocalizerStats {
+    budgets_over_200_ticks(period, 0)
+}
+
+/// [`wide_matches_over_200_ticks`] with a search budget too.
+fn budgets_over_200_ticks(period: u64, search_period: u64) -> LocalizerStats {
+    let cfg = LocalizerConfig {
+        skip_unchanged: false,
+        wide_match_period_ticks: period,
+        search_period_ticks: search_period,
+        budget_min_neighbours: 4,
+        ..LocalizerConfig::new(Localization::Seal, 0)
+    };
+    let mut loc = Localizer::new(cfg, BTreeMap::new());
+    let mut team = TeamMap::new(crate::mapping::LogOddsMap::new(20.0));
+    for id in 1..=4 {
+        filled_peer_id(&mut loc, id);
+        let tile = ipc_types::tiles::Tile {
+            tx: 0,
+            ty: 0,
+            version: 1,
+            encoding: ipc_types::tiles::TileEncoding::LogOddsI8 as u8,
+            data: vec![100u8; ipc_types::tiles::TILE_AREA],
+        };
+        assert!(team.insert_neighbour_tile(id, &tile));
+    }
+    for tick in 0..200 {
+        loc.update_frames(tick, &mut team);
+    }
+    loc.stats()
+}
+
+#[test]
+fn wide_map_matches_are_budgeted_in_a_large_team() {
+    assert_eq!(
+        LocalizerConfig::new(Localization::Seal, 0).budget_min_neighbours,
+        24,
+        "teams under 25 are not budgeted"
+    );
+    let free = wide_matches_over_200_ticks(0);
+    assert_eq!(free.wide_matches_deferred, 0);
+    let budgeted = wide_matches_over_200_ticks(10);
+    assert!(budgeted.wide_matches_deferred > 0, "{budgeted:?}");
+    assert_eq!(budgeted.solves, free.solves, "every solve still runs");
+    assert!(
+        budgeted.matches_tried < free.matches_tried,
+        "{budgeted:?} vs {free:?}"
+    );
+    // At most one wide match (up to three windows) per 10 ticks.
+    assert!(budgeted.matches_tried <= 3 * (200 / 10 + 1), "{budgeted:?}");
+}
+
+#[test]
+fn dgorl_searches_are_budgeted_in_a_large_team_once_a_neighbour_has_hypotheses() {
+    let free = budgets_over_200_ticks(0, 0);
+    assert_eq!(free.searches_deferred, 0);
+    let budgeted = budgets_over_200_ticks(0, 50);
+    assert!(budgeted.searches_deferred > 0, "{budgeted:?}");
+    assert_eq!(budgeted.solves, free.solves, "{budgeted:?} vs {free:?}");
+    assert!(
+        budgeted.searches < free.searches,
+        "{budgeted:?} vs {free:?}"
+    );
+    // The neighbours' first searches (they have no hypotheses yet) run; after that at
+    // most one per 50 ticks.
+    assert!(budgeted.searches <= 4 + 200 / 50 + 1, "{budgeted:?}");
+}
+
+#[test]
+fn solve_inputs_change_with_the_neighbours_map_the_starts_and_the_own_map() {
+    use super::frames::SolveInputs;
+    let mut store = ipc_types::tiles::TileStore::default();
+    store.tiles.insert((0, 0), (3, Vec::new()));
+    let t = [Pose2::new(1.0, 0.0, 0.0)];
+    let a = SolveInputs::of(Some(&store), 1000, &t);
+    assert!(a.unchanged(&SolveInputs::of(Some(&store), 1049, &t), 0.05));
+    assert!(!a.unchanged(&SolveInputs::of(Some(&store), 1050, &t), 0.05));
+    assert!(!a.unchanged(&SolveInputs::of(Some(&store), 1000, &[]), 0.05));
+    assert!(!a.unchanged(&SolveInputs::of(None, 1000, &t), 0.05));
+    store.tiles.insert((0, 0), (4, Vec::new()));
+    assert!(!a.unchanged(&SolveInputs::of(Some(&store), 1000, &t), 0.05));
 }
 
 #[test]
