@@ -126,7 +126,7 @@ impl Localizer {
         if p.new_edges == 0 && p.frame.is_some_and(|f| f.map_supported) {
             return;
         }
-        let skip = large
+        let skip = budgeted
             && self.cfg.skip_unchanged
             && p.new_edges == 0
             && p.distrusted.is_none()

@@ -154,18 +154,20 @@ pub struct LocalizerConfig {
     pub relay_frames: bool,
     /// A relayed frame needs at least this product of the two frames' confidences.
     pub relay_min_confidence: f64,
-    /// In teams with at least `backoff_min_neighbours` neighbours, a due solve is skipped
+    /// In teams with at least `budget_min_neighbours` neighbours, a due solve is skipped
     /// when nothing it reads changed since the neighbour's last solve: no new range edge,
     /// the same stored map of the neighbour, the same teammates' placements of it, an own
     /// map grown by less than `unchanged_own_growth` of its observed cells, and no distrust
     /// (`SolveInputs`; the current frame, a start of the solve too, is what the last solve
     /// made of the same inputs). Re-solving then would only apply the same evidence to the
     /// hypotheses once more. Such neighbours are mostly out of radio range (issue 15:
-    /// solves by need). `SEAL_TUNE=skip_unchanged=0` turns it off.
+    /// solves by need). At 16 robots it would skip 5 % of the solves (office s4040, 300
+    /// s), too few to matter. `SEAL_TUNE=skip_unchanged=0` turns it off.
     pub skip_unchanged: bool,
     /// See `skip_unchanged` (default 0.05: 5 % more of the own map observed).
     pub unchanged_own_growth: f64,
-    /// The match and search budgets below apply with at least this many neighbours
+    /// `skip_unchanged` and the match and search budgets below apply with at least this
+    /// many neighbours
     /// (default 24: teams of 25 or more). At 16 robots (office s4040, 300 s) they bound
     /// work that was not yet the limit and cost exploration (explored 75.2 → 72.2 % with
     /// a wide-match period of 10 ticks, 68.3 % with 5; ALE 0.71 → 1.08 / 0.90 m); at 64

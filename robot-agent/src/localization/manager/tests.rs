@@ -299,7 +299,10 @@ fn a_quiet_frame_in_a_large_team_is_solved_less_often_and_mostly_tracked() {
 
 #[test]
 fn a_solve_with_nothing_new_is_skipped_in_a_large_team_until_an_edge_arrives() {
-    let cfg = LocalizerConfig::new(Localization::Dgorl, 0);
+    let cfg = LocalizerConfig {
+        budget_min_neighbours: 4,
+        ..LocalizerConfig::new(Localization::Dgorl, 0)
+    };
     let mut loc = Localizer::new(cfg.clone(), BTreeMap::new());
     filled_peer(&mut loc);
     for id in 2..=4 {
