@@ -170,6 +170,20 @@ impl ClockConfig {
     pub fn substeps(&self) -> usize {
         ((self.control_period_s / self.physics_dt_s).round() as usize).max(1)
     }
+
+    /// The default clock for a team of `robots` on one host: `agent_timeout_ms` grows by
+    /// its 3 s for every 8 robots started (16 robots: 6 s, 64: 24 s). The agents share the
+    /// host's cores, so a tick's wall time grows with the team: at 64 robots on 2 cores one
+    /// tick took up to 5 s while every agent made its first solves, and a 3 s clock marked
+    /// working agents absent (their robots stood still and the lockstep run was no longer
+    /// reproducible). A config given with `--config` is used as it is.
+    pub fn for_team(self, robots: usize) -> Self {
+        let eights = robots.div_ceil(8).max(1) as u64;
+        Self {
+            agent_timeout_ms: self.agent_timeout_ms.saturating_mul(eights),
+            ..self
+        }
+    }
 }
 
 /// Everything the world-server simulates.
@@ -309,5 +323,14 @@ mod tests {
             Strategy::NearestFrontier
         );
         assert!("bogus".parse::<Mapping>().is_err());
+    }
+
+    #[test]
+    fn the_default_clock_waits_longer_for_larger_teams() {
+        let c = ClockConfig::default();
+        let timeout = |n: usize| c.for_team(n).agent_timeout_ms;
+        assert_eq!((timeout(0), timeout(1), timeout(8)), (3000, 3000, 3000));
+        assert_eq!((timeout(9), timeout(16), timeout(64)), (6000, 6000, 24_000));
+        assert_eq!(c.for_team(64).startup_timeout_ms, c.startup_timeout_ms);
     }
 }

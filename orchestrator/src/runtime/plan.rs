@@ -253,7 +253,11 @@ pub fn resolve_world(args: &UpArgs) -> Result<ResolvedWorld> {
                 format!("config {} is invalid (JSON, SimConfig fields)", p.display())
             })?
         }
-        None => SimConfig::default(),
+        None => {
+            let mut cfg = SimConfig::default();
+            cfg.clock = cfg.clock.for_team(args.robots);
+            cfg
+        }
     };
     anyhow::ensure!(
         (1..=MAX_ROBOTS).contains(&args.robots),
