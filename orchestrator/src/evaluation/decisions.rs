@@ -5,7 +5,9 @@
 //! one of `goal` (with `source` frontier | region | market | fallback and `kept`: the same
 //! goal area as before), `drop` (with `reason`), `done`, `resumed`, `recovery`,
 //! `loop-closure` (with `accepted` and the two key frames' `odom` positions
-//! `old_x_m, old_y_m, new_x_m, new_y_m`, drawn on the trajectory plot). A restarted agent
+//! `old_x_m, old_y_m, new_x_m, new_y_m`, drawn on the trajectory plot), `frame` (with
+//! `decision` distrusted | relayed, `peer` and the frame `x_m, y_m, yaw_rad`, scored by
+//! [`crate::evaluation::frames`]). A restarted agent
 //! appends to the same file. Reading is forgiving: a line that is not such an object (a
 //! truncated last line of a killed agent, an unknown event, a goal without a known source or
 //! `kept`) is skipped and counted; empty lines are ignored.
@@ -31,7 +33,39 @@ pub struct DecisionTally {
     pub closures_rejected: u64,
     /// Accepted closures as lines between their key frames (own `odom` frame, m).
     pub closure_lines: Vec<ClosureLine>,
+    /// "frame" events: decisions about neighbours' frames.
+    pub frames: Vec<FrameLine>,
     pub malformed: u64,
+}
+
+/// A "frame" event: at `sim_time_s` the agent distrusted (`relayed` false) or took through
+/// a teammate (`relayed` true) the frame `odom_self_from_odom_peer` of `peer`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameLine {
+    pub sim_time_s: f64,
+    pub peer: usize,
+    pub relayed: bool,
+    pub frame: ipc_types::Pose2,
+}
+
+/// The frame line of a `frame` event, `None` when a field is missing or unknown.
+fn frame_line(obj: &serde_json::Map<String, serde_json::Value>) -> Option<FrameLine> {
+    let f = |k: &str| {
+        obj.get(k)
+            .and_then(|v| v.as_f64())
+            .filter(|v| v.is_finite())
+    };
+    let relayed = match obj.get("decision").and_then(|d| d.as_str())? {
+        "distrusted" => false,
+        "relayed" => true,
+        _ => return None,
+    };
+    Some(FrameLine {
+        sim_time_s: f("sim_time_s")?,
+        peer: usize::try_from(obj.get("peer")?.as_u64()?).ok()?,
+        relayed,
+        frame: ipc_types::Pose2::new(f("x_m")?, f("y_m")?, f("yaw_rad")?),
+    })
 }
 
 /// An accepted loop closure: the old and the new key frame's positions in the agent's own
@@ -86,6 +120,12 @@ impl DecisionTally {
             Some("done") => self.done += 1,
             Some("resumed") => self.resumed += 1,
             Some("recovery") => self.recoveries += 1,
+            Some("frame") => {
+                let Some(line) = frame_line(&obj) else {
+                    return false;
+                };
+                self.frames.push(line);
+            }
             Some("loop-closure") => match obj.get("accepted").and_then(|a| a.as_bool()) {
                 Some(true) => {
                     let Some(line) = closure_line(&obj) else {
@@ -128,6 +168,7 @@ impl DecisionTally {
         self.recoveries += other.recoveries;
         self.closures_accepted += other.closures_accepted;
         self.closures_rejected += other.closures_rejected;
+        self.frames.extend(other.frames.iter().copied());
         self.malformed += other.malformed;
     }
 
@@ -143,6 +184,12 @@ impl DecisionTally {
             loop_closures_accepted: Some(self.closures_accepted),
             loop_closures_rejected: Some(self.closures_rejected),
             decision_log_malformed_lines: Some(self.malformed),
+            frames_distrusted: Some(self.frames.iter().filter(|f| !f.relayed).count() as u64),
+            frames_relayed: Some(self.frames.iter().filter(|f| f.relayed).count() as u64),
+            // Scored against the truth by `evaluation::frames`.
+            frames_distrusted_wrong: None,
+            frames_relayed_wrong: None,
+            frame_decisions_unscored: None,
         }
     }
 }

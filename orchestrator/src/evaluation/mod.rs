@@ -21,6 +21,7 @@
 //!   free IoU, closed doorways, SSIM over the explored area;
 //! * [`unexplored`] — the reachable area the team left unexplored;
 //! * [`decisions`] — the agents' decision logs counted;
+//! * [`frames`] — their decisions about neighbours' frames scored against the truth;
 //! * [`metrics`] — every report.json metric from a record and the world;
 //! * [`report`] — the run directory (report.json/md, progress.csv, maps, TUM trajectories);
 //! * [`figures`] — drawing line plots, image grids and trajectory plots;
@@ -41,6 +42,7 @@ pub mod figures;
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 pub(crate) mod fixtures;
+pub mod frames;
 pub mod lockstep;
 pub mod mapmetrics;
 pub mod maps;
@@ -69,6 +71,7 @@ pub fn evaluate_and_write(
     let mut rep = metrics::evaluate_with_truth(record, world, &reachable, &truth);
     let tallies = decisions::read_logs(&run_dir.join("logs"), rep.agents.iter().map(|a| a.id));
     decisions::fill(&mut rep, &tallies);
+    frames::fill(&mut rep, &tallies, record);
     report::write_run_dir(run_dir, record, world, &rep)?;
     if let Err(e) = report::wall_error::write_wall_error_maps(run_dir, record, world, &truth) {
         warn!("cannot draw the wall-error maps: {e:#}");

@@ -219,6 +219,23 @@ pub struct DecisionCounts {
     /// Lines of the log that were skipped (not a JSON object of a known event).
     #[serde(default)]
     pub decision_log_malformed_lines: Option<u64>,
+    /// "frame" events: neighbours' frames distrusted (the teammates' opinions disagreed) …
+    #[serde(default)]
+    pub frames_distrusted: Option<u64>,
+    /// … of them wrong by the truth ([`crate::evaluation::frames`]: the frame placed the
+    /// neighbour's estimated pose more than 2 m from where the true frame places it), so
+    /// rightly distrusted;
+    #[serde(default)]
+    pub frames_distrusted_wrong: Option<u64>,
+    /// … frames taken through a teammate before a map match of our own …
+    #[serde(default)]
+    pub frames_relayed: Option<u64>,
+    /// … of them wrong by the same test;
+    #[serde(default)]
+    pub frames_relayed_wrong: Option<u64>,
+    /// … and decisions that could not be scored (no estimate of the neighbour's pose by then).
+    #[serde(default)]
+    pub frame_decisions_unscored: Option<u64>,
 }
 
 /// One entry of report.json `agents`.

@@ -532,7 +532,7 @@ impl Agent {
             }
             if self.frame_distrust
                 && distrusts(agree, disagree)
-                && self.loc.distrust_frame(peer, tick)
+                && self.loc.distrust_frame(peer, tick, (agree, disagree))
             {
                 tracing::info!(
                     tick,
@@ -547,11 +547,14 @@ impl Agent {
         }
     }
 
-    /// The decision log of this tick: the brain's, then the loop closures.
+    /// The decision log of this tick: the brain's, then the loop closures and the frame
+    /// decisions.
     fn take_events(&mut self) -> Vec<BrainEvent> {
         let mut events = self.brain.take_events();
         let closures = self.loc.take_closure_events();
         events.extend(closures.into_iter().map(BrainEvent::LoopClosure));
+        let frames = self.loc.take_frame_events();
+        events.extend(frames.into_iter().map(BrainEvent::Frame));
         events
     }
 

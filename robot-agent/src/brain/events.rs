@@ -2,8 +2,9 @@
 //! one JSON object a line): every goal it picks with its source and utility terms and the
 //! reason of the replan, every goal or frontier it drops with the reason and position, and
 //! the moment it declares exploration done with what frontiers were left and why they did
-//! not count; and every loop closure of the own pose graph, accepted or refused, with its
-//! key frames, score and correction. Positions are in the agent's own `odom` frame.
+//! not count; every loop closure of the own pose graph, accepted or refused, with its
+//! key frames, score and correction; and every neighbour's frame distrusted or taken
+//! through a teammate, with the frame. Positions are in the agent's own `odom` frame.
 
 use serde::Serialize;
 
@@ -11,6 +12,7 @@ pub use crate::exploration::strategy::DropReason;
 use crate::exploration::strategy::GoalTerms;
 use crate::exploration::GoalSource;
 pub use crate::localization::graph::ClosureEvent;
+pub use crate::localization::manager::consistency::FrameEvent;
 
 /// Why a replan ran.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -96,4 +98,7 @@ pub enum BrainEvent {
     /// its correction) or refused (with the gate or χ² test that refused it). Written by
     /// the localization, logged here so every decision of the agent is in one file.
     LoopClosure(ClosureEvent),
+    /// A neighbour's frame distrusted or taken through a teammate (see
+    /// [`FrameEvent`]). Written by the localization, like the loop closures.
+    Frame(FrameEvent),
 }

@@ -337,15 +337,28 @@ fn drops_cell(drops: Option<&std::collections::BTreeMap<String, u64>>) -> String
     }
 }
 
+/// "3 (3) / 1 (0)": frames distrusted (wrong by the truth) / relayed (wrong).
+fn frames_cell(d: &crate::evaluation::schema::DecisionCounts) -> String {
+    format!(
+        "{} ({}) / {} ({})",
+        opt_u64(d.frames_distrusted),
+        opt_u64(d.frames_distrusted_wrong),
+        opt_u64(d.frames_relayed),
+        opt_u64(d.frames_relayed_wrong)
+    )
+}
+
 /// Per agent: what its decision log counts.
 fn decisions_section(md: &mut String, report: &Report) {
     md.push_str(
         "\n## Decisions (logs/decisions-<i>.jsonl)\n\nNew goals by source (a kept goal is not \
          new), every goal event, drops by reason, \"done\" declarations, loop closures of the own \
-         pose graph (accepted / refused).\n\n\
+         pose graph (accepted / refused), neighbours' frames distrusted and taken through a \
+         teammate (in brackets: wrong by the truth, placing the neighbour more than 2 m off).\n\n\
          | id | frontier | region | market | fallback | goal events | drops | done | resumed | \
-         stuck recoveries | loop closures | malformed lines |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+         stuck recoveries | loop closures | frames distrusted (wrong) / relayed (wrong) | \
+         malformed lines |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows: Vec<(String, &crate::evaluation::schema::DecisionCounts)> = report
         .agents
@@ -357,7 +370,7 @@ fn decisions_section(md: &mut String, report: &Report) {
         let g = d.goal_sources;
         put_line!(
             md,
-            "| {id} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} / {} | {} |",
+            "| {id} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} / {} | {} | {} |",
             opt_u64(g.map(|g| g.frontier)),
             opt_u64(g.map(|g| g.region)),
             opt_u64(g.map(|g| g.market)),
@@ -369,6 +382,7 @@ fn decisions_section(md: &mut String, report: &Report) {
             opt_u64(d.recoveries),
             opt_u64(d.loop_closures_accepted),
             opt_u64(d.loop_closures_rejected),
+            frames_cell(d),
             opt_u64(d.decision_log_malformed_lines),
         );
     }

@@ -112,14 +112,26 @@ impl super::Localizer {
 
     /// Takes the used frame of `peer` out of use (its map off the team map at the next
     /// tick) and remembers it: while solves land near it, it stays unused
-    /// ([`keep_distrust`]). False when there is no used frame.
-    pub fn distrust_frame(&mut self, peer: u32, tick: u64) -> bool {
+    /// ([`keep_distrust`]); `(agree, disagree)` are the opinions that decided it, for the
+    /// decision log ([`FrameEvent`]). False when there is no used frame.
+    pub fn distrust_frame(&mut self, peer: u32, tick: u64, opinions: (usize, usize)) -> bool {
         let Some(p) = self.peers.get_mut(&peer) else {
             return false;
         };
         let Some(f) = p.frame.as_mut().filter(|f| f.used) else {
             return false;
         };
+        self.frame_events.push(FrameEvent {
+            tick,
+            peer,
+            decision: FrameDecision::Distrusted,
+            via: None,
+            x_m: f.transform.x_m,
+            y_m: f.transform.y_m,
+            yaw_rad: f.transform.yaw_rad,
+            agree: Some(opinions.0),
+            disagree: Some(opinions.1),
+        });
         p.distrusted = Some((f.transform, DISTRUST_SOLVES));
         f.used = false;
         f.map_supported = false;
@@ -169,6 +181,34 @@ pub(super) fn keep_distrust(
         p.distrusted = None;
     }
     Some(f)
+}
+
+/// What was decided about a neighbour's frame ([`FrameEvent`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrameDecision {
+    /// Taken out of use: the teammates' opinions disagreed ([`distrusts`]).
+    Distrusted,
+    /// Taken through a teammate (`via`) before a map match of our own.
+    Relayed,
+}
+
+/// One decision about a neighbour's frame, for the decision log (`frame` events): the
+/// frame `odom_self_from_odom_peer` it concerns (the one distrusted, the one taken), so
+/// the evaluation can score it against the truth.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FrameEvent {
+    pub tick: u64,
+    pub peer: u32,
+    pub decision: FrameDecision,
+    /// The teammate a relayed frame goes through.
+    pub via: Option<u32>,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub yaw_rad: f64,
+    /// The opinions that agreed and disagreed (distrusted frames).
+    pub agree: Option<usize>,
+    pub disagree: Option<usize>,
 }
 
 /// Whether a frame with `agree` agreeing and `disagree` disagreeing opinions is distrusted:

@@ -13,6 +13,7 @@ use super::super::mapmatch::{self, MatchConfig, MatchResult, SearchWindow};
 use crate::mapping::TeamMap;
 use crate::profile::{self, Stage};
 
+use super::consistency::{FrameDecision, FrameEvent};
 use super::gate::MatchGate;
 
 use super::{
@@ -260,6 +261,7 @@ impl Localizer {
         frame: Option<FrameState>,
         relay: Option<(Pose2, f64, u32)>,
     ) -> Option<FrameState> {
+        let now = self.wide_budget.0;
         let own = team.own();
         let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
         let gate = MatchGate {
@@ -272,7 +274,13 @@ impl Localizer {
             let Some(p) = self.peers.get_mut(&id) else {
                 return frame;
             };
-            return adopt_relay(&gate, &mut self.stats, p, frame, relay);
+            return adopt_relay(
+                &gate,
+                (&mut self.stats, &mut self.frame_events, now),
+                p,
+                frame,
+                relay,
+            );
         }
         let windows = match_windows(frame, hyps, relay.map(|r| r.0));
         let wide = windows.iter().any(|(h, _)| h.is_some());
@@ -284,7 +292,13 @@ impl Localizer {
                 let Some(p) = self.peers.get_mut(&id) else {
                     return frame;
                 };
-                return adopt_relay(&gate, &mut self.stats, p, frame, relay);
+                return adopt_relay(
+                    &gate,
+                    (&mut self.stats, &mut self.frame_events, now),
+                    p,
+                    frame,
+                    relay,
+                );
             }
             self.wide_budget.1 = tick + self.cfg.wide_match_period_ticks;
         }
@@ -315,7 +329,13 @@ impl Localizer {
             Some((h, m)) => gate.accept(&mut self.stats, p, h, m, frame),
             None => frame,
         };
-        adopt_relay(&gate, &mut self.stats, p, frame, relay)
+        adopt_relay(
+            &gate,
+            (&mut self.stats, &mut self.frame_events, now),
+            p,
+            frame,
+            relay,
+        )
     }
 }
 
@@ -360,7 +380,7 @@ impl SolveInputs {
 /// logged.
 fn adopt_relay(
     gate: &MatchGate<'_>,
-    stats: &mut LocalizerStats,
+    (stats, events, tick): (&mut LocalizerStats, &mut Vec<FrameEvent>, u64),
     p: &mut PeerLoc,
     frame: Option<FrameState>,
     relay: Option<(Pose2, f64, u32)>,
@@ -371,15 +391,28 @@ fn adopt_relay(
     let allowed = relay.filter(|(t, _, _)| gate.radio_allows(p, t));
     p.relayed_via = allowed.map(|r| r.2);
     match (was, relay, allowed) {
-        (None, Some(_), Some((t, c, k))) => info!(
-            peer = id,
-            via = k,
-            x_m = t.x_m,
-            y_m = t.y_m,
-            yaw_rad = t.yaw_rad,
-            confidence = c,
-            "frame taken through a teammate: no map match of our own yet"
-        ),
+        (None, Some(_), Some((t, c, k))) => {
+            info!(
+                peer = id,
+                via = k,
+                x_m = t.x_m,
+                y_m = t.y_m,
+                yaw_rad = t.yaw_rad,
+                confidence = c,
+                "frame taken through a teammate: no map match of our own yet"
+            );
+            events.push(FrameEvent {
+                tick,
+                peer: id,
+                decision: FrameDecision::Relayed,
+                via: Some(k),
+                x_m: t.x_m,
+                y_m: t.y_m,
+                yaw_rad: t.yaw_rad,
+                agree: None,
+                disagree: None,
+            });
+        }
         (None, Some((t, _, k)), None) => debug!(
             peer = id,
             via = k,

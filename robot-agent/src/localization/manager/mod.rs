@@ -420,6 +420,8 @@ pub struct Localizer {
     /// The first tick at which the next DGORL search may run
     /// ([`LocalizerConfig::search_period_ticks`]).
     search_ready_at: u64,
+    /// Frame decisions not yet taken ([`Self::take_frame_events`]).
+    frame_events: Vec<consistency::FrameEvent>,
     /// The own pose graph ([`super::graph`]): `seal` with the filter's own scan map only.
     closer: Option<LoopCloser>,
 }
@@ -457,6 +459,7 @@ impl Localizer {
             stats: LocalizerStats::default(),
             wide_budget: (0, 0),
             search_ready_at: 0,
+            frame_events: Vec::new(),
             closer: (cfg.loop_closure
                 && cfg.mode == Localization::Seal
                 && cfg.mapping == Mapping::Gp)
@@ -483,6 +486,11 @@ impl Localizer {
     }
 
     /// The loop-closure attempts since the last call (for the decision log).
+    /// The frame decisions since the last call (the decision log's `frame` events).
+    pub fn take_frame_events(&mut self) -> Vec<consistency::FrameEvent> {
+        std::mem::take(&mut self.frame_events)
+    }
+
     pub fn take_closure_events(&mut self) -> Vec<ClosureEvent> {
         self.closer
             .as_mut()

@@ -574,10 +574,24 @@ fn a_frame_every_teammate_contradicts_is_distrusted_until_a_solve_lands_elsewher
         .find(|x| x.0 == 1);
     assert_eq!(on_1, Some((1, 0, 2)));
     assert_eq!(loc.stats().frames_contradicted, 1);
-    assert!(loc.distrust_frame(1, 20));
+    assert!(loc.distrust_frame(1, 20, (0, 2)));
     assert_eq!(loc.used_frame(1), None, "the map comes off the team map");
+    // The decision log gets the frame distrusted, with the opinions that decided it.
+    let events = loc.take_frame_events();
+    assert_eq!(events.len(), 1, "{events:?}");
+    let e = events[0];
+    assert_eq!(
+        (e.tick, e.peer, e.agree, e.disagree),
+        (20, 1, Some(0), Some(2))
+    );
+    assert_eq!(e.decision, super::consistency::FrameDecision::Distrusted);
+    assert!(Pose2::new(e.x_m, e.y_m, e.yaw_rad).distance_to(&wrong) < 1e-12);
+    assert!(loc.take_frame_events().is_empty());
+    let json = serde_json::to_value(crate::brain::BrainEvent::Frame(e)).unwrap();
+    assert_eq!(json["event"], "frame");
+    assert_eq!(json["decision"], "distrusted");
     assert!(
-        !loc.distrust_frame(1, 21),
+        !loc.distrust_frame(1, 21, (0, 2)),
         "nothing used is left to distrust"
     );
     // A solve that lands near the distrusted frame stays unused …
@@ -592,7 +606,7 @@ fn a_frame_every_teammate_contradicts_is_distrusted_until_a_solve_lands_elsewher
     // While distrusted, the teammates' placement is what a solve matches against; taken
     // through a teammate (no match of our own yet), it is used but keeps the distrust.
     loc.peer(1).frame = supported(wrong, 0.9);
-    assert!(loc.distrust_frame(1, 25));
+    assert!(loc.distrust_frame(1, 25, (0, 2)));
     let relay = loc.relayed_frame(1).map(|r| r.0);
     assert!(
         relay.is_some_and(|r| r.distance_to(&t[0]) < 1e-9),
@@ -615,7 +629,7 @@ fn a_frame_every_teammate_contradicts_is_distrusted_until_a_solve_lands_elsewher
     );
     // A distrust lasts DISTRUST_SOLVES solves near it; the next one is used again.
     loc.peer(1).frame = supported(wrong, 0.9);
-    assert!(loc.distrust_frame(1, 30));
+    assert!(loc.distrust_frame(1, 30, (0, 2)));
     assert_eq!(loc.stats().frames_distrusted, 3);
     for _ in 0..super::consistency::DISTRUST_SOLVES {
         let kept = super::consistency::keep_distrust(loc.peer(1), supported(wrong, 0.9));
