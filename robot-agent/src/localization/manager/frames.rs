@@ -264,13 +264,17 @@ impl Localizer {
         let now = self.wide_budget.0;
         let own = team.own();
         let walls_fn = |a: (f64, f64), b: (f64, f64)| count_walls(own, a, b) as f64;
+        let points = mapmatch::occupied_points_of_store(store, self.cfg.match_points);
+        let windows = match_windows(frame, hyps, relay.map(|r| r.0));
+        // No match: too little of the neighbour's map, or a wide match past its budget.
+        let unmatched =
+            points.len() < self.cfg.match_min_overlap || !self.wide_match_allowed(&windows);
         let gate = MatchGate {
             cfg: &self.cfg,
             peer: id,
             walls: &walls_fn,
         };
-        let points = mapmatch::occupied_points_of_store(store, self.cfg.match_points);
-        if points.len() < self.cfg.match_min_overlap {
+        if unmatched {
             let Some(p) = self.peers.get_mut(&id) else {
                 return frame;
             };
@@ -281,26 +285,6 @@ impl Localizer {
                 frame,
                 relay,
             );
-        }
-        let windows = match_windows(frame, hyps, relay.map(|r| r.0));
-        let wide = windows.iter().any(|(h, _)| h.is_some());
-        let budgeted = self.peers.len() >= self.cfg.budget_min_neighbours;
-        if wide && budgeted && self.cfg.wide_match_period_ticks > 0 {
-            let (tick, ready_at) = self.wide_budget;
-            if tick < ready_at {
-                self.stats.wide_matches_deferred += 1;
-                let Some(p) = self.peers.get_mut(&id) else {
-                    return frame;
-                };
-                return adopt_relay(
-                    &gate,
-                    (&mut self.stats, &mut self.frame_events, now),
-                    p,
-                    frame,
-                    relay,
-                );
-            }
-            self.wide_budget.1 = tick + self.cfg.wide_match_period_ticks;
         }
         let field = own_field.get_or_insert_with(|| own_likelihood_field(team));
         let mcfg = MatchConfig::default();
@@ -372,6 +356,26 @@ impl SolveInputs {
         self.store == now.store
             && self.relayed == now.relayed
             && grown < growth * self.own_cells.max(1) as f64
+    }
+}
+
+impl Localizer {
+    /// Whether the match of `windows` may run now: a wide one (around DGORL hypotheses) in a
+    /// budgeted team only when the budget allows, which it then spends; a deferred one is
+    /// counted ([`LocalizerConfig::wide_match_period_ticks`]).
+    fn wide_match_allowed(&mut self, windows: &[(Option<usize>, SearchWindow)]) -> bool {
+        let wide = windows.iter().any(|(h, _)| h.is_some());
+        let budgeted = self.peers.len() >= self.cfg.budget_min_neighbours;
+        if !(wide && budgeted && self.cfg.wide_match_period_ticks > 0) {
+            return true;
+        }
+        let (tick, ready_at) = self.wide_budget;
+        if tick < ready_at {
+            self.stats.wide_matches_deferred += 1;
+            return false;
+        }
+        self.wide_budget.1 = tick + self.cfg.wide_match_period_ticks;
+        true
     }
 }
 
