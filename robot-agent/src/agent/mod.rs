@@ -215,6 +215,7 @@ impl Agent {
         // ATE 0.332 → 0.183 m, bookstore seeds 1–3 0.078 → 0.070 m (see the README).
         let mut loop_closure = true;
         let mut tracking = false;
+        let mut heading_ref = false;
         // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
         let mut share_delta = true;
         // A frame the teammates contradict is distrusted and looked for where they place
@@ -257,6 +258,8 @@ impl Agent {
                 loop_closure = *value != 0.0;
             } else if name == "tracking" {
                 tracking = *value != 0.0;
+            } else if name == "heading_ref" {
+                heading_ref = *value != 0.0;
             } else if name == "share_delta" {
                 share_delta = *value != 0.0;
             } else if name == "frame_distrust" {
@@ -280,6 +283,7 @@ impl Agent {
                 mapping: cfg.mapping,
                 loop_closure,
                 tracking,
+                heading_ref,
                 ..loc_cfg
             }
             .with_control_period(dt),

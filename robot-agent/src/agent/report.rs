@@ -191,6 +191,13 @@ impl Agent {
             knowledge_cells_marked = self.relay.stats.cells_marked,
             "share summary"
         );
+        if let Some((applied, gated)) = self.loc.heading_counts() {
+            info!(
+                heading_fixes_applied = applied,
+                heading_fixes_gated = gated,
+                "heading reference summary"
+            );
+        }
         if let Some(c) = self.loc.closure_stats() {
             info!(
                 keyframes = c.keyframes,

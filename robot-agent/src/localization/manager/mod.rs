@@ -197,6 +197,9 @@ pub struct LocalizerConfig {
     /// Scan-to-key-frame tracking in the pose graph ([`super::graph::track`]); off by
     /// default, `SEAL_TUNE=tracking=1` turns it on.
     pub tracking: bool,
+    /// The filter's wall-direction heading reference ([`super::pf::heading`]); off by
+    /// default, `SEAL_TUNE=heading_ref=1` turns it on.
+    pub heading_ref: bool,
 }
 
 impl LocalizerConfig {
@@ -286,6 +289,7 @@ impl LocalizerConfig {
             search_period_ticks: 5,
             loop_closure: true,
             tracking: false,
+            heading_ref: false,
         }
     }
 
@@ -441,6 +445,10 @@ impl Localizer {
                     },
                     scan_map_beam_stride: cfg.scan_map_beam_stride.max(1),
                     scan_map_extent_m: cfg.scan_map_extent_m,
+                    heading: super::pf::heading::HeadingConfig {
+                        enabled: cfg.heading_ref,
+                        ..Default::default()
+                    },
                     ..PfConfig::default()
                 },
                 Pose2::IDENTITY,
@@ -604,6 +612,7 @@ impl Localizer {
                         self.stats.corrections += 1;
                         corrected = Some(scan);
                     }
+                    log_heading_use(tick, pf.take_heading_use());
                 }
                 if let (Some(lc), Some(scan)) = (&mut self.closer, corrected) {
                     if let Some(c) = lc.on_estimate(tick, pf.estimate(), scan) {
@@ -632,6 +641,12 @@ impl Localizer {
 
     pub fn estimate(&self) -> Pose2 {
         self.estimate
+    }
+
+    /// The heading reference's fixes used and gated (`None` without a filter or when off).
+    pub fn heading_counts(&self) -> Option<(u64, u64)> {
+        let pf = self.pf.as_ref().filter(|p| p.config().heading.enabled)?;
+        Some((pf.heading().applied, pf.heading().gated))
     }
 
     /// 1-σ position uncertainty of the own pose (NaN in the dead-reckoning modes).
@@ -668,3 +683,24 @@ impl Localizer {
 
 #[cfg(test)]
 mod tests;
+
+/// A log line when the heading reference is fixed or switched off (the other uses are
+/// counted in the localization summary).
+fn log_heading_use(tick: u64, used: Option<super::pf::heading::FixUse>) {
+    use super::pf::heading::FixUse;
+    match used {
+        Some(FixUse::Fixed { theta_rad, fixes }) => tracing::info!(
+            tick,
+            walls_deg = theta_rad.to_degrees(),
+            fixes,
+            "heading reference fixed: the walls run at this angle (mod 90°) in the own frame"
+        ),
+        Some(FixUse::SwitchedOff { agreed, fixes }) => tracing::info!(
+            tick,
+            agreed,
+            fixes,
+            "heading reference switched off: too few scans' walls agree with it (not one grid)"
+        ),
+        _ => {}
+    }
+}

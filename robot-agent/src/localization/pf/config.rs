@@ -101,6 +101,8 @@ pub struct PfConfig {
     /// half a cell behind the wall surface it measured, so the filter looks for it there too
     /// (otherwise every wall would pull the endpoints half a cell towards it).
     pub endpoint_offset_m: f64,
+    /// The wall-direction heading reference ([`super::heading`]; off by default).
+    pub heading: super::heading::HeadingConfig,
 }
 
 impl Default for PfConfig {
@@ -138,6 +140,7 @@ impl Default for PfConfig {
             scan_map_extent_m: crate::mapping::logodds::DEFAULT_EXTENT_M,
             scan_map_beam_stride: 1,
             seed_radius_m: 12.0,
+            heading: super::heading::HeadingConfig::default(),
         }
     }
 }

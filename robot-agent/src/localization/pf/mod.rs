@@ -72,6 +72,7 @@
 
 mod beam;
 mod config;
+pub mod heading;
 mod motion;
 mod posterior;
 mod refine;
@@ -128,6 +129,26 @@ pub struct ParticleFilter {
     scan_map: Option<ScanMap>,
     /// Whether the own scan map has been seeded from the caller's map since the last reset.
     seeded: bool,
+    /// The wall-direction heading reference ([`heading`]; off by default).
+    heading: heading::HeadingRef,
+    /// What the last correction's fix did (for the caller's log).
+    last_heading: Option<heading::FixUse>,
+}
+
+/// A fix applied to this correction: reference, the scan's direction, σ (rad).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct HeadingPrior {
+    reference: f64,
+    theta_scan: f64,
+    sigma: f64,
+}
+
+impl HeadingPrior {
+    /// The heading log-likelihood of pose `p`.
+    #[inline]
+    fn loglik(&self, p: &Pose2) -> f64 {
+        heading::heading_loglik(self.reference, self.theta_scan, self.sigma, p)
+    }
 }
 
 /// The beam likelihood table over the map as it was at a key frame.
@@ -158,6 +179,8 @@ impl ParticleFilter {
             reference: None,
             scan_map: None,
             seeded: false,
+            heading: heading::HeadingRef::default(),
+            last_heading: None,
         };
         pf.reset(initial);
         // A new filter starts a new map; only a reset (checkpoint restore) continues the
@@ -188,6 +211,41 @@ impl ParticleFilter {
         self.scan_map = (self.cfg.map_source == MapSource::Own)
             .then(|| ScanMap(crate::mapping::LogOddsMap::new(self.cfg.scan_map_extent_m)));
         self.seeded = false;
+        self.heading.reset();
+    }
+
+    /// The heading reference's state.
+    pub fn heading(&self) -> &heading::HeadingRef {
+        &self.heading
+    }
+
+    /// What the last correction's wall-direction fix did (`None`: no fix in that scan, or
+    /// the reference is off), taken once.
+    pub fn take_heading_use(&mut self) -> Option<heading::FixUse> {
+        self.last_heading.take()
+    }
+
+    /// The scan's wall-direction fix at the estimate, taken by the heading reference
+    /// (every scan until the reference is learned, whether the filter corrects with it or
+    /// not: the first scan is taken where the own frame is exact); `Some` when it is to be
+    /// applied to this correction.
+    fn heading_fix(&mut self, scan: &Scan, correcting: bool) -> Option<HeadingPrior> {
+        let cfg = self.cfg.heading;
+        let learning = self.heading.reference().is_none();
+        if !cfg.enabled || self.heading.is_off() || !(learning || correcting) {
+            return None;
+        }
+        let fix = heading::wall_direction(scan, &cfg)?;
+        let used = self.heading.take(&cfg, self.estimate(), &fix);
+        self.last_heading = Some(used);
+        match used {
+            heading::FixUse::Applied { sigma_rad, .. } if correcting => Some(HeadingPrior {
+                reference: self.heading.reference()?,
+                theta_scan: fix.theta_rad,
+                sigma: sigma_rad,
+            }),
+            _ => None,
+        }
     }
 
     /// The particles and their normalised weights.
@@ -217,6 +275,7 @@ impl ParticleFilter {
         P: FnOnce(Pose2, nalgebra::Matrix3<f64>) -> Option<Pose2>,
     {
         if self.since_trans_m < self.cfg.min_trans_m && self.since_rot_rad < self.cfg.min_rot_rad {
+            self.heading_fix(scan, false);
             return Correction::Skipped;
         }
         let points = scan_points(scan, self.cfg.beams_used, self.cfg.endpoint_offset_m);
@@ -232,6 +291,7 @@ impl ParticleFilter {
             self.seed(map, mean);
             self.seeded = true;
         }
+        let prior = self.heading_fix(scan, true);
         self.update_reference(map, mean, cell, rmax);
         let occupied = self.reference.as_ref().map_or(0, |r| r.occupied);
         if occupied < self.cfg.min_occupied_cells {
@@ -243,12 +303,12 @@ impl ParticleFilter {
             }
             return Correction::Skipped;
         }
-        let ess = self.weigh(&points);
+        let ess = self.weigh(&points, prior);
         self.since_trans_m = 0.0;
         self.since_rot_rad = 0.0;
         self.corrections += 1;
 
-        self.refine_estimate(&points);
+        self.refine_estimate(&points, prior);
 
         let n = self.particles.len() as f64;
         let resampled = ess < self.cfg.resample_ess_fraction * n;
@@ -302,9 +362,10 @@ impl ParticleFilter {
         }
     }
 
-    /// Multiplies the weights by the tempered scan likelihood of the key frame's table and
-    /// normalises them; returns the effective sample size.
-    fn weigh(&mut self, points: &[(f64, f64)]) -> f64 {
+    /// Multiplies the weights by the tempered scan likelihood of the key frame's table (and
+    /// the heading fix's likelihood, when one applies) and normalises them; returns the
+    /// effective sample size.
+    fn weigh(&mut self, points: &[(f64, f64)], prior: Option<HeadingPrior>) -> f64 {
         let Some(reference) = self.reference.as_ref() else {
             // No key frame (update_reference always builds one): the weights stay.
             return self.particles.len() as f64;
@@ -316,6 +377,11 @@ impl ParticleFilter {
             .iter()
             .map(|(p, w)| w.max(1e-300).ln() + inv_t * model.scan_loglik(p, points))
             .collect();
+        if let Some(h) = prior {
+            for (l, (p, _)) in logw.iter_mut().zip(&self.particles) {
+                *l += h.loglik(p);
+            }
+        }
         let max = logw.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let mut sum = 0.0;
         for l in logw.iter_mut() {

@@ -5,12 +5,12 @@ use ipc_types::frames::{normalize_angle, Pose2};
 use ipc_types::tiles::CELL_M;
 
 use super::beam::BeamModel;
-use super::ParticleFilter;
+use super::{HeadingPrior, ParticleFilter};
 
 impl ParticleFilter {
     /// Refines the estimate from the weighted mean, inside the cloud: hill climbing from the
     /// previous refined estimate (while inside) or the mean, accepted within 3 σ of the mean.
-    pub(super) fn refine_estimate(&mut self, points: &[(f64, f64)]) {
+    pub(super) fn refine_estimate(&mut self, points: &[(f64, f64)], prior: Option<HeadingPrior>) {
         let mean = self.mean();
         let previous = self.refined.take();
         if self.cfg.refine_levels > 0 {
@@ -30,7 +30,27 @@ impl ParticleFilter {
             let Some(reference) = self.reference.as_ref() else {
                 return; // no key frame: nothing to refine against
             };
-            let refined = refine(&reference.model, start, points, self.cfg.refine_levels);
+            let refined = match prior {
+                None => refine(
+                    &reference.model,
+                    start,
+                    points,
+                    self.cfg.refine_levels,
+                    |_| 0.0,
+                ),
+                // The weights' objective, scaled by the temperature: the scan's
+                // log-likelihood plus T times the heading's.
+                Some(h) => {
+                    let t = self.cfg.temperature.max(1e-6);
+                    refine(
+                        &reference.model,
+                        start,
+                        points,
+                        self.cfg.refine_levels,
+                        |p| t * h.loglik(p),
+                    )
+                }
+            };
             if inside(&refined) {
                 self.refined = Some(refined);
             }
@@ -41,15 +61,17 @@ impl ParticleFilter {
 /// Hill climbing on the scan log-likelihood (the same bilinear per-cell table the particles
 /// are weighted with) from `start`: try ± a step in x, y and yaw, move to the best
 /// improvement, halve the steps when none improves; `levels` halvings from 0.02 m / 0.01 rad
-/// (5 levels end at 1.25 mm / 0.6 mrad).
+/// (5 levels end at 1.25 mm / 0.6 mrad). `prior(pose)` is added to the objective (0 for
+/// none: then the climb is exactly the scan's).
 pub(super) fn refine(
     model: &BeamModel,
     start: Pose2,
     points: &[(f64, f64)],
     levels: usize,
+    prior: impl Fn(&Pose2) -> f64,
 ) -> Pose2 {
     let mut best = start;
-    let mut best_ll = model.scan_loglik(&best, points);
+    let mut best_ll = model.scan_loglik(&best, points) + prior(&best);
     let (mut sxy, mut syaw) = (0.02, 0.01);
     for _ in 0..levels {
         for _ in 0..8 {
@@ -63,7 +85,7 @@ pub(super) fn refine(
                 (0.0, 0.0, -syaw),
             ] {
                 let c = Pose2::new(best.x_m + dx, best.y_m + dy, best.yaw_rad + dt);
-                let l = model.scan_loglik(&c, points);
+                let l = model.scan_loglik(&c, points) + prior(&c);
                 if l > best_ll + 1e-9 && cand_best.is_none_or(|(_, bl)| l > bl) {
                     cand_best = Some((c, l));
                 }

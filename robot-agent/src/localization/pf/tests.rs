@@ -481,7 +481,7 @@ fn refinement_reaches_sub_cell_accuracy() {
             let field = LikelihoodField::build(&map, CellRect::point(gx, gy).expand(110), 0.5);
             let model = BeamModel::new(&cfg, &field);
             let start = Pose2::new(truth.x_m + 0.03, truth.y_m - 0.02, truth.yaw_rad + 0.01);
-            let r = refine(&model, start, &pts, 5);
+            let r = refine(&model, start, &pts, 5, |_| 0.0);
             assert!(model.scan_loglik(&r, &pts) >= model.scan_loglik(&start, &pts));
             errs.push((
                 r.distance_to(&truth),

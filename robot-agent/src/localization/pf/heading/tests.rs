@@ -1,0 +1,196 @@
+use super::*;
+use crate::localization::pf::fixtures::{building, run, view, GridWorld};
+use crate::localization::pf::PfConfig;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn deg(a: f64) -> f64 {
+    a.to_degrees()
+}
+
+#[test]
+fn wrap_quarter_folds_directions_modulo_ninety_degrees() {
+    for (a, want) in [
+        (0.0, 0.0),
+        (80.0, -10.0),
+        (100.0, 10.0),
+        (-50.0, 40.0),
+        (45.0, 45.0),
+    ] {
+        let got = deg(wrap_quarter(f64::to_radians(a)));
+        assert!((got - want).abs() < 1e-9, "{a}° → {got}°, want {want}°");
+    }
+}
+
+#[test]
+fn the_walls_of_a_room_give_the_robots_heading_modulo_ninety_degrees() {
+    // The test building's walls run along x and y; seen from a robot turned by `yaw`, they
+    // run at −yaw (mod 90°) in the robot frame, whichever walls the scan catches.
+    let world = building();
+    let cfg = HeadingConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for (x, y, yaw_deg) in [
+        (1.0, 1.0, 17.2),
+        (5.5, 4.0, -63.0),
+        (9.0, 4.2, 101.5),
+        (2.5, 7.8, 0.4),
+    ] {
+        let p = Pose2::new(x, y, f64::to_radians(yaw_deg));
+        let (h, r) = world.scan(p, 1500, &mut rng);
+        let d = wall_direction(&view(&h, &r), &cfg).expect("walls in view");
+        let err = deg(wrap_quarter(d.theta_rad + p.yaw_rad));
+        assert!(
+            err.abs() < 0.2,
+            "at {p:?}: walls at {:.3}°, error {err:.3}°",
+            deg(d.theta_rad)
+        );
+        assert!(d.sigma_rad < f64::to_radians(0.2), "{d:?}");
+        assert!(d.inlier_len_m >= cfg.min_inlier_len_m, "{d:?}");
+    }
+}
+
+#[test]
+fn a_scan_without_straight_walls_is_no_fix() {
+    let cfg = HeadingConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    // Open space: nothing within range.
+    let open = GridWorld::new(30.0, 30.0);
+    let (h, r) = open.scan(Pose2::new(15.0, 15.0, 0.0), 1500, &mut rng);
+    assert_eq!(wall_direction(&view(&h, &r), &cfg), None);
+    // Returns that scatter like clutter: alternating ranges.
+    let r: Vec<f32> = (0..1500)
+        .map(|i| if i % 2 == 0 { 1.0 } else { 3.0 })
+        .collect();
+    assert_eq!(wall_direction(&view(&h, &r), &cfg), None);
+}
+
+fn fix(theta_deg: f64) -> WallDirection {
+    WallDirection {
+        theta_rad: f64::to_radians(theta_deg).rem_euclid(std::f64::consts::FRAC_PI_2),
+        sigma_rad: f64::to_radians(0.1),
+        inlier_len_m: 4.0,
+        total_len_m: 5.0,
+    }
+}
+
+#[test]
+fn the_reference_is_learned_then_applied_within_the_gate_only() {
+    let cfg = HeadingConfig {
+        enabled: true,
+        learn_fixes: 3,
+        ..Default::default()
+    };
+    let mut r = HeadingRef::default();
+    let at = |yaw_deg: f64| Pose2::new(0.0, 0.0, f64::to_radians(yaw_deg));
+    for _ in 1..cfg.learn_fixes {
+        assert_eq!(r.take(&cfg, at(0.0), &fix(30.0)), FixUse::Learned);
+    }
+    let FixUse::Fixed { theta_rad, fixes } = r.take(&cfg, at(0.0), &fix(30.0)) else {
+        panic!(
+            "the reference should be fixed after {} fixes",
+            cfg.learn_fixes
+        );
+    };
+    assert_eq!(fixes, cfg.learn_fixes);
+    assert!((deg(theta_rad) - 30.0).abs() < 1e-9);
+    // The robot turned 40° and its estimate says 41°: the walls measure 1° of error.
+    let FixUse::Applied {
+        innovation_rad,
+        sigma_rad,
+    } = r.take(&cfg, at(41.0), &fix(-10.0))
+    else {
+        panic!("a 1° innovation is within the gate");
+    };
+    assert!((deg(innovation_rad) - 1.0).abs() < 1e-9);
+    assert!(sigma_rad > f64::to_radians(0.3) && sigma_rad < f64::to_radians(0.33));
+    // A slanted wall (25° off the grid) is not used, and walls 90° around are the same.
+    assert!(matches!(
+        r.take(&cfg, at(0.0), &fix(55.0)),
+        FixUse::Gated { .. }
+    ));
+    assert!(matches!(
+        r.take(&cfg, at(90.0), &fix(30.0)),
+        FixUse::Applied { .. }
+    ));
+    assert_eq!((r.applied, r.gated), (2, 1));
+    // Off: nothing is taken.
+    let off = HeadingConfig::default();
+    assert_eq!(
+        HeadingRef::default().take(&off, at(0.0), &fix(30.0)),
+        FixUse::Off
+    );
+}
+
+#[test]
+fn a_building_that_is_not_one_grid_switches_the_reference_off() {
+    let cfg = HeadingConfig {
+        enabled: true,
+        ..Default::default()
+    };
+    let mut r = HeadingRef::default();
+    let at = Pose2::new(0.0, 0.0, 0.0);
+    for _ in 0..cfg.learn_fixes {
+        r.take(&cfg, at, &fix(10.0));
+    }
+    let mut last = FixUse::Off;
+    // Walls at 10°, 25°, 40°, …: two in three disagree with the reference.
+    for k in 0..cfg.judge_after {
+        last = r.take(&cfg, at, &fix(10.0 + 15.0 * (k % 3) as f64));
+    }
+    assert_eq!(
+        last,
+        FixUse::SwitchedOff {
+            agreed: cfg.judge_after / 3,
+            fixes: cfg.judge_after
+        }
+    );
+    assert!(r.is_off() && r.reference().is_none());
+    assert_eq!(r.take(&cfg, at, &fix(10.0)), FixUse::Off);
+}
+
+#[test]
+fn the_heading_reference_keeps_a_biased_tour_on_its_heading() {
+    // The tour of `slam_beats_odometry` (odometry twice as noisy as calibrated, a heading
+    // bias of 0.002 rad/m) and the calibrated tours: the filter alone and with the walls'
+    // heading reference.
+    let on = PfConfig {
+        heading: HeadingConfig {
+            enabled: true,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    for odom in [(2.0, 0.002, 99), (1.0, 0.0, 3), (1.0, 0.0, 4)] {
+        let alone = run(PfConfig::default(), None, odom);
+        let with = run(on, None, odom);
+        let yaw_rms = |r: &crate::localization::pf::fixtures::RunResult| {
+            let truth = crate::localization::pf::fixtures::drive(
+                crate::localization::pf::fixtures::START,
+                &crate::localization::pf::fixtures::TOUR,
+            );
+            let n = r.estimates.len() as f64;
+            let se: f64 = r
+                .estimates
+                .iter()
+                .zip(&truth)
+                .map(|(e, t)| {
+                    let want = crate::localization::pf::fixtures::START
+                        .inverse()
+                        .compose(t);
+                    ipc_types::frames::normalize_angle(e.yaw_rad - want.yaw_rad).powi(2)
+                })
+                .sum();
+            (se / n).sqrt().to_degrees()
+        };
+        let msg = format!(
+            "odometry {odom:?}: alone rms {:.3} m, yaw {:.3}°; with the reference rms {:.3} m, yaw {:.3}°",
+            alone.pf_rms,
+            yaw_rms(&alone),
+            with.pf_rms,
+            yaw_rms(&with)
+        );
+        eprintln!("{msg}");
+        assert!(with.pf_rms < 0.07, "{msg}");
+        assert!(yaw_rms(&with) < yaw_rms(&alone), "{msg}");
+    }
+}
