@@ -215,7 +215,9 @@ impl Agent {
         // ATE 0.332 → 0.183 m, bookstore seeds 1–3 0.078 → 0.070 m (see the README).
         let mut loop_closure = true;
         let mut tracking = false;
-        let mut heading_ref = false;
+        // The walls' heading reference is on by default (`SEAL_TUNE=heading_ref=0` turns it
+        // off): the first scan's wall directions hold the heading modulo 90°.
+        let mut heading_ref = true;
         // Delta tiles (`SEAL_TUNE=share_delta=0` sends every changed tile in full).
         let mut share_delta = true;
         // A frame the teammates contradict is distrusted and looked for where they place

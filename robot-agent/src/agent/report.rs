@@ -191,10 +191,11 @@ impl Agent {
             knowledge_cells_marked = self.relay.stats.cells_marked,
             "share summary"
         );
-        if let Some((applied, gated)) = self.loc.heading_counts() {
+        if let Some((applied, gated, recovered)) = self.loc.heading_counts() {
             info!(
                 heading_fixes_applied = applied,
                 heading_fixes_gated = gated,
+                heading_fixes_recovering = recovered,
                 "heading reference summary"
             );
         }

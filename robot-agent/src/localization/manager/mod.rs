@@ -197,8 +197,9 @@ pub struct LocalizerConfig {
     /// Scan-to-key-frame tracking in the pose graph ([`super::graph::track`]); off by
     /// default, `SEAL_TUNE=tracking=1` turns it on.
     pub tracking: bool,
-    /// The filter's wall-direction heading reference ([`super::pf::heading`]); off by
-    /// default, `SEAL_TUNE=heading_ref=1` turns it on.
+    /// The filter's wall-direction heading reference ([`super::pf::heading`]); on by
+    /// default, `SEAL_TUNE=heading_ref=0` turns it off (evaluation worlds 2000–2006, run
+    /// seed 101: unaligned ATE 0.28 → 0.07 m mean; see the README).
     pub heading_ref: bool,
 }
 
@@ -289,7 +290,7 @@ impl LocalizerConfig {
             search_period_ticks: 5,
             loop_closure: true,
             tracking: false,
-            heading_ref: false,
+            heading_ref: true,
         }
     }
 
@@ -643,10 +644,12 @@ impl Localizer {
         self.estimate
     }
 
-    /// The heading reference's fixes used and gated (`None` without a filter or when off).
-    pub fn heading_counts(&self) -> Option<(u64, u64)> {
+    /// The heading reference's fixes used, gated and used beyond the gate (`None` without
+    /// a filter or when disabled).
+    pub fn heading_counts(&self) -> Option<(u64, u64, u64)> {
         let pf = self.pf.as_ref().filter(|p| p.config().heading.enabled)?;
-        Some((pf.heading().applied, pf.heading().gated))
+        let h = pf.heading();
+        Some((h.applied, h.gated, h.recovered))
     }
 
     /// 1-σ position uncertainty of the own pose (NaN in the dead-reckoning modes).
@@ -700,6 +703,21 @@ fn log_heading_use(tick: u64, used: Option<super::pf::heading::FixUse>) {
             agreed,
             fixes,
             "heading reference switched off: too few scans' walls agree with it (not one grid)"
+        ),
+        Some(FixUse::Applied {
+            innovation_rad,
+            recovery_started: true,
+            ..
+        }) => tracing::info!(
+            tick,
+            error_deg = innovation_rad.to_degrees(),
+            "heading reference: the last scans' walls agree the estimate is off by this much; \
+             pulling it back"
+        ),
+        Some(FixUse::NotLearned) => tracing::info!(
+            tick,
+            "heading reference not used: no straight walls in view before the robot had moved \
+             (a reference learned later would keep the odometry's heading error)"
         ),
         _ => {}
     }

@@ -1,4 +1,5 @@
-//! The wall-direction heading reference (off by default, `SEAL_TUNE=heading_ref=1`).
+//! The wall-direction heading reference (on in the agent by default, `SEAL_TUNE=heading_ref=0`
+//! turns it off; [`HeadingConfig::enabled`] is false in a bare [`super::PfConfig`]).
 //!
 //! Most buildings are drawn on a grid: their long walls run in two perpendicular directions.
 //! The agent's own frame starts at its true start pose, so the directions of the walls in the
@@ -25,12 +26,18 @@
 //!   scan is taken at the start pose, where the own frame is exact by definition; a later
 //!   one already carries the odometry's rotation error (0.4–0.6° after one tick of the
 //!   robots' first turn in place on the bookstore, which is why one fix is the default).
-//!   After a reset (checkpoint restore) it is learned again at the restored estimate.
+//!   Only scans before the robot has turned [`HeadingConfig::learn_max_rot_rad`] or driven
+//!   [`HeadingConfig::learn_max_trans_m`] may fix it; without a fix by then none is used
+//!   (a reference learned later held the heading at the odometry's error of that moment: on
+//!   a world drawn at 23° to the grid the first fixes came after 50–90 s and the ATE rose
+//!   0.28 → 0.37 m). After a reset (checkpoint restore) it is learned again at the restored
+//!   estimate.
 //! * **Use**: a fix whose innovation at the estimate is within [`HeadingConfig::gate_rad`]
 //!   multiplies every particle's weight by `exp(−e²/2σ²)` (`e` the particle's innovation,
 //!   `σ² = σ²_fix + σ²_model`) and enters the estimate's refinement with the same term. A
 //!   fix outside the gate (a slanted wall, clutter, a building that is not a grid) is not
-//!   used. Every [`HeadingConfig::judge_after`] fixes, a reference that fewer than
+//!   used, unless the last fixes all measure the same error (the estimate is off: see
+//!   [`HeadingConfig::persist_fixes`]). Every [`HeadingConfig::judge_after`] fixes, a reference that fewer than
 //!   [`HeadingConfig::min_agree_share`] of all fixes so far agreed with is switched off for
 //!   good, with a log line: the building is not drawn on one grid.
 
@@ -40,7 +47,8 @@ use ipc_types::scan::Scan;
 /// Parameters of the heading reference.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeadingConfig {
-    /// Whether the reference is used at all (false by default).
+    /// Whether the reference is used at all (false in a bare filter's configuration; the
+    /// agent's localizer turns it on, [`crate::localization::manager::LocalizerConfig::heading_ref`]).
     pub enabled: bool,
     /// Consecutive returns farther apart than this start a new run (0.10 m).
     pub max_gap_m: f64,
@@ -51,6 +59,9 @@ pub struct HeadingConfig {
     /// Length of the shortest segment used (0.5 m).
     pub min_segment_len_m: f64,
     /// Largest RMS residual of a segment's line fit (0.015 m; the lidar's σ is 0.01 m).
+    /// A wall drawn at a slant on the world's 5 cm grid is a staircase that fails it (so
+    /// does 0.03 m with 0.05 m splits, which also let clutter in: bookstore seeds 1 and 3,
+    /// 6–59 fixes per agent gated instead of none, wall F1 0.991 → 0.969).
     pub max_rms_m: f64,
     /// Segments within this of the dominant direction (mod 90°) are its inliers (2°).
     pub inlier_window_rad: f64,
@@ -58,8 +69,23 @@ pub struct HeadingConfig {
     pub min_inlier_len_m: f64,
     /// Fixes averaged into the reference (1: the first scan with walls in view).
     pub learn_fixes: u32,
-    /// Fixes whose innovation at the estimate is larger are not used (2°).
+    /// The reference is learned only before the robot has turned this much since the
+    /// filter started (30°) …
+    pub learn_max_rot_rad: f64,
+    /// … or driven this far (0.3 m); after that the odometry's error is in the estimate,
+    /// and a reference learned there would hold the heading at that error for good, so
+    /// none is used.
+    pub learn_max_trans_m: f64,
+    /// Fixes whose innovation at the estimate is larger are not used (2°) …
     pub gate_rad: f64,
+    /// … unless the last [`Self::persist_fixes`] fixes all measured the same error within
+    /// [`Self::persist_spread_rad`] and it is below [`Self::recover_max_rad`]: then it is the
+    /// estimate that is off, not the walls (a turn in a shelf hall once left one agent 2.4°
+    /// off, every later fix was gated and its heading drifted to 5°), and the fix is used
+    /// (5 fixes, 1°, 8°).
+    pub persist_fixes: usize,
+    pub persist_spread_rad: f64,
+    pub recover_max_rad: f64,
     /// Model error added to a fix's own σ (0.3°: walls a little off square, the lidar's
     /// angular quantisation).
     pub sigma_model_rad: f64,
@@ -81,7 +107,12 @@ impl Default for HeadingConfig {
             inlier_window_rad: 2f64.to_radians(),
             min_inlier_len_m: 2.0,
             learn_fixes: 1,
+            learn_max_rot_rad: 30f64.to_radians(),
+            learn_max_trans_m: 0.3,
             gate_rad: 2f64.to_radians(),
+            persist_fixes: 5,
+            persist_spread_rad: 1f64.to_radians(),
+            recover_max_rad: 8f64.to_radians(),
             sigma_model_rad: 0.3f64.to_radians(),
             judge_after: 30,
             min_agree_share: 0.5,
@@ -244,12 +275,22 @@ pub enum FixUse {
     Learned,
     /// The reference was just fixed at this direction (rad, `[0, π/2)`) from `fixes` fixes.
     Fixed { theta_rad: f64, fixes: u32 },
-    /// Used: the innovation at the estimate (rad) and the σ to weigh with.
-    Applied { innovation_rad: f64, sigma_rad: f64 },
+    /// Used: the innovation at the estimate (rad) and the σ to weigh with; `recovering`
+    /// when it is beyond the gate but the last fixes agree on it (see
+    /// [`HeadingConfig::persist_fixes`]), `recovery_started` on the first such fix in a row.
+    Applied {
+        innovation_rad: f64,
+        sigma_rad: f64,
+        recovering: bool,
+        recovery_started: bool,
+    },
     /// Outside the gate (rad): not used.
     Gated { innovation_rad: f64 },
     /// The reference was switched off now: `agreed` of `fixes` fixes were within the gate.
     SwitchedOff { agreed: u32, fixes: u32 },
+    /// No fix came before the robot had moved too far to learn one (see
+    /// [`HeadingConfig::learn_max_rot_rad`]): no reference is used.
+    NotLearned,
     /// Off (disabled, or switched off earlier).
     Off,
 }
@@ -265,9 +306,17 @@ pub struct HeadingRef {
     judged: u32,
     agreed: u32,
     off: bool,
+    /// Odometry motion since the filter started: distance (m) and turning (rad).
+    moved: (f64, f64),
+    /// The innovations of the last fixes (newest last), and whether the last fix used was a
+    /// recovery.
+    recent: std::collections::VecDeque<f64>,
+    recovering: bool,
     /// Counters for the localization summary.
     pub applied: u64,
     pub gated: u64,
+    /// Fixes of them used beyond the gate (recoveries).
+    pub recovered: u64,
 }
 
 impl HeadingRef {
@@ -276,9 +325,26 @@ impl HeadingRef {
         *self = HeadingRef {
             applied: self.applied,
             gated: self.gated,
+            recovered: self.recovered,
             off: self.off,
             ..HeadingRef::default()
         };
+    }
+
+    /// Adds odometry motion (distance, turning) to what the learning window has seen.
+    pub fn on_motion(&mut self, trans_m: f64, rot_rad: f64) {
+        self.moved.0 += trans_m.abs();
+        self.moved.1 += rot_rad.abs();
+    }
+
+    /// Before a fix: gives the learning up once the robot has moved past the learning window
+    /// without a reference ([`FixUse::NotLearned`], once).
+    pub fn window_closed(&mut self, cfg: &HeadingConfig) -> Option<FixUse> {
+        let past = self.moved.0 > cfg.learn_max_trans_m || self.moved.1 > cfg.learn_max_rot_rad;
+        (cfg.enabled && !self.off && self.reference.is_none() && past).then(|| {
+            self.off = true;
+            FixUse::NotLearned
+        })
     }
 
     /// Whether the reference was switched off (the building is not one grid).
@@ -315,7 +381,18 @@ impl HeadingRef {
         };
         let e = innovation(reference, est.yaw_rad, fix.theta_rad);
         self.judged += 1;
-        let use_it = e.abs() <= cfg.gate_rad;
+        let persistent = self.recent.len() >= cfg.persist_fixes.max(1)
+            && e.abs() <= cfg.recover_max_rad
+            && self
+                .recent
+                .iter()
+                .all(|r| (r - e).abs() <= cfg.persist_spread_rad);
+        let within = e.abs() <= cfg.gate_rad;
+        self.recent.push_back(e);
+        while self.recent.len() > cfg.persist_fixes.max(1) {
+            self.recent.pop_front();
+        }
+        let use_it = within || persistent;
         if use_it {
             self.agreed += 1;
         }
@@ -328,11 +405,17 @@ impl HeadingRef {
                 fixes: self.judged,
             };
         }
+        let recovering = use_it && !within;
+        let recovery_started = recovering && !self.recovering;
+        self.recovering = recovering;
         if use_it {
             self.applied += 1;
+            self.recovered += u64::from(recovering);
             FixUse::Applied {
                 innovation_rad: e,
                 sigma_rad: fix.sigma_rad.hypot(cfg.sigma_model_rad),
+                recovering,
+                recovery_started,
             }
         } else {
             self.gated += 1;

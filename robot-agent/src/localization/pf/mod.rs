@@ -232,6 +232,9 @@ impl ParticleFilter {
     fn heading_fix(&mut self, scan: &Scan, correcting: bool) -> Option<HeadingPrior> {
         let cfg = self.cfg.heading;
         let learning = self.heading.reference().is_none();
+        if let Some(given_up) = self.heading.window_closed(&cfg) {
+            self.last_heading = Some(given_up);
+        }
         if !cfg.enabled || self.heading.is_off() || !(learning || correcting) {
             return None;
         }

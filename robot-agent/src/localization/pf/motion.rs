@@ -29,6 +29,7 @@ impl ParticleFilter {
         }
         self.since_trans_m += t.abs();
         self.since_rot_rad += r1.abs() + r2.abs();
+        self.heading.on_motion(t, r1.abs() + r2.abs());
         let a = self.cfg.noise;
         let k = self.cfg.noise_inflation.max(0.0);
         let s_r1 = k * (a.alpha1 * r1 * r1 + a.alpha2 * t * t).max(0.0).sqrt();

@@ -97,6 +97,8 @@ fn the_reference_is_learned_then_applied_within_the_gate_only() {
     let FixUse::Applied {
         innovation_rad,
         sigma_rad,
+        recovering: false,
+        ..
     } = r.take(&cfg, at(41.0), &fix(-10.0))
     else {
         panic!("a 1° innovation is within the gate");
@@ -192,5 +194,88 @@ fn the_heading_reference_keeps_a_biased_tour_on_its_heading() {
         eprintln!("{msg}");
         assert!(with.pf_rms < 0.07, "{msg}");
         assert!(yaw_rms(&with) < yaw_rms(&alone), "{msg}");
+    }
+}
+
+#[test]
+fn no_reference_is_learned_after_the_robot_has_moved() {
+    let cfg = HeadingConfig {
+        enabled: true,
+        ..Default::default()
+    };
+    let mut r = HeadingRef::default();
+    r.on_motion(0.1, f64::to_radians(20.0));
+    assert_eq!(
+        r.window_closed(&cfg),
+        None,
+        "still inside the learning window"
+    );
+    r.on_motion(0.1, f64::to_radians(20.0));
+    assert_eq!(r.window_closed(&cfg), Some(FixUse::NotLearned));
+    assert_eq!(r.window_closed(&cfg), None, "given up once");
+    assert!(r.is_off());
+    assert_eq!(
+        r.take(&cfg, Pose2::new(0.0, 0.0, 0.0), &fix(10.0)),
+        FixUse::Off
+    );
+    // Learned in time, the window no longer matters.
+    let mut r = HeadingRef::default();
+    assert!(matches!(
+        r.take(&cfg, Pose2::new(0.0, 0.0, 0.0), &fix(10.0)),
+        FixUse::Fixed { .. }
+    ));
+    r.on_motion(5.0, 3.0);
+    assert_eq!(r.window_closed(&cfg), None);
+    assert!(r.reference().is_some());
+}
+
+#[test]
+fn an_estimate_that_the_walls_agree_is_off_is_pulled_back() {
+    let cfg = HeadingConfig {
+        enabled: true,
+        ..Default::default()
+    };
+    let mut r = HeadingRef::default();
+    let at = |yaw_deg: f64| Pose2::new(0.0, 0.0, f64::to_radians(yaw_deg));
+    r.take(&cfg, at(0.0), &fix(0.0));
+    // The estimate is 2.5° off; the walls say so scan after scan (±0.2°).
+    let mut uses = Vec::new();
+    for k in 0..8 {
+        let noise = [0.1, -0.2, 0.0, 0.2, -0.1, 0.1, 0.0, -0.1][k];
+        uses.push(r.take(&cfg, at(2.5 + noise), &fix(0.0)));
+    }
+    for u in &uses[..cfg.persist_fixes] {
+        assert!(matches!(u, FixUse::Gated { .. }), "{u:?}");
+    }
+    assert!(
+        matches!(
+            uses[cfg.persist_fixes],
+            FixUse::Applied {
+                recovering: true,
+                recovery_started: true,
+                ..
+            }
+        ),
+        "{:?}",
+        uses[cfg.persist_fixes]
+    );
+    assert!(matches!(
+        uses[cfg.persist_fixes + 1],
+        FixUse::Applied {
+            recovering: true,
+            recovery_started: false,
+            ..
+        }
+    ));
+    assert_eq!(r.recovered, 3);
+    // Scattered outliers (a slanted wall now and then) never agree with each other.
+    let mut r = HeadingRef::default();
+    r.take(&cfg, at(0.0), &fix(0.0));
+    for k in 0..12 {
+        let off = if k % 2 == 0 { 4.0 } else { -3.0 };
+        assert!(matches!(
+            r.take(&cfg, at(0.0), &fix(off)),
+            FixUse::Gated { .. }
+        ));
     }
 }
