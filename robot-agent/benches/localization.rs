@@ -6,7 +6,9 @@
 //!   likelihood table of the key frame reused; `pf_correct_1500_beams_rebuild`: the same with
 //!   the table rebuilt from the map every time (a key-frame correction, the worst case);
 //!   `pf_correct_1500_beams_given_map`: weighting against the bookstore map itself
-//!   ([`MapSource::Caller`], nothing integrated).
+//!   ([`MapSource::Caller`], nothing integrated); `pf_correct_1500_beams_heading_ref`: the
+//!   steady-state correction with the walls' heading reference (the agent's default), and
+//!   `pf_wall_direction_1500_beams` the scan's wall direction alone (segments, fits).
 //! * `field_build_210`: a 210 × 210 likelihood field (the PF's per-key-frame window).
 //! * `mapmatch_local`: 600 points of a neighbour's map (re-rasterised in a frame rotated and
 //!   translated against the own one) matched in a ±1 m / ±15° window against the whole own
@@ -26,6 +28,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use robot_agent::localization::field::LikelihoodField;
 use robot_agent::localization::mapmatch::{match_map, occupied_points, MatchConfig, SearchWindow};
+use robot_agent::localization::pf::heading::{wall_direction, HeadingConfig};
 use robot_agent::localization::pf::{Correction, MapSource, ParticleFilter, PfConfig};
 use robot_agent::mapping::{cell_center, CellRect};
 
@@ -203,14 +206,29 @@ fn bench_pf(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let ranges = scan(&g, pose, &mut rng);
     let h = header();
-    for (name, keyframe, source) in [
-        ("pf_correct_1500_beams", 1.0, MapSource::Own),
-        ("pf_correct_1500_beams_rebuild", 0.0, MapSource::Own),
-        ("pf_correct_1500_beams_given_map", 1.0, MapSource::Caller),
+    for (name, keyframe, source, heading) in [
+        ("pf_correct_1500_beams", 1.0, MapSource::Own, false),
+        ("pf_correct_1500_beams_rebuild", 0.0, MapSource::Own, false),
+        (
+            "pf_correct_1500_beams_given_map",
+            1.0,
+            MapSource::Caller,
+            false,
+        ),
+        (
+            "pf_correct_1500_beams_heading_ref",
+            1.0,
+            MapSource::Own,
+            true,
+        ),
     ] {
         let cfg = PfConfig {
             keyframe_dist_m: keyframe,
             map_source: source,
+            heading: HeadingConfig {
+                enabled: heading,
+                ..Default::default()
+            },
             ..Default::default()
         };
         let mut pf = ParticleFilter::new(cfg, pose);
@@ -229,6 +247,17 @@ fn bench_pf(c: &mut Criterion) {
         // The first scans build the own scan map.
         for _ in 0..3 {
             step(&mut pf);
+        }
+        if heading {
+            let cfg = HeadingConfig::default();
+            let scan = Scan::new(&h, &ranges).expect("valid bench scan");
+            assert!(
+                wall_direction(&scan, &cfg).is_some(),
+                "the bench scan sees walls"
+            );
+            c.bench_function("pf_wall_direction_1500_beams", |b| {
+                b.iter(|| black_box(wall_direction(black_box(&scan), &cfg)))
+            });
         }
         c.bench_function(name, |b| {
             b.iter(|| {
