@@ -4,6 +4,14 @@ use crate::localization::pf::PfConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+/// The default configuration, switched on.
+fn enabled() -> HeadingConfig {
+    HeadingConfig {
+        enabled: true,
+        ..Default::default()
+    }
+}
+
 fn deg(a: f64) -> f64 {
     a.to_degrees()
 }
@@ -125,10 +133,7 @@ fn the_reference_is_learned_then_applied_within_the_gate_only() {
 
 #[test]
 fn a_building_that_is_not_one_grid_switches_the_reference_off() {
-    let cfg = HeadingConfig {
-        enabled: true,
-        ..Default::default()
-    };
+    let cfg = enabled();
     let mut r = HeadingRef::default();
     let at = Pose2::new(0.0, 0.0, 0.0);
     for _ in 0..cfg.learn_fixes {
@@ -156,10 +161,7 @@ fn the_heading_reference_keeps_a_biased_tour_on_its_heading() {
     // bias of 0.002 rad/m) and the calibrated tours: the filter alone and with the walls'
     // heading reference.
     let on = PfConfig {
-        heading: HeadingConfig {
-            enabled: true,
-            ..Default::default()
-        },
+        heading: enabled(),
         ..Default::default()
     };
     for odom in [(2.0, 0.002, 99), (1.0, 0.0, 3), (1.0, 0.0, 4)] {
@@ -199,10 +201,7 @@ fn the_heading_reference_keeps_a_biased_tour_on_its_heading() {
 
 #[test]
 fn no_reference_is_learned_after_the_robot_has_moved() {
-    let cfg = HeadingConfig {
-        enabled: true,
-        ..Default::default()
-    };
+    let cfg = enabled();
     let mut r = HeadingRef::default();
     r.on_motion(0.1, f64::to_radians(20.0));
     assert_eq!(
@@ -231,10 +230,7 @@ fn no_reference_is_learned_after_the_robot_has_moved() {
 
 #[test]
 fn an_estimate_that_the_walls_agree_is_off_is_pulled_back() {
-    let cfg = HeadingConfig {
-        enabled: true,
-        ..Default::default()
-    };
+    let cfg = enabled();
     let mut r = HeadingRef::default();
     let at = |yaw_deg: f64| Pose2::new(0.0, 0.0, f64::to_radians(yaw_deg));
     r.take(&cfg, at(0.0), &fix(0.0));
