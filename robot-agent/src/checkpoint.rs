@@ -13,7 +13,7 @@ use ipc_types::tiles::Tile;
 use serde::{Deserialize, Serialize};
 
 const MAGIC: &[u8; 8] = b"SEALCKPT";
-const VERSION: u32 = 3;
+const VERSION: u32 = 4;
 const MAX_CHECKPOINT_BYTES: usize = 64 * 1024 * 1024;
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
@@ -45,6 +45,8 @@ pub struct LocalizationCheckpoint {
     pub odom: ipc_types::Pose2,
     /// (robot, `odom_self_from_odom_robot`, confidence, map-supported).
     pub frames: Vec<(u32, ipc_types::Pose2, f64, bool)>,
+    /// The own-pose filter's wall-direction heading reference (modes with the filter).
+    pub heading: Option<crate::localization::pf::heading::HeadingState>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -132,6 +134,16 @@ mod tests {
                 estimate: ipc_types::Pose2::new(1.0, 2.0, 0.5),
                 odom: ipc_types::Pose2::new(1.1, 1.9, 0.45),
                 frames: vec![(1, ipc_types::Pose2::new(0.0, 0.8, 0.0), 0.9, true)],
+                heading: Some(crate::localization::pf::heading::HeadingState {
+                    reference: Some(0.3),
+                    judged: 40,
+                    agreed: 38,
+                    moved_m: 12.5,
+                    turned_rad: 9.0,
+                    applied: 38,
+                    gated: 2,
+                    ..Default::default()
+                }),
             }),
             blacklist: vec![((1.5, -0.5), 900, 1)],
         }

@@ -10,6 +10,7 @@ use ipc_types::tilefile::{self, TileFileError};
 use ipc_types::tiles::Tile;
 use rand::Rng;
 use robot_agent::checkpoint::{self, Checkpoint, CheckpointError, LocalizationCheckpoint};
+use robot_agent::localization::pf::heading::HeadingState;
 
 use super::body::{self, f64_value, hostile_pose};
 use super::wire::{compress, mutate_bytes};
@@ -213,6 +214,17 @@ fn hostile_checkpoint(rng: &mut impl Rng) -> Checkpoint {
                     )
                 })
                 .collect(),
+            heading: rng.gen_bool(0.7).then(|| HeadingState {
+                reference: rng.gen_bool(0.8).then(|| f64_value(rng, finite)),
+                off: rng.gen(),
+                judged: hostile_u32(rng),
+                agreed: hostile_u32(rng),
+                moved_m: f64_value(rng, finite),
+                turned_rad: f64_value(rng, finite),
+                applied: hostile_u64(rng),
+                gated: hostile_u64(rng),
+                recovered: hostile_u64(rng),
+            }),
         }),
     }
 }

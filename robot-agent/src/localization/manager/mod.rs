@@ -555,6 +555,7 @@ impl Localizer {
                         .map(|f| (id, f.transform, f.confidence, f.map_supported))
                 })
                 .collect(),
+            heading: self.pf.as_ref().map(|pf| pf.heading().state()),
         })
     }
 
@@ -595,6 +596,7 @@ impl Localizer {
             self.offset = ck.estimate.compose(&ck.odom.inverse());
             if let Some(pf) = &mut self.pf {
                 pf.reset(self.offset.compose(&odom));
+                restore_heading(tick, pf, ck.heading.as_ref());
             }
             self.last_odom = Some(odom);
         }
@@ -689,6 +691,43 @@ mod tests;
 
 /// A log line when the heading reference is fixed or switched off (the other uses are
 /// counted in the localization summary).
+/// Continues the filter's heading reference from a checkpoint, with a line saying how.
+fn restore_heading(
+    tick: u64,
+    pf: &mut super::pf::ParticleFilter,
+    state: Option<&super::pf::heading::HeadingState>,
+) {
+    let Some(state) = state else {
+        tracing::info!(
+            tick,
+            "heading reference: the checkpoint has none; learned again at the restored estimate"
+        );
+        return;
+    };
+    if !pf.restore_heading(state) {
+        tracing::warn!(
+            tick,
+            ?state,
+            "heading reference: the checkpoint's state is invalid; learned again at the \
+             restored estimate"
+        );
+        return;
+    }
+    match (state.reference, state.off) {
+        (Some(r), false) => tracing::info!(
+            tick,
+            walls_deg = r.to_degrees(),
+            fixes = state.judged,
+            agreed = state.agreed,
+            "heading reference restored from the checkpoint"
+        ),
+        _ => tracing::info!(
+            tick,
+            "heading reference restored from the checkpoint: not used (as before the restart)"
+        ),
+    }
+}
+
 fn log_heading_use(tick: u64, used: Option<super::pf::heading::FixUse>) {
     use super::pf::heading::FixUse;
     match used {

@@ -61,6 +61,45 @@ fn dead_reckoning_modes_follow_odometry_and_restore() {
     assert_eq!(again.trajectory_to_share().len(), 1);
 }
 
+/// A restarted seal agent continues with the heading reference it had learned (its own
+/// frame is the same), not one learned again at the restored estimate.
+#[test]
+fn the_heading_reference_survives_a_checkpoint_restore() {
+    let seal = || {
+        let mut cfg = LocalizerConfig::new(Localization::Seal, 0);
+        cfg.mapping = Mapping::Gp;
+        Localizer::new(cfg, BTreeMap::new())
+    };
+    let empty = |_: i64, _: i64| 0i8;
+    let learned = crate::localization::pf::heading::HeadingState {
+        reference: Some(0.25),
+        judged: 12,
+        agreed: 11,
+        moved_m: 3.0,
+        turned_rad: 2.0,
+        ..Default::default()
+    };
+    let mut loc = seal();
+    assert!(loc.pf.as_mut().unwrap().restore_heading(&learned));
+    loc.update_own(1, Pose2::new(1.0, 0.0, 0.1), &empty, None);
+    let ck = loc.checkpoint().unwrap();
+    assert_eq!(ck.heading, Some(learned));
+    let reference = |l: &Localizer| l.pf.as_ref().unwrap().heading().reference();
+    let mut again = seal();
+    again.restore(&ck);
+    again.update_own(9, Pose2::new(1.5, 0.0, 0.1), &empty, None);
+    assert_eq!(reference(&again), Some(0.25));
+    // A checkpoint without one (an older agent's) learns again.
+    let mut older = seal();
+    older.restore(&LocalizationCheckpoint {
+        heading: None,
+        ..ck.clone()
+    });
+    older.update_own(9, Pose2::new(1.5, 0.0, 0.1), &empty, None);
+    assert_eq!(reference(&older), None);
+    assert!(!older.pf.as_ref().unwrap().heading().is_off());
+}
+
 const T_TRUE: Pose2 = Pose2 {
     x_m: 1.0,
     y_m: -2.0,

@@ -30,8 +30,9 @@
 //!   [`HeadingConfig::learn_max_trans_m`] may fix it; without a fix by then none is used
 //!   (a reference learned later held the heading at the odometry's error of that moment: on
 //!   a world drawn at 23° to the grid the first fixes came after 50–90 s and the ATE rose
-//!   0.28 → 0.37 m). After a reset (checkpoint restore) it is learned again at the restored
-//!   estimate.
+//!   0.28 → 0.37 m). A checkpoint keeps it ([`HeadingState`]): the restarted agent's own
+//!   frame is the one the reference was learned in, so it continues with it (before, it was
+//!   learned again at the restored estimate, which by then carried the drift of the run).
 //! * **Use**: a fix whose innovation at the estimate is within [`HeadingConfig::gate_rad`]
 //!   multiplies every particle's weight by `exp(−e²/2σ²)` (`e` the particle's innovation,
 //!   `σ² = σ²_fix + σ²_model`) and enters the estimate's refinement with the same term. A
@@ -319,6 +320,28 @@ pub struct HeadingRef {
     pub recovered: u64,
 }
 
+/// What a checkpoint keeps of the reference: a restarted agent continues in the same own
+/// frame, so the reference learned there (or the decision that none is used) still holds.
+/// A fix average in progress and the recent innovations are not kept (learning starts its
+/// sum again; recovery collects its evidence again).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HeadingState {
+    /// The reference direction in the own frame, `[0, π/2)`, once learned.
+    pub reference: Option<f64>,
+    /// Switched off, or given up for want of walls in the learning window.
+    pub off: bool,
+    /// Fixes judged against the reference, and how many were used.
+    pub judged: u32,
+    pub agreed: u32,
+    /// Odometry motion since the filter first started: distance (m) and turning (rad).
+    pub moved_m: f64,
+    pub turned_rad: f64,
+    /// The summary's counters.
+    pub applied: u64,
+    pub gated: u64,
+    pub recovered: u64,
+}
+
 impl HeadingRef {
     /// Forgets the reference (the filter was reset to a restored pose).
     pub fn reset(&mut self) {
@@ -329,6 +352,46 @@ impl HeadingRef {
             off: self.off,
             ..HeadingRef::default()
         };
+    }
+
+    /// The state a checkpoint keeps.
+    pub fn state(&self) -> HeadingState {
+        HeadingState {
+            reference: self.reference,
+            off: self.off,
+            judged: self.judged,
+            agreed: self.agreed,
+            moved_m: self.moved.0,
+            turned_rad: self.moved.1,
+            applied: self.applied,
+            gated: self.gated,
+            recovered: self.recovered,
+        }
+    }
+
+    /// Continues from a checkpoint's state. A state with a non-finite number, a reference
+    /// outside `[0, π/2)` or more agreements than fixes is refused (`false`: the reference
+    /// stays as it was, and is learned again).
+    pub fn restore(&mut self, s: &HeadingState) -> bool {
+        let finite = s.moved_m.is_finite() && s.turned_rad.is_finite();
+        let reference_ok = s
+            .reference
+            .is_none_or(|r| (0.0..std::f64::consts::FRAC_PI_2).contains(&r));
+        if !finite || !reference_ok || s.agreed > s.judged {
+            return false;
+        }
+        *self = HeadingRef {
+            reference: s.reference,
+            judged: s.judged,
+            agreed: s.agreed,
+            off: s.off,
+            moved: (s.moved_m.abs(), s.turned_rad.abs()),
+            applied: s.applied,
+            gated: s.gated,
+            recovered: s.recovered,
+            ..HeadingRef::default()
+        };
+        true
     }
 
     /// Adds odometry motion (distance, turning) to what the learning window has seen.

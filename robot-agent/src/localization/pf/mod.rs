@@ -219,6 +219,12 @@ impl ParticleFilter {
         &self.heading
     }
 
+    /// Continues the heading reference from a checkpoint's state (after [`Self::reset`]);
+    /// `false` when the state is refused ([`heading::HeadingRef::restore`]).
+    pub fn restore_heading(&mut self, state: &heading::HeadingState) -> bool {
+        self.heading.restore(state)
+    }
+
     /// What the last correction's wall-direction fix did (`None`: no fix in that scan, or
     /// the reference is off), taken once.
     pub fn take_heading_use(&mut self) -> Option<heading::FixUse> {

@@ -275,3 +275,75 @@ fn an_estimate_that_the_walls_agree_is_off_is_pulled_back() {
         ));
     }
 }
+
+#[test]
+fn a_checkpointed_reference_is_continued_after_a_restart() {
+    let cfg = enabled();
+    let mut r = HeadingRef::default();
+    assert!(matches!(
+        r.take(&cfg, Pose2::new(0.0, 0.0, 0.0), &fix(10.0)),
+        FixUse::Fixed { .. }
+    ));
+    r.on_motion(5.0, 3.0);
+    assert!(matches!(
+        r.take(&cfg, Pose2::new(0.0, 0.0, 0.0), &fix(10.5)),
+        FixUse::Applied { .. }
+    ));
+    let state = r.state();
+    // A restarted agent's fresh reference takes the state: the same reference, window
+    // and judgement, so it does not learn again where the robot is now.
+    let mut again = HeadingRef::default();
+    assert!(again.restore(&state));
+    assert_eq!(again.state(), state);
+    assert_eq!(again.reference(), r.reference());
+    assert_eq!(again.window_closed(&cfg), None);
+    assert!(matches!(
+        again.take(&cfg, Pose2::new(0.0, 0.0, 0.0), &fix(9.5)),
+        FixUse::Applied { .. }
+    ));
+    // A reference given up before the restart stays given up.
+    let mut gave_up = HeadingRef::default();
+    gave_up.on_motion(1.0, 0.0);
+    assert_eq!(gave_up.window_closed(&cfg), Some(FixUse::NotLearned));
+    let mut again = HeadingRef::default();
+    assert!(again.restore(&gave_up.state()));
+    assert!(again.is_off());
+    assert_eq!(
+        again.take(&cfg, Pose2::new(0.0, 0.0, 0.0), &fix(10.0)),
+        FixUse::Off
+    );
+}
+
+#[test]
+fn an_invalid_checkpointed_state_is_refused() {
+    let good = HeadingState {
+        reference: Some(0.2),
+        judged: 10,
+        agreed: 9,
+        ..Default::default()
+    };
+    for bad in [
+        HeadingState {
+            reference: Some(f64::NAN),
+            ..good
+        },
+        HeadingState {
+            reference: Some(2.0),
+            ..good
+        },
+        HeadingState {
+            reference: Some(-0.1),
+            ..good
+        },
+        HeadingState {
+            moved_m: f64::INFINITY,
+            ..good
+        },
+        HeadingState { agreed: 11, ..good },
+    ] {
+        let mut r = HeadingRef::default();
+        assert!(!r.restore(&bad), "{bad:?} should be refused");
+        assert_eq!(r, HeadingRef::default(), "a refused state changes nothing");
+    }
+    assert!(HeadingRef::default().restore(&good));
+}
