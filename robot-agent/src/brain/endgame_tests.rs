@@ -2,6 +2,7 @@
 //! holding for a teammate (helpers from [`super::tests`]).
 use super::tests::{corridor, header, nf_config, view};
 use super::*;
+use ipc_types::config::Strategy;
 
 /// A nearest-frontier brain (live layer off) that has looked around, in the test corridor
 /// with its west end walled off and its east end `east_open` cells open (0: closed).

@@ -1,11 +1,12 @@
 //! Brain tests: a hand-made grid world with an exact raycaster, driven tick by tick.
 use super::*;
+use ipc_types::config::{RobotConfig, Strategy};
 use ipc_types::msg::ScanHeader;
 use ipc_types::tiles::CELL_M;
 
 use crate::exploration::find_frontiers;
 use crate::mapping::{cell_center, cell_of};
-use crate::planning::{dijkstra, Costmap};
+use crate::planning::{dijkstra, Costmap, CostmapConfig};
 
 /// The nearest-frontier, log-odds brain these tests were written for (the defaults are
 /// SEAL's).
