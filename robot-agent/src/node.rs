@@ -3,8 +3,9 @@
 //!
 //! Each wake-up: drain the sensors and the neighbours' share envelopes (handed to the agent
 //! as they arrive); once odom, scan and radio of a new tick are all in, step the agent,
-//! publish its envelope, status and command and wake the world; then, while the world steps
-//! on, write the decision log, checkpoint and picture and finish the tick
+//! write its checkpoint (share ticks), publish its envelope, status and command and wake the
+//! world; then, while the world steps on, write the decision log and picture and finish the
+//! tick
 //! ([`Agent::finish_tick`]: frame solves and map fusion, whose results first count at the
 //! next tick either way). On a termination request: final checkpoint, hull picture and fused
 //! map, then exit.
@@ -290,6 +291,11 @@ pub fn run(args: AgentArgs) -> Result<()> {
             continue;
         };
         let tick = out.cmd.tick;
+        // The checkpoint goes to disk before the tick is answered (and before its envelope
+        // goes out, so nothing shared is lost): a fault injected once the world has every
+        // answer of tick k (chaos) then always finds the victim's checkpoint of k, and a
+        // chaos run replays. About 1 ms per share period on the critical path.
+        write_checkpoint(&out, ckpt_path.as_deref());
         publish(&ports, &mut agent, &out, pid)?;
         ports.wake_world(&mut wake_warned);
         // The world steps on while this agent writes its files and finishes the tick
@@ -298,7 +304,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
             let _s = profile::scope(Stage::Report);
             decisions.write(&out.events, args.control_period_s);
         }
-        write_files(&out, &args, ckpt_path.as_deref());
+        write_picture_of(&out, &args);
         agent.finish_tick(tick);
     }
 }
@@ -350,14 +356,18 @@ impl DecisionLog {
     }
 }
 
-/// Writes one tick's checkpoint and hull picture, if it has them.
-fn write_files(out: &TickOutput, args: &AgentArgs, ckpt_path: Option<&Path>) {
+/// Writes one tick's checkpoint, if it has one.
+fn write_checkpoint(out: &TickOutput, ckpt_path: Option<&Path>) {
     if let (Some(ck), Some(path)) = (&out.checkpoint, ckpt_path) {
         let _s = profile::scope(Stage::Checkpoint);
         if let Err(e) = checkpoint::write(path, ck) {
             warn!("{e}");
         }
     }
+}
+
+/// Writes one tick's hull picture, if it has one (debug folder only).
+fn write_picture_of(out: &TickOutput, args: &AgentArgs) {
     if let (Some(dir), Some((stem, pic))) = (&args.debug_dir, &out.picture) {
         write_picture(&dir.join(format!("{stem}.png")), pic);
     }
