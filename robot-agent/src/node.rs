@@ -252,6 +252,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
         ranges: Vec::with_capacity(args.lidar.beams),
     };
     let mut decisions = DecisionLog::open(args.decision_log.as_deref(), me);
+    let ckpt_delay = checkpoint_delay_from_env();
     let mut last_activity = Instant::now();
     let mut wakeups = 0u64;
     loop {
@@ -295,7 +296,7 @@ pub fn run(args: AgentArgs) -> Result<()> {
         // goes out, so nothing shared is lost): a fault injected once the world has every
         // answer of tick k (chaos) then always finds the victim's checkpoint of k, and a
         // chaos run replays. About 1 ms per share period on the critical path.
-        write_checkpoint(&out, ckpt_path.as_deref());
+        write_checkpoint(&out, ckpt_path.as_deref(), ckpt_delay);
         publish(&ports, &mut agent, &out, pid)?;
         ports.wake_world(&mut wake_warned);
         // The world steps on while this agent writes its files and finishes the tick
@@ -356,9 +357,34 @@ impl DecisionLog {
     }
 }
 
-/// Writes one tick's checkpoint, if it has one.
-fn write_checkpoint(out: &TickOutput, ckpt_path: Option<&Path>) {
+/// `SEAL_CHECKPOINT_DELAY_MS=N`: every checkpoint write first sleeps N ms (a slow disk, for
+/// tests: a chaos fault must still find the victim's checkpoint of its tick). Unset, 0 or
+/// malformed: no delay (a malformed value is logged once).
+fn checkpoint_delay_from_env() -> Duration {
+    let Ok(text) = std::env::var("SEAL_CHECKPOINT_DELAY_MS") else {
+        return Duration::ZERO;
+    };
+    match text.trim().parse::<u64>() {
+        Ok(ms) => {
+            info!(
+                ms,
+                "SEAL_CHECKPOINT_DELAY_MS: every checkpoint write is delayed"
+            );
+            Duration::from_millis(ms.min(10_000))
+        }
+        Err(e) => {
+            warn!("SEAL_CHECKPOINT_DELAY_MS ignored ({text:?}: {e})");
+            Duration::ZERO
+        }
+    }
+}
+
+/// Writes one tick's checkpoint, if it has one, after `delay` ([`checkpoint_delay_from_env`]).
+fn write_checkpoint(out: &TickOutput, ckpt_path: Option<&Path>, delay: Duration) {
     if let (Some(ck), Some(path)) = (&out.checkpoint, ckpt_path) {
+        if !delay.is_zero() {
+            std::thread::sleep(delay);
+        }
         let _s = profile::scope(Stage::Checkpoint);
         if let Err(e) = checkpoint::write(path, ck) {
             warn!("{e}");

@@ -105,13 +105,28 @@ impl Run {
     }
 
     pub fn start_in(dir: tempfile::TempDir, args: &[&str]) -> Run {
+        Self::start_in_env(dir, args, &[])
+    }
+
+    /// [`Run::start_in`] with extra environment variables for the orchestrator (its
+    /// children inherit them).
+    pub fn start_in_env(dir: tempfile::TempDir, args: &[&str], env: &[(&str, &str)]) -> Run {
         let state_dir = dir.path().join("state");
-        Self::start_with_registry(dir, args, state_dir)
+        Self::start_with_registry_env(dir, args, state_dir, env)
     }
 
     /// [`Run::start_in`] with the run registry at `state_dir` (runs that share one see
     /// each other, as runs on one machine do).
     pub fn start_with_registry(dir: tempfile::TempDir, args: &[&str], state_dir: PathBuf) -> Run {
+        Self::start_with_registry_env(dir, args, state_dir, &[])
+    }
+
+    fn start_with_registry_env(
+        dir: tempfile::TempDir,
+        args: &[&str],
+        state_dir: PathBuf,
+        env: &[(&str, &str)],
+    ) -> Run {
         let out = dir.path().join("run");
         let stdout_path = dir.path().join("up.stdout");
         let stderr_path = dir.path().join("up.stderr");
@@ -122,6 +137,7 @@ impl Run {
             .arg(&out)
             .arg("--quiet")
             .env("SEAL_STATE_DIR", &state_dir)
+            .envs(env.iter().copied())
             .stdin(Stdio::null())
             .stdout(std::fs::File::create(&stdout_path).expect("stdout file"))
             .stderr(std::fs::File::create(&stderr_path).expect("stderr file"))

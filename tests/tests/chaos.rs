@@ -58,6 +58,7 @@ fn assert_chaos_report(run: &Run, period_ticks: u64) -> usize {
     }
     assert_eq!(r["team"]["collisions"], 0);
     assert_explored_never_drops(run);
+    assert_resumed_from_the_fault_tick(run);
     let md = std::fs::read_to_string(run.out.join("report.md")).unwrap();
     assert!(md.contains("## Faults and restarts"), "{md}");
     assert!(
@@ -65,6 +66,46 @@ fn assert_chaos_report(run: &Run, period_ticks: u64) -> usize {
         "{md}"
     );
     faults.len()
+}
+
+/// The orchestrator's share period (`runtime/children.rs`): an agent checkpoints every
+/// this many ticks.
+const SHARE_PERIOD_TICKS: u64 = 5;
+
+/// Every killed agent resumed from its newest checkpoint at or before the fault's tick: the
+/// agent writes it before it answers the tick, so a fault injected once every answer of
+/// tick `k` is in never finds only the one before (a run that resumed from the older one at
+/// random did not replay).
+fn assert_resumed_from_the_fault_tick(run: &Run) {
+    let r = run.report();
+    let faults = r["robustness"]["faults"].as_array().unwrap();
+    for a in r["agents"].as_array().unwrap() {
+        let id = a["id"].as_u64().unwrap();
+        let killed: Vec<u64> = faults
+            .iter()
+            .filter(|f| f["robot"].as_u64() == Some(id))
+            .map(|f| f["tick"].as_u64().unwrap())
+            .collect();
+        let log = run.out.join(format!("logs/robot-agent-{id}.jsonl"));
+        let text = std::fs::read_to_string(&log).unwrap();
+        let resumed: Vec<u64> = text
+            .lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter(|v| v["fields"]["message"] == "resumed from checkpoint")
+            .map(|v| v["fields"]["tick"].as_u64().unwrap())
+            .collect();
+        assert_eq!(
+            resumed.len(),
+            killed.len(),
+            "agent {id}: {resumed:?} {killed:?}"
+        );
+        for (k, t) in killed.iter().zip(&resumed) {
+            assert!(
+                t <= k && k - t < SHARE_PERIOD_TICKS,
+                "agent {id} killed at tick {k} resumed from the checkpoint of tick {t}"
+            );
+        }
+    }
 }
 
 /// The run's files that must be byte-identical on a replay: the true trajectories.
@@ -131,6 +172,7 @@ fn a_chaos_run_replays_to_the_same_run() {
                 .len(),
             5
         );
+        assert_resumed_from_the_fault_tick(&run);
         runs.push(run);
     }
     let (a, b) = (runs[0].report(), runs[1].report());
@@ -171,6 +213,47 @@ fn a_chaos_run_replays_to_the_same_run() {
     for run in &runs {
         assert_left_nothing(run);
     }
+}
+
+/// A slow disk does not move a killed agent's resume point: the agent writes its
+/// checkpoint before it answers the tick, so a fault injected once every answer of the tick
+/// is in finds it (when the write came after the answer, this robot — which checkpoints on
+/// the fault ticks — resumed from the checkpoint one share period older).
+#[test]
+fn a_slow_checkpoint_write_still_resumes_from_the_fault_tick() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = two_rooms(dir.path());
+    let map = map.to_str().unwrap().to_string();
+    // The fast stack, one robot, a fault every 30 ticks (a multiple of the share period).
+    let args = [
+        "--robots",
+        "1",
+        "--map",
+        map.as_str(),
+        "--seed",
+        "1",
+        "--strategy",
+        "nearest-frontier",
+        "--localization",
+        "known-start",
+        "--mapping",
+        "log-odds",
+        "--max-sim-time",
+        "60",
+        "--chaos",
+        "kill-agent-every=6s",
+    ];
+    let env = [("SEAL_CHECKPOINT_DELAY_MS", "300")];
+    let mut run = Run::start_in_env(dir, &args, &env);
+    let code = run.wait(Duration::from_secs(300));
+    assert!(code == 0 || code == 1, "stderr:\n{}", run.stderr());
+    let faults = run.report()["robustness"]["faults"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert!(faults >= 2, "only {faults} faults");
+    assert_resumed_from_the_fault_tick(&run);
+    assert_left_nothing(&run);
 }
 
 #[test]
