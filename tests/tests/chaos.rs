@@ -225,28 +225,11 @@ fn a_slow_checkpoint_write_still_resumes_from_the_fault_tick() {
     let map = two_rooms(dir.path());
     let map = map.to_str().unwrap().to_string();
     // The fast stack, one robot, a fault every 30 ticks (a multiple of the share period).
-    let args = [
-        "--robots",
-        "1",
-        "--map",
-        map.as_str(),
-        "--seed",
-        "1",
-        "--strategy",
-        "nearest-frontier",
-        "--localization",
-        "known-start",
-        "--mapping",
-        "log-odds",
-        "--max-sim-time",
-        "60",
-        "--chaos",
-        "kill-agent-every=6s",
-    ];
+    let args = fast_up_args(&map, "1", "1", &["--chaos", "kill-agent-every=6s"]);
     let env = [("SEAL_CHECKPOINT_DELAY_MS", "300")];
     let mut run = Run::start_in_env(dir, &args, &env);
     let code = run.wait(Duration::from_secs(300));
-    assert!(code == 0 || code == 1, "stderr:\n{}", run.stderr());
+    assert_eq!(code, 0, "stderr:\n{}", run.stderr());
     let faults = run.report()["robustness"]["faults"]
         .as_array()
         .unwrap()
