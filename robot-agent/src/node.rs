@@ -359,7 +359,7 @@ impl DecisionLog {
 
 /// `SEAL_CHECKPOINT_DELAY_MS=N`: every checkpoint write first sleeps N ms (a slow disk, for
 /// tests: a chaos fault must still find the victim's checkpoint of its tick). Unset, 0 or
-/// malformed: no delay (a malformed value is logged once).
+/// malformed: no delay (a malformed value is logged once); at most 10 s.
 fn checkpoint_delay_from_env() -> Duration {
     let Ok(text) = std::env::var("SEAL_CHECKPOINT_DELAY_MS") else {
         return Duration::ZERO;
