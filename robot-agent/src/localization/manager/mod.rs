@@ -689,8 +689,6 @@ impl Localizer {
 #[cfg(test)]
 mod tests;
 
-/// A log line when the heading reference is fixed or switched off (the other uses are
-/// counted in the localization summary).
 /// Continues the filter's heading reference from a checkpoint, with a line saying how.
 fn restore_heading(
     tick: u64,
@@ -721,13 +719,19 @@ fn restore_heading(
             agreed = state.agreed,
             "heading reference restored from the checkpoint"
         ),
-        _ => tracing::info!(
+        (None, false) => tracing::info!(
+            tick,
+            "heading reference restored from the checkpoint: not learned yet (still in its window)"
+        ),
+        (_, true) => tracing::info!(
             tick,
             "heading reference restored from the checkpoint: not used (as before the restart)"
         ),
     }
 }
 
+/// A log line when the heading reference is fixed or switched off (the other uses are
+/// counted in the localization summary).
 fn log_heading_use(tick: u64, used: Option<super::pf::heading::FixUse>) {
     use super::pf::heading::FixUse;
     match used {
